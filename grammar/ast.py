@@ -1,0 +1,464 @@
+"""The RMPL abstract syntax: one frozen dataclass per form, each with the span it came from.
+
+This is all the engine ever sees of RMPL text. It holds no behaviour beyond small derived views and
+a plain-data view for JSON (``to_data``); it knows nothing of parsing or emitting. Spans are excluded from equality, so ``parse(emit(x)) == x``
+compares meaning, not layout.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field, fields, is_dataclass
+from typing import Any, Union
+
+__all__ = [
+    "Span",
+    "NO_SPAN",
+    "Variable",
+    "Integer",
+    "Float",
+    "String",
+    "Keyword",
+    "Quoted",
+    "Uninterned",
+    "Boolean",
+    "Application",
+    "Expression",
+    "Conjunction",
+    "Disjunction",
+    "Negation",
+    "Equality",
+    "When",
+    "Timed",
+    "Condition",
+    "Duration",
+    "Call",
+    "Sequence",
+    "Parallel",
+    "Alternative",
+    "Choose",
+    "WithTemporalConstraint",
+    "Delay",
+    "Body",
+    "Primitive",
+    "ControlProgram",
+    "SymbolType",
+    "MemberType",
+    "SlotType",
+    "Slot",
+    "ClassOption",
+    "DefClass",
+    "PackageOption",
+    "DefPackage",
+    "InPackage",
+    "InitArg",
+    "ObjectDefinition",
+    "InitialState",
+    "TopLevel",
+    "Program",
+    "to_data",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class Span:
+    """Where a form stands in its file: 1-based lines and columns, the end exclusive."""
+
+    file: str
+    line: int
+    column: int
+    end_line: int
+    end_column: int
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}"
+
+
+NO_SPAN = Span("<built>", 0, 0, 0, 0)
+
+
+def _span() -> Span:
+    return field(default=NO_SPAN, compare=False, repr=False)
+
+
+# ---------------------------------------------------------------- expressions
+
+
+@dataclass(frozen=True, slots=True)
+class Variable:
+    """A bare symbol: a parameter, an object name or an enumeration value."""
+
+    name: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Integer:
+    """An integer of any size; place ids are 64-bit and must survive exactly."""
+
+    value: int
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Float:
+    value: float
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class String:
+    """A string literal, escapes already resolved."""
+
+    value: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Keyword:
+    """``:name``; ``name`` is stored without the colon."""
+
+    name: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Quoted:
+    """``'name``, a quoted symbol such as the class in ``(make-instance 'plant)``."""
+
+    name: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Uninterned:
+    """``#:name``, as package names are written."""
+
+    name: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Boolean:
+    """``t`` or ``nil``."""
+
+    value: bool
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Application:
+    """An accessor applied to arguments, ``(location plant)``."""
+
+    function: str
+    arguments: tuple[Expression, ...]
+    span: Span = _span()
+
+
+Expression = Union[
+    Variable, Integer, Float, String, Keyword, Quoted, Uninterned, Boolean, Application
+]
+
+# ---------------------------------------------------------------- conditions
+
+
+@dataclass(frozen=True, slots=True)
+class Conjunction:
+    items: tuple[Condition, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Disjunction:
+    items: tuple[Condition, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Negation:
+    item: Condition
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Equality:
+    """``(= left right)``; either side may be an attribute, so two attributes may be compared."""
+
+    left: Expression
+    right: Expression
+    span: Span = _span()
+
+
+class When(enum.Enum):
+    """The part of an episode a timed condition speaks of."""
+
+    OVER_ALL = "over :all"
+    AT_START = "at :start"
+    AT_END = "at :end"
+
+
+@dataclass(frozen=True, slots=True)
+class Timed:
+    """``(over :all C)``, ``(at :start C)`` or ``(at :end C)``."""
+
+    when: When
+    condition: Condition
+    span: Span = _span()
+
+
+Condition = Union[Conjunction, Disjunction, Negation, Equality, Timed]
+
+# ---------------------------------------------------------------- durations and bodies
+
+
+@dataclass(frozen=True, slots=True)
+class Duration:
+    """``(simple :lower-bound L :upper-bound U ...)`` with its flags; a missing bound is None."""
+
+    lower: int | float | None = None
+    upper: int | float | None = None
+    min_observation_delay: int | float | None = None
+    max_observation_delay: int | float | None = None
+    contingent: bool = False
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Call:
+    """A call of a control program, ``(move robot (location plant))``."""
+
+    program: str
+    arguments: tuple[Expression, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Sequence:
+    """Steps one after another; ``slack`` is the ``(:slack t|nil)`` option, None when absent."""
+
+    steps: tuple[Body, ...]
+    slack: bool | None = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Parallel:
+    """Branches that fork together and join together; ``slack`` as in Sequence."""
+
+    branches: tuple[Body, ...]
+    slack: bool | None = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Alternative:
+    """One branch of a ``choose``; a reward or guard is written ``(with-choice ...)``."""
+
+    body: Body
+    reward: int | float | None = None
+    guard: Condition | None = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Choose:
+    alternatives: tuple[Alternative, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class WithTemporalConstraint:
+    """``(with-temporal-constraint (simple-temporal :lower-bound L :upper-bound U) BODY)``."""
+
+    body: Body
+    lower: int | float | None = None
+    upper: int | float | None = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class Delay:
+    """A wait with no activity."""
+
+    duration: Duration
+    span: Span = _span()
+
+
+Body = Union[Call, Sequence, Parallel, Choose, WithTemporalConstraint, Delay]
+
+
+@dataclass(frozen=True, slots=True)
+class Primitive:
+    """What ``(declare (primitive) ...)`` says of a program: requirements, effects, duration."""
+
+    requires: Condition | None = None
+    effect: Condition | None = None
+    duration: Duration | None = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class ControlProgram:
+    """``define-control-program``: a primitive (``body`` is a Primitive) or a composite."""
+
+    name: str
+    parameters: tuple[str, ...]
+    body: Primitive | Body
+    documentation: str | None = None
+    span: Span = _span()
+
+    @property
+    def is_primitive(self) -> bool:
+        return isinstance(self.body, Primitive)
+
+
+# ---------------------------------------------------------------- classes
+
+
+@dataclass(frozen=True, slots=True)
+class SymbolType:
+    """A named slot type such as ``integer`` or ``boolean``."""
+
+    name: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class MemberType:
+    """``(member a b ...)``: one of the listed values."""
+
+    values: tuple[Expression, ...]
+    span: Span = _span()
+
+
+SlotType = Union[SymbolType, MemberType]
+
+
+@dataclass(frozen=True, slots=True)
+class Slot:
+    name: str
+    initform: Expression | None = None
+    initarg: str | None = None
+    type: SlotType | None = None
+    accessor: str | None = None
+    documentation: str | None = None
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class ClassOption:
+    """A class option after the slots, such as ``(:documentation "...")``."""
+
+    name: str
+    value: Expression
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class DefClass:
+    name: str
+    superclasses: tuple[str, ...]
+    slots: tuple[Slot, ...]
+    options: tuple[ClassOption, ...] = ()
+    span: Span = _span()
+
+
+# ---------------------------------------------------------------- packages and initial states
+
+
+@dataclass(frozen=True, slots=True)
+class PackageOption:
+    """``(:use #:cl)`` and the like; the values are kept as written."""
+
+    name: str
+    values: tuple[Expression, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class DefPackage:
+    name: str
+    options: tuple[PackageOption, ...] = ()
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class InPackage:
+    name: str
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class InitArg:
+    """``:location 8070450532247991688`` inside a make-instance; ``name`` without the colon."""
+
+    name: str
+    value: Expression
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class ObjectDefinition:
+    """``(plant-1 (make-instance 'plant :location 807...))``."""
+
+    name: str
+    class_name: str
+    initargs: tuple[InitArg, ...]
+    span: Span = _span()
+
+
+@dataclass(frozen=True, slots=True)
+class InitialState:
+    name: str
+    parameters: tuple[str, ...]
+    objects: tuple[ObjectDefinition, ...]
+    span: Span = _span()
+
+
+TopLevel = Union[DefPackage, InPackage, DefClass, ControlProgram, InitialState]
+
+
+@dataclass(frozen=True, slots=True)
+class Program:
+    """One RMPL file: its top-level forms in order."""
+
+    forms: tuple[TopLevel, ...]
+    file: str = field(default="<string>", compare=False)
+
+    @property
+    def classes(self) -> tuple[DefClass, ...]:
+        return tuple(f for f in self.forms if isinstance(f, DefClass))
+
+    @property
+    def control_programs(self) -> tuple[ControlProgram, ...]:
+        return tuple(f for f in self.forms if isinstance(f, ControlProgram))
+
+    @property
+    def initial_states(self) -> tuple[InitialState, ...]:
+        return tuple(f for f in self.forms if isinstance(f, InitialState))
+
+
+def to_data(node: Any) -> Any:
+    """A JSON-ready view of an AST node: dicts tagged with ``"form"``, spans as a small dict.
+
+    >>> to_data(Call("water", (Variable("robot-1"), Integer(8070450532247991688))))["arguments"]
+    [{'form': 'Variable', 'name': 'robot-1'}, {'form': 'Integer', 'value': 8070450532247991688}]
+    """
+    if isinstance(node, Span):
+        if node is NO_SPAN:
+            return None
+        return {"file": node.file, "line": node.line, "column": node.column,
+                "end_line": node.end_line, "end_column": node.end_column}
+    if isinstance(node, enum.Enum):
+        return node.value
+    if isinstance(node, tuple):
+        return [to_data(item) for item in node]
+    if is_dataclass(node):
+        data: dict[str, Any] = {"form": type(node).__name__}
+        for f in fields(node):
+            value = getattr(node, f.name)
+            if isinstance(value, Span) and value is NO_SPAN:
+                continue
+            data[f.name] = to_data(value)
+        return data
+    return node

@@ -1,0 +1,102 @@
+"""The root of groundplan's exceptions, and the syntax errors of its languages.
+
+Every layer raises subclasses of GroundplanError, so a face can tell our errors from its own bugs.
+This module formats messages; it does not decide what went wrong (grammar/parse.py does).
+"""
+
+from __future__ import annotations
+
+__all__ = ["GroundplanError", "RMPLSyntaxError"]
+
+
+class GroundplanError(Exception):
+    """Base class of every error groundplan raises on purpose."""
+
+
+class RMPLSyntaxError(GroundplanError, ValueError):
+    """RMPL text that is not a valid program, with the place and the words to fix it.
+
+    Parameters
+    ----------
+    message
+        What is wrong, in one line ("unknown option :lower-bond in (simple ...)").
+    file, line, column
+        Where: 1-based line and column of the offending text.
+    source_line
+        The text of that line, shown with a caret under the offending token.
+    width
+        How many characters the caret covers (at least one).
+    expected
+        What would have been valid there, in words; empty when it says nothing useful.
+    hint
+        A did-you-mean or the fix for a known slip; empty when there is none.
+
+    Examples
+    --------
+    >>> e = RMPLSyntaxError("unknown form", "a.rmpl", 1, 2, "(defclas x () ())", width=7,
+    ...                     hint="did you mean defclass?")
+    >>> print(e)
+    a.rmpl:1:2: error: unknown form
+        1 | (defclas x () ())
+          |  ^^^^^^^
+      hint: did you mean defclass?
+    """
+
+    def __init__(
+        self,
+        message: str,
+        file: str,
+        line: int,
+        column: int,
+        source_line: str,
+        *,
+        width: int = 1,
+        expected: str = "",
+        hint: str = "",
+    ) -> None:
+        self.message = message
+        self.file = file
+        self.line = line
+        self.column = column
+        self.source_line = source_line
+        self.width = max(1, width)
+        self.expected = expected
+        self.hint = hint
+        super().__init__(str(self))
+
+    @property
+    def location(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}"
+
+    @property
+    def caret(self) -> str:
+        """Spaces (tabs where the source has tabs) up to the column, then the carets."""
+        prefix = self.source_line[: self.column - 1]
+        pad = "".join("\t" if ch == "\t" else " " for ch in prefix)
+        width = min(self.width, max(1, len(self.source_line) - self.column + 1))
+        return pad + "^" * width
+
+    def __str__(self) -> str:
+        gutter = f"{self.line:>5}"
+        lines = [
+            f"{self.location}: error: {self.message}",
+            f"{gutter} | {self.source_line}",
+            f"{' ' * len(gutter)} | {self.caret}",
+        ]
+        if self.expected:
+            lines.append(f"  expected: {self.expected}")
+        if self.hint:
+            lines.append(f"  hint: {self.hint}")
+        return "\n".join(lines)
+
+    def __reduce__(self):
+        return (
+            _rebuild_syntax_error,
+            (self.message, self.file, self.line, self.column, self.source_line,
+             self.width, self.expected, self.hint),
+        )
+
+
+def _rebuild_syntax_error(message, file, line, column, source_line, width, expected, hint):
+    return RMPLSyntaxError(message, file, line, column, source_line,
+                           width=width, expected=expected, hint=hint)

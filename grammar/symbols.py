@@ -1,0 +1,153 @@
+"""The words and literal spellings of RMPL, shared by the parser and the emitter.
+
+One home for what the two sides must agree on: the form words, the options each form takes, and how
+integers, floats, strings and names are written. No parsing of whole forms happens here.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import re
+
+__all__ = [
+    "Word",
+    "SLOT_OPTIONS",
+    "SIMPLE_OPTIONS",
+    "DURATION_FLAGS",
+    "TEMPORAL_OPTIONS",
+    "STEP_OPTIONS",
+    "CHOICE_OPTIONS",
+    "is_name",
+    "is_symbol_text",
+    "integer_from_text",
+    "integer_to_text",
+    "float_to_text",
+    "string_from_text",
+    "string_to_text",
+]
+
+
+class Word(str, enum.Enum):
+    """The form words of the dialect: the heads of forms and their fixed keywords."""
+
+    DEFPACKAGE = "defpackage"
+    IN_PACKAGE = "in-package"
+    DEFCLASS = "defclass"
+    MEMBER = "member"
+    DEFINE_CONTROL_PROGRAM = "define-control-program"
+    DECLARE = "declare"
+    PRIMITIVE = "primitive"
+    REQUIRES = "requires"
+    EFFECT = "effect"
+    DURATION = "duration"
+    SIMPLE = "simple"
+    SEQUENCE = "sequence"
+    PARALLEL = "parallel"
+    CHOOSE = "choose"
+    WITH_CHOICE = "with-choice"
+    WITH_TEMPORAL_CONSTRAINT = "with-temporal-constraint"
+    SIMPLE_TEMPORAL = "simple-temporal"
+    DELAY = "delay"
+    AND = "and"
+    OR = "or"
+    NOT = "not"
+    EQUALS = "="
+    OVER = "over"
+    AT = "at"
+    ALL = ":all"
+    START = ":start"
+    END = ":end"
+    DEFINE_INITIAL_STATE = "define-initial-state"
+    OBJECTS = ":objects"
+    MAKE_INSTANCE = "make-instance"
+    TRUE = "t"
+    FALSE = "nil"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+# The options each form takes, keyword names without their colon.
+SLOT_OPTIONS = ("initform", "initarg", "type", "accessor", "documentation")
+SIMPLE_OPTIONS = ("lower-bound", "upper-bound", "min-observation-delay", "max-observation-delay")
+DURATION_FLAGS = ("contingent",)
+TEMPORAL_OPTIONS = ("lower-bound", "upper-bound")
+STEP_OPTIONS = ("slack",)
+CHOICE_OPTIONS = ("reward", "guard")
+
+# A token ends at white space, a parenthesis, a double quote, a quote or a semicolon (rmpl.lark).
+_SYMBOL_CHARS = r"[^\s()\"';]"
+_NAME = re.compile(rf"[^\s()\"';:#'|]{_SYMBOL_CHARS}*")
+_SYMBOL_TEXT = re.compile(r"[^\s()\"';:']+")
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+# int() and str() refuse more than this many digits (CPython's guard); longer ones go by chunks.
+_DIGITS_AT_ONCE = 4000
+
+
+def is_name(text: str) -> bool:
+    """Whether ``text`` reads back as one bare symbol (not a number, not t or nil)."""
+    return (
+        _NAME.fullmatch(text) is not None
+        and _NUMBER.fullmatch(text) is None
+        and text not in (Word.TRUE, Word.FALSE)
+    )
+
+
+def is_symbol_text(text: str) -> bool:
+    """Whether ``text`` can follow ``:``, ``'`` or ``#:`` in a keyword or quoted symbol."""
+    return _SYMBOL_TEXT.fullmatch(text) is not None
+
+
+def integer_from_text(text: str) -> int:
+    """Read an integer of any length.
+
+    >>> integer_from_text("8070450532247991688")
+    8070450532247991688
+    >>> integer_from_text("-" + "9" * 5000) == -(10**5000 - 1)
+    True
+    """
+    if len(text) <= _DIGITS_AT_ONCE:
+        return int(text)
+    sign = -1 if text[0] == "-" else 1
+    digits = text.lstrip("+-")
+    value = 0
+    for start in range(0, len(digits), _DIGITS_AT_ONCE):
+        chunk = digits[start : start + _DIGITS_AT_ONCE]
+        value = value * 10 ** len(chunk) + int(chunk)
+    return sign * value
+
+
+def integer_to_text(value: int) -> str:
+    """Write an integer of any length; the inverse of integer_from_text."""
+    try:
+        return str(value)
+    except ValueError:
+        pass
+    sign = "-" if value < 0 else ""
+    value = abs(value)
+    chunks = []
+    base = 10**_DIGITS_AT_ONCE
+    while value:
+        value, rest = divmod(value, base)
+        chunks.append(rest)
+    head, *tail = reversed(chunks)
+    return sign + str(head) + "".join(str(c).zfill(_DIGITS_AT_ONCE) for c in tail)
+
+
+def float_to_text(value: float) -> str:
+    """The shortest text that reads back as the same float, always with a point or exponent."""
+    if not math.isfinite(value):
+        raise ValueError(f"RMPL has no spelling for the float {value!r}")
+    return repr(float(value))
+
+
+def string_from_text(text: str) -> str:
+    r"""Resolve a string token with its quotes: ``\x`` stands for ``x``, as in Common Lisp."""
+    return re.sub(r"\\(.)", r"\1", text[1:-1], flags=re.DOTALL)
+
+
+def string_to_text(value: str) -> str:
+    """Quote a string, escaping backslashes and double quotes."""
+    return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
