@@ -399,8 +399,8 @@ def _(node: ast.InitialState) -> _Doc:
 
 
 def _object(node: ast.ObjectDefinition) -> _Doc:
-    initargs = [part for arg in node.initargs
-                for part in (_symbol(":", arg.name, "initarg"), _expression(arg.value))]
+    initargs = tuple(f"{_symbol(':', arg.name, 'initarg')} {_flat(_expression(arg.value))}"
+                     for arg in node.initargs)
     instance = _Form(f"{Word.MAKE_INSTANCE} {_symbol(chr(39), node.class_name, 'class')}",
-                     tuple(initargs))
+                     initargs)
     return _Form(_name(node.name, "object"), (instance,))

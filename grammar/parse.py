@@ -693,6 +693,15 @@ _VALUE_TERMINALS = {"NAME", "INT", "FLOAT", "STRING", "KEYWORD", "QUOTED", "UNIN
 _DURATION_EXAMPLE = "a duration such as (simple :lower-bound 2 :upper-bound 5)"
 _TEMPORAL_EXAMPLE = "bounds such as (simple-temporal :lower-bound 0 :upper-bound 100)"
 
+# What to expect when the parser wants exactly one form word.
+_EXPECTED_WORD = {
+    Word.SIMPLE: _DURATION_EXAMPLE,
+    Word.SIMPLE_TEMPORAL: _TEMPORAL_EXAMPLE,
+    Word.PRIMITIVE: "(primitive), as in (declare (primitive) (duration ...))",
+    Word.OBJECTS: "(:objects ...) listing the objects",
+    Word.MAKE_INSTANCE: "(make-instance 'class :initarg value ...)",
+}
+
 # What to expect right after a form word, when the parser only wants a "(" there.
 _AFTER_WORD = {
     Word.DURATION: _DURATION_EXAMPLE,
@@ -751,6 +760,10 @@ def _explain_character(error: UnexpectedCharacters, text: str, at) -> RMPLSyntax
     if char == "#":
         return at(line, column, f"unsupported reader syntax #{following[:1]}",
                   hint="RMPL knows #:name for package names and #| ... |# for comments")
+    if char == ",":
+        return at(line, column, "unexpected comma", hint="RMPL separates items with spaces, not commas")
+    if char == "`":
+        return at(line, column, "unexpected backquote", hint="RMPL has no backquote templates")
     if char == "|":
         return at(line, column, "stray |", hint="comments are written #| ... |#, or ; to the end "
                                                 "of the line")
@@ -810,9 +823,13 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
     if token.type == "$END":
         return _unclosed(text, at)
 
-    inner_word = opened[-1][1] if opened else None
+    inner_word = next((word for _, word in reversed(opened) if word is not None), None)
     inner = _TERMINAL_WORDS.get(inner_word.type, str(inner_word)) if inner_word else None
     line, column = token.line, token.column
+
+    unclosed = _unclosed_before_next_form(text, token.start_pos, at)
+    if unclosed is not None:
+        return unclosed
 
     if not opened:
         if token.type == "RPAR":
@@ -822,15 +839,12 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
                   expected="a top-level form such as (define-control-program ...) or "
                            "(defclass ...)", hint=_stray_text_hint(text, token))
 
+    if token.type == "RPAR" and stack_top_is_lpar(error):
+        return at(line, column - 1, "empty form ()", width=2, expected=_describe_expected(expected))
+
     if words & set(_TOP_LEVEL) and len(opened) == 1:
         return at(line, column, f"unknown top-level form {found}", width=width,
                   expected=_words(_TOP_LEVEL), hint=_did_you_mean(found, _TOP_LEVEL))
-
-    if token.type in _TERMINAL_WORDS and _TERMINAL_WORDS[token.type] in _TOP_LEVEL:
-        outer = opened[0][0]
-        return at(outer.line, outer.column,
-                  f"this form is not closed before the {found} form at line {line}", width=1,
-                  hint=f"add the missing ) to close the form that opens here")
 
     if token.type == "KEYWORD" and words & {Word.ALL, Word.START, Word.END, Word.OBJECTS}:
         choices = sorted(words & {Word.ALL, Word.START, Word.END, Word.OBJECTS})
@@ -851,11 +865,16 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
         return at(keyword.line, keyword.column, f"option {keyword} has no value",
                   width=len(keyword), hint=f"give it one, as in {keyword} {_example(keyword)}")
 
+    hint = ""
     if expected == {"LPAR"} and inner in _AFTER_WORD:
         description = _AFTER_WORD[inner]
+    elif len(words) == 1 and next(iter(words)) in _EXPECTED_WORD:
+        description = _EXPECTED_WORD[next(iter(words))]
     elif inner in (Word.REQUIRES, Word.EFFECT, Word.AND, Word.OR, Word.NOT, Word.OVER, Word.AT) and (
             words & set(_CONDITION_HEADS) or expected == {"LPAR"}):
         description = _CONDITION_WORDS
+        if token.type == "NAME":
+            hint = f"a condition compares values: (= ({found} ...) t)"
     elif words & set(_BODY_HEADS):
         description = _BODY_WORDS
     elif expected == {"LPAR"} and inner_word is not None and inner_word.type == "NAME":
@@ -863,8 +882,7 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
     else:
         description = _describe_expected(expected)
 
-    hint = ""
-    if token.type in ("NAME", "KEYWORD") or token.type in _TERMINAL_WORDS:
+    if not hint and (token.type in ("NAME", "KEYWORD") or token.type in _TERMINAL_WORDS):
         hint = _did_you_mean(found, sorted(w for w in words if len(w) > 2))
     where = f" in ({inner} ...)" if inner else ""
     return at(line, column, f"unexpected {_found(token)}{where}", width=width,
@@ -922,7 +940,30 @@ def _line_column(text: str, offset: int) -> tuple[int, int]:
     return line, offset - (text.rfind("\n", 0, offset) + 1) + 1
 
 
+_TOP_LEVEL_START = re.compile(
+    r"^\((?:" + "|".join(re.escape(w) for w in _TOP_LEVEL) + r")(?![^\s()\"';,`])", re.MULTILINE)
+
+
+def _unclosed_before_next_form(text: str, stop: int, at) -> RMPLSyntaxError | None:
+    """A top-level form that runs into the next one: a form word opening a line inside a form."""
+    for start in _TOP_LEVEL_START.finditer(text, 0, stop):
+        open_at, _ = _scan_parentheses(text, start.start())
+        if open_at:
+            line, column = _line_column(text, open_at[0])
+            next_line, _ = _line_column(text, start.start())
+            head = re.match(r"\(\s*([^\s()\"';]*\s*[^\s()\"';]*)", text[open_at[0]:]).group(1)
+            return at(line, column,
+                      f"unclosed ( : the form ({head} ... runs into the next top-level form at "
+                      f"line {next_line}",
+                      hint=f"add the missing ) before line {next_line}; {len(open_at)} "
+                           f"{'form is' if len(open_at) == 1 else 'forms are'} open there")
+    return None
+
+
 def _unclosed(text: str, at) -> RMPLSyntaxError:
+    runs_on = _unclosed_before_next_form(text, len(text), at)
+    if runs_on is not None:
+        return runs_on
     open_at, _ = _scan_parentheses(text)
     if not open_at:
         end_line, end_column = _line_column(text, len(text))

@@ -76,10 +76,11 @@ TEMPORAL_OPTIONS = ("lower-bound", "upper-bound")
 STEP_OPTIONS = ("slack",)
 CHOICE_OPTIONS = ("reward", "guard")
 
-# A token ends at white space, a parenthesis, a double quote, a quote or a semicolon (rmpl.lark).
-_SYMBOL_CHARS = r"[^\s()\"';]"
-_NAME = re.compile(rf"[^\s()\"';:#'|]{_SYMBOL_CHARS}*")
-_SYMBOL_TEXT = re.compile(r"[^\s()\"';:']+")
+# A token ends at white space, a parenthesis, a double quote, a quote, a semicolon, a comma or a
+# backquote (rmpl.lark).
+_SYMBOL_CHARS = r"[^\s()\"';,`]"
+_NAME = re.compile(rf"[^\s()\"';,`:#'|]{_SYMBOL_CHARS}*")
+_SYMBOL_TEXT = re.compile(r"[^\s()\"';,`:']+")
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 
 # int() and str() refuse more than this many digits (CPython's guard); longer ones go by chunks.
