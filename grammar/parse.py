@@ -607,50 +607,56 @@ class _Lexer(Lexer):
     __future_interface__ = 2
 
     def __init__(self, conf: LexerConf) -> None:
-        regexes = [t for t in conf.terminals if t.pattern.type == "re"]
-        regexes.sort(key=lambda t: -t.priority)
-        self.words = {t.pattern.value: t.name for t in conf.terminals if t.pattern.type == "str"}
-        self.singles = {value: name for value, name in self.words.items() if value in "()"}
-        self.master = re.compile("|".join(f"(?P<{t.name}>{t.pattern.to_regexp()})"
-                                          for t in regexes))
+        # White space is skipped as the prefix of every match: one regex call per token.
+        terminals = [t for t in conf.terminals if t.name != "WS"]
+        singles = [t for t in terminals if t.pattern.type == "str" and t.pattern.value in "()"]
+        regexes = sorted((t for t in terminals if t.pattern.type == "re"), key=lambda t: -t.priority)
+        self.words = {t.pattern.value: t.name for t in terminals if t.pattern.type == "str"}
+        self.master = re.compile(_WHITE_SPACE + "(?:" + "|".join(
+            f"(?P<{t.name}>{t.pattern.to_regexp()})" for t in (*singles, *regexes)) + ")")
         self.ignore = frozenset(conf.ignore)
-        self.multiline = frozenset({"WS", "STRING", "BLOCK_COMMENT"})
+        self.multiline = frozenset({"STRING", "BLOCK_COMMENT"})
 
     def lex(self, lexer_state, parser_state):
         text = lexer_state.text.text
         position, end = lexer_state.line_ctr.char_pos, len(text)
         line, line_start = 1, 0
-        match, words, singles = self.master.match, self.words, self.singles
-        ignore, multiline = self.ignore, self.multiline
+        match, words, ignore, multiline = self.master.match, self.words, self.ignore, self.multiline
         states = parser_state.parse_conf.states
         while position < end:
-            char = text[position]
-            kind = singles.get(char)
-            if kind is not None:
-                column = position - line_start + 1
-                yield Token(kind, char, position, line, column, line, column + 1, position + 1)
-                position += 1
-                continue
             found = match(text, position)
             if found is None:
-                raise UnexpectedCharacters(text, position, line, position - line_start + 1,
+                rest = re.match(_WHITE_SPACE, text[position:]).end() + position
+                if rest == end:
+                    return
+                line += text.count("\n", position, rest)
+                line_start = text.rfind("\n", 0, rest) + 1
+                raise UnexpectedCharacters(text, rest, line, rest - line_start + 1,
                                            state=parser_state)
-            kind, value, stop = found.lastgroup, found.group(), found.end()
-            start_line, column = line, position - line_start + 1
+            kind = found.lastgroup
+            start, stop = found.span(kind)
+            if start != position:
+                newlines = text.count("\n", position, start)
+                if newlines:
+                    line += newlines
+                    line_start = text.rfind("\n", position, start) + 1
+            start_line, column = line, start - line_start + 1
+            value = text[start:stop]
             if kind in multiline:
                 newlines = value.count("\n")
                 if newlines:
                     line += newlines
-                    line_start = position + value.rfind("\n") + 1
+                    line_start = start + value.rfind("\n") + 1
             if kind not in ignore:
                 word = words.get(value)
                 if word is not None and word in states[parser_state.position]:
                     kind = word
-                yield Token(kind, value, position, start_line, column, line,
+                yield Token(kind, value, start, start_line, column, line,
                             stop - line_start + 1, stop)
             position = stop
 
 
+_WHITE_SPACE = r"[ \t\f\r\n]*"
 _builder = _Builder()
 _parser = Lark.open(
     "rmpl.lark",
