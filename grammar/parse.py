@@ -688,6 +688,7 @@ _DESCRIBED = {
 }
 _TOP_LEVEL = (Word.DEFCLASS, Word.DEFINE_CONTROL_PROGRAM, Word.DEFINE_INITIAL_STATE,
               Word.DEFPACKAGE, Word.IN_PACKAGE)
+_FORM_WORDS = frozenset(w.value for w in Word if not w.value.startswith(":")) - {"t", "nil"}
 _BODY_HEADS = (Word.SEQUENCE, Word.PARALLEL, Word.CHOOSE, Word.WITH_TEMPORAL_CONSTRAINT, Word.DELAY)
 _CONDITION_HEADS = (Word.AND, Word.OR, Word.NOT, Word.EQUALS, Word.OVER, Word.AT)
 _BODY_WORDS = ("a body form: a call such as (move robot place), or (sequence ...), (parallel ...), "
@@ -846,7 +847,10 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
                            "(defclass ...)", hint=_stray_text_hint(text, token))
 
     if token.type == "RPAR" and stack_top_is_lpar(error):
-        return at(line, column - 1, "empty form ()", width=2, expected=_describe_expected(expected))
+        lpar = opened[-1][0]
+        width = column - lpar.column + 1 if lpar.line == line else 1
+        return at(lpar.line, lpar.column, "empty form ()", width=width,
+                  expected=_describe_expected(expected))
 
     if words & set(_TOP_LEVEL) and len(opened) == 1:
         return at(line, column, f"unknown top-level form {found}", width=width,
@@ -879,7 +883,7 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
     elif inner in (Word.REQUIRES, Word.EFFECT, Word.AND, Word.OR, Word.NOT, Word.OVER, Word.AT) and (
             words & set(_CONDITION_HEADS) or expected == {"LPAR"}):
         description = _CONDITION_WORDS
-        if token.type == "NAME":
+        if token.type == "NAME" and found not in _FORM_WORDS:
             hint = f"a condition compares values: (= ({found} ...) t)"
     elif words & set(_BODY_HEADS):
         description = _BODY_WORDS
@@ -888,6 +892,8 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
     else:
         description = _describe_expected(expected)
 
+    if not hint and "LPAR" in expected and found in _FORM_WORDS:
+        hint = f"a form is written in parentheses: ({found} ...)"
     if not hint and (token.type in ("NAME", "KEYWORD") or token.type in _TERMINAL_WORDS):
         hint = _did_you_mean(found, sorted(w for w in words if len(w) > 2))
     where = f" in ({inner} ...)" if inner else ""
