@@ -850,7 +850,7 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
         lpar = opened[-1][0]
         width = column - lpar.column + 1 if lpar.line == line else 1
         return at(lpar.line, lpar.column, "empty form ()", width=width,
-                  expected=_describe_expected(expected))
+                  expected=_expectation(expected, words, inner, inner_word))
 
     if words & set(_TOP_LEVEL) and len(opened) == 1:
         return at(line, column, f"unknown top-level form {found}", width=width,
@@ -866,7 +866,7 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
 
     if token.type == "KEYWORD" and stack_top_is_lpar(error):
         return at(line, column, f"misplaced option list ({found} ...)", width=width,
-                  expected=_describe_expected(expected),
+                  expected=_expectation(expected, words, inner, inner_word),
                   hint="an option list such as (:slack t) may only be the first thing inside a "
                        "sequence or parallel")
 
@@ -875,23 +875,10 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
         return at(keyword.line, keyword.column, f"option {keyword} has no value",
                   width=len(keyword), hint=f"give it one, as in {keyword} {_example(keyword)}")
 
+    description = _expectation(expected, words, inner, inner_word)
     hint = ""
-    if expected == {"LPAR"} and inner in _AFTER_WORD:
-        description = _AFTER_WORD[inner]
-    elif len(words) == 1 and next(iter(words)) in _EXPECTED_WORD:
-        description = _EXPECTED_WORD[next(iter(words))]
-    elif inner in (Word.REQUIRES, Word.EFFECT, Word.AND, Word.OR, Word.NOT, Word.OVER, Word.AT) and (
-            words & set(_CONDITION_HEADS) or expected == {"LPAR"}):
-        description = _CONDITION_WORDS
-        if token.type == "NAME" and found not in _FORM_WORDS:
-            hint = f"a condition compares values: (= ({found} ...) t)"
-    elif words & set(_BODY_HEADS):
-        description = _BODY_WORDS
-    elif expected == {"LPAR"} and inner_word is not None and inner_word.type == "NAME":
-        description = "a parameter list such as (robot plant)"
-    else:
-        description = _describe_expected(expected)
-
+    if description == _CONDITION_WORDS and token.type == "NAME" and found not in _FORM_WORDS:
+        hint = f"a condition compares values: (= ({found} ...) t)"
     if not hint and "LPAR" in expected and found in _FORM_WORDS:
         hint = f"a form is written in parentheses: ({found} ...)"
     if not hint and (token.type in ("NAME", "KEYWORD") or token.type in _TERMINAL_WORDS):
@@ -899,6 +886,23 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
     where = f" in ({inner} ...)" if inner else ""
     return at(line, column, f"unexpected {_found(token)}{where}", width=width,
               expected=description, hint=hint)
+
+
+def _expectation(expected: set[str], words: set[str], inner: str | None,
+                 inner_word: Token | None) -> str:
+    """What would have been valid, in words, from the expected terminals and the open form."""
+    if expected == {"LPAR"} and inner in _AFTER_WORD:
+        return _AFTER_WORD[inner]
+    if len(words) == 1 and next(iter(words)) in _EXPECTED_WORD:
+        return _EXPECTED_WORD[next(iter(words))]
+    if inner in (Word.REQUIRES, Word.EFFECT, Word.AND, Word.OR, Word.NOT, Word.OVER, Word.AT) and (
+            words & set(_CONDITION_HEADS) or expected == {"LPAR"}):
+        return _CONDITION_WORDS
+    if words & set(_BODY_HEADS):
+        return _BODY_WORDS
+    if expected == {"LPAR"} and inner_word is not None and inner_word.type == "NAME":
+        return "a parameter list such as (robot plant)"
+    return _describe_expected(expected)
 
 
 def stack_top_is_lpar(error: UnexpectedToken) -> bool:
