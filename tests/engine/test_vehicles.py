@@ -1,0 +1,52 @@
+"""The vehicles file: the office's own, its round trip, and every way a file can be wrong."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from engine.vehicles import VehiclesError, load_vehicles, vehicles_to_data
+
+OFFICE = Path(__file__).parents[2] / "engine/worlds/office/vehicles.yaml"
+
+
+def test_the_office_ships_the_thesis_robot():
+    (robot,) = load_vehicles(OFFICE)
+    assert robot.name == "robot1" and robot.rmpl_vars == ("robot1.location",)
+    np.testing.assert_array_equal(robot.velocity_bounds, [[-2, 2], [-2, 2]])
+    assert robot.bounding_box == 0.45 and robot.height == 1.0
+    assert robot.top_speed == pytest.approx(2 * math.sqrt(2))
+
+
+def test_a_vehicles_file_round_trips_through_its_data(tmp_path):
+    vehicles = load_vehicles(OFFICE)
+    path = tmp_path / "v.yaml"
+    path.write_text(yaml.safe_dump(vehicles_to_data(vehicles)))
+    (again,) = load_vehicles(path)
+    (robot,) = vehicles
+    assert again.name == robot.name and again.height == robot.height
+    np.testing.assert_array_equal(again.accel_bounds, robot.accel_bounds)
+
+
+@pytest.mark.parametrize("text, complaint", [
+    ("vehicles: [", "v.yaml:1:12: not valid YAML"),
+    ("robots: {}", "expected a 'vehicles:' mapping"),
+    ("vehicles: {}", "mapping is empty"),
+    ("vehicles: {r: 3}", "vehicle r must be a mapping"),
+    ("vehicles: {r: {bounding_box: 1}}", "lacks accel_bounds, velocity_bounds, height"),
+    ("vehicles: {r: {accel_bounds: [[-1, 1]], velocity_bounds: [[-1, 1], [-1, 1]], "
+     "bounding_box: 1, height: 1}}", "accel_bounds must be two [lower, upper] pairs"),
+    ("vehicles: {r: {accel_bounds: [[1, -1], [-1, 1]], velocity_bounds: [[-1, 1], [-1, 1]], "
+     "bounding_box: 1, height: 1}}", "lower bound above its upper bound"),
+    ("vehicles: {r: {accel_bounds: [[-1, 1], [-1, 1]], velocity_bounds: [[-1, 1], [-1, 1]], "
+     "bounding_box: -1, height: 1}}", "bounding_box must be a positive number"),
+])
+def test_a_bad_vehicles_file_says_what_is_wrong(tmp_path, text, complaint):
+    path = tmp_path / "v.yaml"
+    path.write_text(text)
+    with pytest.raises(VehiclesError, match=complaint.replace("[", r"\[")):
+        load_vehicles(path)
