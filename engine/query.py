@@ -1,0 +1,388 @@
+"""Semantic queries over a SceneGraph: objects of a class in rooms of a type, containment, where-is.
+
+Owns resolving the words of a question against the scene (plurals, synonyms, did-you-mean) and
+the typed answers. It reads the scene graph and the room classification; it never prints.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from engine.dsg import Layer, Limitation, SceneGraph, SceneGraphError, parse_symbol, symbol
+from engine.rooms import Classification, Classifier, classify_rooms
+from grammar.command import (CommandError, ContainsQuery, ContentsQuery, CountQuery, NearQuery,
+                             ObjectsQuery, Query, Ref, RoomsWithQuery, WhereQuery, Words,
+                             keyword_slip, parse_query)
+
+__all__ = ["UnknownWordError", "Found", "RoomRow", "Answer", "SceneIndex", "answer", "ask",
+           "Description", "describe", "singular", "plural"]
+
+CLASS_SYNONYMS: Mapping[str, str] = {
+    "trash can": "trashcan", "trash": "trashcan", "bin": "trashcan", "garbage can": "trashcan",
+    "wastebasket": "trashcan", "sofa": "couch", "refrigerator": "fridge", "picture": "painting",
+    "potted plant": "plant", "houseplant": "plant", "bookcase": "bookshelf", "wc": "toilet",
+    "basin": "sink", "seat": "chair"}
+ROOM_SYNONYMS: Mapping[str, str] = {
+    "corridor": "hallway", "hall": "hallway", "hallways": "hallway", "restroom": "bathroom",
+    "washroom": "bathroom", "toilets": "bathroom", "meeting room": "conference room",
+    "conference": "conference room", "reception": "lobby", "entrance": "lobby",
+    "break room": "kitchen", "pantry": "kitchen"}
+_KIND = {Layer.PLACES: "place", Layer.ROOMS: "room", Layer.BUILDINGS: "building"}
+ANY_CLASS = frozenset({"object", "objects", "thing", "things", "item", "items", "anything",
+                       "everything"})
+
+
+class UnknownWordError(CommandError):
+    """A word of a question that names nothing in this scene, with a did-you-mean."""
+
+
+def singular(word: str) -> tuple[str, ...]:
+    """The forms a (possibly plural) word may stand for, most likely first.
+
+    >>> singular("hallways")
+    ('hallways', 'hallway')
+    >>> "bookshelf" in singular("bookshelves")
+    True
+    """
+    head, _, last = word.rpartition(" ")
+    forms = [last]
+    if last.endswith("ies"):
+        forms.append(last[:-3] + "y")
+    if last.endswith("ves"):
+        forms += [last[:-3] + "f", last[:-3] + "fe"]
+    if last.endswith("es"):
+        forms.append(last[:-2])
+    if last.endswith("s") and not last.endswith("ss"):
+        forms.append(last[:-1])
+    return tuple(dict.fromkeys(f"{head} {f}" if head else f for f in forms))
+
+
+def plural(word: str, n: int = 2) -> str:
+    """The word for ``n`` of a thing.
+
+    >>> plural("couch"), plural("bookshelf"), plural("plant", 1)
+    ('couches', 'bookshelves', 'plant')
+    """
+    if n == 1:
+        return word
+    if word.endswith(("s", "sh", "ch", "x")):
+        return word + "es"
+    if word.endswith("f"):
+        return word[:-1] + "ves"
+    if word.endswith("y") and word[-2:-1] not in "aeiou":
+        return word[:-1] + "ies"
+    return word + "s"
+
+
+@dataclass(frozen=True, slots=True)
+class Found:
+    """One object in an answer: what and where it is."""
+
+    id: int
+    name: str
+    cls: str
+    room: int | None
+    room_type: str | None
+    place: int | None
+    position: tuple[float, float, float]
+    distance: float | None = None
+
+    @property
+    def symbol(self) -> str:
+        return symbol(self.id)
+
+
+@dataclass(frozen=True, slots=True)
+class RoomRow:
+    """One room in an answer or a description."""
+
+    id: int
+    name: str
+    type: str
+    explanation: str
+
+    @property
+    def symbol(self) -> str:
+        return symbol(self.id)
+
+
+@dataclass(frozen=True, slots=True)
+class Answer:
+    """The answer to one question: the sentence, the objects it is about, and a yes/no or count."""
+
+    query: Query
+    sentence: str
+    objects: tuple[Found, ...]
+    value: bool | int | None = None
+    rooms: tuple[RoomRow, ...] = ()
+
+
+class SceneIndex:
+    """A scene graph prepared for questions: rooms classified, objects by class and by room.
+
+    Build it once per scene (it classifies every room); each question then costs a few lookups.
+    """
+
+    def __init__(self, scene: SceneGraph, classifier: Classifier | None = None) -> None:
+        self.scene = scene
+        self.classification: dict[int, Classification] = classify_rooms(scene, classifier)
+        objects = scene.layer(Layer.OBJECTS)
+        self.object_ids = np.array([o.id for o in objects], dtype=np.uint64)
+        self.object_xy = np.array([o.position[:2] for o in objects], dtype=float).reshape(-1, 2)
+        self.by_class: dict[str, tuple[int, ...]] = {}
+        self.by_name: dict[str, int] = {}
+        self.room_of: dict[int, int | None] = {}
+        for o in objects:
+            self.by_class.setdefault(scene.class_name(o.id), ())
+            self.by_class[scene.class_name(o.id)] += (o.id,)
+            self.by_name.setdefault(o.name.lower(), o.id)
+            self.room_of[o.id] = scene.room_of(o.id)
+        self.rooms_by_type: dict[str, tuple[int, ...]] = {}
+        self.room_by_name: dict[str, int] = {}
+        for room, c in sorted(self.classification.items()):
+            self.rooms_by_type[c.type] = self.rooms_by_type.get(c.type, ()) + (room,)
+            self.room_by_name.setdefault(scene.nodes[room].name.lower(), room)
+
+    # -- resolving the words of a question -------------------------------------------------
+
+    def _unknown(self, query: Query, words: Words, what: str, choices) -> UnknownWordError:
+        close = difflib.get_close_matches(words.text, sorted(set(choices)), n=3, cutoff=0.6)
+        hint = f"did you mean {' or '.join(close)}?" if close else keyword_slip(words.text)
+        return UnknownWordError(f"no {what} '{words.text}' in this scene", query.source,
+                                words.column, words.end_column - words.column, hint=hint)
+
+    def resolve_class(self, query: Query, words: Words | None) -> str | None:
+        """The scene's class a word names (None: any class)."""
+        if words is None or words.text in ANY_CLASS:
+            return None
+        for form in singular(words.text):
+            for name in (form, CLASS_SYNONYMS.get(form)):
+                if name in self.by_class:
+                    return name
+        vocabulary = list(self.by_class) + [plural(c) for c in self.by_class]
+        raise self._unknown(query, words, "class", vocabulary)
+
+    def _need_rooms(self, query: Query, where: Words | Ref) -> None:
+        if not self.classification:
+            raise UnknownWordError("this scene graph has no rooms: no queries by room",
+                                   query.source, where.column, where.end_column - where.column)
+
+    def resolve_rooms(self, query: Query, where: Words | Ref) -> tuple[tuple[int, ...], str]:
+        """The rooms a phrase names (a type, a room's name or a room id), and words for them."""
+        self._need_rooms(query, where)
+        if isinstance(where, Ref):
+            node = self._ref(query, where)
+            if node not in self.classification:
+                raise UnknownWordError(f"{where.text} is not a room", query.source, where.column,
+                                       where.end_column - where.column)
+            return (node,), self.room_words(node)
+        for form in singular(where.text):
+            for name in (form, ROOM_SYNONYMS.get(form)):
+                if name in self.rooms_by_type:
+                    rooms = self.rooms_by_type[name]
+                    return rooms, f"the {plural(name, len(rooms))}"
+        if where.text in self.room_by_name:
+            room = self.room_by_name[where.text]
+            return (room,), self.room_words(room)
+        vocabulary = (list(self.rooms_by_type) + [plural(t) for t in self.rooms_by_type]
+                      + list(self.room_by_name))
+        raise self._unknown(query, where, "room or room type", vocabulary)
+
+    def room_words(self, room: int) -> str:
+        """A room as answers name it: ``R(8) (kitchen, a kitchen)``."""
+        name = self.scene.nodes[room].name
+        shown = "" if name == symbol(room) else f"{name}, "
+        return f"{symbol(room)} ({shown}{_a(self.classification[room].type)})"
+
+    def _ref(self, query: Query, ref: Ref) -> int:
+        try:
+            node = parse_symbol(ref.text)
+        except SceneGraphError as error:
+            raise UnknownWordError(str(error), query.source, ref.column,
+                                   ref.end_column - ref.column) from None
+        if node not in self.scene.nodes:
+            raise UnknownWordError(f"no node {ref.text} in this scene", query.source, ref.column,
+                                   ref.end_column - ref.column)
+        return node
+
+    def resolve_target(self, query: Query, target: Words | Ref) -> int:
+        """The object (by name, or a class with one object) or node (by id) a phrase names."""
+        if isinstance(target, Ref):
+            return self._ref(query, target)
+        if target.text in self.by_name:
+            return self.by_name[target.text]
+        cls = next((name for form in singular(target.text)
+                    for name in (form, CLASS_SYNONYMS.get(form)) if name in self.by_class), None)
+        if cls is not None:
+            members = self.by_class[cls]
+            if len(members) == 1:
+                return members[0]
+            names = ", ".join(self.scene.nodes[m].name for m in members[:4])
+            raise UnknownWordError(f"there are {len(members)} {plural(cls)}; name one "
+                                   f"({names}, ...)", query.source, target.column,
+                                   target.end_column - target.column)
+        raise self._unknown(query, target, "object", list(self.by_name))
+
+    # -- answers ----------------------------------------------------------------------------
+
+    def found(self, node: int, distance: float | None = None) -> Found:
+        scene = self.scene
+        room = self.room_of.get(node, scene.room_of(node))
+        layer = scene.nodes[node].layer
+        return Found(node, scene.nodes[node].name,
+                     scene.class_name(node) if layer is Layer.OBJECTS else _KIND[layer], room,
+                     self.classification[room].type if room in self.classification else None,
+                     scene.place_of(node), scene.nodes[node].position, distance)
+
+    def room_row(self, room: int) -> RoomRow:
+        c = self.classification[room]
+        return RoomRow(room, self.scene.nodes[room].name, c.type, c.explain())
+
+    def objects(self, cls: str | None, rooms: tuple[int, ...] | None) -> tuple[int, ...]:
+        """Objects of a class (None: any) in any of the rooms (None: anywhere), in id order."""
+        pool = self.by_class.get(cls, ()) if cls is not None else tuple(
+            int(i) for i in self.object_ids)
+        if rooms is None:
+            return tuple(sorted(pool))
+        wanted = set(rooms)
+        return tuple(sorted(o for o in pool if self.room_of.get(o) in wanted))
+
+
+def _a(word: str) -> str:
+    return f"{'an' if word[:1] in 'aeiou' else 'a'} {word}"
+
+
+def _names(found: tuple[Found, ...], limit: int = 12) -> str:
+    names = [f.name for f in found[:limit]]
+    more = f" and {len(found) - limit} more" if len(found) > limit else ""
+    return ", ".join(names) + more
+
+
+def answer(index: SceneIndex, query: Query) -> Answer:
+    """Answer a parsed question on an indexed scene.
+
+    Raises
+    ------
+    UnknownWordError
+        When a word names no class, room type, room or object of the scene (with a did-you-mean).
+    """
+    scene = index.scene
+    if isinstance(query, (ObjectsQuery, CountQuery)):
+        cls = index.resolve_class(query, query.cls)
+        rooms, where = index.resolve_rooms(query, query.room) if query.room else (None, "")
+        found = tuple(index.found(o) for o in index.objects(cls, rooms))
+        what = cls or "object"
+        place = f" in {where}" if where else ""
+        if isinstance(query, CountQuery):
+            verb = "is" if len(found) == 1 else "are"
+            return Answer(query, f"There {verb} {len(found)} {plural(what, len(found))}{place}.",
+                          found, len(found))
+        if not found:
+            return Answer(query, f"No {what}{place}.", found)
+        return Answer(query, f"{len(found)} {plural(what, len(found))}{place}: "
+                             f"{_names(found)}.", found)
+    if isinstance(query, ContainsQuery):
+        cls = index.resolve_class(query, query.cls)
+        rooms, where = index.resolve_rooms(query, query.room) if query.room else (None, "")
+        found = tuple(index.found(o) for o in index.objects(cls, rooms))
+        what = _a(cls) if cls else "anything"
+        place = f" in {where}" if where else " in this scene"
+        if found:
+            return Answer(query, f"Yes: {len(found)} {plural(cls or 'object', len(found))}"
+                                 f"{place}: {_names(found)}.", found, True)
+        return Answer(query, f"No: there is not {what}{place}.", found, False)
+    if isinstance(query, WhereQuery):
+        node = index.resolve_target(query, query.target)
+        f = index.found(node)
+        who = f.name if f.name == f.symbol else f"{f.name} ({f.symbol})"
+        where = f"in {index.room_words(f.room)}" if f.room is not None else "in no room"
+        place = f", at place {symbol(f.place)}" if f.place is not None else ""
+        x, y, z = f.position
+        return Answer(query, f"{who} is {where}{place}, position ({x:.2f}, {y:.2f}, {z:.2f}).",
+                      (f,))
+    if isinstance(query, ContentsQuery):
+        rooms, where = index.resolve_rooms(query, query.room)
+        found = tuple(index.found(o) for o in index.objects(None, rooms))
+        noun = plural("object", len(found))
+        verb = "contains" if len(rooms) == 1 else "contain"
+        rows = tuple(index.room_row(r) for r in rooms)
+        if not found:
+            return Answer(query, f"{where[0].upper()}{where[1:]} {verb} no objects.", found,
+                          rooms=rows)
+        return Answer(query, f"{where[0].upper()}{where[1:]} {verb} {len(found)} {noun}: "
+                             f"{_names(found)}.", found, rooms=rows)
+    if isinstance(query, RoomsWithQuery):
+        cls = index.resolve_class(query, query.cls)
+        found = tuple(index.found(o) for o in index.objects(cls, None))
+        rooms = tuple(sorted({f.room for f in found if f.room is not None}))
+        rows = tuple(index.room_row(r) for r in rooms)
+        what = _a(cls) if cls else "anything"
+        if not rows:
+            return Answer(query, f"No room contains {what}.", found, rooms=rows)
+        shown = ", ".join(f"{r.symbol} ({r.name})" if r.name != r.symbol else r.symbol
+                          for r in rows)
+        verb = "contains" if len(rows) == 1 else "contain"
+        return Answer(query, f"{len(rows)} {plural('room', len(rows))} {verb} {what}: {shown}.",
+                      found, rooms=rows)
+    if isinstance(query, NearQuery):
+        cls = index.resolve_class(query, query.cls)
+        anchor = index.resolve_target(query, query.target)
+        pool = np.array(index.objects(cls, None), dtype=np.uint64)
+        centre = np.array(scene.nodes[anchor].position[:2])
+        xy = np.array([scene.nodes[int(o)].position[:2] for o in pool]).reshape(-1, 2)
+        distance = np.linalg.norm(xy - centre, axis=1) if len(pool) else np.zeros(0)
+        near = (distance <= query.distance) & (pool != np.uint64(anchor))
+        order = np.lexsort((pool[near], distance[near]))
+        found = tuple(index.found(int(o), float(d))
+                      for o, d in zip(pool[near][order], distance[near][order]))
+        what = plural(cls or "object", len(found))
+        anchor_name = scene.nodes[anchor].name
+        if not found:
+            return Answer(query, f"No {cls or 'object'} within {query.distance:g} m of "
+                                 f"{anchor_name}.", found, 0)
+        listed = ", ".join(f"{f.name} ({f.distance:.1f} m)" for f in found[:12])
+        more = f" and {len(found) - 12} more" if len(found) > 12 else ""
+        return Answer(query, f"{len(found)} {what} within {query.distance:g} m of "
+                             f"{anchor_name}: {listed}{more}.", found, len(found))
+    raise TypeError(f"not a query: {query!r}")
+
+
+def ask(index: SceneIndex, text: str) -> Answer:
+    """Parse a question and answer it (see :func:`grammar.command.parse_query` and :func:`answer`).
+
+    Raises
+    ------
+    grammar.command.CommandSyntaxError
+        For a sentence the grammar does not accept.
+    UnknownWordError
+        For a word that names nothing in the scene.
+    """
+    return answer(index, parse_query(text))
+
+
+@dataclass(frozen=True, slots=True)
+class Description:
+    """What a scene graph holds: layer counts, mesh faces, rooms with their types, classes."""
+
+    mesh_faces: int
+    layers: Mapping[str, int]
+    rooms: tuple[RoomRow, ...]
+    objects_by_class: Mapping[str, int]
+    limitations: tuple[Limitation, ...]
+    notes: tuple[str, ...]
+
+
+def describe(index: SceneIndex) -> Description:
+    """Summarise an indexed scene (``groundplan world``)."""
+    scene = index.scene
+    return Description(
+        mesh_faces=0 if scene.mesh is None else int(len(scene.mesh.faces)),
+        layers={layer.name.lower(): scene.count(layer) for layer in Layer},
+        rooms=tuple(index.room_row(r) for r in sorted(index.classification)),
+        objects_by_class={c: len(ids) for c, ids in sorted(index.by_class.items())},
+        limitations=scene.limitations,
+        notes=scene.notes)

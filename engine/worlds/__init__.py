@@ -1,0 +1,113 @@
+"""The built-in worlds: floor plans shipped as package data, built once and cached on disk.
+
+Owns world names, the cache (where it is, when an entry is stale) and opening a world by name or
+a spark-dsg file by path. Building is engine/worlds/builder.py's; reading files is engine/dsg.py's.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import os
+from pathlib import Path
+
+from engine import dsg
+from engine.dsg import SceneGraph, SceneGraphError
+from engine.worlds import builder
+
+__all__ = ["WORLDS", "world_names", "cache_dir", "world_key", "cache_path", "load_world",
+           "open_scene", "rules_path", "floor_plan_path"]
+
+WORLDS = Path(__file__).parent
+
+
+def world_names() -> tuple[str, ...]:
+    """The built-in worlds: the folders here that hold a ``floorplan.yaml``.
+
+    >>> "office" in world_names()
+    True
+    """
+    return tuple(sorted(p.parent.name for p in WORLDS.glob("*/floorplan.yaml")))
+
+
+def floor_plan_path(name: str) -> Path:
+    """The floor-plan description of a built-in world."""
+    return WORLDS / name / "floorplan.yaml"
+
+
+def rules_path(name: str) -> Path:
+    """The room-classification rules kept beside a world (``rooms.yaml``)."""
+    return WORLDS / name / "rooms.yaml"
+
+
+def cache_dir() -> Path:
+    """``$GROUNDPLAN_CACHE``, else ``$XDG_CACHE_HOME/groundplan``, else ``~/.cache/groundplan``."""
+    if os.environ.get("GROUNDPLAN_CACHE"):
+        return Path(os.environ["GROUNDPLAN_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "groundplan"
+
+
+def world_key(name: str) -> str:
+    """A digest of everything a built world depends on: its floor plan, the builder, the writer."""
+    import spark_dsg
+
+    digest = hashlib.sha256()
+    for path in (floor_plan_path(name), Path(builder.__file__), Path(dsg.__file__)):
+        digest.update(path.read_bytes())
+    digest.update(str(getattr(spark_dsg, "version", "")).encode())
+    return digest.hexdigest()[:16]
+
+
+def cache_path(name: str) -> Path:
+    """Where the current build of a world is cached (it may not exist yet)."""
+    return cache_dir() / f"{name}-{world_key(name)}.sparkdsg"
+
+
+def _unknown_world(name: str) -> SceneGraphError:
+    close = difflib.get_close_matches(name, world_names(), n=1)
+    hint = f"; did you mean {close[0]}?" if close else ""
+    return SceneGraphError(f"no built-in world or file named {name!r} (worlds: "
+                           f"{', '.join(world_names())}){hint}")
+
+
+def load_world(name: str) -> SceneGraph:
+    """A built-in world, from the cache when its entry is current, else built and cached.
+
+    Raises
+    ------
+    SceneGraphError
+        When there is no such world, or its floor plan is wrong (builder.WorldError).
+    """
+    if name not in world_names():
+        raise _unknown_world(name)
+    path = cache_path(name)
+    if path.is_file():
+        try:
+            return dsg.load_scene_graph(path)
+        except SceneGraphError:
+            path.unlink(missing_ok=True)   # a damaged entry is rebuilt below
+    scene = builder.build(builder.read_floor_plan(floor_plan_path(name)))
+    dsg.write_spark(dsg.to_spark(scene), path)
+    for stale in path.parent.glob(f"{name}-*.sparkdsg"):
+        if stale != path:
+            stale.unlink(missing_ok=True)
+    return dsg.load_scene_graph(path)
+
+
+def open_scene(world: str | os.PathLike) -> SceneGraph:
+    """A built-in world by name, or a spark-dsg file by path.
+
+    Raises
+    ------
+    SceneGraphError
+        For an unknown name (with a did-you-mean) or a file that cannot be used.
+    """
+    text = os.fspath(world)
+    if text in world_names():
+        return load_world(text)
+    if Path(text).is_file():
+        return dsg.load_scene_graph(text)
+    if Path(text).suffix or os.sep in text:
+        raise FileNotFoundError(2, "no such scene graph file", text)
+    raise _unknown_world(text)
