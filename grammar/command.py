@@ -1,7 +1,7 @@
-"""The operator's sentences -> typed queries (grammar/command.lark), and the errors they raise.
+"""The operator's sentences -> typed queries and missions (grammar/command.lark), and their errors.
 
-Owns the query dataclasses and the command-error format (column, caret, did-you-mean). It knows
-nothing of scene graphs: class names and room types stay words here; the engine resolves them.
+Owns the query and mission dataclasses and the command-error format (column, caret, did-you-mean).
+It knows nothing of scene graphs or domains: names stay words here; the engine resolves them.
 """
 
 from __future__ import annotations
@@ -13,13 +13,14 @@ from functools import lru_cache
 
 from lark import Lark, Token, Transformer, Tree, UnexpectedCharacters, UnexpectedEOF
 from lark import UnexpectedInput, UnexpectedToken, v_args
+from lark.exceptions import VisitError
 
 from grammar.errors import GroundplanError
 
 __all__ = [
     "CommandError", "CommandSyntaxError", "Words", "Ref", "Query", "ObjectsQuery",
     "ContainsQuery", "WhereQuery", "ContentsQuery", "RoomsWithQuery", "CountQuery", "NearQuery",
-    "parse_query", "keywords", "keyword_slip",
+    "parse_query", "keywords", "keyword_slip", "MissionCommand", "parse_mission",
 ]
 
 
@@ -148,10 +149,27 @@ class NearQuery(Query):
     target: Words | Ref
 
 
+@dataclass(frozen=True, slots=True)
+class MissionCommand:
+    """A one-line mission: which agent type does which action to which objects, where, when.
+
+    ``room`` is None for any room; ``lower`` and ``upper`` are seconds from the mission's start.
+    Each name keeps its column, so that the engine can point at the element it rejects.
+    """
+
+    source: str
+    agent: Words
+    action: Words
+    target: Words
+    room: Words | None
+    lower: float
+    upper: float
+
+
 @lru_cache(maxsize=1)
 def _parser() -> Lark:
     return Lark.open("command.lark", rel_to=__file__, parser="lalr", lexer="basic",
-                     start="query", propagate_positions=True)
+                     start=["query", "mission"], propagate_positions=True)
 
 
 def keywords() -> tuple[str, ...]:
@@ -161,7 +179,7 @@ def keywords() -> tuple[str, ...]:
     True
     """
     found = set()
-    for terminal in _parser().terminals:
+    for terminal in _parser().terminals:  # the mission's words are reserved alike
         if (terminal.pattern.type == "str" and terminal.pattern.value.isalpha()
                 and terminal.name not in ("ROOM", "ROOMS")):
             found.add(terminal.pattern.value)
@@ -220,7 +238,8 @@ class _ToQuery(Transformer):
 
 
 _TOKEN_NAMES = {"WORD": "a word", "REF": "a node id such as O(12)", "NUMBER": "a number",
-                "$END": "the end of the question", "QMARK": "?"}
+                "SIGNED": "a number", "STRING": 'a quoted name such as "plant"',
+                "$END": "the end", "QMARK": "?"}
 _NODE = re.compile(r"[A-Za-z]\(\d+\)")
 
 
@@ -286,17 +305,154 @@ room=Words(text='hallways', column=11, end_column=19))
                                  "'plants in hallways?'")
     normal = _normalise(source)
     try:
-        tree: Tree = _parser().parse(normal)
+        tree: Tree = _parser().parse(normal, start="query")
     except UnexpectedInput as error:
         raise _syntax_error(source, error) from None
     return _ToQuery(source).transform(tree)
 
 
-def _syntax_error(source: str, error: UnexpectedInput) -> CommandSyntaxError:
+_MISSION_ELEMENTS = (
+    ("agent type", '"robot"'),
+    ("action", '"move-and-water"'),
+    ("target class", '"plant"'),
+    ("room type", '"hallway" (or "any")'),
+    ("time bounds", "(0,3600), seconds from the start"),
+)
+_MISSION_EXAMPLE = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+
+
+@dataclass(frozen=True, slots=True)
+class _Element:
+    kind: str            # "name", "number" or "group"
+    value: object        # str, float or tuple of _Element
+    column: int
+    end_column: int
+
+
+@v_args(meta=True)
+class _ToMission(Transformer):
+    """Turns command.lark's ``mission`` rules into a MissionCommand, element by element."""
+
+    def __init__(self, source: str) -> None:
+        super().__init__()
+        self.source = source
+
+    def _fail(self, message: str, column: int, end_column: int, hint: str = "") -> None:
+        raise CommandSyntaxError(message, self.source, column, end_column - column,
+                                 expected=f"a mission such as {_MISSION_EXAMPLE}", hint=hint)
+
+    def quoted(self, meta, children):
+        (token,) = children
+        return _Element("name", self.source[token.start_pos + 1:token.end_pos - 1].strip(),
+                        token.column, token.end_column)
+
+    def bare(self, meta, children):
+        (token,) = children
+        return _Element("name", str(token), token.column, token.end_column)
+
+    def any_room(self, meta, children):
+        return _Element("name", "any", meta.column, meta.end_column)
+
+    def number(self, meta, children):
+        (token,) = children
+        return _Element("number", float(token), token.column, token.end_column)
+
+    def group(self, meta, children):
+        return _Element("group", tuple(children), meta.column, meta.end_column)
+
+    def words(self, meta, children):
+        return Words(" ".join(children), children[0].column, children[-1].end_column)
+
+    def mission_room(self, meta, children):
+        return children[0] if children and isinstance(children[0], Words) else None
+
+    def bounds(self, meta, children):
+        numbers = [float(c) for c in children]
+        lower, upper = (0.0, numbers[0]) if len(numbers) == 1 else numbers
+        return self._bounds(lower, upper, meta.column, meta.end_column)
+
+    def _bounds(self, lower: float, upper: float, column: int, end_column: int):
+        if lower < 0 or upper < 0:
+            self._fail("time bounds cannot be negative: they are seconds from the start",
+                       column, end_column)
+        if lower > upper:
+            self._fail(f"the time bounds are the wrong way round: {lower:g} > {upper:g}",
+                       column, end_column, hint=f"write ({upper:g},{lower:g})")
+        return lower, upper
+
+    def mission_words(self, meta, children):
+        agent, action, target, room, (lower, upper) = children
+        word = lambda t: Words(str(t), t.column, t.end_column)  # noqa: E731
+        return MissionCommand(self.source, word(agent), word(action), word(target), room,
+                              lower, upper)
+
+    def mission_list(self, meta, children):
+        if len(children) != len(_MISSION_ELEMENTS):
+            where = children[len(_MISSION_ELEMENTS)] if len(children) > len(_MISSION_ELEMENTS) \
+                else None
+            column, end = (where.column, where.end_column) if where else (meta.column,
+                                                                          meta.end_column)
+            self._fail(f"a mission has {len(_MISSION_ELEMENTS)} elements, not {len(children)}",
+                       column, end, hint="agent type, action, target class, room type, "
+                                         "time bounds")
+        names = []
+        for index, (element, (what, example)) in enumerate(zip(children, _MISSION_ELEMENTS)):
+            ordinal = ("1st", "2nd", "3rd", "4th", "5th")[index]
+            if index < 4:
+                if element.kind != "name" or not element.value:
+                    self._fail(f"the {ordinal} element, the {what}, must be a name such as "
+                               f"{example}", element.column, element.end_column)
+                names.append(Words(str(element.value).lower(), element.column,
+                                   element.end_column))
+                continue
+            pair = element.value if element.kind == "group" else ()
+            if len(pair) != 2 or any(p.kind != "number" for p in pair):
+                self._fail(f"the {ordinal} element, the {what}, must be two numbers such as "
+                           f"{example}", element.column, element.end_column)
+            lower, upper = self._bounds(pair[0].value, pair[1].value, element.column,
+                                        element.end_column)
+        agent, action, target, room = names
+        return MissionCommand(self.source, agent, action, target,
+                              None if room.text == "any" else room, lower, upper)
+
+
+def parse_mission(text: str) -> MissionCommand:
+    """Read a mission command, in the thesis' list form or in words.
+
+    Examples
+    --------
+    >>> m = parse_mission('["robot", "move-and-water", "plant", "hallway", (0,3600)]')
+    >>> m.agent.text, m.action.text, m.target.text, m.room.text, m.lower, m.upper
+    ('robot', 'move-and-water', 'plant', 'hallway', 0.0, 3600.0)
+    >>> parse_mission("mission robot move-and-water plant any room within 0..600").room is None
+    True
+
+    Raises
+    ------
+    CommandSyntaxError
+        For a command that is not a mission, naming the element that is wrong and what it
+        should be.
+    """
+    source = text.strip()
+    if not source:
+        raise CommandSyntaxError("empty mission", text, 1,
+                                 expected=f"a mission such as {_MISSION_EXAMPLE}")
+    try:
+        tree: Tree = _parser().parse(_normalise(source), start="mission")
+    except UnexpectedInput as error:
+        raise _syntax_error(source, error, "mission") from None
+    try:
+        return _ToMission(source).transform(tree)
+    except VisitError as error:
+        raise error.orig_exc from None
+
+
+def _syntax_error(source: str, error: UnexpectedInput,
+                  what: str = "question") -> CommandSyntaxError:
     if isinstance(error, UnexpectedEOF) or (isinstance(error, UnexpectedToken)
                                             and error.token.type == "$END"):
         column = len(source) + 1
-        return CommandSyntaxError("the question ends too early", source, column,
+        return CommandSyntaxError(f"the {what} ends too early", source, column,
                                   expected=_expected(error.expected),
                                   hint=keyword_slip(source, column))
     if isinstance(error, UnexpectedCharacters):
