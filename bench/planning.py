@@ -1,0 +1,117 @@
+"""Benchmarks of the planner: STN consistency at scale and the office mission at 6 to 600 plants.
+
+Builds its inputs in code (nothing read from the corpus); timing lives in bench.harness only.
+"""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+
+import networkx as nx
+
+from bench.harness import Case, register
+from engine.domain import build_domain
+from engine.planner import plan
+from engine.stn import STN
+from engine.tpn import expand
+from grammar.parse import parse, parse_file
+
+__all__ = ["tpn_shaped_stn", "office_mission"]
+
+_DOMAIN = Path(__file__).resolve().parent.parent / "engine" / "worlds" / "office" / "domain.rmpl"
+
+
+def tpn_shaped_stn(events: int, seed: int = 0) -> STN:
+    """A random consistent network shaped like a TPN: a sequence of blocks, each a fork, a few
+    parallel episodes with [lb, ub] and a join, plus a mission deadline."""
+    rng = random.Random(seed)
+    stn = STN(events)
+    node = 0
+    previous_join = None
+    total_lb = 0.0
+    while node + 4 <= events:
+        width = min(rng.randint(1, 4), (events - node - 2) // 2)
+        fork, join = node, node + 1
+        node += 2
+        longest = 0.0
+        for _ in range(width):
+            start, end = node, node + 1
+            node += 2
+            lb = rng.randint(0, 10)
+            stn.add_interval(start, end, lb, lb + rng.randint(0, 20))
+            stn.add_interval(fork, start, 0, None)
+            stn.add_interval(end, join, 0, None)
+            longest = max(longest, lb)
+        total_lb += longest
+        if previous_join is not None:
+            stn.add_interval(previous_join, fork, 0, rng.choice([None, 5.0]))
+        previous_join = join
+    stn.add_interval(0, previous_join, 0, total_lb * 3 + 100)
+    return stn
+
+
+def _networkx_graph(stn: STN) -> nx.DiGraph:
+    graph = nx.DiGraph()
+    graph.add_nodes_from(range(stn.size))
+    for edge in stn.edges:
+        if graph.has_edge(edge.y, edge.x):
+            graph[edge.y][edge.x]["weight"] = min(graph[edge.y][edge.x]["weight"], edge.weight)
+        else:
+            graph.add_edge(edge.y, edge.x, weight=edge.weight)
+    return graph
+
+
+def office_mission(plants: int, shape: str = "sequence", deadline: float | None = None) -> str:
+    """The initial state and ``main`` of an office mission watering ``plants`` plants."""
+    objects = [f"    (plant-{i} (make-instance 'plant :location {8070450532247000000 + i}))"
+               for i in range(1, plants + 1)]
+    objects.append("    (robot-1 (make-instance 'robot :id 1 :location 5774839202384754346))")
+    names = " ".join(f"plant-{i}" for i in range(1, plants + 1))
+    calls = "\n".join(f"      (move-and-water robot-1 plant-{i})" for i in range(1, plants + 1))
+    upper = "" if deadline is None else f" :upper-bound {deadline:g}"
+    return (f"(define-initial-state start-state ()\n  (:objects\n" + "\n".join(objects) + "))\n"
+            f"(define-control-program main (robot-1 {names})\n"
+            f"  (with-temporal-constraint (simple-temporal :lower-bound 0{upper})\n"
+            f"    ({shape} (:slack t)\n{calls})))\n")
+
+
+def _stn_case(events: int) -> Case:
+    stn = tpn_shaped_stn(events)
+    graph = _networkx_graph(stn)
+
+    def ours() -> bool:
+        return stn.negative_cycle(recheck=True) is None
+
+    return Case(size=f"{events:,} events, {len(stn.edges):,} edges", run=ours,
+                baseline_name="networkx negative_edge_cycle",
+                baseline=lambda: nx.negative_edge_cycle(graph))
+
+
+@register("stn-consistency-1k", repeat=3)
+def _() -> Case:
+    return _stn_case(1_000)
+
+
+@register("stn-consistency-10k", repeat=1)
+def _() -> Case:
+    return _stn_case(10_000)
+
+
+def _mission_case(plants: int, shape: str) -> Case:
+    domain_ast = parse_file(_DOMAIN)
+    mission = parse(office_mission(plants, shape), f"{shape}-{plants}.rmpl")
+
+    def run():
+        result = plan(expand(build_domain([domain_ast, mission])))
+        if result.qsp is None:
+            raise RuntimeError(f"the {plants}-plant {shape} did not plan")
+        return result
+
+    return Case(size=f"{plants} plants, {4 * plants} events", run=run)
+
+
+for _plants in (6, 60, 600):
+    for _shape in ("sequence", "parallel"):
+        register(f"plan-office-{_shape}-{_plants}", repeat=3 if _plants < 600 else 1)(
+            lambda plants=_plants, shape=_shape: _mission_case(plants, shape))

@@ -1,0 +1,244 @@
+"""What planning returns: the qualitative state plan (QSP), the Conflict, and their JSON.
+
+Owns the result types and their plain-data view (``to_json``), documented in docs/formats.md.
+It computes nothing: engine.planner fills these in; the console renders them.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from engine.domain import Symbol, Value
+from engine.stn import DispatchableNetwork
+
+__all__ = [
+    "PlanStatus",
+    "EventWindow",
+    "PlannedEpisode",
+    "PlannedConstraint",
+    "CausalLink",
+    "ChosenBranch",
+    "QSP",
+    "ConflictItem",
+    "Relaxation",
+    "Conflict",
+    "PlanResult",
+]
+
+
+class PlanStatus(enum.Enum):
+    """How a planning run ended: ``INFEASIBLE`` is proven; ``GAVE_UP`` hit the search budget."""
+
+    OK = "ok"
+    INFEASIBLE = "infeasible"
+    GAVE_UP = "gave-up"
+
+
+def _number(value: float) -> float | int | None:
+    """JSON has no infinity: open bounds print as null; whole numbers print without ``.0``."""
+    if value is None or math.isinf(value):
+        return None
+    return int(value) if float(value).is_integer() else float(value)
+
+
+def _value(value: Value) -> object:
+    return value.name if isinstance(value, Symbol) else value
+
+
+@dataclass(frozen=True, slots=True)
+class EventWindow:
+    """An event and its ``[earliest, latest]`` time relative to the mission start."""
+
+    id: str
+    name: str
+    earliest: float
+    latest: float
+
+
+@dataclass(frozen=True, slots=True)
+class PlannedEpisode:
+    """An activity of the plan between two events, with its state constraints and source."""
+
+    id: str
+    activity: str
+    args: tuple[Value, ...]
+    start: str
+    end: str
+    lb: float
+    ub: float
+    contingent: bool
+    requirements: tuple[str, ...]
+    effects: tuple[str, ...]
+    source: str
+
+
+@dataclass(frozen=True, slots=True)
+class PlannedConstraint:
+    """``lb <= t_to - t_from <= ub`` with its kind (program, episode, causal-link, threat, ...)."""
+
+    source_event: str
+    target_event: str
+    lb: float
+    ub: float
+    kind: str
+    source: str
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class CausalLink:
+    """``producer`` (an episode id, or ``initial`` for the initial state) gives ``consumer`` its
+    ``condition``; the value is protected from the production until the consumer is done."""
+
+    producer: str
+    consumer: str
+    condition: str
+
+
+@dataclass(frozen=True, slots=True)
+class ChosenBranch:
+    """The alternative taken at a choice (both 0-based)."""
+
+    choice: int
+    alternative: int
+    source: str
+
+
+@dataclass(frozen=True, slots=True)
+class QSP:
+    """A qualitative state plan: windows, episodes, every constraint, causal links, choices.
+
+    ``dispatchable`` is the minimal dispatchable network of the plan when it is small enough to
+    compute all-pairs bounds, else None. The controllability verdicts are None when no episode
+    is contingent (dynamic controllability also when the plan is too large for the dense check).
+    """
+
+    program: str
+    start: str
+    end: str
+    events: tuple[EventWindow, ...]
+    episodes: tuple[PlannedEpisode, ...]
+    constraints: tuple[PlannedConstraint, ...]
+    causal_links: tuple[CausalLink, ...]
+    choices: tuple[ChosenBranch, ...]
+    reward: float
+    dispatchable: DispatchableNetwork | None = None
+    strongly_controllable: bool | None = None
+    dynamically_controllable: bool | None = None
+
+    def to_json(self) -> dict:
+        """The plan as JSON-ready data (docs/formats.md, "QSP JSON")."""
+        data: dict = {
+            "status": PlanStatus.OK.value,
+            "program": self.program,
+            "start": self.start,
+            "end": self.end,
+            "reward": _number(self.reward),
+            "strongly_controllable": self.strongly_controllable,
+            "dynamically_controllable": self.dynamically_controllable,
+            "events": [{"id": e.id, "name": e.name, "earliest": _number(e.earliest),
+                        "latest": _number(e.latest)} for e in self.events],
+            "episodes": [{"id": e.id, "activity": e.activity,
+                          "args": [_value(a) for a in e.args], "start": e.start, "end": e.end,
+                          "lb": _number(e.lb), "ub": _number(e.ub), "contingent": e.contingent,
+                          "requirements": list(e.requirements), "effects": list(e.effects),
+                          "source": e.source} for e in self.episodes],
+            "constraints": [{"from": c.source_event, "to": c.target_event, "lb": _number(c.lb),
+                             "ub": _number(c.ub), "kind": c.kind, "source": c.source,
+                             "text": c.text} for c in self.constraints],
+            "causal_links": [{"producer": link.producer, "consumer": link.consumer,
+                              "condition": link.condition} for link in self.causal_links],
+            "choices": [{"choice": c.choice, "alternative": c.alternative, "source": c.source}
+                        for c in self.choices],
+        }
+        if self.dispatchable is not None:
+            ids = [e.id for e in self.events]
+            leaders = self.dispatchable.leader
+            data["dispatchable"] = {
+                "rigid": [{"event": ids[i], "leader": ids[int(leaders[i])],
+                           "offset": _number(float(self.dispatchable.offset[i]))}
+                          for i in range(len(ids)) if int(leaders[i]) != i],
+                "edges": [{"from": ids[e.y], "to": ids[e.x], "ub": _number(e.weight)}
+                          for e in self.dispatchable.edges],
+            }
+        return data
+
+
+@dataclass(frozen=True, slots=True)
+class ConflictItem:
+    """One source constraint of a conflict: where it is written, the bound that takes part, why."""
+
+    source: str
+    bound: str
+    text: str
+    count: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class Relaxation:
+    """The smallest single change of one source bound that makes the mission feasible."""
+
+    source: str
+    bound: str
+    old: float
+    new: float
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class Conflict:
+    """Constraints that cannot hold together, the explanation with numbers, and a relaxation.
+
+    ``choices`` are the choice assignments the conflict depends on (empty: it holds for every
+    assignment, so the mission is infeasible).
+    """
+
+    items: tuple[ConflictItem, ...]
+    explanation: str
+    relaxation: Relaxation | None
+    choices: frozenset[tuple[int, int]] = frozenset()
+
+    def to_json(self) -> dict:
+        """``{"status": "infeasible", "conflict": [...], ...}`` (docs/formats.md)."""
+        return {
+            "status": PlanStatus.INFEASIBLE.value,
+            "explanation": self.explanation,
+            "conflict": [{"source": i.source, "bound": i.bound, "text": i.text, "count": i.count}
+                         for i in self.items],
+            "relaxation": None if self.relaxation is None else {
+                "source": self.relaxation.source, "bound": self.relaxation.bound,
+                "old": _number(self.relaxation.old), "new": _number(self.relaxation.new),
+                "text": self.relaxation.text},
+            "choices": [{"choice": c, "alternative": a} for c, a in sorted(self.choices)],
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class PlanResult:
+    """A planning outcome: a QSP when ``status`` is OK, else the Conflict that explains why not.
+
+    ``learned`` are the conflicts found while searching the choices; ``candidates`` counts the
+    choice assignments tried.
+    """
+
+    status: PlanStatus
+    qsp: QSP | None
+    conflict: Conflict | None
+    learned: tuple[Conflict, ...] = ()
+    candidates: int = 0
+
+    def to_json(self) -> dict:
+        """The QSP JSON, or the conflict JSON, with the search figures."""
+        if self.qsp is not None:
+            data = self.qsp.to_json()
+        elif self.conflict is not None:
+            data = self.conflict.to_json()
+            data["status"] = self.status.value
+        else:
+            data = {"status": self.status.value, "conflict": [], "relaxation": None}
+        data["candidates"] = self.candidates
+        data["learned_conflicts"] = [[{"choice": c, "alternative": a} for c, a in sorted(k.choices)]
+                                     for k in self.learned]
+        return data

@@ -1,0 +1,645 @@
+"""Simple temporal networks and their contingent form (STNU): the maths of time, nothing else.
+
+Owns consistency (sparse, incremental, negative-cycle extraction), all-pairs bounds, windows, the
+minimal dispatchable network and strong/dynamic controllability. Knows no RMPL, no TPN, no files.
+"""
+
+from __future__ import annotations
+
+import enum
+import heapq
+import math
+from collections import deque
+from collections.abc import Hashable, Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import NegativeCycleError, bellman_ford
+
+__all__ = [
+    "INF",
+    "STN",
+    "Edge",
+    "Requirement",
+    "Contingent",
+    "Verdict",
+    "Controllability",
+    "DispatchableNetwork",
+    "floyd_warshall",
+    "minimal_dispatchable",
+    "strongly_controllable",
+    "dynamically_controllable",
+]
+
+INF = math.inf
+# Above this many events the full check goes to scipy's compiled Bellman-Ford; below it the
+# Python queue-based version is faster (no sparse-matrix construction).
+_COMPILED_FROM = 300
+
+
+@dataclass(frozen=True, slots=True)
+class Edge:
+    """One distance-graph edge: ``x - y <= weight``, with the caller's label for explanations."""
+
+    x: int
+    y: int
+    weight: float
+    label: Hashable
+
+
+class STN:
+    """A simple temporal network as a distance graph.
+
+    ``add(x, y, b)`` states ``x - y <= b``: an edge from ``y`` to ``x`` of weight ``b``. The network
+    is consistent when no cycle has negative total weight; a consistent network keeps a feasible
+    potential (a schedule) that the incremental check repairs locally when one edge is added.
+
+    Examples
+    --------
+    >>> stn = STN(3)
+    >>> stn.add_interval(0, 1, 2, 5, label="a")      # 2 <= t1 - t0 <= 5
+    >>> stn.add_interval(1, 2, 3, 4, label="b")
+    >>> stn.is_consistent()
+    True
+    >>> stn.try_add(2, 0, 4, label="deadline")        # t2 - t0 <= 4: needs at least 5
+    ['deadline', 'b', 'a']
+    >>> stn.is_consistent(), len(stn.edges)
+    (True, 4)
+    """
+
+    def __init__(self, events: int = 0) -> None:
+        self.edges: list[Edge] = []
+        self._out: list[list[int]] = [[] for _ in range(events)]
+        self._potential: list[float] = [0.0] * events
+        self._potential_valid = True
+        self._trail: list[tuple[int, float]] = []
+
+    # ------------------------------------------------------------ building
+
+    @property
+    def size(self) -> int:
+        """The number of events."""
+        return len(self._out)
+
+    def add_event(self) -> int:
+        """Add an event; returns its index."""
+        self._out.append([])
+        self._potential.append(0.0)
+        return len(self._out) - 1
+
+    def add(self, x: int, y: int, b: float, label: Hashable = None) -> None:
+        """Add ``x - y <= b`` without checking; ``is_consistent`` checks the whole network later."""
+        if b == INF:
+            return
+        self._out[y].append(len(self.edges))
+        self.edges.append(Edge(x, y, float(b), label))
+        if self._potential_valid and self._potential[y] + b < self._potential[x]:
+            self._potential_valid = False
+
+    def add_interval(self, start: int, end: int, lb: float | None, ub: float | None,
+                     label: Hashable = None) -> None:
+        """Add ``lb <= end - start <= ub``; None or infinity leaves that side open."""
+        if ub is not None and ub != INF:
+            self.add(end, start, ub, label)
+        if lb is not None and lb != -INF:
+            self.add(start, end, -lb, label)
+
+    def copy(self) -> STN:
+        """An independent copy (edges are immutable and shared)."""
+        other = STN(0)
+        other.edges = list(self.edges)
+        other._out = [list(out) for out in self._out]
+        other._potential = list(self._potential)
+        other._potential_valid = self._potential_valid
+        return other
+
+    # ------------------------------------------------------------ consistency
+
+    def is_consistent(self) -> bool:
+        """Whether some schedule meets every constraint (no negative cycle)."""
+        return self.negative_cycle() is None
+
+    def negative_cycle(self, recheck: bool = False) -> list[Hashable] | None:
+        """The labels of the edges on one negative cycle, or None when the network is consistent.
+
+        Sparse: compiled Bellman-Ford from a virtual source for large networks, a queue-based
+        Bellman-Ford with parent-walk cycle detection otherwise (and to extract the cycle).
+        The schedule kept from the last check answers at once unless ``recheck`` is set.
+        """
+        if self._potential_valid and not recheck:
+            return None
+        if self.size >= _COMPILED_FROM:
+            potential = self._compiled_potential()
+            if potential is not None:
+                self._adopt(potential)
+                return None
+        return self._queue_bellman_ford()
+
+    def _compiled_potential(self) -> list[float] | None:
+        n = self.size
+        if not self.edges:
+            return [0.0] * n
+        y = np.fromiter((e.y for e in self.edges), dtype=np.int64, count=len(self.edges))
+        x = np.fromiter((e.x for e in self.edges), dtype=np.int64, count=len(self.edges))
+        w = np.fromiter((e.weight for e in self.edges), dtype=float, count=len(self.edges))
+        # csr_matrix sums duplicate entries; the tightest of parallel edges is the one that counts.
+        order = np.lexsort((w, x, y))
+        y, x, w = y[order], x[order], w[order]
+        first = np.ones(len(w), dtype=bool)
+        first[1:] = (y[1:] != y[:-1]) | (x[1:] != x[:-1])
+        rows = np.concatenate([y[first], np.full(n, n)])
+        cols = np.concatenate([x[first], np.arange(n)])
+        weights = np.concatenate([w[first], np.zeros(n)])
+        graph = csr_matrix((weights, (rows, cols)), shape=(n + 1, n + 1))
+        try:
+            distances = bellman_ford(graph, directed=True, indices=n)
+        except NegativeCycleError:
+            return None
+        return distances[:n].tolist()
+
+    def _queue_bellman_ford(self) -> list[Hashable] | None:
+        n = self.size
+        dist = [0.0] * n
+        parent = [-1] * n
+        queue = deque(range(n))
+        queued = [True] * n
+        relaxations = 0
+        edges, out = self.edges, self._out
+        while queue:
+            y = queue.popleft()
+            queued[y] = False
+            dy = dist[y]
+            for index in out[y]:
+                edge = edges[index]
+                if dy + edge.weight < dist[edge.x]:
+                    dist[edge.x] = dy + edge.weight
+                    parent[edge.x] = index
+                    relaxations += 1
+                    # Walking the parent graph every n relaxations finds a cycle early and keeps
+                    # the cost of the walks linear in the work already done.
+                    if relaxations % n == 0:
+                        cycle = self._parent_cycle(parent)
+                        if cycle is not None:
+                            return cycle
+                    if not queued[edge.x]:
+                        queued[edge.x] = True
+                        queue.append(edge.x)
+        self._adopt(dist)
+        return None
+
+    def _adopt(self, potential: list[float]) -> None:
+        # A fresh schedule meets every edge, and still does once later edges are undone, so the
+        # repairs logged for undo no longer apply.
+        self._potential = potential
+        self._potential_valid = True
+        self._trail.clear()
+
+    def _parent_cycle(self, parent: list[int]) -> list[Hashable] | None:
+        state = [0] * self.size  # 0 unseen, 1 on the current walk, 2 finished
+        for start in range(self.size):
+            walk = []
+            node = start
+            while node != -1 and state[node] == 0:
+                state[node] = 1
+                walk.append(node)
+                edge = parent[node]
+                node = -1 if edge < 0 else self.edges[edge].y
+            if node != -1 and state[node] == 1:
+                cycle = []
+                current = node
+                while True:
+                    edge = self.edges[parent[current]]
+                    cycle.append(parent[current])
+                    current = edge.y
+                    if current == node:
+                        break
+                for member in walk:
+                    state[member] = 2
+                return [self.edges[i].label for i in reversed(cycle)]
+            for member in walk:
+                state[member] = 2
+        return None
+
+    def try_add(self, x: int, y: int, b: float, label: Hashable = None) -> list[Hashable] | None:
+        """Add ``x - y <= b`` and repair the schedule locally; on a negative cycle, undo the edge.
+
+        Only events whose time must move are visited. Returns None when the network stays
+        consistent, else the labels of the cycle that the new edge closes (the edge's label first).
+        """
+        if b == INF:
+            return None
+        if not self._potential_valid and self.negative_cycle() is not None:
+            raise ValueError("try_add needs a consistent network; check it first")
+        potential = self._potential
+        if potential[y] + b >= potential[x]:
+            self._out[y].append(len(self.edges))
+            self.edges.append(Edge(x, y, float(b), label))
+            return None
+        # Dijkstra on how far each event must move earlier (Ramalingam & Reps): with the old
+        # schedule every reduced cost w + p[u] - p[v] is >= 0, so each event settles once.
+        new_index = len(self.edges)
+        self.edges.append(Edge(x, y, float(b), label))
+        self._out[y].append(new_index)
+        shift = {x: potential[x] - (potential[y] + b)}
+        parent = {x: new_index}
+        settled: set[int] = set()
+        heap = [(-shift[x], x)]
+        while heap:
+            negative, u = heapq.heappop(heap)
+            if u in settled or -negative < shift[u]:
+                continue
+            settled.add(u)
+            if u == y:
+                cycle = []
+                node = y
+                while True:
+                    cycle.append(parent[node])
+                    node = self.edges[parent[node]].y
+                    if node == y:
+                        break
+                self.edges.pop()
+                self._out[y].pop()
+                return [label if i == new_index else self.edges[i].label
+                        for i in reversed(cycle)]
+            du = shift[u]
+            for index in self._out[u]:
+                edge = self.edges[index]
+                v = edge.x
+                moved = du - (edge.weight + potential[u] - potential[v])
+                if moved > shift.get(v, 0.0) and v not in settled:
+                    shift[v] = moved
+                    parent[v] = index
+                    heapq.heappush(heap, (-moved, v))
+        for event, amount in shift.items():
+            self._trail.append((event, potential[event]))
+            potential[event] -= amount
+        return None
+
+    def schedule_meets(self, x: int, y: int, b: float) -> bool:
+        """Whether the schedule kept from the last check already has ``x - y <= b``.
+
+        True means ``try_add(x, y, b)`` will succeed at once; False says nothing.
+        """
+        return self._potential_valid and self._potential[x] - self._potential[y] <= b
+
+    def try_add_interval(self, start: int, end: int, lb: float | None, ub: float | None,
+                         label: Hashable = None) -> list[Hashable] | None:
+        """``try_add`` for ``lb <= end - start <= ub``; on failure neither side stays."""
+        mark = self.mark()
+        if ub is not None and ub != INF:
+            cycle = self.try_add(end, start, ub, label)
+            if cycle is not None:
+                return cycle
+        if lb is not None and lb != -INF:
+            cycle = self.try_add(start, end, -lb, label)
+            if cycle is not None:
+                self.undo(mark)
+                return cycle
+        return None
+
+    def mark(self) -> tuple[int, int]:
+        """A point to come back to with ``undo`` (edges and schedule repairs since then)."""
+        return len(self.edges), len(self._trail)
+
+    def undo(self, mark: tuple[int, int]) -> None:
+        """Remove every edge added since ``mark`` and restore the schedule of that time."""
+        edges, trail = mark
+        while len(self.edges) > edges:
+            edge = self.edges.pop()
+            self._out[edge.y].pop()
+        while len(self._trail) > trail:
+            event, old = self._trail.pop()
+            self._potential[event] = old
+
+    # ------------------------------------------------------------ bounds
+
+    def schedule(self) -> list[float]:
+        """One schedule meeting every constraint (times relative to an arbitrary origin).
+
+        Raises
+        ------
+        ValueError
+            When the network is inconsistent.
+        """
+        if self.negative_cycle() is not None:
+            raise ValueError("the network is inconsistent")
+        return list(self._potential)
+
+    def distances_from(self, origin: int, reverse: bool = False) -> list[float]:
+        """Shortest-path distances from ``origin`` (Dijkstra on costs reduced by the schedule).
+
+        ``distances_from(o)[e]`` is the tightest implied bound on ``t_e - t_o``; with
+        ``reverse=True`` it is the tightest bound on ``t_o - t_e``.
+        """
+        potential = self.schedule()
+        n = self.size
+        if reverse:
+            adjacency: list[list[tuple[int, float]]] = [[] for _ in range(n)]
+            for edge in self.edges:
+                # reduced cost of y->x is w + p[y] - p[x] >= 0; reversed, x->y.
+                cost = edge.weight + potential[edge.y] - potential[edge.x]
+                adjacency[edge.x].append((edge.y, cost))
+        else:
+            adjacency = [[] for _ in range(n)]
+            for edge in self.edges:
+                cost = edge.weight + potential[edge.y] - potential[edge.x]
+                adjacency[edge.y].append((edge.x, cost))
+        reduced = [INF] * n
+        reduced[origin] = 0.0
+        heap = [(0.0, origin)]
+        while heap:
+            d, u = heapq.heappop(heap)
+            if d > reduced[u]:
+                continue
+            for v, w in adjacency[u]:
+                if d + w < reduced[v]:
+                    reduced[v] = d + w
+                    heapq.heappush(heap, (d + w, v))
+        sign = -1.0 if reverse else 1.0
+        return [r + sign * (potential[v] - potential[origin]) if r != INF else INF
+                for v, r in enumerate(reduced)]
+
+    def windows(self, origin: int) -> tuple[np.ndarray, np.ndarray]:
+        """Earliest and latest time of every event relative to ``origin`` (infinite when open)."""
+        latest = np.array(self.distances_from(origin))
+        earliest = -np.array(self.distances_from(origin, reverse=True))
+        return earliest, latest
+
+    def apsp(self) -> np.ndarray:
+        """All-pairs tightest bounds: ``D[y, x]`` bounds ``t_x - t_y`` (Floyd-Warshall; small)."""
+        matrix = np.full((self.size, self.size), INF)
+        np.fill_diagonal(matrix, 0.0)
+        for edge in self.edges:
+            if edge.weight < matrix[edge.y, edge.x]:
+                matrix[edge.y, edge.x] = edge.weight
+        return floyd_warshall(matrix)
+
+
+def floyd_warshall(matrix: np.ndarray) -> np.ndarray:
+    """All-pairs shortest paths of a weight matrix (``inf`` where no edge), vectorised per pivot.
+
+    A negative diagonal entry in the result means a negative cycle.
+
+    >>> floyd_warshall(np.array([[0.0, 5.0], [-2.0, 0.0]])).tolist()
+    [[0.0, 5.0], [-2.0, 0.0]]
+    """
+    distances = np.array(matrix, dtype=float)
+    for k in range(distances.shape[0]):
+        np.minimum(distances, distances[:, k, None] + distances[None, k, :], out=distances)
+    return distances
+
+
+# ------------------------------------------------------------------ dispatchable form
+
+
+@dataclass(frozen=True, slots=True)
+class DispatchableNetwork:
+    """The minimal dispatchable network (Muscettola et al. 1998).
+
+    ``leader[e]`` is the event that represents ``e``'s rigid component, ``offset[e]`` is
+    ``t_e - t_leader``; ``edges`` are the undominated distance-graph edges among leaders
+    (``x - y <= weight``, labels are None).
+    """
+
+    leader: np.ndarray
+    offset: np.ndarray
+    edges: tuple[Edge, ...]
+
+
+def minimal_dispatchable(stn: STN) -> DispatchableNetwork:
+    """Collapse rigid components and drop dominated edges of a consistent STN.
+
+    Parameters
+    ----------
+    stn
+        A consistent network, small enough for all-pairs bounds.
+
+    Raises
+    ------
+    ValueError
+        When the network is inconsistent.
+
+    Examples
+    --------
+    >>> s = STN(3)
+    >>> s.add_interval(0, 1, 1, 2); s.add_interval(1, 2, 1, 2); s.add_interval(0, 2, 0, 10)
+    >>> sorted((e.x, e.y, e.weight) for e in minimal_dispatchable(s).edges)
+    [(0, 1, -1.0), (1, 0, 2.0), (1, 2, -1.0), (2, 1, 2.0)]
+    """
+    if not stn.is_consistent():
+        raise ValueError("the network is inconsistent")
+    d = stn.apsp()
+    n = stn.size
+    leader = np.arange(n)
+    offset = np.zeros(n)
+    for e in range(n):
+        for f in range(e):
+            if leader[f] == f and d[f, e] != INF and d[f, e] == -d[e, f]:
+                leader[e], offset[e] = f, d[f, e]
+                break
+    leaders = [e for e in range(n) if leader[e] == e]
+    kept = []
+    for a in leaders:
+        for b in leaders:
+            if a == b or d[a, b] == INF:
+                continue
+            dominated = False
+            for c in leaders:
+                if c in (a, b) or d[a, c] == INF or d[c, b] == INF:
+                    continue
+                if d[a, c] + d[c, b] != d[a, b]:
+                    continue
+                # Upper-dominated: a non-negative edge implied through c by non-negative parts;
+                # lower-dominated: a negative edge implied by negative parts (the 1998 rules).
+                if (d[a, b] >= 0 and d[c, b] >= 0) or (d[a, b] < 0 and d[a, c] < 0):
+                    dominated = True
+                    break
+            if not dominated:
+                kept.append(Edge(int(b), int(a), float(d[a, b]), None))
+    return DispatchableNetwork(leader, offset, tuple(kept))
+
+
+# ------------------------------------------------------------------ controllability
+
+
+@dataclass(frozen=True, slots=True)
+class Requirement:
+    """A requirement link ``lb <= t_end - t_start <= ub`` (None: open) with a caller's label."""
+
+    start: int
+    end: int
+    lb: float | None
+    ub: float | None
+    label: Hashable = None
+
+
+@dataclass(frozen=True, slots=True)
+class Contingent:
+    """A contingent link: nature picks ``t_end - t_start`` in ``[lb, ub]``, ``0 <= lb <= ub``."""
+
+    start: int
+    end: int
+    lb: float
+    ub: float
+    label: Hashable = None
+
+
+class Verdict(enum.Enum):
+    """The answer of a controllability check."""
+
+    CONTROLLABLE = "controllable"
+    NOT_CONTROLLABLE = "not controllable"
+
+
+@dataclass(frozen=True, slots=True)
+class Controllability:
+    """A controllability verdict with its reason (the labels on the failing cycle)."""
+
+    verdict: Verdict
+    reason: str | None = None
+    labels: tuple[Hashable, ...] = ()
+
+    @property
+    def controllable(self) -> bool:
+        return self.verdict is Verdict.CONTROLLABLE
+
+
+def _check_contingents(events: int, contingents: Sequence[Contingent]) -> None:
+    ends = [c.end for c in contingents]
+    if len(set(ends)) != len(ends):
+        raise ValueError("two contingent links end at the same event")
+    for c in contingents:
+        if not (0 <= c.lb <= c.ub < INF) or not (0 <= c.start < events and 0 <= c.end < events):
+            raise ValueError(f"contingent link {c.label!r} needs 0 <= lb <= ub < inf "
+                             "on known events")
+
+
+def strongly_controllable(events: int, requirements: Iterable[Requirement],
+                          contingents: Sequence[Contingent]) -> Controllability:
+    """Strong controllability (Vidal & Fargier): one schedule of the free events fits every outcome.
+
+    Each contingent end is written as its controllable ancestor plus an uncertain offset; every
+    requirement is tightened by the worst offsets and the resulting STN must be consistent.
+
+    Examples
+    --------
+    >>> c = [Contingent(0, 1, 1, 10)]
+    >>> strongly_controllable(3, [Requirement(1, 2, 0, 2)], c).controllable
+    False
+    >>> strongly_controllable(3, [Requirement(0, 2, 10, 12)], c).controllable
+    True
+    """
+    _check_contingents(events, contingents)
+    by_end = {c.end: c for c in contingents}
+
+    def root(event: int) -> tuple[int, float, float]:
+        low = high = 0.0
+        seen = set()
+        while event in by_end:
+            if event in seen:
+                raise ValueError("contingent links form a cycle")
+            seen.add(event)
+            link = by_end[event]
+            low, high, event = low + link.lb, high + link.ub, link.start
+        return event, low, high
+
+    stn = STN(events)
+    for r in requirements:
+        s, s_low, s_high = root(r.start)
+        e, e_low, e_high = root(r.end)
+        # t_end - t_start = (e + w_e) - (s + w_s) must stay in [lb, ub] for every w.
+        if r.ub is not None and r.ub != INF:
+            stn.add(e, s, r.ub - e_high + s_low, r.label)
+        if r.lb is not None and r.lb != -INF:
+            stn.add(s, e, -r.lb + e_low - s_high, r.label)
+    cycle = stn.negative_cycle()
+    if cycle is None:
+        return Controllability(Verdict.CONTROLLABLE)
+    return Controllability(Verdict.NOT_CONTROLLABLE,
+                           "no single schedule fits every contingent outcome of: "
+                           + ", ".join(str(label) for label in dict.fromkeys(cycle)),
+                           tuple(dict.fromkeys(cycle)))
+
+
+def dynamically_controllable(events: int, requirements: Iterable[Requirement],
+                             contingents: Sequence[Contingent]) -> Controllability:
+    """Dynamic controllability by the labelled-distance-graph reductions (Morris & Muscettola 2005).
+
+    The no-case (all-pairs closure), upper-case, lower-case, cross-case and label-removal rules are
+    applied until nothing tightens; the network is dynamically controllable iff the AllMax
+    projection (ordinary and upper-case edges taken as plain edges) stays consistent throughout.
+    Dense matrices: meant for networks of up to a few hundred events.
+
+    Examples
+    --------
+    >>> c = [Contingent(0, 1, 20, 40)]
+    >>> dynamically_controllable(3, [Requirement(1, 2, 0, 10)], c).controllable
+    True
+    >>> late = [Requirement(0, 2, 0, 30), Requirement(1, 2, 0, 10)]
+    >>> dynamically_controllable(3, late, c).controllable
+    False
+    """
+    _check_contingents(events, contingents)
+    requirements = list(requirements)
+    n = events
+    # ordinary[p, q] = w: t_q - t_p <= w. upper[k][p] = w: t_a - t_p <= w while contingent k
+    # (activation a) has not occurred yet -- the agent must wait for it or for that bound.
+    ordinary = np.full((n, n), INF)
+    np.fill_diagonal(ordinary, 0.0)
+    for r in requirements:
+        if r.ub is not None and r.ub != INF:
+            ordinary[r.start, r.end] = min(ordinary[r.start, r.end], r.ub)
+        if r.lb is not None and r.lb != -INF:
+            ordinary[r.end, r.start] = min(ordinary[r.end, r.start], -r.lb)
+    upper = np.full((len(contingents), n), INF)
+    for k, c in enumerate(contingents):
+        ordinary[c.start, c.end] = min(ordinary[c.start, c.end], c.ub)
+        ordinary[c.end, c.start] = min(ordinary[c.end, c.start], -c.lb)
+        upper[k, c.end] = -c.ub
+    labels = [r.label for r in requirements] + [c.label for c in contingents]
+
+    def failure(reason: str) -> Controllability:
+        named = tuple(label for label in labels if label is not None)
+        return Controllability(Verdict.NOT_CONTROLLABLE, reason, named)
+
+    for _ in range(2 * n * n + 8):
+        closure = floyd_warshall(ordinary)
+        if (np.diag(closure) < 0).any():
+            return failure("the requirement links are inconsistent even before any outcome")
+        allmax = closure.copy()
+        for k, c in enumerate(contingents):
+            allmax[:, c.start] = np.minimum(allmax[:, c.start], upper[k])
+        allmax = floyd_warshall(allmax)
+        if (np.diag(allmax) < 0).any():
+            late = [str(c.label) for k, c in enumerate(contingents)
+                    if np.isfinite(upper[k]).any() and (upper[k] < -c.lb).any()]
+            return failure("if the contingent durations come out longest, some requirement must "
+                           "already have been met before the agent can observe them"
+                           + (f" (waits on {', '.join(late)})" if late else ""))
+        new_ordinary = closure.copy()
+        new_upper = upper.copy()
+        for k, c in enumerate(contingents):
+            # Upper-case rule through the closure: p -x-> q -C:y-> a gives p -C:x+y-> a.
+            new_upper[k] = np.minimum(new_upper[k], (closure + upper[k][None, :]).min(axis=1))
+            # Lower-case rule: a -c:l-> c -y-> r, y < 0, gives a -l+y-> r.
+            row = closure[c.end]
+            negative = (row < 0) & (np.arange(n) != c.end)
+            new_ordinary[c.start, negative] = np.minimum(new_ordinary[c.start, negative],
+                                                         c.lb + row[negative])
+            # Cross-case rule: a -c:l-> c -C':y-> a', y < 0, C' != c, gives a -C':l+y-> a'.
+            for other in range(len(contingents)):
+                if other != k and upper[other, c.end] < 0:
+                    new_upper[other, c.start] = min(new_upper[other, c.start],
+                                                    c.lb + upper[other, c.end])
+        for k, c in enumerate(contingents):
+            # Label removal: a wait bound met even by the earliest outcome is an ordinary bound.
+            removable = new_upper[k] >= -c.lb
+            new_ordinary[removable, c.start] = np.minimum(new_ordinary[removable, c.start],
+                                                          new_upper[k][removable])
+            new_upper[k][removable] = INF
+            new_upper[k][new_upper[k] >= new_ordinary[:, c.start]] = INF
+        if np.array_equal(new_ordinary, ordinary) and np.array_equal(new_upper, upper):
+            return Controllability(Verdict.CONTROLLABLE)
+        ordinary, upper = new_ordinary, new_upper
+    return failure("the reductions did not settle")

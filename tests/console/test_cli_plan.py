@@ -1,0 +1,82 @@
+"""`groundplan plan` and `groundplan network`: tables, JSON, exit codes."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+from console.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, main
+
+REPOSITORY = Path(__file__).resolve().parents[2]
+OFFICE = str(REPOSITORY / "engine" / "worlds" / "office" / "domain.rmpl")
+THESIS = REPOSITORY / "tests" / "fixtures" / "thesis" / "corrected"
+STATE = str(THESIS / "listing-3.4.rmpl")
+MAIN = str(THESIS / "listing-3.5.rmpl")
+
+
+def run(*argv: str) -> tuple[int, str]:
+    out = io.StringIO()
+    return main(list(argv), out=out), out.getvalue()
+
+
+def test_plan_prints_a_table_of_events_windows_and_activities():
+    code, text = run("plan", OFFICE, STATE, MAIN)
+    assert code == EXIT_OK
+    assert text.splitlines()[0] == "main: planned, 6 activities, 3 causal links, 0 threat orderings"
+    assert "e11    6         100     ends (water robot-1 plant-3)" in text
+
+
+def test_plan_json_is_the_qsp(tmp_path):
+    code, text = run("plan", OFFICE, STATE, MAIN, "--json")
+    assert code == EXIT_OK
+    data = json.loads(text)
+    assert data["status"] == "ok" and len(data["episodes"]) == 6
+
+
+def test_infeasible_plan_exits_1_with_the_explanation(tmp_path):
+    late = tmp_path / "late.rmpl"
+    late.write_text(Path(MAIN).read_text().replace(":upper-bound 100", ":upper-bound 5"))
+    code, text = run("plan", OFFICE, STATE, str(late))
+    assert code == EXIT_INFEASIBLE
+    assert "the 3 waters need at least 6 s" in text
+    assert f"smallest single relaxation: raise the upper bound of main ({late}:2) from 5 to 6" \
+        in text
+    code, text = run("plan", OFFICE, STATE, str(late), "--json")
+    data = json.loads(text)
+    assert code == EXIT_INFEASIBLE and data["status"] == "infeasible" and data["conflict"]
+
+
+def test_bad_input_exits_2_naming_the_place(tmp_path, capsys):
+    bad = tmp_path / "bad.rmpl"
+    bad.write_text("(define-control-program main (robot-1)\n  (mvoe robot-1 3))")
+    code, _ = run("plan", OFFICE, STATE, str(bad))
+    assert code == EXIT_BAD_INPUT
+    assert f"{bad}:2:3: error: unknown control program 'mvoe'" in capsys.readouterr().err
+    code, _ = run("plan", OFFICE, STATE, MAIN, "--program", "nope")
+    assert code == EXIT_BAD_INPUT
+    assert "no control program named 'nope'" in capsys.readouterr().err
+    code, _ = run("plan", str(tmp_path / "missing.rmpl"))
+    assert code == EXIT_BAD_INPUT
+
+
+def test_network_command(corpus, capsys):
+    path = str(corpus / "tpn-bench" / "heatlab" / "uncontrollable51.json")
+    code, text = run("network", path)
+    assert code == EXIT_OK
+    assert "dynamically controllable  no" in text and "why:" in text
+    code, text = run("network", path, "--json")
+    data = json.loads(text)
+    assert (data["consistent"], data["strongly_controllable"],
+            data["dynamically_controllable"]) == (True, False, False)
+    plain = str(corpus / "tpn-bench" / "cdru" / "test1.tpn")
+    data = json.loads(run("network", plain, "--json")[1])
+    assert data["consistent"] is True and data["dynamically_controllable"] is None
+
+
+def test_network_bad_file_exits_2(tmp_path, capsys):
+    bad = tmp_path / "x.json"
+    bad.write_text("{")
+    code, _ = run("network", str(bad))
+    assert code == EXIT_BAD_INPUT
+    assert "not valid JSON" in capsys.readouterr().err

@@ -1,0 +1,333 @@
+"""Kirk on hand-checked sketches, the thesis mission, threats, choices, conflicts, random TPNs."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from engine.domain import build_domain
+from engine.planner import INSTANT, plan
+from engine.qsp import PlanStatus
+from engine.tpn import expand
+from grammar.parse import parse, parse_file
+
+REPOSITORY = Path(__file__).resolve().parents[2]
+OFFICE = REPOSITORY / "engine" / "worlds" / "office" / "domain.rmpl"
+THESIS = REPOSITORY / "tests" / "fixtures" / "thesis" / "corrected"
+
+STATE = """(define-initial-state s () (:objects
+  (plant-1 (make-instance 'plant :location 11))
+  (plant-2 (make-instance 'plant :location 22))
+  (plant-3 (make-instance 'plant :location 33))
+  (robot-1 (make-instance 'robot :id 1 :location 0))
+  (robot-2 (make-instance 'robot :id 2 :location 5))))
+"""
+
+
+def plan_text(main: str, extra: str = ""):
+    programs = [parse_file(OFFICE), parse(STATE, "state.rmpl"), parse(main, "main.rmpl")]
+    if extra:
+        programs.append(parse(extra, "extra.rmpl"))
+    return plan(expand(build_domain(programs)))
+
+
+def thesis(main_text: str | None = None):
+    main = parse_file(THESIS / "listing-3.5.rmpl") if main_text is None else \
+        parse(main_text, "listing-3.5.rmpl")
+    return plan(expand(build_domain([parse_file(OFFICE), parse_file(THESIS / "listing-3.4.rmpl"),
+                                     main])))
+
+
+def windows(qsp):
+    return [(e.earliest, e.latest) for e in qsp.events]
+
+
+def test_thesis_mission_plans_with_the_right_windows():
+    result = thesis()
+    assert result.status is PlanStatus.OK
+    qsp = result.qsp
+    # move [0, 3600], water [2, 5], slack between steps, main within [5, 100]: the three waters
+    # need 6 s, so each event may slip by 94 s at most, and the end lies in [6, 100].
+    assert windows(qsp) == [(0, 0), (0, 94), (0, 94), (2, 96), (2, 96), (2, 96), (2, 96),
+                            (4, 98), (4, 98), (4, 98), (4, 98), (6, 100)]
+    assert [(link.producer, link.consumer) for link in qsp.causal_links] == [
+        ("ep0", "ep1"), ("ep2", "ep3"), ("ep4", "ep5")]
+    assert not [c for c in qsp.constraints if c.kind == "threat"]
+    assert qsp.dispatchable is not None
+
+
+def test_thesis_mission_with_a_deadline_too_short_explains_itself():
+    text = (THESIS / "listing-3.5.rmpl").read_text().replace(":upper-bound 100",
+                                                               ":upper-bound 5")
+    result = thesis(text)
+    assert result.status is PlanStatus.INFEASIBLE and result.qsp is None
+    conflict = result.conflict
+    assert conflict.explanation.startswith("the 3 waters need at least 6 s and the 3 moves need "
+                                           "at least 0 s, but main allows at most 5 s between "
+                                           "its start and end")
+    sources = {item.source: item.bound for item in conflict.items}
+    assert sources["listing-3.5.rmpl:2"] == "<= 5"
+    assert sources[f"{OFFICE}:83"] == ">= 2"
+    relaxation = conflict.relaxation
+    assert (relaxation.source, relaxation.old, relaxation.new) == ("listing-3.5.rmpl:2", 5, 6)
+    relaxed = thesis(text.replace(":upper-bound 5", ":upper-bound 6"))
+    assert relaxed.status is PlanStatus.OK
+
+
+def test_minimum_duration_that_cannot_fit_is_relaxed_at_its_source():
+    result = plan_text("""(define-control-program main (robot-1 plant-1)
+  (with-temporal-constraint (simple-temporal :upper-bound 60)
+    (sequence (delay (simple :lower-bound 100 :upper-bound 200)) (move-and-water robot-1 plant-1))))""")
+    assert result.status is PlanStatus.INFEASIBLE
+    assert "the delay needs at least 100 s" in result.conflict.explanation
+    assert result.conflict.relaxation.new == 102  # the deadline wins a tie with the delay (42 s each)
+
+
+def test_parallel_sketch_is_serialised_by_threat_orderings():
+    result = plan_text("""(define-control-program main (robot-1 plant-1 plant-2 plant-3)
+  (parallel (:slack t)
+    (move-and-water robot-1 plant-1)
+    (move-and-water robot-1 plant-2)
+    (move-and-water robot-1 plant-3)))""")
+    assert result.status is PlanStatus.OK
+    qsp = result.qsp
+    threats = [c for c in qsp.constraints if c.kind == "threat"]
+    assert threats
+    check_location_semantics(qsp)
+    # Serialised: the waters cannot overlap in any schedule, so the mission takes at least 6 s.
+    end = next(e for e in qsp.events if e.id == qsp.end)
+    assert end.earliest >= 6
+
+
+PLACES = {"plant-1": 11, "plant-2": 22, "plant-3": 33}
+
+
+def check_location_semantics(qsp):
+    """In the earliest schedule every water sees its robot at its plant for the whole watering:
+    its producer moved there no later than the start, and no move elsewhere ends from the
+    production until the end (a write exactly at the end happens after the read)."""
+    times = {e.id: e.earliest for e in qsp.events}
+    for constraint in qsp.constraints:
+        gap = times[constraint.target_event] - times[constraint.source_event]
+        assert gap >= constraint.lb - 1e-9 and gap <= constraint.ub + 1e-9, constraint
+    episodes = {e.id: e for e in qsp.episodes}
+    moves = [(times[e.end], e) for e in qsp.episodes if e.activity == "move"]
+    for water in (e for e in qsp.episodes if e.activity == "water"):
+        start, end = times[water.start], times[water.end]
+        link = next(link for link in qsp.causal_links if link.consumer == water.id)
+        producer = episodes[link.producer]
+        assert producer.args[1] == PLACES[str(water.args[1])]
+        produced = times[producer.end]
+        assert produced <= start + 1e-9
+        elsewhere = [m for t, m in moves if produced - 1e-9 <= t < end - 1e-9
+                     and m.args[1] != producer.args[1]]
+        assert not elsewhere, (water, elsewhere)
+
+
+def test_choice_with_an_infeasible_first_branch_takes_the_second_and_learns():
+    result = plan_text("""(define-control-program main (robot-1 plant-1)
+  (with-temporal-constraint (simple-temporal :upper-bound 10)
+    (choose
+      (with-choice :reward 5
+        (sequence (delay (simple :lower-bound 20 :upper-bound 30)) (move-and-water robot-1 plant-1)))
+      (with-choice :reward 1 (move-and-water robot-1 plant-1)))))""")
+    assert result.status is PlanStatus.OK
+    assert [(c.choice, c.alternative) for c in result.qsp.choices] == [(0, 1)]
+    assert [sorted(k.choices) for k in result.learned] == [[(0, 0)]]
+    assert "the delay needs at least 20 s" in result.learned[0].explanation
+    assert result.candidates == 2
+
+
+def test_best_reward_first():
+    result = plan_text("""(define-control-program main (robot-1 plant-1)
+  (choose (with-choice :reward 1 (move-and-water robot-1 plant-1))
+          (with-choice :reward 7 (sequence (move robot-1 22) (move-and-water robot-1 plant-1)))))""")
+    assert [(c.choice, c.alternative) for c in result.qsp.choices] == [(0, 1)]
+    assert result.qsp.reward == 7 and result.candidates == 1
+
+
+def test_learned_conflicts_prune_later_candidates():
+    result = plan_text("""(define-control-program main (robot-1 plant-1)
+  (with-temporal-constraint (simple-temporal :upper-bound 10)
+    (sequence
+      (choose (with-choice :reward 9 (delay (simple :lower-bound 50 :upper-bound 60)))
+              (delay (simple :lower-bound 1 :upper-bound 2)))
+      (choose (with-choice :reward 2 (move-and-water robot-1 plant-1))
+              (with-choice :reward 1 (sequence (move robot-1 33) (move-and-water robot-1 plant-1)))))))""")
+    assert result.status is PlanStatus.OK
+    assert [(c.choice, c.alternative) for c in result.qsp.choices] == [(0, 1), (1, 0)]
+    # The long delay's conflict names only choice 0, so its other combination is never tried.
+    assert [sorted(k.choices) for k in result.learned] == [[(0, 0)]]
+    assert result.candidates == 2
+
+
+def test_every_branch_infeasible_is_proven_infeasible():
+    result = plan_text("""(define-control-program main (robot-1 plant-1)
+  (with-temporal-constraint (simple-temporal :upper-bound 1)
+    (choose (move-and-water robot-1 plant-1) (sequence (move robot-1 11) (water robot-1 plant-1)))))""")
+    assert result.status is PlanStatus.INFEASIBLE
+    assert len(result.learned) == 2
+
+
+def test_requirement_nobody_produces_is_a_conflict_not_an_invention():
+    result = plan_text("(define-control-program main (robot-1 plant-1) (water robot-1 plant-1))")
+    assert result.status is PlanStatus.INFEASIBLE
+    assert "never invents activities" in result.conflict.explanation
+    assert result.conflict.items[0].source == f"{OFFICE}:81"
+
+
+def test_initial_state_produces():
+    result = plan(expand(build_domain([
+        parse_file(OFFICE),
+        parse("(define-initial-state s () (:objects (plant-1 (make-instance 'plant :location 4))"
+              " (robot-1 (make-instance 'robot :location 4))))", "s.rmpl"),
+        parse("(define-control-program main (robot-1 plant-1)\n"
+              "  (parallel (water robot-1 plant-1) (move robot-1 9)))", "m.rmpl")])))
+    qsp = result.qsp
+    assert [(link.producer, link.consumer) for link in qsp.causal_links] == [("initial", "ep0")]
+    # The move away threatens the initial location: it is promoted after the watering
+    # (events: e0 fork, e1 join, e2/e3 water, e4/e5 move).
+    (threat,) = [c for c in qsp.constraints if c.kind == "threat"]
+    assert (threat.source_event, threat.target_event, threat.lb) == ("e3", "e5", 0.0)
+
+
+def test_equality_between_two_attributes_both_changed_by_the_plan():
+    meet = """(define-control-program meet (robot other) (declare (primitive)
+  (requires (over :all (= (location robot) (location other))))
+  (duration (simple :lower-bound 1 :upper-bound 2))))"""
+    result = plan_text("""(define-control-program main (robot-1 robot-2)
+  (sequence (parallel (move robot-1 7) (move robot-2 7)) (meet robot-1 robot-2)))""", meet)
+    assert result.status is PlanStatus.OK
+    assert sorted(link.producer for link in result.qsp.causal_links) == ["ep0", "ep1"]
+    apart = plan_text("""(define-control-program main (robot-1 robot-2)
+  (sequence (parallel (move robot-1 7) (move robot-2 8)) (meet robot-1 robot-2)))""", meet)
+    assert apart.status is PlanStatus.INFEASIBLE
+
+
+def test_equality_with_a_static_attribute_uses_its_initial_value():
+    result = plan_text("(define-control-program main (robot-1 plant-2)\n"
+                       "  (sequence (move robot-1 22) (water robot-1 plant-2)))")
+    assert result.status is PlanStatus.OK
+    wrong = plan_text("(define-control-program main (robot-1 plant-2)\n"
+                      "  (sequence (move robot-1 23) (water robot-1 plant-2)))")
+    assert wrong.status is PlanStatus.INFEASIBLE
+
+
+def test_demotion_keeps_writes_apart():
+    result = plan_text("""(define-control-program main (robot-1 plant-1)
+  (parallel (:slack t)
+    (move-and-water robot-1 plant-1)
+    (move robot-1 99)))""")
+    qsp = result.qsp
+    check_location_semantics(qsp)
+    gaps = [c.lb for c in qsp.constraints if c.kind == "threat"]
+    assert gaps and set(gaps) <= {0.0, INSTANT}
+
+
+def test_budget_exhaustion_is_gave_up_not_infeasible():
+    result = plan(expand(build_domain([parse_file(OFFICE), parse(STATE, "s.rmpl"), parse(
+        """(define-control-program main (robot-1 plant-1 plant-2 plant-3)
+  (parallel (:slack t) (move-and-water robot-1 plant-1) (move-and-water robot-1 plant-2)
+    (move-and-water robot-1 plant-3)))""", "m.rmpl")])), max_attempts=3)
+    assert result.status is PlanStatus.GAVE_UP
+
+
+# ------------------------------------------------------------------ random TPNs
+
+
+@st.composite
+def sketches(draw, depth=0):
+    kind = draw(st.sampled_from(["call", "call", "seq", "par", "wtc", "delay", "choose"]
+                                if depth < 3 else ["call", "delay"]))
+    if kind == "call":
+        plant = draw(st.integers(1, 3))
+        return (f"(move-and-water robot-1 plant-{plant})" if draw(st.booleans())
+                else f"(go-{draw(st.integers(0, 2))})")
+    if kind == "delay":
+        lb = draw(st.integers(0, 5))
+        return f"(delay (simple :lower-bound {lb} :upper-bound {lb + draw(st.integers(0, 5))}))"
+    if kind == "wtc":
+        lb = draw(st.integers(0, 10))
+        ub = lb + draw(st.integers(0, 40))
+        return (f"(with-temporal-constraint (simple-temporal :lower-bound {lb} :upper-bound {ub}) "
+                f"{draw(sketches(depth + 1))})")
+    parts = draw(st.lists(sketches(depth + 1), min_size=1, max_size=3))
+    if kind == "choose":
+        rewards = draw(st.lists(st.integers(0, 3), min_size=len(parts), max_size=len(parts)))
+        return "(choose " + " ".join(f"(with-choice :reward {r} {p})"
+                                     for r, p in zip(rewards, parts)) + ")"
+    slack = draw(st.sampled_from(["t", "t", "nil"]))
+    return f"({'sequence' if kind == 'seq' else 'parallel'} (:slack {slack}) {' '.join(parts)})"
+
+
+GO = "\n".join(f"(define-control-program go-{k} () (declare (primitive) (duration (simple "
+               f":lower-bound {k} :upper-bound {2 * k + 1}))))" for k in range(3))
+
+
+def oracle_windows(qsp):
+    ids = [e.id for e in qsp.events]
+    index = {e: i for i, e in enumerate(ids)}
+    n = len(ids)
+    d = np.full((n, n), math.inf)
+    np.fill_diagonal(d, 0)
+    for c in qsp.constraints:
+        a, b = index[c.source_event], index[c.target_event]
+        d[a, b] = min(d[a, b], c.ub)
+        d[b, a] = min(d[b, a], -c.lb)
+    for k in range(n):
+        d = np.minimum(d, d[:, k, None] + d[None, k, :])
+    origin = index[qsp.start]
+    return d, origin, index
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(sketches())
+def test_random_tpn_windows_are_achievable(body):
+    main = f"(define-control-program main (robot-1 plant-1 plant-2 plant-3) {body})"
+    result = plan_text(main, GO)
+    if result.status is not PlanStatus.OK:
+        assert result.status is PlanStatus.INFEASIBLE and result.conflict is not None
+        return
+    qsp = result.qsp
+    chosen = [c.choice for c in qsp.choices]
+    assert len(set(chosen)) == len(chosen)  # one alternative per active choice
+    d, origin, index = oracle_windows(qsp)
+    assert (np.diag(d) >= -1e-9).all()
+    for event in qsp.events:
+        i = index[event.id]
+        assert event.latest == pytest.approx(d[origin, i]) or math.isinf(event.latest)
+        assert event.earliest == pytest.approx(-d[i, origin])
+    # The earliest and the latest times are each an explicit schedule meeting every constraint.
+    for pick in ("earliest", "latest"):
+        times = {e.id: getattr(e, pick) for e in qsp.events}
+        if any(math.isinf(t) for t in times.values()):
+            continue
+        for c in qsp.constraints:
+            gap = times[c.target_event] - times[c.source_event]
+            assert c.lb - 1e-6 <= gap <= c.ub + 1e-6
+    check_location_semantics(qsp)
+
+
+def test_a_choice_whose_guards_all_fail_is_explained():
+    result = plan_text("""(define-control-program main (robot-1 plant-1)
+  (choose (with-choice :guard (= (watered plant-1) t) (move-and-water robot-1 plant-1))))""")
+    assert result.status is PlanStatus.INFEASIBLE and result.candidates == 0
+    assert result.conflict.items[0].source == "main.rmpl:2"
+    assert "every guard is false" in result.conflict.explanation
+
+
+def test_threats_that_cannot_be_ordered_are_explained():
+    # Without slack both branches start and end together, so one robot cannot serve both.
+    result = plan_text("""(define-control-program main (robot-1 plant-1 plant-2)
+  (parallel (:slack nil) (move-and-water robot-1 plant-1) (move-and-water robot-1 plant-2)))""")
+    assert result.status is PlanStatus.INFEASIBLE
+    text = result.conflict.explanation
+    assert "every way to satisfy it fails" in text
+    assert "the parallel join allows at most 0 s" in text and "the water needs at least 2 s" in text
+    assert result.conflict.relaxation is None
+    assert any(item.source == "main.rmpl:2" for item in result.conflict.items)

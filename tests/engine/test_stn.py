@@ -1,0 +1,265 @@
+"""STN maths against a brute-force oracle, incremental checks, dispatchable form, controllability."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import random
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from engine.stn import (INF, STN, Contingent, Requirement, dynamically_controllable,
+                        floyd_warshall, minimal_dispatchable, strongly_controllable)
+
+edges_strategy = st.integers(2, 7).flatmap(lambda n: st.tuples(
+    st.just(n),
+    st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1), st.integers(-10, 12)),
+             min_size=1, max_size=18)))
+
+
+def oracle(n: int, edges: list[tuple[int, int, int]]) -> np.ndarray:
+    """Floyd-Warshall, triple loop: D[y][x] bounds t_x - t_y."""
+    d = [[0.0 if i == j else INF for j in range(n)] for i in range(n)]
+    for x, y, b in edges:
+        d[y][x] = min(d[y][x], b)
+    for k in range(n):
+        for i in range(n):
+            for j in range(n):
+                if d[i][k] + d[k][j] < d[i][j]:
+                    d[i][j] = d[i][k] + d[k][j]
+    return np.array(d)
+
+
+def build(n, edges) -> STN:
+    stn = STN(n)
+    for index, (x, y, b) in enumerate(edges):
+        stn.add(x, y, b, label=index)
+    return stn
+
+
+@settings(max_examples=150, deadline=None)
+@given(edges_strategy)
+def test_consistency_and_cycle_match_the_oracle(case):
+    n, edges = case
+    stn = build(n, edges)
+    d = oracle(n, edges)
+    consistent = bool((np.diag(d) >= 0).all())
+    cycle = stn.negative_cycle()
+    assert (cycle is None) == consistent
+    if cycle is not None:
+        # The labels name edges that close a walk of negative weight.
+        assert sum(edges[i][2] for i in cycle) < 0
+        for a, b in zip(cycle, cycle[1:] + cycle[:1]):
+            assert edges[a][0] == edges[b][1]
+    else:
+        schedule = stn.schedule()
+        for x, y, b in edges:
+            assert schedule[x] - schedule[y] <= b + 1e-9
+        assert np.allclose(stn.apsp(), d)
+        for origin in range(n):
+            assert np.allclose(stn.distances_from(origin), d[origin])
+            assert np.allclose(stn.distances_from(origin, reverse=True), d[:, origin])
+
+
+@settings(max_examples=100, deadline=None)
+@given(edges_strategy)
+def test_incremental_additions_match_the_oracle(case):
+    n, edges = case
+    stn = STN(n)
+    kept: list[tuple[int, int, int]] = []
+    for index, (x, y, b) in enumerate(edges):
+        cycle = stn.try_add(x, y, b, label=index)
+        accepted = kept + [(x, y, b)]
+        consistent = bool((np.diag(oracle(n, accepted)) >= 0).all())
+        assert (cycle is None) == consistent
+        if cycle is None:
+            kept = accepted
+        else:
+            assert cycle[0] == index
+            weights = {i: e[2] for i, e in enumerate(edges)}
+            assert sum(weights[i] for i in cycle) < 0
+        assert len(stn.edges) == len(kept)
+        schedule = stn.schedule()
+        for kx, ky, kb in kept:
+            assert schedule[kx] - schedule[ky] <= kb + 1e-9
+
+
+def test_undo_restores_edges_and_schedule():
+    stn = STN(3)
+    stn.add_interval(0, 1, 2, 5)
+    assert stn.is_consistent()
+    before = stn.schedule()
+    mark = stn.mark()
+    assert stn.try_add_interval(1, 2, 10, 20) is None
+    stn.undo(mark)
+    assert len(stn.edges) == 2 and stn.schedule() == before
+
+
+def test_try_add_interval_undoes_both_sides_on_failure():
+    stn = STN(2)
+    stn.add_interval(0, 1, 0, 5, "a")
+    assert stn.is_consistent()
+    assert stn.try_add_interval(0, 1, 6, 10, "b") == ["b", "a"]
+    assert len(stn.edges) == 2
+
+
+def test_try_add_needs_a_checked_network():
+    stn = STN(2)
+    stn.add(0, 1, -1)
+    stn.add(1, 0, -1)
+    with pytest.raises(ValueError, match="consistent"):
+        stn.try_add(0, 1, 5)
+
+
+def chain(events: int, seed: int) -> STN:
+    rng = random.Random(seed)
+    stn = STN(events)
+    for node in range(0, events - 1):
+        lb = rng.randint(0, 5)
+        stn.add_interval(node, node + 1, lb, lb + rng.randint(0, 9))
+    return stn
+
+
+def test_large_networks_use_the_compiled_path_and_find_cycles():
+    stn = chain(2_000, 1)
+    assert stn.is_consistent()
+    earliest, latest = stn.windows(0)
+    assert earliest[-1] <= latest[-1]
+    total = -stn.distances_from(stn.size - 1, reverse=False)[0]
+    stn.add(stn.size - 1, 0, total - 1, label="too short")
+    cycle = stn.negative_cycle()
+    assert cycle is not None and "too short" in cycle
+
+
+def test_floyd_warshall_marks_negative_cycles():
+    d = floyd_warshall(np.array([[0.0, 1.0], [-2.0, 0.0]]))
+    assert d[0, 0] < 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(edges_strategy)
+def test_minimal_dispatchable_keeps_every_bound(case):
+    n, edges = case
+    stn = build(n, edges)
+    if not stn.is_consistent():
+        return
+    net = minimal_dispatchable(stn)
+    d = stn.apsp()
+    leaders = sorted(set(int(v) for v in net.leader))
+    index = {e: i for i, e in enumerate(leaders)}
+    matrix = np.full((len(leaders), len(leaders)), INF)
+    np.fill_diagonal(matrix, 0.0)
+    for e in net.edges:
+        matrix[index[e.y], index[e.x]] = min(matrix[index[e.y], index[e.x]], e.weight)
+    closed = floyd_warshall(matrix)
+    for a in leaders:
+        for b in leaders:
+            assert closed[index[a], index[b]] == pytest.approx(d[a, b]) or \
+                (math.isinf(closed[index[a], index[b]]) and math.isinf(d[a, b]))
+    for e in range(n):
+        leader = int(net.leader[e])
+        assert d[leader, e] == pytest.approx(net.offset[e])
+
+
+def test_dispatchable_collapses_rigid_components():
+    stn = STN(3)
+    stn.add_interval(0, 1, 4, 4)
+    stn.add_interval(1, 2, 0, 10)
+    net = minimal_dispatchable(stn)
+    assert int(net.leader[1]) == 0 and net.offset[1] == 4
+
+
+stnu_strategy = st.integers(3, 6).flatmap(lambda n: st.tuples(
+    st.just(n),
+    st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1), st.integers(0, 8),
+                       st.integers(0, 12)), max_size=6),
+    st.lists(st.tuples(st.integers(1, 5), st.integers(0, 6)), min_size=1, max_size=2)))
+
+
+@settings(max_examples=80, deadline=None)
+@given(stnu_strategy)
+def test_strong_implies_dynamic_implies_consistent(case):
+    n, raw_requirements, raw_contingents = case
+    contingents = []
+    used = set()
+    for i, (lb, extra) in enumerate(raw_contingents):
+        start, end = 0, n - 1 - i
+        if end in used or end <= start:
+            continue
+        used.add(end)
+        contingents.append(Contingent(start, end, lb, lb + extra, f"c{i}"))
+    requirements = [Requirement(a, b, min(lo, hi), max(lo, hi), f"r{i}")
+                    for i, (a, b, lo, hi) in enumerate(raw_requirements) if a != b]
+    plain = STN(n)
+    for r in requirements:
+        plain.add_interval(r.start, r.end, r.lb, r.ub)
+    for c in contingents:
+        plain.add_interval(c.start, c.end, c.lb, c.ub)
+    strong = strongly_controllable(n, requirements, contingents).controllable
+    dynamic = dynamically_controllable(n, requirements, contingents).controllable
+    assert not strong or dynamic
+    assert not dynamic or plain.is_consistent()
+
+
+def test_controllability_reasons_name_the_links():
+    contingents = [Contingent(0, 1, 1, 10, "drive")]
+    strong = strongly_controllable(3, [Requirement(1, 2, 0, 2, "unload soon after")], contingents)
+    assert not strong.controllable and "unload soon after" in strong.reason
+    dynamic = dynamically_controllable(
+        3, [Requirement(0, 2, 0, 5, "finish by 5"), Requirement(1, 2, 0, 1, "right after")],
+        contingents)
+    assert not dynamic.controllable and "drive" in dynamic.reason
+
+
+def test_contingent_links_are_validated():
+    with pytest.raises(ValueError, match="lb <= ub"):
+        strongly_controllable(2, [], [Contingent(0, 1, 5, 2, "bad")])
+    with pytest.raises(ValueError, match="same event"):
+        dynamically_controllable(3, [], [Contingent(0, 2, 1, 2), Contingent(1, 2, 1, 2)])
+
+
+@settings(max_examples=80, deadline=None)
+@given(stnu_strategy)
+def test_strong_controllability_matches_the_vertex_oracle(case):
+    """Constraints are linear in the outcomes, so one schedule fits every outcome iff it fits
+    every corner of the outcome box: one STN over the free events with a copy per corner."""
+    n, raw_requirements, raw_contingents = case
+    contingents, used = [], set()
+    for i, (lb, extra) in enumerate(raw_contingents):
+        end = n - 1 - i
+        if end in used or end <= 0:
+            continue
+        used.add(end)
+        contingents.append(Contingent(0, end, lb, lb + extra, f"c{i}"))
+    requirements = [Requirement(a, b, min(lo, hi), max(lo, hi), f"r{i}")
+                    for i, (a, b, lo, hi) in enumerate(raw_requirements) if a != b]
+    by_end = {c.end: c for c in contingents}
+    oracle_stn = STN(n)
+    for corner in itertools.product(*[(c.lb, c.ub) for c in contingents]):
+        outcome = {c.end: w for c, w in zip(contingents, corner)}
+
+        def place(event):
+            return (by_end[event].start, outcome[event]) if event in by_end else (event, 0.0)
+
+        for r in requirements:
+            (s, ws), (e, we) = place(r.start), place(r.end)
+            oracle_stn.add(e, s, r.ub - we + ws)
+            oracle_stn.add(s, e, -r.lb + we - ws)
+    expected = oracle_stn.is_consistent()
+    assert strongly_controllable(n, requirements, contingents).controllable == expected
+
+
+def test_dynamic_controllability_needs_waits():
+    # C = A + [2, 5] is observed; B must come at most 2 before C, not after it, and by 4: wait
+    # until 3 for C, then go (at C if it came): dynamically but not strongly controllable.
+    contingent = [Contingent(0, 1, 2, 5, "c")]
+    waits = [Requirement(2, 1, 0, 2, "near"), Requirement(0, 2, 0, 4, "soon")]
+    assert dynamically_controllable(3, waits, contingent).controllable
+    assert not strongly_controllable(3, waits, contingent).controllable
+    # At most 1 before C and by 3: if C comes at 5, B at 3 is too early and any later too late.
+    tighter = [Requirement(2, 1, 0, 1, "near"), Requirement(0, 2, 0, 3, "soon")]
+    verdict = dynamically_controllable(3, tighter, contingent)
+    assert not verdict.controllable and "c" in verdict.labels
