@@ -56,6 +56,34 @@ def _build_parser() -> argparse.ArgumentParser:
                        help="runs per benchmark (default: each benchmark's own)")
     bench.add_argument("--list", action="store_true", help="list the benchmark names")
     bench.set_defaults(handler=_bench)
+
+    plan = commands.add_parser("plan", help="plan the main program of RMPL files (QSP or conflict)")
+    plan.add_argument("files", nargs="+", metavar="FILE")
+    plan.add_argument("--program", default="main", metavar="NAME",
+                      help="the control program to plan (default: main)")
+    plan.add_argument("--json", action="store_true", help="print the QSP or conflict as JSON")
+    plan.set_defaults(handler=_plan)
+
+    network = commands.add_parser("network", help="consistency and controllability of a "
+                                  "TPN/CCTP/STNU file")
+    network.add_argument("file", metavar="FILE")
+    network.add_argument("--json", action="store_true", help="print the verdicts as JSON")
+    network.set_defaults(handler=_network)
+
+    world = commands.add_parser(
+        "world", help="what a scene graph holds; 'world export NAME FILE' writes spark-dsg",
+        usage="groundplan world [NAME|FILE] [--json]\n       groundplan world export NAME FILE")
+    world.add_argument("target", nargs="*", metavar="NAME|FILE",
+                       help="a built-in world (default office) or a spark-dsg file")
+    world.add_argument("--json", action="store_true", help="print one JSON document")
+    world.set_defaults(handler=_world)
+
+    query = commands.add_parser("query", help="ask a scene graph a question")
+    query.add_argument("text", metavar="TEXT", help='e.g. "plants in hallways?"')
+    query.add_argument("--world", default="office", metavar="NAME|FILE",
+                       help="a built-in world (default office) or a spark-dsg file")
+    query.add_argument("--json", action="store_true", help="print one JSON document")
+    query.set_defaults(handler=_query)
     return parser
 
 
@@ -121,6 +149,155 @@ def _bench(args: argparse.Namespace, session, out: TextIO) -> int:
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     for row in rows:
         out.write("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() + "\n")
+    return EXIT_OK
+
+
+def _time(value: float | None) -> str:
+    if value is None or value == float("inf"):
+        return "inf"
+    return f"{value:g}"
+
+
+def _plan(args: argparse.Namespace, session, out: TextIO) -> int:
+    from engine.qsp import PlanStatus
+
+    result = session.plan(args.files, args.program)
+    if args.json:
+        json.dump(result.to_json(), out, indent=2)
+        out.write("\n")
+        return EXIT_OK if result.status is PlanStatus.OK else EXIT_INFEASIBLE
+    if result.status is not PlanStatus.OK:
+        conflict = result.conflict
+        verdict = "infeasible" if result.status is PlanStatus.INFEASIBLE else \
+            "gave up before finding a plan"
+        out.write(f"{args.program}: {verdict}\n")
+        if conflict is not None:
+            out.write(conflict.explanation + "\n")
+            out.write("constraints that cannot hold together:\n")
+            _table([(item.source, item.bound, item.text) for item in conflict.items], out)
+            if conflict.relaxation is not None:
+                out.write(f"smallest single relaxation: {conflict.relaxation.text}\n")
+        return EXIT_INFEASIBLE
+    qsp = result.qsp
+    episodes_at = {}
+    for episode in qsp.episodes:
+        args_text = " ".join(str(getattr(a, "name", a)) for a in episode.args)
+        episodes_at.setdefault(episode.start, []).append(f"starts ({episode.activity} {args_text})")
+        episodes_at.setdefault(episode.end, []).append(f"ends ({episode.activity} {args_text})")
+    out.write(f"{qsp.program}: planned, {len(qsp.episodes)} activities, "
+              f"{len(qsp.causal_links)} causal links, "
+              f"{sum(c.kind == 'threat' for c in qsp.constraints)} threat orderings\n")
+    rows = [("event", "earliest", "latest", "activities")]
+    for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest, int(e.id[1:]))):
+        rows.append((event.id, _time(event.earliest), _time(event.latest),
+                     "; ".join(episodes_at.get(event.id, [])) or event.name))
+    _table(rows, out)
+    if qsp.choices:
+        out.write("choices: " + ", ".join(f"choice {c.choice} -> alternative {c.alternative + 1}"
+                                          f" ({c.source})" for c in qsp.choices) + "\n")
+    return EXIT_OK
+
+
+def _network(args: argparse.Namespace, session, out: TextIO) -> int:
+    report = session.check_network(args.file)
+    network = report.network
+    if args.json:
+        json.dump({"file": network.file, "format": network.format,
+                   "events": len(network.events), "links": len(network.links),
+                   "contingent_links": len(network.contingent_links),
+                   "guarded": network.guarded, "consistent": report.consistent,
+                   "strongly_controllable": report.strongly_controllable,
+                   "dynamically_controllable": report.dynamically_controllable,
+                   "conflict": list(report.conflict), "reasons": list(report.reasons)},
+                  out, indent=2)
+        out.write("\n")
+        return EXIT_OK
+
+    def verdict(value: bool | None) -> str:
+        return "n/a (no contingent link)" if value is None else ("yes" if value else "no")
+
+    out.write(f"{os.path.basename(network.file)}: {network.format}, {len(network.events)} "
+              f"events, {len(network.links)} links ({len(network.contingent_links)} "
+              f"contingent)" + (", guarded links all taken as active" if network.guarded
+                                else "") + "\n")
+    _table([("consistent", "yes" if report.consistent else "no"),
+            ("strongly controllable", verdict(report.strongly_controllable)),
+            ("dynamically controllable", verdict(report.dynamically_controllable))], out)
+    for reason in report.reasons:
+        out.write(f"why: {reason}\n")
+    return EXIT_OK
+
+
+def _table(rows: list[tuple[str, ...]], out: TextIO, indent: str = "  ") -> None:
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    for row in rows:
+        out.write(indent + "  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() + "\n")
+
+
+def _world(args: argparse.Namespace, session, out: TextIO) -> int:
+    target = args.target
+    if target[:1] == ["export"]:
+        if len(target) != 3 or args.json:
+            print("groundplan world: usage: groundplan world export NAME FILE", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        path = session.export_world(target[1], target[2])
+        out.write(f"wrote {path}\n")
+        return EXIT_OK
+    if len(target) > 1:
+        print("groundplan world: give one world name or file (or: world export NAME FILE)",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    name = target[0] if target else "office"
+    d = session.describe_world(name)
+    if args.json:
+        json.dump({"mesh_faces": d.mesh_faces, "layers": dict(d.layers),
+                   "rooms": [{"id": r.symbol, "type": r.type} for r in d.rooms],
+                   "objects_by_class": dict(d.objects_by_class),
+                   "limitations": [{"missing": lim.missing,
+                                    "removes": [c.name.lower() for c in lim.removes]}
+                                   for lim in d.limitations]}, out, indent=2)
+        out.write("\n")
+        return EXIT_OK
+    layers = ", ".join(f"{n:,} {k if n != 1 else k.rstrip('s')}" for k, n in d.layers.items())
+    out.write(f"{os.path.basename(name)}: {layers}; mesh {d.mesh_faces:,} faces\n")
+    if d.rooms:
+        out.write("rooms:\n")
+        _table([(r.symbol, r.name, r.type, r.explanation.split(": ", 1)[-1]) for r in d.rooms],
+               out)
+    if d.objects_by_class:
+        out.write("objects by class:\n")
+        _table([(c, str(n)) for c, n in d.objects_by_class.items()], out)
+    for lim in d.limitations:
+        out.write(f"cannot: {lim}\n")
+    for note in d.notes:
+        out.write(f"note: {note}\n")
+    return EXIT_OK
+
+
+def _query(args: argparse.Namespace, session, out: TextIO) -> int:
+    from engine.dsg import symbol
+
+    a = session.ask(args.text, args.world)
+    if args.json:
+        json.dump({"answer": a.sentence, "value": a.value, "objects": [
+            {"id": f.symbol, "name": f.name, "class": f.cls,
+             "room": None if f.room is None else symbol(f.room), "room_type": f.room_type,
+             "position": [round(v, 6) for v in f.position]} for f in a.objects]},
+            out, indent=2)
+        out.write("\n")
+        return EXIT_OK
+    out.write(a.sentence + "\n")
+    if a.objects:
+        near = any(f.distance is not None for f in a.objects)
+        rows = [("id", "name", "class", "room", "room type", "place", "position")
+                + (("distance",) if near else ())]
+        for f in a.objects:
+            x, y, z = f.position
+            rows.append((f.symbol, f.name, f.cls, "-" if f.room is None else symbol(f.room),
+                         f.room_type or "-", "-" if f.place is None else symbol(f.place),
+                         f"({x:.2f}, {y:.2f}, {z:.2f})")
+                        + ((f"{f.distance:.2f} m",) if near else ()))
+        _table(rows, out)
     return EXIT_OK
 
 
