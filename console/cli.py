@@ -84,6 +84,24 @@ def _build_parser() -> argparse.ArgumentParser:
                        help="a built-in world (default office) or a spark-dsg file")
     query.add_argument("--json", action="store_true", help="print one JSON document")
     query.set_defaults(handler=_query)
+
+    mission = commands.add_parser("mission", help="the whole pipeline for a one-line mission")
+    mission.add_argument("command", metavar="COMMAND",
+                         help='e.g. \'["robot", "move-and-water", "plant", "hallway", (0,3600)]\'')
+    mission.add_argument("--world", default="office", metavar="NAME|FILE",
+                         help="a built-in world (default office) or a spark-dsg file")
+    mission.add_argument("--domain", metavar="FILE", help="the RMPL domain (default: the office's)")
+    mission.add_argument("--vehicles", metavar="FILE",
+                         help="the vehicles file (default: the office's)")
+    mission.add_argument("--out", metavar="DIR", help="where to write (default: a new ./runs/ folder)")
+    mission.add_argument("--until", choices=["plan", "model"], default="model",
+                         help="stop after the plan or after the executive model (default)")
+    mission.add_argument("--order", choices=["shortest", "as-found"], default="shortest",
+                         help="the order of the targets in main (default: the shortest tour)")
+    mission.add_argument("--delta", type=float, default=0.5, metavar="M",
+                         help="how far interest regions reach beyond a target, in metres")
+    mission.add_argument("--json", action="store_true", help="print one JSON document")
+    mission.set_defaults(handler=_mission)
     return parser
 
 
@@ -173,6 +191,9 @@ def _plan(args: argparse.Namespace, session, out: TextIO) -> int:
         out.write(f"{args.program}: {verdict}\n")
         if conflict is not None:
             out.write(conflict.explanation + "\n")
+            if conflict.details:
+                out.write(f"why: {conflict.details[0]}\n")
+                out.writelines(f"  {line}\n" for line in conflict.details[1:])
             out.write("constraints that cannot hold together:\n")
             _table([(item.source, item.bound, item.text) for item in conflict.items], out)
             if conflict.relaxation is not None:
@@ -299,6 +320,77 @@ def _query(args: argparse.Namespace, session, out: TextIO) -> int:
                         + ((f"{f.distance:.2f} m",) if near else ()))
         _table(rows, out)
     return EXIT_OK
+
+
+def _mission(args: argparse.Namespace, session, out: TextIO) -> int:
+    from engine.dsg import symbol
+    from engine.qsp import PlanStatus
+    from engine.session import Stage
+    from engine.translate import TourOrder
+
+    run = session.mission(args.command, world=args.world, domain=args.domain,
+                          vehicles=args.vehicles, out=args.out, until=Stage(args.until),
+                          order=TourOrder(args.order), delta=args.delta)
+    problem, result, model = run.problem, run.plan, run.model
+    feasible = result.status is PlanStatus.OK
+    if args.json:
+        document = {
+            "status": "ok" if feasible else "infeasible",
+            "targets": [{"id": symbol(t.id), "name": t.name, "place": symbol(t.place),
+                         "place_id": t.place} for t in problem.targets],
+            "files": {name: str(path) for name, path in run.files.items()},
+            "tour_length_m": round(problem.tour_length, 3),
+            "mesh_faces": model.mesh_faces if model else None,
+            "filtered_faces": model.filtered_faces if model else None,
+            "obstacles": len(model.obstacles) if model else None,
+            "interest_regions": len(model.interest_regions) if model else None,
+            "warnings": list(model.warnings) if model else [],
+        }
+        if not feasible and result.conflict is not None:
+            document["conflict"] = result.to_json().get("conflict")
+        json.dump(document, out, indent=2)
+        out.write("\n")
+        return EXIT_OK if feasible else EXIT_INFEASIBLE
+
+    verified = run.verified
+    program = verified.program
+    out.write(f"verified: {program.name} ({' '.join(program.parameters)}) for "
+              f"{verified.agent_class} and {verified.target_class}\n")
+    out.write(f"targets: {len(problem.targets)}, in the {problem.order.value} order, "
+              f"{problem.tour_length:.1f} m from the start {symbol(problem.start_place)}\n")
+    rows = [("name", "object", "place", "room", "leg", "at least")]
+    for target, leg, lower in zip(problem.targets, problem.legs, problem.move_lower_bounds):
+        rows.append((target.name, symbol(target.id), symbol(target.place),
+                     "-" if target.room is None else symbol(target.room), f"{leg:.1f} m",
+                     f"{lower:g} s"))
+    _table(rows, out)
+    for reason in problem.skipped:
+        out.write(f"skipped: {reason}\n")
+    if feasible:
+        qsp = result.qsp
+        end = max(qsp.events, key=lambda e: e.earliest)
+        out.write(f"plan: ok, {len(qsp.episodes)} activities, {len(qsp.causal_links)} causal "
+                  f"links; the mission can end from {_time(end.earliest)} s\n")
+    else:
+        out.write("plan: infeasible\n")
+        speed = run.vehicles[0].top_speed
+        out.write(f"the tour is {problem.tour_length:.1f} m, {problem.tour_length / speed:.1f} s "
+                  f"of driving at {speed:.2f} m/s; with the rest of each call the mission "
+                  f"needs at least {sum(problem.move_lower_bounds):g} s and allows "
+                  f"{_time(run.command.upper)} s\n")
+        if result.conflict is not None:
+            out.write(result.conflict.explanation + "\n")
+            if result.conflict.relaxation is not None:
+                out.write(f"smallest single relaxation: {result.conflict.relaxation.text}\n")
+    if model is not None:
+        out.write(f"model: {len(model.obstacles)} obstacles from the {model.obstacle_source}"
+                  + (f" ({model.filtered_faces:,} of {model.mesh_faces:,} faces kept)"
+                     if model.mesh_faces else "")
+                  + f", {len(model.interest_regions)} interest regions\n")
+        for warning in model.warnings:
+            out.write(f"warning: {warning}\n")
+    out.write(f"wrote {run.out}: {', '.join(run.files)}\n")
+    return EXIT_OK if feasible else EXIT_INFEASIBLE
 
 
 def _internal_error(error: BaseException) -> int:

@@ -18,6 +18,7 @@ __all__ = [
     "project_triangles",
     "obstacle_polygons",
     "obstacles_from_boxes",
+    "fill_narrow_holes",
     "interest_region",
     "standing_room",
 ]
@@ -159,13 +160,36 @@ def obstacle_polygons(triangles: np.ndarray, thickness: float = 0.02,
     pieces.append(shapely.polygons(np.stack(
         [starts + offset, ends + offset, ends - offset, starts - offset, starts + offset], axis=1)))
 
-    return _parts(shapely.union_all(np.concatenate(pieces)))
+    merged = shapely.union_all(np.concatenate(pieces))
+    # Tessellation leaves runs of collinear vertices along every wall; they carry no shape.
+    return _parts(shapely.simplify(merged, resolution, preserve_topology=True))
 
 
 def _parts(geometry) -> tuple[Polygon, ...]:
     parts = [g for g in getattr(geometry, "geoms", [geometry])
              if isinstance(g, Polygon) and g.area > 0]
     return tuple(sorted(parts, key=lambda p: -p.area))
+
+
+def fill_narrow_holes(obstacles: tuple[Polygon, ...], radius: float) -> tuple[Polygon, ...]:
+    """Fill the holes of obstacles that a disc of ``radius`` cannot fit in.
+
+    The inside of a wall (its two faces project to two strips) or of a tall cupboard is a hole in
+    the merged polygon, but no robot can be there; keeping it would only add vertices and
+    invite a trajectory into it.
+
+    >>> ring = shapely.box(0, 0, 4, 1).difference(shapely.box(0.1, 0.1, 3.9, 0.9))
+    >>> [len(p.interiors) for p in fill_narrow_holes((ring,), 0.45)]
+    [0]
+    >>> [len(p.interiors) for p in fill_narrow_holes((ring,), 0.3)]
+    [1]
+    """
+    filled = []
+    for obstacle in obstacles:
+        holes = [h for h in obstacle.interiors if not Polygon(h).buffer(-radius).is_empty]
+        filled.append(Polygon(obstacle.exterior, holes) if len(holes) != len(obstacle.interiors)
+                      else obstacle)
+    return tuple(filled)
 
 
 def obstacles_from_boxes(box_min: np.ndarray, box_max: np.ndarray, height: float,

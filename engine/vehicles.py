@@ -39,6 +39,9 @@ class Vehicle:
         The vehicle's height in metres: faces above it are not obstacles.
     rmpl_vars
         The RMPL attributes this vehicle's position stands for, such as ``robot1.location``.
+    start
+        Where the vehicle starts, (x, y) in metres, when the file says; a scene graph without an
+        agent layer needs it.
     """
 
     name: str
@@ -47,6 +50,7 @@ class Vehicle:
     bounding_box: float
     height: float
     rmpl_vars: tuple[str, ...]
+    start: tuple[float, float] | None = None
 
     @property
     def top_speed(self) -> float:
@@ -101,6 +105,12 @@ def load_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
             raise VehiclesError(f"{where} lacks {', '.join(missing)}")
         rmpl_vars = entry.get("rmpl_vars", ())
         rmpl_vars = (rmpl_vars,) if isinstance(rmpl_vars, str) else tuple(map(str, rmpl_vars))
+        start = entry.get("start")
+        if start is not None:
+            array = np.asarray(start, dtype=float) if isinstance(start, list) else None
+            if array is None or array.shape != (2,) or not np.isfinite(array).all():
+                raise VehiclesError(f"{where}: start must be [x, y] in metres, not {start!r}")
+            start = (float(array[0]), float(array[1]))
         vehicles.append(Vehicle(
             name=str(entry.get("name", key)),
             accel_bounds=_bounds(entry["accel_bounds"], f"{where}: accel_bounds"),
@@ -108,6 +118,7 @@ def load_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
             bounding_box=_positive(entry["bounding_box"], f"{where}: bounding_box"),
             height=_positive(entry["height"], f"{where}: height"),
             rmpl_vars=rmpl_vars,
+            start=start,
         ))
     if not vehicles:
         raise VehiclesError(f"{path}: the 'vehicles:' mapping is empty")
@@ -129,4 +140,5 @@ def vehicles_to_data(vehicles: tuple[Vehicle, ...]) -> dict[str, Any]:
         "name": v.name,
         "rmpl_vars": v.rmpl_vars[0] if len(v.rmpl_vars) == 1 else list(v.rmpl_vars),
         "velocity_bounds": v.velocity_bounds.astype(float).tolist(),
+        **({"start": list(v.start)} if v.start is not None else {}),
     } for v in vehicles}}

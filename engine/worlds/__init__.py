@@ -16,7 +16,7 @@ from engine.dsg import SceneGraph, SceneGraphError
 from engine.worlds import builder
 
 __all__ = ["WORLDS", "world_names", "cache_dir", "world_key", "cache_path", "load_world",
-           "open_scene", "rules_path", "floor_plan_path"]
+           "open_scene", "rules_path", "floor_plan_path", "domain_path", "vehicles_path"]
 
 WORLDS = Path(__file__).parent
 
@@ -38,6 +38,16 @@ def floor_plan_path(name: str) -> Path:
 def rules_path(name: str) -> Path:
     """The room-classification rules kept beside a world (``rooms.yaml``)."""
     return WORLDS / name / "rooms.yaml"
+
+
+def domain_path(name: str = "office") -> Path:
+    """The RMPL domain (the prior knowledge) shipped with a built-in world."""
+    return WORLDS / name / "domain.rmpl"
+
+
+def vehicles_path(name: str = "office") -> Path:
+    """The vehicles file shipped with a built-in world."""
+    return WORLDS / name / "vehicles.yaml"
 
 
 def cache_dir() -> Path:

@@ -1,0 +1,137 @@
+"""The executive's model of a mission: vehicles, obstacles, interest regions, start, map bounds.
+
+Owns the ExecutiveModel type and its two renderings: the YAML file the executive reads
+(docs/formats.md) and the map picture (thesis figure 4.4). It computes no geometry (that is
+engine.geometry, driven by engine.translate) and writes files atomically.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from shapely.geometry import Polygon
+
+from engine.dsg import symbol
+from engine.files import write_atomic
+from engine.vehicles import Vehicle, vehicles_to_data
+
+__all__ = ["InterestRegion", "ExecutiveModel", "model_to_data", "write_model", "write_map"]
+
+
+@dataclass(frozen=True)
+class InterestRegion:
+    """Where the agent may stand to act on one target: its box grown by delta, in 2D."""
+
+    name: str
+    object_id: int
+    polygon: Polygon
+    standing_area: float
+
+
+@dataclass(frozen=True)
+class ExecutiveModel:
+    """Everything the executive needs about the world for one mission.
+
+    ``obstacle_source`` says where the obstacles came from ("mesh" or "bounding boxes");
+    ``warnings`` what the model could not do well (no mesh, a region with no room to stand).
+    """
+
+    vehicles: tuple[Vehicle, ...]
+    obstacles: tuple[Polygon, ...]
+    obstacle_source: str
+    interest_regions: tuple[InterestRegion, ...]
+    start: tuple[float, float]
+    bounds: tuple[float, float, float, float]
+    mesh_faces: int
+    filtered_faces: int
+    delta: float
+    warnings: tuple[str, ...] = ()
+
+
+def _ring(coordinates) -> list[list[float]]:
+    return [[round(float(x), 3), round(float(y), 3)] for x, y in list(coordinates)[:-1]]
+
+
+def model_to_data(model: ExecutiveModel) -> dict:
+    """The model as plain data in the layout of ``executive-model.yaml``."""
+    data = vehicles_to_data(model.vehicles)
+    data.update({
+        "start": {v.name: [round(model.start[0], 3), round(model.start[1], 3)]
+                  for v in model.vehicles},
+        "map_bounds": [round(b, 3) for b in model.bounds],
+        "obstacle_source": model.obstacle_source,
+        "obstacles": [{"exterior": _ring(o.exterior.coords),
+                       **({"holes": [_ring(h.coords) for h in o.interiors]} if o.interiors
+                          else {})}
+                      for o in model.obstacles],
+        "interest_regions": [{"name": r.name, "object": symbol(r.object_id),
+                              "object_id": r.object_id, "polygon": _ring(r.polygon.exterior.coords),
+                              "standing_area": round(r.standing_area, 3)}
+                             for r in model.interest_regions],
+        "interest_region_delta": model.delta,
+    })
+    return data
+
+
+def write_model(model: ExecutiveModel, path: Path) -> Path:
+    """Write ``executive-model.yaml``."""
+    text = ("# The executive's model of one mission, written by groundplan (docs/formats.md).\n"
+            + yaml.safe_dump(model_to_data(model), sort_keys=False, default_flow_style=None,
+                             width=100))
+    return write_atomic(path, text.encode())
+
+
+def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
+    """Draw the model like the thesis' figure 4.4: obstacles black, interest regions green, the
+    start pink, axes in metres, a legend."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+    from matplotlib.path import Path as PlotPath
+    from matplotlib.patches import PathPatch
+
+    def patch(polygon: Polygon, **style) -> PathPatch:
+        rings = [np.asarray(polygon.exterior.coords)] + [np.asarray(r.coords)
+                                                         for r in polygon.interiors]
+        vertices = np.concatenate(rings)
+        codes = np.concatenate([[PlotPath.MOVETO] + [PlotPath.LINETO] * (len(r) - 2)
+                                + [PlotPath.CLOSEPOLY] for r in rings])
+        return PathPatch(PlotPath(vertices, codes), **style)
+
+    x0, y0, x1, y1 = model.bounds
+    width = 10.0
+    figure = Figure(figsize=(width, max(3.0, width * (y1 - y0) / max(x1 - x0, 1e-6)) + 0.8),
+                    dpi=120)
+    axes = figure.add_subplot()
+    for obstacle in model.obstacles:
+        axes.add_patch(patch(obstacle, facecolor="black", edgecolor="black", linewidth=0.3))
+    for region in model.interest_regions:
+        axes.add_patch(patch(region.polygon, facecolor="#2ca02c", edgecolor="#1a6e1a",
+                             alpha=0.55, linewidth=0.8))
+        cx, cy = region.polygon.centroid.coords[0]
+        axes.annotate(region.name, (cx, cy), xytext=(0, 9), textcoords="offset points",
+                      ha="center", fontsize=7, color="#1a6e1a")
+    axes.plot(*model.start, marker="o", markersize=9, color="#ff69b4", markeredgecolor="black",
+              linestyle="none")
+    axes.set_xlim(x0, x1)
+    axes.set_ylim(y0, y1)
+    axes.set_aspect("equal")
+    axes.set_xlabel("x (m)")
+    axes.set_ylabel("y (m)")
+    axes.set_title(title or f"{len(model.obstacles)} obstacles from the {model.obstacle_source}, "
+                            f"{len(model.interest_regions)} interest regions", fontsize=10)
+    axes.legend(handles=[Patch(facecolor="black", label="obstacles"),
+                         Patch(facecolor="#2ca02c", alpha=0.55, label="interest regions"),
+                         axes.lines[-1]],
+                labels=["obstacles", "interest regions", "start"], loc="upper left",
+                bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    return write_atomic(path, buffer.getvalue())
