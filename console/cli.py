@@ -162,12 +162,17 @@ def _bench(args: argparse.Namespace, session, out: TextIO) -> int:
         rows.append((
             r.name, r.size, f"{r.median_s * 1000:.1f} ms", r.baseline or "-",
             "-" if r.baseline_median_s is None else f"{r.baseline_median_s * 1000:.1f} ms",
-            "-" if r.ratio is None else f"{r.ratio:.1f}x",
+            "-" if r.ratio is None else _ratio(r.ratio),
         ))
-    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
-    for row in rows:
-        out.write("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() + "\n")
+    _table(rows, out, indent="")
     return EXIT_OK
+
+
+def _ratio(ratio: float) -> str:
+    """Ours over the baseline's time, and how many times faster or slower that is."""
+    if ratio < 1:
+        return f"{ratio:.3g}x ({1 / ratio:.0f}x faster)"
+    return f"{ratio:.3g}x"
 
 
 def _time(value: float | None) -> str:

@@ -1,0 +1,106 @@
+"""`groundplan mission`: the files it writes, its JSON, and its exit codes."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from console.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, main
+from engine import worlds
+from engine.dsg import save_scene_graph
+from engine.worlds import builder
+from grammar.parse import parse_file
+
+THESIS = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+
+
+@pytest.fixture(scope="module")
+def office_file(tmp_path_factory) -> Path:
+    """The office, coarsely meshed, as a spark-dsg file: the mission reads it like any world."""
+    plan = builder.read_floor_plan(worlds.floor_plan_path("office"))
+    path = tmp_path_factory.mktemp("world") / "office.sparkdsg"
+    save_scene_graph(builder.build(plan.coarser(floor_cell=1.0, wall_cell=1.0)), path)
+    return path
+
+
+def run(*argv: str) -> tuple[int, str]:
+    out = io.StringIO()
+    return main(list(argv), out=out), out.getvalue()
+
+
+def test_the_thesis_mission_writes_every_file(office_file, tmp_path):
+    code, out = run("mission", THESIS, "--world", str(office_file), "--out", str(tmp_path))
+    assert code == EXIT_OK
+    assert out.splitlines()[0] == "verified: move-and-water (robot plant) for robot and plant"
+    assert "targets: 6, in the shortest order" in out and "plan: ok" in out
+    assert {p.name for p in tmp_path.iterdir()} == {
+        "initial-state.rmpl", "main.rmpl", "qsp.json", "executive-model.yaml", "map.png"}
+    assert parse_file(tmp_path / "main.rmpl").control_programs[0].name == "main"
+    assert len(parse_file(tmp_path / "initial-state.rmpl").initial_states[0].objects) == 7
+    assert json.loads((tmp_path / "qsp.json").read_text())["status"] == "ok"
+    model = yaml.safe_load((tmp_path / "executive-model.yaml").read_text())
+    assert set(model["vehicles"]["robot1"]) >= {"accel_bounds", "velocity_bounds",
+                                                 "bounding_box", "name", "rmpl_vars"}
+    assert len(model["interest_regions"]) == 6 and model["obstacles"]
+    assert model["start"] == {"robot1": [2.5, 15.0]}
+    assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_mission_json_has_the_documented_keys(office_file, tmp_path):
+    code, out = run("mission", THESIS, "--world", str(office_file), "--out", str(tmp_path),
+                    "--json")
+    assert code == EXIT_OK
+    document = json.loads(out)
+    assert {"status", "targets", "files", "mesh_faces", "filtered_faces", "obstacles",
+            "interest_regions"} <= set(document)
+    assert document["status"] == "ok" and len(document["targets"]) == 6
+    assert set(document["targets"][0]) >= {"id", "name", "place"}
+    assert document["filtered_faces"] < document["mesh_faces"]
+
+
+def test_until_plan_stops_before_the_model(office_file, tmp_path):
+    code, _ = run("mission", THESIS, "--world", str(office_file), "--out", str(tmp_path),
+                  "--until", "plan")
+    assert code == EXIT_OK
+    assert {p.name for p in tmp_path.iterdir()} == {"initial-state.rmpl", "main.rmpl", "qsp.json"}
+
+
+def test_an_impossible_deadline_exits_1_with_the_conflict_in_metres_and_seconds(office_file,
+                                                                              tmp_path):
+    command = THESIS.replace("(0,3600)", "(0,20)")
+    code, out = run("mission", command, "--world", str(office_file), "--out", str(tmp_path))
+    assert code == EXIT_INFEASIBLE
+    assert "plan: infeasible" in out and " m, " in out and "s of driving at 2.83 m/s" in out
+    assert f"{tmp_path / 'main.rmpl'}:" in out
+    code, out = run("mission", command, "--world", str(office_file), "--out", str(tmp_path),
+                    "--json")
+    document = json.loads(out)
+    assert code == EXIT_INFEASIBLE and document["status"] == "infeasible" and document["conflict"]
+
+
+def test_a_mission_the_domain_cannot_do_exits_2_with_the_reason(office_file, tmp_path, capsys):
+    code, _ = run("mission", THESIS.replace('"plant"', '"trashcan"'), "--world",
+                  str(office_file), "--out", str(tmp_path))
+    assert code == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "a trashcan cannot be watered: move-and-water takes a plant" in err and "^" in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_malformed_command_exits_2(capsys):
+    assert run("mission", '["robot", "move-and-water"]')[0] == EXIT_BAD_INPUT
+    assert "a mission has 5 elements, not 2" in capsys.readouterr().err
+
+
+def test_an_input_is_never_overwritten(office_file, tmp_path, capsys):
+    domain = tmp_path / "main.rmpl"
+    domain.write_text(worlds.domain_path().read_text())
+    before = domain.read_text()
+    code, _ = run("mission", THESIS, "--world", str(office_file), "--domain", str(domain),
+                  "--out", str(tmp_path))
+    assert code == EXIT_BAD_INPUT and domain.read_text() == before
+    assert "refusing to overwrite an input" in capsys.readouterr().err
