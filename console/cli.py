@@ -349,7 +349,7 @@ def _mission(args: argparse.Namespace, session, out: TextIO) -> int:
             "filtered_faces": model.filtered_faces if model else None,
             "obstacles": len(model.obstacles) if model else None,
             "interest_regions": len(model.interest_regions) if model else None,
-            "warnings": list(model.warnings) if model else [],
+            "warnings": list(problem.warnings) + (list(model.warnings) if model else []),
         }
         if not feasible and result.conflict is not None:
             document["conflict"] = result.to_json().get("conflict")
@@ -371,6 +371,8 @@ def _mission(args: argparse.Namespace, session, out: TextIO) -> int:
     _table(rows, out)
     for reason in problem.skipped:
         out.write(f"skipped: {reason}\n")
+    for warning in problem.warnings:
+        out.write(f"warning: {warning}\n")
     if feasible:
         qsp = result.qsp
         end = max(qsp.events, key=lambda e: e.earliest)

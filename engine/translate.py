@@ -30,7 +30,7 @@ from engine.executive_model import ExecutiveModel, InterestRegion
 from engine.geometry import (fill_narrow_holes, interest_region, obstacle_polygons,
                              obstacles_from_boxes, project_triangles, relevant_faces,
                              standing_room)
-from engine.query import SceneIndex, plural, singular
+from engine.query import CLASS_SYNONYMS, SceneIndex, plural, singular
 from engine.vehicles import Vehicle
 
 __all__ = [
@@ -403,6 +403,7 @@ class PlannerProblem:
     legs: tuple[float, ...]
     move_lower_bounds: tuple[float, ...]
     skipped: tuple[str, ...]
+    warnings: tuple[str, ...] = ()
 
     @property
     def tour_length(self) -> float:
@@ -411,6 +412,10 @@ class PlannerProblem:
     @property
     def program(self) -> ast.Program:
         return ast.Program((self.initial_state, self.main), "<generated>")
+
+
+# How far (m) a vehicle's start may be from the nearest place before it looks like a mistake.
+_START_TOLERANCE = 2.0
 
 
 def _rmpl_name(text: str, taken: set[str]) -> str:
@@ -475,10 +480,16 @@ def _slot_initarg(domain: Domain, cls: str, accessor: str) -> str | None:
     return slot.initarg if slot is not None else None
 
 
+def _scene_classes(index: SceneIndex, domain_class: str) -> tuple[str, ...]:
+    """The scene's class names that stand for a domain class: itself, a synonym, a plural."""
+    return tuple(sorted(cls for cls in index.by_class
+                        if domain_class in (cls, CLASS_SYNONYMS.get(cls), *singular(cls))))
+
+
 def _no_targets(verified: VerifiedMission, index: SceneIndex, room_type: str | None) -> str:
     cls = verified.target_class
     rooms = index.rooms_by_type.get(room_type, ()) if room_type else ()
-    found = index.by_class.get(cls, ())
+    found = [node for name in _scene_classes(index, cls) for node in index.by_class[name]]
     where: dict[str, int] = {}
     for node in found:
         room = index.room_of.get(node)
@@ -488,8 +499,14 @@ def _no_targets(verified: VerifiedMission, index: SceneIndex, room_type: str | N
     if room_type:
         parts.append(f"{plural(room_type, len(rooms))}: " + (", ".join(symbol(r) for r in rooms)
                                                              or "none in this scene"))
-    parts.append(f"{plural(cls)} are in: " + (", ".join(f"{k} ({n})" for k, n in sorted(where.items()))
-                                             or "no room: the scene has none"))
+    if where:
+        parts.append(f"{plural(cls)} are in: "
+                     + ", ".join(f"{k} ({n})" for k, n in sorted(where.items())))
+    else:
+        classes = sorted(index.by_class)
+        parts.append(f"the scene has no {cls} at all; its classes: "
+                     + (", ".join(classes[:12]) + (", ..." if len(classes) > 12 else "")
+                        if classes else "none"))
     return "; ".join(parts)
 
 
@@ -525,7 +542,8 @@ def planner_domain(verified: VerifiedMission, index: SceneIndex, domain: Domain,
                         f"the scene has no room of type {command.room.text}",
                         "room types here: " + (", ".join(known) or "none"))
         rooms = index.rooms_by_type[room_type]
-    found = index.objects(verified.target_class, rooms)
+    found = tuple(sorted({node for cls in _scene_classes(index, verified.target_class)
+                          for node in index.objects(cls, rooms)}))
     if not found:
         where = f" in any {room_type}" if room_type else ""
         raise _fail(NoTargetsError, command, command.target,
@@ -539,6 +557,12 @@ def planner_domain(verified: VerifiedMission, index: SceneIndex, domain: Domain,
         raise GroundingError("the scene graph has no places: targets cannot be mapped to "
                              "locations the planner can use")
     start_place = _nearest_place(scene, places, np.asarray(vehicle.start, dtype=float))
+    warnings = []
+    gap = float(np.linalg.norm(np.asarray(scene.nodes[start_place].position[:2])
+                               - np.asarray(vehicle.start)))
+    if gap > _START_TOLERANCE:
+        warnings.append(f"{vehicle.name}'s start {vehicle.start} is {gap:.1f} m from the nearest "
+                        f"place {symbol(start_place)}: is the vehicles file for this scene?")
 
     taken = {vehicle.name}
     targets, skipped = [], []
@@ -574,7 +598,7 @@ def planner_domain(verified: VerifiedMission, index: SceneIndex, domain: Domain,
     initial_state = _initial_state(verified, domain, vehicle, start_place, ordered)
     main = _main(verified, vehicle.name, ordered, lower_bounds)
     return PlannerProblem(initial_state, main, vehicle.name, start_place, tuple(ordered), order,
-                          legs, lower_bounds, tuple(skipped))
+                          legs, lower_bounds, tuple(skipped), tuple(warnings))
 
 
 def _moves(program: ast.ControlProgram) -> bool:
