@@ -167,7 +167,9 @@ class SceneGraph:
     """A scene graph: nodes by id, containment (parent -> child), adjacency within layers, a mesh.
 
     Build one with :func:`from_spark` or :func:`load_scene_graph`; it never changes afterwards.
-    ``labelspaces`` maps (layer, partition) to {label: name}; ``notes`` are what spark-dsg said
+    ``agents`` maps the latest node of each agent trajectory (layer 2, a partition other than 0)
+    to its position: where that robot is now. ``labelspaces`` maps (layer, partition) to
+    {label: name}; ``notes`` are what spark-dsg said
     while reading (e.g. an outdated encoding); ``source`` is the file it came from, if any.
     """
 
@@ -178,6 +180,7 @@ class SceneGraph:
     labelspaces: Mapping[tuple[int, int], Mapping[int, str]]
     source: Path | None = None
     notes: tuple[str, ...] = ()
+    agents: Mapping[int, tuple[float, float, float]] = field(default_factory=dict)
     _by_layer: dict[Layer, tuple[int, ...]] = field(init=False, repr=False)
     _room_of: dict[int, int] = field(init=False, repr=False)
 
@@ -478,9 +481,13 @@ def from_spark(graph: spark_dsg.DynamicSceneGraph, *, source: Path | None = None
         raise SceneGraphError(f"{where}the objects layer (2) is missing or empty: "
                               f"a scene graph needs objects to answer anything")
     unnamed: dict[str, int] = {}
+    agents: dict[int, tuple[float, float, float]] = {}
     for layer in layers:
         kept = _LAYERS_READ.get(layer.id, ())
         partition = int(layer.partition)
+        if layer.id == Layer.OBJECTS and partition != 0 and layer.num_nodes():
+            latest = max(layer.nodes, key=lambda n: (n.attributes.timestamp, n.id.category_id))
+            agents[int(latest.id.value)] = _position(latest.attributes)
         if kept is not None and partition not in kept:
             continue
         names = dict(graph.get_labelspace(layer.id, partition).labels_to_names)
@@ -530,7 +537,7 @@ def from_spark(graph: spark_dsg.DynamicSceneGraph, *, source: Path | None = None
             np.asarray(graph.mesh.get_faces()).T.astype(np.int64)),
             np.ascontiguousarray(raw[3:6].T) if raw.shape[0] >= 6
             else np.zeros((raw.shape[1], 3)))
-    return SceneGraph(nodes, containment, adjacency, mesh, labelspaces, source, notes)
+    return SceneGraph(nodes, containment, adjacency, mesh, labelspaces, source, notes, agents)
 
 
 def to_spark(scene: SceneGraph) -> spark_dsg.DynamicSceneGraph:

@@ -214,7 +214,7 @@ class Session:
                                          (json.dumps(result.to_json(), indent=2) + "\n").encode())
         model = None
         if until is Stage.MODEL and result.qsp is not None:
-            model = executive_domain(verified, index, fleet, problem.targets, delta=delta)
+            model = executive_domain(verified, index, fleet, problem, delta=delta)
             files["executive-model.yaml"] = write_model(model, folder / "executive-model.yaml")
             files["map.png"] = write_map(model, folder / "map.png", command.source)
         return MissionRun(command, verified, problem, result, model, fleet, folder, files)

@@ -222,7 +222,7 @@ def test_a_vehicle_without_a_start_cannot_be_grounded(index):
 def test_interest_regions_contain_their_objects_and_obstacles_come_from_the_mesh(index):
     verified = verify(mission(), DOMAIN)
     problem = planner_domain(verified, index, DOMAIN, ROBOT)
-    model = executive_domain(verified, index, (ROBOT,), problem.targets, delta=0.5)
+    model = executive_domain(verified, index, (ROBOT,), problem, delta=0.5)
     assert model.obstacle_source == "mesh" and model.obstacles
     assert 0 < model.filtered_faces < model.mesh_faces == len(index.scene.mesh.faces)
     for region, target in zip(model.interest_regions, problem.targets):
@@ -240,7 +240,7 @@ def test_without_a_mesh_obstacles_come_from_boxes_with_a_warning(index):
     bare = SceneIndex(dataclasses.replace(index.scene, mesh=None))
     verified = verify(mission(), DOMAIN)
     problem = planner_domain(verified, bare, DOMAIN, ROBOT)
-    model = executive_domain(verified, bare, (ROBOT,), problem.targets)
+    model = executive_domain(verified, bare, (ROBOT,), problem)
     assert model.obstacle_source == "bounding boxes" and model.obstacles
     assert model.mesh_faces == 0
     assert any("no mesh" in w and "walls are missing" in w for w in model.warnings)
@@ -249,5 +249,5 @@ def test_without_a_mesh_obstacles_come_from_boxes_with_a_warning(index):
 def test_a_region_with_no_room_to_stand_is_warned_about(index):
     verified = verify(mission(), DOMAIN)
     problem = planner_domain(verified, index, DOMAIN, ROBOT)
-    model = executive_domain(verified, index, (ROBOT,), problem.targets, delta=0.05)
+    model = executive_domain(verified, index, (ROBOT,), problem, delta=0.05)
     assert any("no free space" in w for w in model.warnings)

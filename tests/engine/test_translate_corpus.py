@@ -22,7 +22,7 @@ def test_b45_trash_in_hallways_runs_to_a_model_built_from_boxes(corpus: Path, tm
     assert run.plan.qsp is not None
     assert run.model.obstacle_source == "bounding boxes"
     assert any("no mesh" in w for w in run.model.warnings)
-    assert any("is the vehicles file for this scene" in w for w in run.problem.warnings)
+    assert any("is it for this scene" in w for w in run.problem.warnings)
     assert (tmp_path / "map.png").exists()
 
 
@@ -40,3 +40,37 @@ def test_the_unreadable_graph_is_a_clear_error(corpus: Path, tmp_path):
         Session().mission('["robot", "move-and-water", "plant", "any", (0,3600)]',
                           world=corpus / "dsg" / "spark_dsg_apartment_igx_dsg.json",
                           out=tmp_path)
+
+
+def test_the_agent_layer_gives_the_start(corpus: Path):
+    from engine.dsg import load_scene_graph, symbol
+
+    scene = load_scene_graph(corpus / "dsg" / "spark_dsg_apartment_dsg.json")
+    assert {symbol(n): tuple(round(v, 3) for v in p) for n, p in scene.agents.items()} == {
+        "a(101)": (-11.143, -6.245, 2.461)}
+
+
+def test_a_mission_starts_where_the_scene_graph_agent_is(corpus: Path, tmp_path):
+    from engine.translate import planner_domain, verify
+    from engine.domain import build_domain
+    from engine.query import SceneIndex
+    from engine.vehicles import load_vehicles
+    from engine import worlds
+    from engine.dsg import load_scene_graph
+    from grammar.command import parse_mission
+    from grammar.parse import parse_file
+    import dataclasses
+
+    scene = load_scene_graph(corpus / "dsg" / "spark_dsg_apartment_dsg.json")
+    # The apartment's objects are label numbers: call label-5 a plant to have targets.
+    relabelled = dataclasses.replace(scene, nodes={
+        i: dataclasses.replace(n, label_name="plant") if n.label_name is None
+        and n.name.startswith("label-5") else n for i, n in scene.nodes.items()})
+    index = SceneIndex(relabelled)
+    domain = build_domain([parse_file(worlds.domain_path())])
+    verified = verify(parse_mission('["robot", "move-and-water", "plant", "any", (0,3600)]'),
+                      domain)
+    (robot,) = load_vehicles(worlds.vehicles_path())
+    problem = planner_domain(verified, index, domain, robot)
+    assert problem.start_source == "the scene graph's agent a(101)"
+    assert problem.start == pytest.approx((-11.14291, -6.244817))
