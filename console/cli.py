@@ -378,6 +378,15 @@ def _mission(args: argparse.Namespace, session, out: TextIO) -> int:
         end = max(qsp.events, key=lambda e: e.earliest)
         out.write(f"plan: ok, {len(qsp.episodes)} activities, {len(qsp.causal_links)} causal "
                   f"links; the mission can end from {_time(end.earliest)} s\n")
+        window = {e.id: e for e in qsp.events}
+        rows = [("activity", "starts in (s)", "ends in (s)")]
+        for episode in sorted(qsp.episodes, key=lambda e: window[e.start].earliest):
+            names = " ".join(str(getattr(a, "name", a)) for a in episode.args)
+            start, stop = window[episode.start], window[episode.end]
+            rows.append((f"({episode.activity} {names})",
+                         f"[{_time(start.earliest)}, {_time(start.latest)}]",
+                         f"[{_time(stop.earliest)}, {_time(stop.latest)}]"))
+        _table(rows, out)
     else:
         out.write("plan: infeasible\n")
         speed = run.vehicles[0].top_speed
