@@ -433,6 +433,10 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
     except GroundplanError as error:
         print(error, file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        # The reader (`| head`) has what it wanted; Python would complain again at exit.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except OSError as error:
         print(f"groundplan: {error.strerror or error}: {error.filename or ''}".rstrip(": "),
               file=sys.stderr)
