@@ -80,16 +80,14 @@ def _build_parser() -> argparse.ArgumentParser:
 
     query = commands.add_parser("query", help="ask a scene graph a question")
     query.add_argument("text", metavar="TEXT", help='e.g. "plants in hallways?"')
-    query.add_argument("--world", default="office", metavar="NAME|FILE",
-                       help="a built-in world (default office) or a spark-dsg file")
+    _world_option(query)
     query.add_argument("--json", action="store_true", help="print one JSON document")
     query.set_defaults(handler=_query)
 
     mission = commands.add_parser("mission", help="the whole pipeline for a one-line mission")
     mission.add_argument("command", metavar="COMMAND",
                          help='e.g. \'["robot", "move-and-water", "plant", "hallway", (0,3600)]\'')
-    mission.add_argument("--world", default="office", metavar="NAME|FILE",
-                         help="a built-in world (default office) or a spark-dsg file")
+    _world_option(mission)
     mission.add_argument("--domain", metavar="FILE", help="the RMPL domain (default: the office's)")
     mission.add_argument("--vehicles", metavar="FILE",
                          help="the vehicles file (default: the office's)")
@@ -103,6 +101,11 @@ def _build_parser() -> argparse.ArgumentParser:
     mission.add_argument("--json", action="store_true", help="print one JSON document")
     mission.set_defaults(handler=_mission)
     return parser
+
+
+def _world_option(command: argparse.ArgumentParser) -> None:
+    command.add_argument("--world", default="office", metavar="NAME|FILE",
+                         help="a built-in world (default office) or a spark-dsg file")
 
 
 def summary(name: str, program: ast.Program) -> str:
