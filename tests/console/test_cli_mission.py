@@ -91,6 +91,11 @@ def test_a_mission_the_domain_cannot_do_exits_2_with_the_reason(office_file, tmp
     assert not any(tmp_path.iterdir())
 
 
+def test_a_negative_delta_is_bad_input(capsys):
+    assert run("mission", THESIS, "--delta", "-1")[0] == EXIT_BAD_INPUT
+    assert "must be a finite number of metres" in capsys.readouterr().err
+
+
 def test_a_malformed_command_exits_2(capsys):
     assert run("mission", '["robot", "move-and-water"]')[0] == EXIT_BAD_INPUT
     assert "a mission has 5 elements, not 2" in capsys.readouterr().err
