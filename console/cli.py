@@ -403,10 +403,12 @@ def _mission(args: argparse.Namespace, session, out: TextIO) -> int:
     else:
         out.write("plan: infeasible\n")
         speed = run.vehicles[0].top_speed
-        out.write(f"the tour is {problem.tour_length:.1f} m, {problem.tour_length / speed:.1f} s "
-                  f"of driving at {speed:.2f} m/s; with the rest of each call the mission "
-                  f"needs at least {sum(problem.move_lower_bounds):g} s and allows "
-                  f"{_time(run.command.upper)} s\n")
+        if sum(problem.move_lower_bounds) > run.command.upper:
+            out.write(f"the tour is {problem.tour_length:.1f} m, "
+                      f"{problem.tour_length / speed:.1f} s of driving at {speed:.2f} m/s; with "
+                      f"the rest of each call the mission needs at least "
+                      f"{sum(problem.move_lower_bounds):g} s and allows "
+                      f"{_time(run.command.upper)} s\n")
         if result.conflict is not None:
             out.write(result.conflict.explanation + "\n")
             if result.conflict.relaxation is not None:

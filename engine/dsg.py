@@ -594,6 +594,8 @@ def save_scene_graph(scene: SceneGraph, path: str | os.PathLike, *,
         When ``path`` is the file the graph was read from (an input is never overwritten).
     """
     path = Path(path)
+    if path.suffix not in (".json", ".sparkdsg"):
+        raise SceneGraphError(f"{path}: a spark-dsg file ends in .json or .sparkdsg")
     if scene.source is not None and path.exists() and path.resolve() == scene.source.resolve():
         raise SceneGraphError(f"{path}: refusing to overwrite the file this scene graph was "
                               f"read from; choose another name")

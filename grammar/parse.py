@@ -852,7 +852,7 @@ def _explain_token(error: UnexpectedToken, text: str, at) -> RMPLSyntaxError:
         return at(lpar.line, lpar.column, "empty form ()", width=width,
                   expected=_expectation(expected, words, inner, inner_word))
 
-    if words & set(_TOP_LEVEL) and len(opened) == 1:
+    if words & set(_TOP_LEVEL) and len(opened) == 1 and token.type != "LPAR":
         return at(line, column, f"unknown top-level form {found}", width=width,
                   expected=_words(_TOP_LEVEL), hint=_did_you_mean(found, _TOP_LEVEL))
 

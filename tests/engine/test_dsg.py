@@ -234,3 +234,15 @@ def test_mesh_checks_its_arrays():
     with pytest.raises(SceneGraphError, match="vertices that do not exist"):
         Mesh(np.zeros((3, 3)), np.array([[0, 1, 3]]), np.zeros((3, 3)))
 
+
+
+def test_a_spark_dsg_file_must_be_named_as_one(tmp_path):
+    from engine.dsg import SceneGraphError, save_scene_graph
+    from engine import worlds
+    from engine.worlds import builder
+
+    scene = builder.build(builder.read_floor_plan(worlds.floor_plan_path("office")).coarser(
+        floor_cell=2.0, wall_cell=2.0))
+    with pytest.raises(SceneGraphError, match="ends in .json or .sparkdsg"):
+        save_scene_graph(scene, tmp_path / "domain.rmpl")
+    assert not (tmp_path / "domain.rmpl").exists()
