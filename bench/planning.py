@@ -88,6 +88,36 @@ def _stn_case(events: int) -> Case:
                 baseline=lambda: nx.negative_edge_cycle(graph))
 
 
+def _cycle_case(events: int) -> Case:
+    """The same network with a deadline 1 s shorter than its longest chain of lower bounds."""
+    stn = tpn_shaped_stn(events)
+    need = -stn.distances_from(stn.size - 1)[0]
+    stn.add(stn.size - 1, 0, need - 1, label="too short")
+    graph = _networkx_graph(stn)
+    # networkx searches from one source: a virtual one reaches every event, as ours does.
+    graph.add_weighted_edges_from((-1, node, 0.0) for node in range(stn.size))
+
+    def ours() -> list:
+        cycle = stn.negative_cycle(recheck=True)
+        if cycle is None or "too short" not in cycle:
+            raise RuntimeError("the negative cycle was not found")
+        return cycle
+
+    return Case(size=f"{events:,} events, {len(stn.edges):,} edges, inconsistent", run=ours,
+                baseline_name="networkx find_negative_cycle",
+                baseline=lambda: nx.find_negative_cycle(graph, -1))
+
+
+@register("stn-cycle-1k", repeat=3)
+def _() -> Case:
+    return _cycle_case(1_000)
+
+
+@register("stn-cycle-10k", repeat=1)
+def _() -> Case:
+    return _cycle_case(10_000)
+
+
 @register("stn-consistency-1k", repeat=3)
 def _() -> Case:
     return _stn_case(1_000)

@@ -2,7 +2,8 @@
 
 Owns the search (best-first over choice assignments with conflict learning, then causal links and
 threat resolution with chronological backtracking, each step checked incrementally in the STN) and
-the explanation of failures. It never invents activities and never prints.
+the explanation of failures, with the smallest single relaxation (found by re-planning with one
+source bound loosened when the ordering search fails). It never invents activities, never prints.
 """
 
 from __future__ import annotations
@@ -10,8 +11,8 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-from collections.abc import Hashable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field, replace
 
 from grammar import ast
 
@@ -41,6 +42,16 @@ def _where(span: ast.Span) -> str:
 
 def _seconds(value: float) -> str:
     return f"{value:g} s"
+
+
+def _relaxation(span: ast.Span, text: str, side: str, bound: float,
+                delta: float) -> Relaxation:
+    """Loosen the ``side`` bound written at ``span`` by ``delta``."""
+    new = bound + delta if side == "ub" else bound - delta
+    what, verb = ("upper", "raise") if side == "ub" else ("lower", "lower")
+    return Relaxation(_where(span), f"{'<=' if side == 'ub' else '>='} {bound:g}", bound, new,
+                      f"{verb} the {what} bound of {text} ({_where(span)}) from {bound:g} to "
+                      f"{new:g}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,20 +85,61 @@ class _Link:
 
 @dataclass(slots=True)
 class _Task:
-    """A decision: its options are lists of (start, end, lb, kind, text) orderings to add."""
+    """A decision: its options are lists of (start, end, lb, kind, text) orderings to add.
+
+    ``fluent`` is the attribute the decision is about (what the activities contend for).
+    """
 
     text: str
     options: list[list[tuple[int, int, float, ConstraintKind, str]]]
     span: ast.Span
+    fluent: Fluent
     links: list[list[_Link]] = field(default_factory=list)
+
+
+@dataclass(frozen=True, slots=True)
+class _Analysis:
+    """A negative cycle explained: the conflict, its source groups and how much it is short by."""
+
+    conflict: Conflict
+    groups: dict[tuple, list]
+    deficit: float
+
+
+@dataclass(frozen=True, slots=True)
+class _Source:
+    """A source bound to loosen: every TPN constraint of this kind, span and text whose bound on
+    ``side`` ("lb" or "ub") is ``bound`` changes with it; ``guess`` is where the search starts."""
+
+    kind: ConstraintKind
+    span: ast.Span
+    text: str
+    side: str
+    bound: float
+    guess: float
+
+    def matches(self, c: Constraint) -> bool:
+        return (c.kind, c.span, c.text) == (self.kind, self.span, self.text) and \
+            (c.ub if self.side == "ub" else c.lb) == self.bound
+
+
+@dataclass(frozen=True, slots=True)
+class _Contention:
+    """Why a link-and-threat search failed: ``subject`` names the activities that contend for
+    one attribute; ``sources`` are the source bounds on the cycles of the options tried, mission
+    bounds first."""
+
+    subject: str
+    sources: tuple[_Source, ...]
 
 
 class _Failure(Exception):
     """A candidate that cannot be completed, with the cycle or the reason that shows it."""
 
-    def __init__(self, conflict: Conflict) -> None:
+    def __init__(self, conflict: Conflict, contention: _Contention | None = None) -> None:
         super().__init__(conflict.explanation)
         self.conflict = conflict
+        self.contention = contention
 
 
 class _Candidate:
@@ -106,6 +158,7 @@ class _Candidate:
         self.max_attempts = max_attempts
         self.attempts = 0
         self._labels: dict[int, str] = {}
+        self._write_texts: dict[tuple, str] = {}
         self.stn = stnlib.STN(len(tpn.events))
         for c in self.constraints:
             self.stn.add(c.end, c.start, c.ub, ("tpn", c.id, "ub"))
@@ -122,6 +175,9 @@ class _Candidate:
 
     def describe(self, labels: list[Hashable]) -> Conflict:
         """Items, numbers and a relaxation for the constraints on a negative cycle."""
+        return self._analyse(labels).conflict
+
+    def _analyse(self, labels: list[Hashable]) -> _Analysis:
         groups: dict[tuple, list] = {}
         needs: dict[tuple, list[float]] = {}
         allows: dict[tuple, list[float]] = {}
@@ -155,7 +211,8 @@ class _Candidate:
                 phrase = f"{text}: {'at most' if side == 'ub' else 'at least'} {_seconds(bound)}"
             items.append(ConflictItem(_where(span), f"{relation} {bound:g}", phrase, count))
         need_parts, total_need = [], 0.0
-        for key, bounds in needs.items():
+        # The largest figures first: which of the cycle's edges comes first is arbitrary.
+        for key, bounds in sorted(needs.items(), key=lambda entry: -sum(entry[1])):
             _, kind, _, text, _, bound = key
             total_need += sum(bounds)
             if kind is ConstraintKind.EPISODE:
@@ -168,7 +225,7 @@ class _Candidate:
             else:
                 need_parts.append(f"{text} needs at least {_seconds(sum(bounds))}")
         allow_parts, total_allow = [], 0.0
-        for key, bounds in allows.items():
+        for key, bounds in sorted(allows.items(), key=lambda entry: -sum(entry[1])):
             _, kind, _, text, _, bound = key
             total_allow += sum(bounds)
             if kind is ConstraintKind.PROGRAM:
@@ -192,7 +249,8 @@ class _Candidate:
         relaxation = None
         if all(origin == "tpn" for origin, _, _ in labels):
             relaxation = self.relax(groups, total_need - total_allow)
-        return Conflict(tuple(items), explanation, relaxation, guards)
+        return _Analysis(Conflict(tuple(items), explanation, relaxation, guards), groups,
+                         total_need - total_allow)
 
     def minimise(self, guards: frozenset[tuple[int, int]]) -> frozenset[tuple[int, int]]:
         """Drop each choice whose constraints the inconsistency does not need (deletion filter).
@@ -231,12 +289,7 @@ class _Candidate:
         if best is None:
             return None
         _, kind, span, text, side, bound, delta = best
-        new = bound + delta if side == "ub" else bound - delta
-        what = "upper" if side == "ub" else "lower"
-        verb = "raise" if side == "ub" else "lower"
-        return Relaxation(_where(span), f"{'<=' if side == 'ub' else '>='} {bound:g}", bound,
-                          new, f"{verb} the {what} bound of {text} ({_where(span)}) from "
-                          f"{bound:g} to {new:g}")
+        return _relaxation(span, text, side, bound, delta)
 
     def _smallest_delta(self, sources: list[Constraint], side: str, first: float,
                         limit: float) -> float | None:
@@ -376,7 +429,8 @@ class _Candidate:
                                 "different over overlapping times")
                         tasks.append(_Task(text, [
                             [(f2, begin, 0.0, ConstraintKind.THREAT, text)],
-                            [(finish, b2, 0.0, ConstraintKind.THREAT, text)]], condition.span))
+                            [(finish, b2, 0.0, ConstraintKind.THREAT, text)]], condition.span,
+                            side))
                     claims.setdefault(side, []).append((other.value, condition.positive, begin,
                                                         finish, episode))
         self._search(tasks, writers, precedes)
@@ -408,7 +462,7 @@ class _Candidate:
                 if holds(p.value, const.value):
                     supports.append([(fluent, p)])
         text = f"{self.label(episode)} requires {condition}"
-        task = _Task(text, [], condition.span)
+        task = _Task(text, [], condition.span, left if isinstance(left, Fluent) else right)
         for support in supports:
             orderings = []
             links = []
@@ -429,6 +483,9 @@ class _Candidate:
     def _threat_tasks(self, links: list[_Link], writers, precedes) -> list[_Task]:
         tasks = []
         for link in links:
+            # Each link meets every other writer of its attribute: format its half once.
+            relies = (f"while {self.label(link.consumer)} relies on "
+                      f"{format_value(link.producer.value)}")
             for writer, event, value in writers.get(link.fluent, ()):
                 if same_value(value, link.producer.value):
                     continue
@@ -439,15 +496,22 @@ class _Candidate:
                 if link.producer.episode is not None and event != link.producer.event and \
                         precedes(event, link.producer.event):
                     continue  # ... or before the producer
-                text = (f"{self.label(writer)} sets {link.fluent} = {format_value(value)} "
-                        f"while {self.label(link.consumer)} relies on "
-                        f"{format_value(link.producer.value)}")
+                text = f"{self._writes(writer, link.fluent, value)} {relies}"
                 options = [[(link.finish, event, 0.0, ConstraintKind.THREAT, text)]]
                 if link.producer.episode is not None:
                     options.append([(event, link.producer.event, INSTANT,
                                      ConstraintKind.THREAT, text)])
-                tasks.append(_Task(text, options, link.condition.span))
+                tasks.append(_Task(text, options, link.condition.span, link.fluent))
         return tasks
+
+    def _writes(self, writer: Episode, fluent: Fluent, value: Value) -> str:
+        """``(move robot-1 3) sets (location robot-1) = 3``, formatted once per write."""
+        key = (writer.id, fluent, value)
+        text = self._write_texts.get(key)
+        if text is None:
+            text = self._write_texts[key] = \
+                f"{self.label(writer)} sets {fluent} = {format_value(value)}"
+        return text
 
     def _apply(self, orderings, span: ast.Span) -> list[Hashable] | None:
         for start, end, lb, kind, text in orderings:
@@ -511,14 +575,19 @@ class _Candidate:
             if deepest is None or len(trail) >= deepest[0]:
                 deepest = (len(trail), tried, task)
             if not trail:
-                raise _Failure(self._explain_search(deepest))
+                raise self._explain_search(deepest)
             (position, requirement, size), mark, last = trail.pop()
             self._undo(mark)
             del agenda[size:]
             option = last + 1
+            tried = []  # the task backed into: its earlier options failed deeper, not here
 
     def _meets(self, orderings) -> bool:
-        return all(self.stn.schedule_meets(start, end, -lb) for start, end, lb, _, _ in orderings)
+        meets = self.stn.schedule_meets
+        for start, end, lb, _, _ in orderings:
+            if not meets(start, end, -lb):
+                return False
+        return True
 
     def _undo(self, mark) -> None:
         stn_mark, added, links = mark
@@ -526,21 +595,52 @@ class _Candidate:
         del self.added[added:]
         del self.links[links:]
 
-    def _explain_search(self, deepest) -> Conflict:
+    def _explain_search(self, deepest) -> _Failure:
         _, cycles, task = deepest
         if not task.options:
-            return Conflict((ConflictItem(_where(task.span), "no producer",
-                                          f"{task.text}, but no activity of the sketch and not "
-                                          "the initial state makes it true"),),
-                            f"{task.text}, but nothing in the sketch or the initial state makes "
-                            "it true (the planner never invents activities)", None,
-                            self.assignment)
-        # One explanation per option that was tried (a support, or promotion and demotion).
-        parts = [self.describe(cycle) for cycle in cycles]
-        items = tuple(dict.fromkeys(item for part in parts for item in part.items))
-        reasons = "; or else ".join(part.explanation for part in parts)
-        return Conflict(items, f"{task.text}; every way to satisfy it fails: {reasons}", None,
-                        self.assignment)
+            return _Failure(Conflict(
+                (ConflictItem(_where(task.span), "no producer",
+                              f"{task.text}, but no activity of the sketch and not the initial "
+                              "state makes it true"),),
+                f"{task.text}, but nothing in the sketch or the initial state makes it true (the "
+                "planner never invents activities)", None, self.assignment))
+        # One analysis per option that was tried (a support, or promotion and demotion).
+        analyses = [self._analyse(cycle) for cycle in cycles]
+        items = tuple(dict.fromkeys(item for a in analyses for item in a.conflict.items))
+        details = (f"{task.text}; every way to satisfy it fails:",) + tuple(
+            f"option {number}: {a.conflict.explanation}" for number, a in enumerate(analyses, 1))
+        guesses: dict[tuple, float] = {}
+        for analysis in analyses:
+            for (origin, kind, span, text, side, bound), members in analysis.groups.items():
+                if origin != "tpn" or (side == "lb" and bound <= 0):
+                    continue  # an ordering the planner added, or a lower bound already at 0
+                # The cycle's shortfall shared by its instances: the least loosening that could
+                # close this cycle, a good first probe.
+                guess = analysis.deficit / len(members) if analysis.deficit > 0 else INSTANT
+                key = (kind, span, text, side, bound)
+                guesses[key] = min(guesses.get(key, math.inf), guess)
+        sources = sorted((_Source(*key, guess) for key, guess in guesses.items()),
+                         key=lambda source: _KIND_RANK.get(source.kind, 4))
+        threat = any(kind is ConstraintKind.THREAT
+                     for option in task.options for _, _, _, kind, _ in option)
+        users = self._users(task.fluent)
+        subject = (f"serialised because they all use {task.fluent}, the {users}" if threat
+                   else f"ordered so that {task.text}, the {users} that use {task.fluent}")
+        conflict = Conflict(items, f"{subject} do not fit their bounds", None, self.assignment,
+                            details)
+        return _Failure(conflict, _Contention(subject, tuple(sources)))
+
+    def _users(self, fluent: Fluent) -> str:
+        """``3 waters and 3 moves``: the activities reading, then those writing, ``fluent``."""
+        readers = [e.activity for e in self.episodes
+                   if any(fluent in (c.left, c.right) for c in e.conditions)]
+        writers = [e.activity for e in self.episodes
+                   if any(x.fluent == fluent for x in e.effects) and e.activity not in readers]
+        counts: dict[str, int] = {}
+        for activity in readers + writers:
+            counts[activity] = counts.get(activity, 0) + 1
+        return " and ".join(activity if count == 1 else f"{count} {activity}s"
+                            for activity, count in counts.items())
 
     # -------------------------------------------------------- the plan
 
@@ -634,7 +734,60 @@ def _assignments(tpn: TPN, learned: list[Conflict]):
                                       assignment | {(choice.id, alternative.index)}))
 
 
-def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000) -> PlanResult:
+@dataclass(slots=True)
+class _Outcome:
+    """What one run of the search ends with; ``failure`` is the one that explains it."""
+
+    status: PlanStatus
+    candidate: _Candidate | None
+    reward: float
+    failure: _Failure | None
+    learned: list[Conflict]
+    candidates: int
+    attempts: int
+
+
+def _solve(tpn: TPN, max_candidates: int, max_attempts: int,
+           total_attempts: float = math.inf) -> _Outcome:
+    """The choice search, candidate by candidate, within the budgets (no QSP is built)."""
+    learned: list[Conflict] = []
+    first: _Failure | None = None
+    candidates = attempts = 0
+    for reward, assignment in _assignments(tpn, learned):
+        candidates += 1
+        if candidates > max_candidates or attempts >= total_attempts:
+            return _Outcome(PlanStatus.GAVE_UP, None, 0.0, first, learned, candidates - 1,
+                            attempts)
+        candidate = _Candidate(tpn, assignment, min(max_attempts, total_attempts - attempts))
+        try:
+            candidate.plan()
+        except _Failure as failure:
+            attempts += max(candidate.attempts, 1)
+            if first is None:
+                first = failure
+            learned.append(failure.conflict)
+            if not failure.conflict.choices:
+                return _Outcome(PlanStatus.INFEASIBLE, None, 0.0, failure, learned, candidates,
+                                attempts)
+            continue
+        except _GaveUp:
+            return _Outcome(PlanStatus.GAVE_UP, None, 0.0, first, learned, candidates,
+                            attempts + candidate.attempts)
+        return _Outcome(PlanStatus.OK, candidate, reward, None, learned, candidates,
+                        attempts + candidate.attempts)
+    if first is None:
+        # No candidate at all: some choice has no alternative whose guard holds.
+        blocked = [c for c in tpn.choices if not any(a.allowed for a in c.alternatives)]
+        first = _Failure(Conflict(
+            tuple(ConflictItem(_where(c.span), "guards", "no alternative of this choice has a "
+                               "guard that holds in the initial state") for c in blocked),
+            "no alternative can be taken at " + ", ".join(_where(c.span) for c in blocked)
+            + ": every guard is false in the initial state", None, frozenset()))
+    return _Outcome(PlanStatus.INFEASIBLE, None, 0.0, first, learned, candidates, attempts)
+
+
+def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000,
+         relax_attempts: int = 100_000) -> PlanResult:
     """Plan a TPN: choose branches, link every requirement to a producer, order every threat.
 
     Parameters
@@ -645,6 +798,9 @@ def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000)
         How many complete choice assignments to try before giving up.
     max_attempts
         How many orderings the link-and-threat search may try per candidate.
+    relax_attempts
+        How many orderings, over all its planner runs, the search for the smallest relaxation
+        of a failed ordering search may try (it re-plans the mission with one bound loosened).
 
     Returns
     -------
@@ -671,34 +827,139 @@ def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000)
     >>> print(result.conflict.relaxation.text)
     raise the upper bound of main (m.rmpl:3) from 5 to 6
     """
-    learned: list[Conflict] = []
-    first: Conflict | None = None
-    candidates = 0
-    for reward, assignment in _assignments(tpn, learned):
-        candidates += 1
-        if candidates > max_candidates:
-            return PlanResult(PlanStatus.GAVE_UP, None, first, tuple(learned), candidates - 1)
-        candidate = _Candidate(tpn, assignment, max_attempts)
-        try:
-            candidate.plan()
-        except _Failure as failure:
-            conflict = failure.conflict
-            if first is None:
-                first = conflict
-            learned.append(conflict)
-            if not conflict.choices:
-                return PlanResult(PlanStatus.INFEASIBLE, None, conflict, tuple(learned),
-                                  candidates)
-            continue
-        except _GaveUp:
-            return PlanResult(PlanStatus.GAVE_UP, None, first, tuple(learned), candidates)
-        return PlanResult(PlanStatus.OK, candidate.qsp(reward), None, tuple(learned), candidates)
-    if first is None:
-        # No candidate at all: some choice has no alternative whose guard holds.
-        blocked = [c for c in tpn.choices if not any(a.allowed for a in c.alternatives)]
-        first = Conflict(
-            tuple(ConflictItem(_where(c.span), "guards", "no alternative of this choice has a "
-                               "guard that holds in the initial state") for c in blocked),
-            "no alternative can be taken at " + ", ".join(_where(c.span) for c in blocked)
-            + ": every guard is false in the initial state", None, frozenset())
-    return PlanResult(PlanStatus.INFEASIBLE, None, first, tuple(learned), candidates)
+    outcome = _solve(tpn, max_candidates, max_attempts)
+    if outcome.status is PlanStatus.OK:
+        return PlanResult(PlanStatus.OK, outcome.candidate.qsp(outcome.reward), None,
+                          tuple(outcome.learned), outcome.candidates)
+    failure = outcome.failure
+    conflict = None if failure is None else failure.conflict
+    learned = outcome.learned
+    if outcome.status is PlanStatus.INFEASIBLE and failure.contention is not None:
+        oracle = _Oracle(tpn, max_candidates, max_attempts, relax_attempts)
+        final = oracle.explain(conflict, failure.contention)
+        learned = [final if k is conflict else k for k in learned]
+        conflict = final
+    return PlanResult(outcome.status, None, conflict, tuple(learned), outcome.candidates)
+
+
+# Loosenings are searched to the planner's own quantum (INSTANT, a millisecond) and no further
+# than about 30 years.
+_FINEST_EXPONENT = -3
+_LOOSEST = 1e9
+
+
+def _grid(k: int, exponent: int) -> float:
+    """``k * 10**exponent``, dividing by an exact power for negative exponents (0.1 is inexact)."""
+    return float(k * 10 ** exponent) if exponent >= 0 else k / 10 ** -exponent
+
+
+def _smallest_loosening(feasible: Callable[[float], bool], guess: float,
+                       limit: float) -> float | None:
+    """The least ``delta`` in ``(0, limit]`` that ``feasible`` accepts, or None when none does.
+
+    ``feasible`` must be monotone (true at some delta, true at every larger one) and false at 0.
+    Doubling from ``guess`` brackets the threshold; bisection then narrows it on a coarse
+    decimal grid and on each finer one down to 1e-3, probing first the grid point just below
+    the best so far, so that a round threshold costs one probe per finer grid and comes out
+    exact.
+
+    >>> _smallest_loosening(lambda d: d >= 1.25, 0.1, math.inf)
+    1.25
+    >>> _smallest_loosening(lambda d: d >= 3, 1, 2) is None
+    True
+    """
+    low, high = 0.0, min(guess, limit)
+    while not feasible(high):
+        if high >= min(limit, _LOOSEST):
+            return None
+        low, high = high, min(high * 2, limit)
+    exponent = math.ceil(math.log10(high - low))
+    while exponent >= _FINEST_EXPONENT:
+        unit = _grid(1, exponent)
+        k_low, k_high = math.floor(low / unit), math.ceil(high / unit)
+        below = True
+        while k_high - k_low > 1:
+            k = k_high - 1 if below else (k_low + k_high) // 2
+            value = _grid(k, exponent)
+            if value >= high:
+                k_high = k  # feasible already: the bracket's top was above the best so far
+            elif value <= low:
+                k_low = k
+            elif feasible(value):
+                k_high, high, below = k, value, False
+            else:
+                k_low, low = k, value
+                if below:
+                    break  # the best so far is the smallest feasible point of this grid
+        exponent -= 1
+    return high
+
+
+class _Oracle:
+    """The whole planner as the judge of a loosened source bound, within an attempts budget."""
+
+    def __init__(self, tpn: TPN, max_candidates: int, max_attempts: int, budget: int) -> None:
+        self.tpn = tpn
+        self.max_candidates = max_candidates
+        self.max_attempts = max_attempts
+        self.left = budget
+
+    def feasible(self, source: _Source, delta: float) -> bool:
+        """Whether the mission plans with ``source`` loosened by ``delta``; _GaveUp when the
+        budget is spent before the planner can tell."""
+        if self.left <= 0:
+            raise _GaveUp(0)
+        loosened = tuple(
+            c if not source.matches(c)
+            else replace(c, ub=c.ub + delta) if source.side == "ub" else replace(c, lb=c.lb - delta)
+            for c in self.tpn.constraints)
+        outcome = _solve(replace(self.tpn, constraints=loosened), self.max_candidates,
+                         self.max_attempts, self.left)
+        self.left -= outcome.attempts
+        if outcome.status is PlanStatus.GAVE_UP:
+            raise _GaveUp(outcome.attempts)
+        return outcome.status is PlanStatus.OK
+
+    def explain(self, conflict: Conflict, contention: _Contention) -> Conflict:
+        """The conflict of a failed ordering search with its smallest single relaxation and a
+        one-sentence explanation; the options tried stay in ``details``."""
+        found: list[tuple[tuple[float, int], _Source, float]] = []
+        complete = True
+        for source in contention.sources:
+            # Every instance of the source bound changes with it (3 waters share one duration):
+            # a change is weighed by how many constraints it moves, so a later source need only
+            # be searched up to the weight of the best change found so far.
+            count = sum(source.matches(c) for c in self.tpn.constraints)
+            limit = source.bound if source.side == "lb" else math.inf
+            if found:
+                limit = min(limit, min(entry[0] for entry in found)[0] / count)
+            try:
+                delta = _smallest_loosening(lambda d: self.feasible(source, d),
+                                            min(source.guess, limit), limit)
+            except _GaveUp:
+                complete = False
+                break
+            if delta is not None:
+                found.append(((delta * count, _KIND_RANK.get(source.kind, 4)), source, delta))
+        relaxation = None
+        if found:
+            _, best, delta = min(found, key=lambda entry: entry[0])
+            relaxation = _relaxation(best.span, best.text, best.side, best.bound, delta)
+        subject = contention.subject
+        deadlines = [(delta, source) for _, source, delta in found
+                     if source.kind is ConstraintKind.PROGRAM and source.side == "ub"]
+        if deadlines:
+            delta, source = min(deadlines, key=lambda entry: entry[0])
+            explanation = (f"{subject} need at least {_seconds(source.bound + delta)}, but "
+                           f"{source.text} allows at most {_seconds(source.bound)} between its "
+                           f"start and end (short by {_seconds(delta)})")
+        elif relaxation is not None:
+            explanation = (f"{subject} do not fit their bounds; the smallest fix is to "
+                           f"{relaxation.text}")
+        elif complete:
+            explanation = (f"{subject} do not fit their bounds, and loosening no single one of "
+                           "them makes the mission feasible")
+        else:
+            explanation = (f"{subject} do not fit their bounds (the search for a relaxation ran "
+                           "out of attempts)")
+        return replace(conflict, explanation=explanation, relaxation=relaxation)

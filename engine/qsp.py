@@ -192,13 +192,15 @@ class Conflict:
     """Constraints that cannot hold together, the explanation with numbers, and a relaxation.
 
     ``choices`` are the choice assignments the conflict depends on (empty: it holds for every
-    assignment, so the mission is infeasible).
+    assignment, so the mission is infeasible). ``details`` are the sentences behind a one-line
+    explanation: when no ordering works, the decision that failed and why each of its options did.
     """
 
     items: tuple[ConflictItem, ...]
     explanation: str
     relaxation: Relaxation | None
     choices: frozenset[tuple[int, int]] = frozenset()
+    details: tuple[str, ...] = ()
 
     def to_json(self) -> dict:
         """``{"status": "infeasible", "conflict": [...], ...}`` (docs/formats.md)."""
@@ -212,6 +214,7 @@ class Conflict:
                 "old": _number(self.relaxation.old), "new": _number(self.relaxation.new),
                 "text": self.relaxation.text},
             "choices": [{"choice": c, "alternative": a} for c, a in sorted(self.choices)],
+            "details": list(self.details),
         }
 
 

@@ -14,8 +14,6 @@ from collections.abc import Hashable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import NegativeCycleError, bellman_ford
 
 __all__ = [
     "INF",
@@ -33,9 +31,6 @@ __all__ = [
 ]
 
 INF = math.inf
-# Above this many events the full check goes to scipy's compiled Bellman-Ford; below it the
-# Python queue-based version is faster (no sparse-matrix construction).
-_COMPILED_FROM = 300
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,6 +41,15 @@ class Edge:
     y: int
     weight: float
     label: Hashable
+
+
+@dataclass(frozen=True, slots=True)
+class _Closing:
+    """A negative admissible edge found inside a strongly connected component: it closes a
+    negative cycle through the component's ``members``."""
+
+    edge: int
+    members: frozenset[int]
 
 
 class STN:
@@ -71,6 +75,7 @@ class STN:
     def __init__(self, events: int = 0) -> None:
         self.edges: list[Edge] = []
         self._out: list[list[int]] = [[] for _ in range(events)]
+        self._in: list[list[int]] = [[] for _ in range(events)]
         self._potential: list[float] = [0.0] * events
         self._potential_valid = True
         self._trail: list[tuple[int, float]] = []
@@ -85,6 +90,7 @@ class STN:
     def add_event(self) -> int:
         """Add an event; returns its index."""
         self._out.append([])
+        self._in.append([])
         self._potential.append(0.0)
         return len(self._out) - 1
 
@@ -93,6 +99,7 @@ class STN:
         if b == INF:
             return
         self._out[y].append(len(self.edges))
+        self._in[x].append(len(self.edges))
         self.edges.append(Edge(x, y, float(b), label))
         if self._potential_valid and self._potential[y] + b < self._potential[x]:
             self._potential_valid = False
@@ -110,6 +117,7 @@ class STN:
         other = STN(0)
         other.edges = list(self.edges)
         other._out = [list(out) for out in self._out]
+        other._in = [list(into) for into in self._in]
         other._potential = list(self._potential)
         other._potential_valid = self._potential_valid
         return other
@@ -123,70 +131,144 @@ class STN:
     def negative_cycle(self, recheck: bool = False) -> list[Hashable] | None:
         """The labels of the edges on one negative cycle, or None when the network is consistent.
 
-        Sparse: compiled Bellman-Ford from a virtual source for large networks, a queue-based
-        Bellman-Ford with parent-walk cycle detection otherwise (and to extract the cycle).
-        The schedule kept from the last check answers at once unless ``recheck`` is set.
+        Goldberg & Radzik's (1993) Bellman-Ford from a virtual source: each pass orders the
+        events that can still improve topologically over the admissible edges (reduced cost
+        <= 0) and scans them in that order, so a chain of any length settles in one pass; a
+        strongly connected set of admissible edges with a negative one is the cycle. Rigid
+        [0, 0] links make zero-cost components, scanned to a fixpoint as one unit. The labels
+        come in the order of the walk (each edge ends where the next starts). The schedule kept
+        from the last check answers at once unless ``recheck`` is set.
         """
         if self._potential_valid and not recheck:
             return None
-        if self.size >= _COMPILED_FROM:
-            potential = self._compiled_potential()
-            if potential is not None:
-                self._adopt(potential)
-                return None
-        return self._queue_bellman_ford()
-
-    def _compiled_potential(self) -> list[float] | None:
         n = self.size
-        if not self.edges:
-            return [0.0] * n
-        y = np.fromiter((e.y for e in self.edges), dtype=np.int64, count=len(self.edges))
-        x = np.fromiter((e.x for e in self.edges), dtype=np.int64, count=len(self.edges))
-        w = np.fromiter((e.weight for e in self.edges), dtype=float, count=len(self.edges))
-        # csr_matrix sums duplicate entries; the tightest of parallel edges is the one that counts.
-        order = np.lexsort((w, x, y))
-        y, x, w = y[order], x[order], w[order]
-        first = np.ones(len(w), dtype=bool)
-        first[1:] = (y[1:] != y[:-1]) | (x[1:] != x[:-1])
-        rows = np.concatenate([y[first], np.full(n, n)])
-        cols = np.concatenate([x[first], np.arange(n)])
-        weights = np.concatenate([w[first], np.zeros(n)])
-        graph = csr_matrix((weights, (rows, cols)), shape=(n + 1, n + 1))
-        try:
-            distances = bellman_ford(graph, directed=True, indices=n)
-        except NegativeCycleError:
-            return None
-        return distances[:n].tolist()
-
-    def _queue_bellman_ford(self) -> list[Hashable] | None:
-        n = self.size
+        edges = self.edges
+        arcs = [[(edges[i].x, edges[i].weight, i) for i in out] for out in self._out]
         dist = [0.0] * n
         parent = [-1] * n
-        queue = deque(range(n))
-        queued = [True] * n
-        relaxations = 0
-        edges, out = self.edges, self._out
-        while queue:
-            y = queue.popleft()
-            queued[y] = False
-            dy = dist[y]
-            for index in out[y]:
-                edge = edges[index]
-                if dy + edge.weight < dist[edge.x]:
-                    dist[edge.x] = dy + edge.weight
-                    parent[edge.x] = index
-                    relaxations += 1
-                    # Walking the parent graph every n relaxations finds a cycle early and keeps
-                    # the cost of the walks linear in the work already done.
-                    if relaxations % n == 0:
-                        cycle = self._parent_cycle(parent)
-                        if cycle is not None:
-                            return cycle
-                    if not queued[edge.x]:
-                        queued[edge.x] = True
-                        queue.append(edge.x)
-        self._adopt(dist)
-        return None
+        labelled: Iterable[int] = range(n)
+        # Every pass does at least a Bellman-Ford round's work, so n passes without settling
+        # prove a negative cycle; then the parent graph holds one.
+        for _ in range(n + 1):
+            roots = [u for u in labelled if any(dist[u] + w < dist[x] for x, w, _ in arcs[u])]
+            if not roots:
+                self._adopt(dist)
+                return None
+            components, closing = self._admissible_components(arcs, dist, roots)
+            if closing is not None:
+                return self._component_cycle(arcs, dist, closing)
+            labelled = self._scan(arcs, dist, parent, components)
+        return self._parent_cycle(parent)
+
+    def _admissible_components(self, arcs, dist: list[float], roots: list[int]
+                               ) -> tuple[list[list[int]], _Closing | None]:
+        """Tarjan's strongly connected components of the admissible edges reachable from
+        ``roots``, in reverse topological order; stops at a negative edge inside one."""
+        n = len(arcs)
+        index = [-1] * n
+        low = [0] * n
+        on_stack = bytearray(n)
+        component_of = [-1] * n
+        pending: list[int] = []
+        components: list[list[int]] = []
+        counter = 0
+        for root in roots:
+            if index[root] >= 0:
+                continue
+            index[root] = low[root] = counter
+            counter += 1
+            pending.append(root)
+            on_stack[root] = 1
+            stack, positions = [root], [0]
+            while stack:
+                u = stack[-1]
+                out, position, du = arcs[u], positions[-1], dist[u]
+                descended = False
+                while position < len(out):
+                    x, w, _ = out[position]
+                    position += 1
+                    if du + w - dist[x] > 0:
+                        continue
+                    if index[x] < 0:
+                        index[x] = low[x] = counter
+                        counter += 1
+                        pending.append(x)
+                        on_stack[x] = 1
+                        positions[-1] = position
+                        stack.append(x)
+                        positions.append(0)
+                        descended = True
+                        break
+                    if on_stack[x] and index[x] < low[u]:
+                        low[u] = index[x]
+                if descended:
+                    continue
+                stack.pop()
+                positions.pop()
+                if stack and low[u] < low[stack[-1]]:
+                    low[stack[-1]] = low[u]
+                if low[u] != index[u]:
+                    continue
+                number = len(components)
+                members = []
+                while True:
+                    v = pending.pop()
+                    on_stack[v] = 0
+                    component_of[v] = number
+                    members.append(v)
+                    if v == u:
+                        break
+                for v in members:
+                    dv = dist[v]
+                    for x, w, i in arcs[v]:
+                        if component_of[x] == number and dv + w < dist[x]:
+                            return components, _Closing(i, frozenset(members))
+                components.append(members)
+        return components, None
+
+    def _scan(self, arcs, dist: list[float], parent: list[int],
+              components: list[list[int]]) -> list[int]:
+        """Relax every edge out of the components in topological order; the events improved."""
+        changed: set[int] = set()
+        for members in reversed(components):
+            queue = deque(members)
+            queued = set(members)
+            inside = set(members) if len(members) > 1 else ()
+            while queue:
+                u = queue.popleft()
+                queued.discard(u)
+                du = dist[u]
+                for x, w, i in arcs[u]:
+                    if du + w < dist[x]:
+                        dist[x] = du + w
+                        parent[x] = i
+                        changed.add(x)
+                        # Inside a zero-cost component an improvement spreads to every member.
+                        if x in inside and x not in queued:
+                            queued.add(x)
+                            queue.append(x)
+        return sorted(changed)
+
+    def _component_cycle(self, arcs, dist: list[float], closing: _Closing) -> list[Hashable]:
+        """The closing edge and an admissible path inside its component from its head back to
+        its tail (breadth-first, so the path is short)."""
+        edge = self.edges[closing.edge]
+        start, goal = edge.x, edge.y
+        via = {start: -1}
+        queue = deque([start])
+        while queue and goal not in via:
+            u = queue.popleft()
+            du = dist[u]
+            for x, w, i in arcs[u]:
+                if x in closing.members and x not in via and du + w - dist[x] <= 0:
+                    via[x] = i
+                    queue.append(x)
+        path = []
+        node = goal
+        while node != start:
+            path.append(via[node])
+            node = self.edges[via[node]].y
+        return [self.edges[i].label for i in reversed(path)] + [edge.label]
 
     def _adopt(self, potential: list[float]) -> None:
         # A fresh schedule meets every edge, and still does once later edges are undone, so the
@@ -224,7 +306,9 @@ class STN:
     def try_add(self, x: int, y: int, b: float, label: Hashable = None) -> list[Hashable] | None:
         """Add ``x - y <= b`` and repair the schedule locally; on a negative cycle, undo the edge.
 
-        Only events whose time must move are visited. Returns None when the network stays
+        Only events whose time must move are visited: either ``x`` and what must precede it move
+        earlier, or ``y`` and what must follow it move later, whichever touches fewer edges (the
+        two repairs are searched with growing budgets). Returns None when the network stays
         consistent, else the labels of the cycle that the new edge closes (the edge's label first).
         """
         if b == INF:
@@ -232,49 +316,80 @@ class STN:
         if not self._potential_valid and self.negative_cycle() is not None:
             raise ValueError("try_add needs a consistent network; check it first")
         potential = self._potential
-        if potential[y] + b >= potential[x]:
-            self._out[y].append(len(self.edges))
-            self.edges.append(Edge(x, y, float(b), label))
-            return None
-        # Dijkstra on how far each event must move earlier (Ramalingam & Reps): with the old
-        # schedule every reduced cost w + p[u] - p[v] is >= 0, so each event settles once.
         new_index = len(self.edges)
         self.edges.append(Edge(x, y, float(b), label))
         self._out[y].append(new_index)
-        shift = {x: potential[x] - (potential[y] + b)}
-        parent = {x: new_index}
+        self._in[x].append(new_index)
+        if potential[y] + b >= potential[x]:
+            return None
+        budget = 64
+        while True:
+            repair = self._repair(x, y, b, True, budget) or self._repair(x, y, b, False, budget)
+            if repair is not None:
+                break
+            budget *= 4
+        later, shift, cycle = repair
+        if cycle is not None:
+            self.edges.pop()
+            self._out[y].pop()
+            self._in[x].pop()
+            return [label] + [self.edges[i].label for i in cycle]
+        sign = 1.0 if later else -1.0
+        for event, amount in shift.items():
+            self._trail.append((event, potential[event]))
+            potential[event] += sign * amount
+        return None
+
+    def _repair(self, x: int, y: int, b: float, earlier: bool, budget: int
+                ) -> tuple[bool, dict[int, float], list[int] | None] | None:
+        """How far each event must move for the new edge ``x - y <= b`` (Ramalingam & Reps).
+
+        Dijkstra from ``x`` over the out-edges (events moving earlier) or from ``y`` over the
+        in-edges (events moving later): with the old schedule every reduced cost is >= 0, so each
+        event settles once; reaching the other end closes a negative cycle, returned as the
+        indices of its other edges in walk order after the new one. None when more than
+        ``budget`` edges would be scanned.
+        """
+        potential, edges = self._potential, self.edges
+        origin, goal = (x, y) if earlier else (y, x)
+        adjacency = self._out if earlier else self._in
+        excess = potential[x] - (potential[y] + b)
+        shift = {origin: excess}
+        parent: dict[int, int] = {}
         settled: set[int] = set()
-        heap = [(-shift[x], x)]
+        heap = [(-excess, origin)]
+        scanned = 0
         while heap:
             negative, u = heapq.heappop(heap)
             if u in settled or -negative < shift[u]:
                 continue
             settled.add(u)
-            if u == y:
-                cycle = []
-                node = y
-                while True:
-                    cycle.append(parent[node])
-                    node = self.edges[parent[node]].y
-                    if node == y:
-                        break
-                self.edges.pop()
-                self._out[y].pop()
-                return [label if i == new_index else self.edges[i].label
-                        for i in reversed(cycle)]
+            if u == goal:
+                walk = []
+                node = goal
+                while node != origin:
+                    walk.append(parent[node])
+                    edge = edges[parent[node]]
+                    node = edge.y if earlier else edge.x
+                # Earlier: the walk runs x -> ... -> y backwards; later: y <- ... <- x forwards.
+                return not earlier, shift, walk[::-1] if earlier else walk
             du = shift[u]
-            for index in self._out[u]:
-                edge = self.edges[index]
-                v = edge.x
-                moved = du - (edge.weight + potential[u] - potential[v])
+            out = adjacency[u]
+            scanned += len(out)
+            if scanned > budget:
+                return None
+            pu = potential[u]
+            for index in out:
+                edge = edges[index]
+                v = edge.x if earlier else edge.y
+                reduced = edge.weight + pu - potential[v] if earlier else \
+                    edge.weight + potential[v] - pu
+                moved = du - reduced
                 if moved > shift.get(v, 0.0) and v not in settled:
                     shift[v] = moved
                     parent[v] = index
                     heapq.heappush(heap, (-moved, v))
-        for event, amount in shift.items():
-            self._trail.append((event, potential[event]))
-            potential[event] -= amount
-        return None
+        return not earlier, shift, None
 
     def schedule_meets(self, x: int, y: int, b: float) -> bool:
         """Whether the schedule kept from the last check already has ``x - y <= b``.
@@ -308,6 +423,7 @@ class STN:
         while len(self.edges) > edges:
             edge = self.edges.pop()
             self._out[edge.y].pop()
+            self._in[edge.x].pop()
         while len(self._trail) > trail:
             event, old = self._trail.pop()
             self._potential[event] = old

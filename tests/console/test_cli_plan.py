@@ -47,6 +47,35 @@ def test_infeasible_plan_exits_1_with_the_explanation(tmp_path):
     assert code == EXIT_INFEASIBLE and data["status"] == "infeasible" and data["conflict"]
 
 
+def test_a_deadline_missed_only_once_serialised_leads_with_one_sentence(tmp_path):
+    tight = tmp_path / "tight.rmpl"
+    tight.write_text("""(define-control-program main (robot-1 plant-1 plant-2 plant-3)
+  (with-temporal-constraint (simple-temporal :lower-bound 0 :upper-bound 5)
+    (parallel (:slack t)
+      (move-and-water robot-1 plant-1)
+      (move-and-water robot-1 plant-2)
+      (move-and-water robot-1 plant-3))))""")
+    code, text = run("plan", OFFICE, STATE, str(tight))
+    assert code == EXIT_INFEASIBLE
+    lines = text.splitlines()
+    assert lines[:2] == ["main: infeasible",
+                         "serialised because they all use (location robot-1), the 3 waters and 3 "
+                         "moves need at least 6 s, but main allows at most 5 s between its start "
+                         "and end (short by 1 s)"]
+    assert lines[2].startswith("why: ") and lines[2].endswith("every way to satisfy it fails:")
+    assert lines[3].startswith("  option 1: ")
+    assert lines[-1] == f"smallest single relaxation: raise the upper bound of main ({tight}:2) " \
+        "from 5 to 6"
+    code, text = run("plan", OFFICE, STATE, str(tight), "--json")
+    data = json.loads(text)
+    assert code == EXIT_INFEASIBLE and data["status"] == "infeasible"
+    assert data["explanation"] == lines[1]
+    assert all({"source", "bound", "text"} <= set(item) for item in data["conflict"])
+    assert data["relaxation"] == {"source": f"{tight}:2", "bound": "<= 5", "old": 5, "new": 6,
+                                  "text": lines[-1].split(": ", 1)[1]}
+    assert data["details"][0] == lines[2][len("why: "):]
+
+
 def test_bad_input_exits_2_naming_the_place(tmp_path, capsys):
     bad = tmp_path / "bad.rmpl"
     bad.write_text("(define-control-program main (robot-1)\n  (mvoe robot-1 3))")

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine.domain import build_domain
-from engine.planner import INSTANT, plan
+from engine.planner import INSTANT, _smallest_loosening, plan
 from engine.qsp import PlanStatus
 from engine.tpn import expand
 from grammar.parse import parse, parse_file
@@ -326,8 +326,68 @@ def test_threats_that_cannot_be_ordered_are_explained():
     result = plan_text("""(define-control-program main (robot-1 plant-1 plant-2)
   (parallel (:slack nil) (move-and-water robot-1 plant-1) (move-and-water robot-1 plant-2)))""")
     assert result.status is PlanStatus.INFEASIBLE
-    text = result.conflict.explanation
-    assert "every way to satisfy it fails" in text
-    assert "the parallel join allows at most 0 s" in text and "the water needs at least 2 s" in text
+    conflict = result.conflict
+    assert conflict.explanation == (
+        "serialised because they all use (location robot-1), the 2 waters and 2 moves do not fit "
+        "their bounds; the smallest fix is to raise the upper bound of the parallel join "
+        "(main.rmpl:2) from 0 to 2")
+    assert "every way to satisfy it fails" in conflict.details[0]
+    options = " ".join(conflict.details[1:])
+    assert "the parallel join allows at most 0 s" in options
+    assert "the water needs at least 2 s" in options
+    # The join's [0, 0] holds both branch ends (2 s lets one water finish before the other).
+    assert (conflict.relaxation.source, conflict.relaxation.old, conflict.relaxation.new) == (
+        "main.rmpl:2", 0, 2)
+    assert any(item.source == "main.rmpl:2" for item in conflict.items)
+
+
+TIGHT = """(define-control-program main (robot-1 plant-1 plant-2 plant-3)
+  (with-temporal-constraint (simple-temporal :lower-bound 0 :upper-bound {deadline})
+    (parallel (:slack t)
+      (move-and-water robot-1 plant-1)
+      (move-and-water robot-1 plant-2)
+      (move-and-water robot-1 plant-3))))"""
+
+
+def test_a_deadline_that_serialised_activities_miss_is_relaxed_by_the_planner():
+    # The STN of the sketch is consistent (the waters may overlap); only threat resolution, which
+    # serialises them, shows that 5 s is too short: 3 waters of 2 s, moves of 0 s.
+    result = plan_text(TIGHT.format(deadline=5))
+    assert result.status is PlanStatus.INFEASIBLE
+    conflict = result.conflict
+    assert conflict.explanation == (
+        "serialised because they all use (location robot-1), the 3 waters and 3 moves need at "
+        "least 6 s, but main allows at most 5 s between its start and end (short by 1 s)")
+    relaxation = conflict.relaxation
+    assert (relaxation.source, relaxation.bound, relaxation.old, relaxation.new) == (
+        "main.rmpl:2", "<= 5", 5, 6)
+    assert relaxation.text == "raise the upper bound of main (main.rmpl:2) from 5 to 6"
+    assert conflict.details[0].endswith("every way to satisfy it fails:")
+    assert all(line.startswith("option ") for line in conflict.details[1:])
+    assert result.learned[0] is conflict
+    # The smallest: at the relaxed bound the mission plans, a millisecond less it does not.
+    assert plan_text(TIGHT.format(deadline=6)).status is PlanStatus.OK
+    assert plan_text(TIGHT.format(deadline=5.999)).status is PlanStatus.INFEASIBLE
+
+
+def test_relaxation_search_has_a_budget():
+    result = plan(expand(build_domain([parse_file(OFFICE), parse(STATE, "state.rmpl"),
+                                       parse(TIGHT.format(deadline=5), "main.rmpl")])),
+                  relax_attempts=0)
+    assert result.status is PlanStatus.INFEASIBLE
     assert result.conflict.relaxation is None
-    assert any(item.source == "main.rmpl:2" for item in result.conflict.items)
+    assert result.conflict.explanation.endswith(
+        "do not fit their bounds (the search for a relaxation ran out of attempts)")
+
+
+@given(st.integers(1, 10**8), st.floats(1e-4, 1e4))
+def test_loosening_search_finds_a_round_threshold_exactly(millis, guess):
+    threshold = millis / 1000
+    assert _smallest_loosening(lambda d: d >= threshold, guess, math.inf) == threshold
+    assert _smallest_loosening(lambda d: d >= threshold, guess, threshold / 2) is None
+
+
+@given(st.floats(1e-3, 1e6), st.floats(1e-4, 1e4))
+def test_loosening_search_lands_within_a_millisecond_above_any_threshold(threshold, guess):
+    found = _smallest_loosening(lambda d: d >= threshold, guess, math.inf)
+    assert threshold <= found <= threshold + INSTANT * (1 + 1e-9 * threshold)

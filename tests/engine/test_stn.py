@@ -123,7 +123,7 @@ def chain(events: int, seed: int) -> STN:
     return stn
 
 
-def test_large_networks_use_the_compiled_path_and_find_cycles():
+def test_large_networks_find_cycles():
     stn = chain(2_000, 1)
     assert stn.is_consistent()
     earliest, latest = stn.windows(0)
@@ -132,6 +132,86 @@ def test_large_networks_use_the_compiled_path_and_find_cycles():
     stn.add(stn.size - 1, 0, total - 1, label="too short")
     cycle = stn.negative_cycle()
     assert cycle is not None and "too short" in cycle
+
+
+def check_cycle(edges: list[tuple[int, int, float]], cycle: list[int]) -> None:
+    """The labels are edge indices: a closed walk, edge after edge, of negative total weight."""
+    assert cycle and len(set(cycle)) == len(cycle)
+    for a, b in zip(cycle, cycle[1:] + cycle[:1]):
+        assert edges[a][0] == edges[b][1]  # edge a ends (x) where edge b starts (y)
+    assert math.fsum(edges[i][2] for i in cycle) < 0
+
+
+def tpn_like_edges(events: int, seed: int) -> list[tuple[int, int, float]]:
+    """(x, y, b) for ``x - y <= b``: a chain of forks and joins with rigid [0, 0] links."""
+    rng = random.Random(seed)
+    edges: list[tuple[int, int, float]] = []
+
+    def interval(start, end, lb, ub):
+        edges.append((end, start, ub))
+        edges.append((start, end, -lb))
+
+    node = 0
+    while node + 4 <= events:
+        fork, join = node, node + 1
+        node += 2
+        for _ in range(min(rng.randint(1, 3), (events - node) // 2)):
+            lb = rng.randint(0, 10)
+            interval(node, node + 1, lb, lb + rng.randint(0, 5))
+            interval(fork, node, 0, rng.choice([0, 0, 3]))
+            interval(node + 1, join, 0, 10)
+            node += 2
+        if node + 2 <= events:
+            interval(join, node, 0, 0)
+    return edges
+
+
+@pytest.mark.parametrize("shape", ["chain", "forks"])
+def test_cycle_extraction_at_10k_events_names_a_real_negative_cycle(shape):
+    if shape == "chain":
+        stn = chain(10_000, 7)
+        edges = [(e.x, e.y, e.weight) for e in stn.edges]
+    else:
+        edges = tpn_like_edges(10_000, 7)
+    stn = STN(10_000)
+    for index, (x, y, b) in enumerate(edges):
+        stn.add(x, y, b, label=index)
+    assert stn.is_consistent()
+    schedule = stn.schedule()
+    assert all(schedule[x] - schedule[y] <= b for x, y, b in edges)
+    last = max(x for x, _, _ in edges)
+    need = -stn.distances_from(last, reverse=False)[0]  # the least t_last - t_0
+    edges.append((last, 0, need - 0.5))
+    stn.add(last, 0, need - 0.5, label=len(edges) - 1)
+    cycle = stn.negative_cycle()
+    assert cycle is not None and len(edges) - 1 in cycle
+    check_cycle(edges, cycle)
+
+
+rigid_strategy = st.integers(2, 30).flatmap(lambda n: st.tuples(
+    st.just(n),
+    st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1), st.integers(0, 6),
+                       st.integers(0, 4)), min_size=1, max_size=60)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(rigid_strategy)
+def test_rigid_links_and_cycles_match_the_oracle(case):
+    # Intervals [lb, lb + extra], many of them rigid (extra 0): zero-cost cycles everywhere.
+    n, intervals = case
+    edges = []
+    for start, end, lb, extra in intervals:
+        edges.append((end, start, lb + extra))
+        edges.append((start, end, -lb))
+    stn = build(n, edges)
+    d = oracle(n, edges)
+    cycle = stn.negative_cycle()
+    assert (cycle is None) == bool((np.diag(d) >= 0).all())
+    if cycle is None:
+        schedule = stn.schedule()
+        assert all(schedule[x] - schedule[y] <= b for x, y, b in edges)
+    else:
+        check_cycle(edges, cycle)
 
 
 def test_floyd_warshall_marks_negative_cycles():
@@ -263,3 +343,32 @@ def test_dynamic_controllability_needs_waits():
     tighter = [Requirement(2, 1, 0, 1, "near"), Requirement(0, 2, 0, 3, "soon")]
     verdict = dynamically_controllable(3, tighter, contingent)
     assert not verdict.controllable and "c" in verdict.labels
+
+
+def test_try_add_repairs_on_whichever_side_moves_less():
+    # A chain of 500 events 1 s apart under a 600 s deadline. Pushing a new event z after the
+    # last one moves z alone (later), where moving the chain earlier would touch every event.
+    n = 500
+    edges: list[tuple[int, int, float]] = []
+    stn = STN(n + 1)
+    for k in range(n - 1):
+        edges.append((k, k + 1, -1.0))
+    edges.append((n - 1, 0, 600.0))
+    for index, (x, y, b) in enumerate(edges):
+        stn.add(x, y, b, label=index)
+    assert stn.is_consistent()
+    z = n
+    for x, y, b in [(n - 1, z, -50.0), (z, 0, 560.0)]:  # z >= last + 50, z <= t0 + 560
+        edges.append((x, y, b))
+        mark = stn.mark()
+        assert stn.try_add(x, y, b, label=len(edges) - 1) is None
+        assert len(stn._trail) - mark[1] <= 2  # only z (and t0 at most) moved
+    schedule = stn.schedule()
+    assert all(schedule[x] - schedule[y] <= b for x, y, b in edges)
+    edges.append((z, 0, 540.0))  # needs 499 + 50 s: closes a negative cycle
+    cycle = stn.try_add(z, 0, 540.0, label=len(edges) - 1)
+    assert cycle is not None and cycle[0] == len(edges) - 1
+    check_cycle(edges, cycle)
+    edges.pop()
+    schedule = stn.schedule()
+    assert all(schedule[x] - schedule[y] <= b for x, y, b in edges)
