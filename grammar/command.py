@@ -15,7 +15,7 @@ from lark import Lark, Token, Transformer, Tree, UnexpectedCharacters, Unexpecte
 from lark import UnexpectedInput, UnexpectedToken, v_args
 from lark.exceptions import VisitError
 
-from grammar.errors import GroundplanError
+from grammar.errors import GroundplanError, tail_lines
 
 __all__ = [
     "CommandError", "CommandSyntaxError", "Words", "Ref", "Query", "ObjectsQuery",
@@ -50,12 +50,8 @@ class CommandError(GroundplanError, ValueError):
         return " " * (self.column - 1) + "^" * self.width
 
     def __str__(self) -> str:
-        lines = [f"error: {self.message}", f"    {self.text}", f"    {self.caret}"]
-        if self.expected:
-            lines.append(f"  expected: {self.expected}")
-        if self.hint:
-            lines.append(f"  hint: {self.hint}")
-        return "\n".join(lines)
+        return "\n".join([f"error: {self.message}", f"    {self.text}", f"    {self.caret}",
+                          *tail_lines(self.expected, self.hint)])
 
     def __reduce__(self):
         return (_rebuild, (type(self), self.message, self.text, self.column, self.width,

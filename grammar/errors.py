@@ -6,7 +6,24 @@ This module formats messages; it does not decide what went wrong (grammar/parse.
 
 from __future__ import annotations
 
-__all__ = ["GroundplanError", "RMPLSyntaxError"]
+__all__ = ["GroundplanError", "RMPLSyntaxError", "caret_under", "tail_lines"]
+
+
+def caret_under(source_line: str, column: int, width: int) -> str:
+    r"""Spaces (tabs where the source has tabs) up to ``column``, then ``width`` carets, kept
+    within the line.
+
+    >>> caret_under("\tab cd", 5, 2)
+    '\t   ^^'
+    """
+    prefix = source_line[: column - 1]
+    pad = "".join("\t" if ch == "\t" else " " for ch in prefix)
+    return pad + "^" * min(max(1, width), max(1, len(source_line) - column + 1))
+
+
+def tail_lines(expected: str, hint: str) -> list[str]:
+    """The ``expected:`` and ``hint:`` lines that close every located error message."""
+    return ([f"  expected: {expected}"] if expected else []) + ([f"  hint: {hint}"] if hint else [])
 
 
 class GroundplanError(Exception):
@@ -71,23 +88,16 @@ class RMPLSyntaxError(GroundplanError, ValueError):
     @property
     def caret(self) -> str:
         """Spaces (tabs where the source has tabs) up to the column, then the carets."""
-        prefix = self.source_line[: self.column - 1]
-        pad = "".join("\t" if ch == "\t" else " " for ch in prefix)
-        width = min(self.width, max(1, len(self.source_line) - self.column + 1))
-        return pad + "^" * width
+        return caret_under(self.source_line, self.column, self.width)
 
     def __str__(self) -> str:
         gutter = f"{self.line:>5}"
-        lines = [
+        return "\n".join([
             f"{self.location}: error: {self.message}",
             f"{gutter} | {self.source_line}",
             f"{' ' * len(gutter)} | {self.caret}",
-        ]
-        if self.expected:
-            lines.append(f"  expected: {self.expected}")
-        if self.hint:
-            lines.append(f"  hint: {self.hint}")
-        return "\n".join(lines)
+            *tail_lines(self.expected, self.hint),
+        ])
 
     def __reduce__(self):
         return (
