@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import enum
+import functools
 import math
 import re
 from collections.abc import Iterator
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse
 from scipy.sparse.csgraph import dijkstra
+from shapely.geometry import Polygon
 
 from grammar import ast
 from grammar.command import CommandError, MissionCommand, Words
@@ -690,6 +692,27 @@ def _whole(value: float) -> int | float:
 # ---------------------------------------------------------------- algorithm 3
 
 
+@functools.lru_cache(maxsize=4)
+def _obstacles(scene: SceneGraph, height: float, radius: float
+               ) -> tuple[tuple[Polygon, ...], str, int, int, str]:
+    """A scene's obstacles for an agent of this size: kept, since every mission needs the same.
+
+    Returns the polygons, their source, the mesh's face count, the faces kept, and a warning.
+    """
+    mesh = scene.mesh
+    if mesh is not None and len(mesh.faces):
+        kept = relevant_faces(mesh.vertices, mesh.faces, height)
+        obstacles = fill_narrow_holes(obstacle_polygons(
+            project_triangles(mesh.vertices, mesh.faces[kept])), radius)
+        return obstacles, "mesh", len(mesh.faces), len(kept), ""
+    boxed = [n for n in scene.layer(Layer.OBJECTS) if n.box is not None]
+    low = np.array([n.box.min for n in boxed], dtype=float).reshape(-1, 3)
+    high = np.array([n.box.max for n in boxed], dtype=float).reshape(-1, 3)
+    return (obstacles_from_boxes(low, high, height), "bounding boxes", 0, 0,
+            f"the scene graph has no mesh: obstacles are the bounding boxes of its {len(boxed)} "
+            f"objects, so walls are missing")
+
+
 def executive_domain(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Vehicle, ...],
                      problem: PlannerProblem, *, delta: float = 0.5) -> ExecutiveModel:
     """Algorithm 3 and the interest regions: the executive's model of the mission.
@@ -701,21 +724,8 @@ def executive_domain(verified: VerifiedMission, index: SceneIndex, vehicles: tup
     """
     scene, targets = index.scene, problem.targets
     agent = vehicles[0]
-    warnings: list[str] = []
-    mesh = scene.mesh
-    if mesh is not None and len(mesh.faces):
-        kept = relevant_faces(mesh.vertices, mesh.faces, agent.height)
-        obstacles = fill_narrow_holes(obstacle_polygons(
-            project_triangles(mesh.vertices, mesh.faces[kept])), agent.bounding_box)
-        source, faces, filtered = "mesh", len(mesh.faces), len(kept)
-    else:
-        boxed = [n for n in scene.layer(Layer.OBJECTS) if n.box is not None]
-        low = np.array([n.box.min for n in boxed], dtype=float).reshape(-1, 3)
-        high = np.array([n.box.max for n in boxed], dtype=float).reshape(-1, 3)
-        obstacles = obstacles_from_boxes(low, high, agent.height)
-        source, faces, filtered = "bounding boxes", 0, 0
-        warnings.append(f"the scene graph has no mesh: obstacles are the bounding boxes of its "
-                        f"{len(boxed)} objects, so walls are missing")
+    obstacles, source, faces, filtered, note = _obstacles(scene, agent.height, agent.bounding_box)
+    warnings: list[str] = [note] if note else []
 
     regions = []
     for target in targets:
