@@ -77,11 +77,15 @@ def model_to_data(model: ExecutiveModel) -> dict:
     return data
 
 
+# libyaml's emitter when PyYAML was built with it: ten times faster on a model of the office.
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
 def write_model(model: ExecutiveModel, path: Path) -> Path:
     """Write ``executive-model.yaml``."""
     text = ("# The executive's model of one mission, written by groundplan (docs/formats.md).\n"
-            + yaml.safe_dump(model_to_data(model), sort_keys=False, default_flow_style=None,
-                             width=100))
+            + yaml.dump(model_to_data(model), Dumper=_DUMPER, sort_keys=False,
+                        default_flow_style=None, width=100))
     return write_atomic(path, text.encode())
 
 

@@ -13,7 +13,6 @@ from pathlib import Path
 
 from engine import dsg
 from engine.dsg import SceneGraph, SceneGraphError
-from engine.worlds import builder
 
 __all__ = ["WORLDS", "world_names", "cache_dir", "world_key", "cache_path", "load_world",
            "open_scene", "rules_path", "floor_plan_path", "domain_path", "vehicles_path"]
@@ -63,9 +62,12 @@ def world_key(name: str) -> str:
     import spark_dsg
 
     digest = hashlib.sha256()
-    for path in (floor_plan_path(name), Path(builder.__file__), Path(dsg.__file__)):
+    # The builder's source by path: importing it (and trimesh) is only needed to build.
+    for path in (floor_plan_path(name), WORLDS / "builder.py", Path(dsg.__file__)):
         digest.update(path.read_bytes())
-    digest.update(str(getattr(spark_dsg, "version", "")).encode())
+    version = getattr(spark_dsg, "version", "")
+    # spark_dsg.version is a function: its str() holds a memory address, new in every process.
+    digest.update(str(version() if callable(version) else version).encode())
     return digest.hexdigest()[:16]
 
 
@@ -97,6 +99,8 @@ def load_world(name: str) -> SceneGraph:
             return dsg.load_scene_graph(path)
         except SceneGraphError:
             path.unlink(missing_ok=True)   # a damaged entry is rebuilt below
+    from engine.worlds import builder
+
     scene = builder.build(builder.read_floor_plan(floor_plan_path(name)))
     dsg.write_spark(dsg.to_spark(scene), path)
     for stale in path.parent.glob(f"{name}-*.sparkdsg"):

@@ -176,3 +176,14 @@ def test_floor_plan_errors_name_the_entry(tmp_path, edit, message):
     path.write_text(edit(worlds.floor_plan_path("office").read_text()))
     with pytest.raises(builder.WorldError, match=message):
         builder.read_floor_plan(path)
+
+
+def test_the_cache_key_is_the_same_in_every_process():
+    """A key that changed per process (it once held a function's address) never hits the cache."""
+    import subprocess
+    import sys
+
+    code = "from engine import worlds; print(worlds.world_key('office'))"
+    keys = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           check=True).stdout for _ in range(2)}
+    assert len(keys) == 1 and keys.pop().strip() == worlds.world_key("office")
