@@ -184,7 +184,7 @@ def _bench(args: argparse.Namespace, session, out: TextIO) -> int:
 def _ratio(ratio: float) -> str:
     """Ours over the baseline's time, and how many times faster or slower that is."""
     if ratio < 1:
-        return f"{ratio:.3g}x ({1 / ratio:.0f}x faster)"
+        return f"{ratio:.3g}x ({1 / ratio:.3g}x faster)"
     return f"{ratio:.3g}x"
 
 
