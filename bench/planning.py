@@ -70,7 +70,7 @@ def office_mission(plants: int, shape: str = "sequence", deadline: float | None 
     names = " ".join(f"plant-{i}" for i in range(1, plants + 1))
     calls = "\n".join(f"      (move-and-water robot-1 plant-{i})" for i in range(1, plants + 1))
     upper = "" if deadline is None else f" :upper-bound {deadline:g}"
-    return (f"(define-initial-state start-state ()\n  (:objects\n" + "\n".join(objects) + "))\n"
+    return ("(define-initial-state start-state ()\n  (:objects\n" + "\n".join(objects) + "))\n"
             f"(define-control-program main (robot-1 {names})\n"
             f"  (with-temporal-constraint (simple-temporal :lower-bound 0{upper})\n"
             f"    ({shape} (:slack t)\n{calls})))\n")

@@ -496,7 +496,7 @@ class _Builder(Transformer):
             found = self.options(items.pop(0).options, STEP_OPTIONS, f"({word} ...)")
             slack = self.flag(found.get("slack"))
         elif items and isinstance(items[0], ast.Call) and items[0].program == "slack":
-            self.fail(f"(slack ...) reads as a call of a program named slack", items[0].span,
+            self.fail("(slack ...) reads as a call of a program named slack", items[0].span,
                       hint="the slack option is written (:slack t) or (:slack nil)")
         for item in items:
             if isinstance(item, _OptionList):

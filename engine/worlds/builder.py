@@ -402,7 +402,6 @@ def build(plan: FloorPlan) -> SceneGraph:
         adjacency.add_edge(room_ids[door.rooms[0]], room_ids[door.rooms[1]], weight=1.0)
     place_ids = [make_symbol("p", k) for k in range(len(points))]
     xy = np.array([(x, y) for _, x, y in points])
-    rooms_of_points = np.array([name for name, _, _ in points])
     for pid, (room_name, x, y) in zip(place_ids, points):
         nodes[pid] = Node(pid, Layer.PLACES, 0, symbol(pid), None, None,
                           (x, y, plan.place_height), None)
