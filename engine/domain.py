@@ -603,7 +603,6 @@ def build_domain(programs: Sequence[ast.Program]) -> Domain:
     4
     >>> build_domain([parse("(define-control-program main () (mvoe))")])
     Traceback (most recent call last):
-    ...
     engine.domain.DomainError: <string>:1:33: error: unknown control program 'mvoe'
       hint: known control programs: main
     """
