@@ -16,15 +16,14 @@ import threading
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import networkx as nx
 import numpy as np
+import spark_dsg
 
 from grammar.errors import GroundplanError
 
-if TYPE_CHECKING:
-    import spark_dsg
+from engine.files import atomic_output
 
 __all__ = [
     "Layer", "Capability", "Limitation", "Box", "Node", "Mesh", "SceneGraph", "SceneGraphError",
@@ -414,8 +413,6 @@ def _json_has_node(path: Path, name: str) -> bool:
 
 
 def _read_spark(path: Path) -> tuple[spark_dsg.DynamicSceneGraph, tuple[str, ...]]:
-    import spark_dsg
-
     if not path.is_file():
         raise FileNotFoundError(2, "no such scene graph file", str(path))
     with _native_output() as lines:
@@ -542,7 +539,6 @@ def from_spark(graph: spark_dsg.DynamicSceneGraph, *, source: Path | None = None
 
 def to_spark(scene: SceneGraph) -> spark_dsg.DynamicSceneGraph:
     """Convert a SceneGraph into a ``spark_dsg.DynamicSceneGraph`` (the inverse of from_spark)."""
-    import spark_dsg
 
     graph = spark_dsg.DynamicSceneGraph()
     for (layer, partition) in sorted({(int(n.layer), n.partition) for n in scene.nodes.values()}):
@@ -605,15 +601,6 @@ def save_scene_graph(scene: SceneGraph, path: str | os.PathLike, *,
 
 def write_spark(graph: spark_dsg.DynamicSceneGraph, path: Path, *,
                 include_mesh: bool = True) -> None:
-    """Save a spark-dsg graph to ``path`` through a temporary file in the same folder."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=path.suffix)
-    os.close(fd)
-    try:
-        with _native_output():
-            graph.save(temporary, include_mesh=include_mesh)
-        os.replace(temporary, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(temporary)
-        raise
+    """Save a spark-dsg graph to ``path`` atomically (engine.files)."""
+    with atomic_output(path) as temporary, _native_output():
+        graph.save(str(temporary), include_mesh=include_mesh)

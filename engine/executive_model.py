@@ -1,12 +1,14 @@
-"""The executive's model of a mission: vehicles, obstacles, interest regions, start, map bounds.
+"""Algorithm 3 of the thesis: the executive's model of a mission.
 
-Owns the ExecutiveModel type and its two renderings: the YAML file the executive reads
-(docs/formats.md) and the map picture (thesis figure 4.4). It computes no geometry (that is
-engine.geometry, driven by engine.translate) and writes files atomically.
+Owns the ExecutiveModel (vehicles, obstacles, interest regions, start, map bounds), its assembly
+from engine.geometry's pieces, and its two renderings: the YAML file the executive reads
+(docs/formats.md) and the map picture (thesis figure 4.4). It plans nothing; files are written
+atomically.
 """
 
 from __future__ import annotations
 
+import functools
 import io
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,11 +17,18 @@ import numpy as np
 import yaml
 from shapely.geometry import Polygon
 
-from engine.dsg import symbol
+from engine.dsg import Layer, SceneGraph, symbol
 from engine.files import write_atomic
+from engine.geometry import (fill_narrow_holes, interest_region, obstacle_polygons,
+                             obstacles_from_boxes, project_triangles, relevant_faces,
+                             standing_room)
+from engine.ground import PlannerProblem
+from engine.query import SceneIndex
 from engine.vehicles import Vehicle, vehicles_to_data
+from engine.verify import VerifiedMission
 
-__all__ = ["InterestRegion", "ExecutiveModel", "model_to_data", "write_model", "write_map"]
+__all__ = ["InterestRegion", "ExecutiveModel", "build_model", "model_to_data", "write_model",
+           "write_map"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +59,73 @@ class ExecutiveModel:
     filtered_faces: int
     delta: float
     warnings: tuple[str, ...] = ()
+
+
+@functools.lru_cache(maxsize=4)
+def _obstacles(scene: SceneGraph, height: float, radius: float
+               ) -> tuple[tuple[Polygon, ...], str, int, int, str]:
+    """A scene's obstacles for an agent of this size: kept, since every mission needs the same.
+
+    Returns the polygons, their source, the mesh's face count, the faces kept, and a warning.
+    """
+    mesh = scene.mesh
+    if mesh is not None and len(mesh.faces):
+        kept = relevant_faces(mesh.vertices, mesh.faces, height)
+        obstacles = fill_narrow_holes(obstacle_polygons(
+            project_triangles(mesh.vertices, mesh.faces[kept])), radius)
+        return obstacles, "mesh", len(mesh.faces), len(kept), ""
+    boxed = [n for n in scene.layer(Layer.OBJECTS) if n.box is not None]
+    low = np.array([n.box.min for n in boxed], dtype=float).reshape(-1, 3)
+    high = np.array([n.box.max for n in boxed], dtype=float).reshape(-1, 3)
+    return (obstacles_from_boxes(low, high, height), "bounding boxes", 0, 0,
+            f"the scene graph has no mesh: obstacles are the bounding boxes of its {len(boxed)} "
+            f"objects, so walls are missing")
+
+
+def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Vehicle, ...],
+                     problem: PlannerProblem, *, delta: float = 0.5) -> ExecutiveModel:
+    """Algorithm 3 and the interest regions: the executive's model of the mission.
+
+    Obstacles are the mesh faces with a vertex between 5 cm and the agent's height, projected to
+    the floor and merged; a scene graph without a mesh falls back to the objects' bounding boxes
+    and says so in the warnings. Each target's interest region is its bounding box grown by
+    ``delta``; a region left with no room for the agent to stand in is warned about.
+    """
+    scene, targets = index.scene, problem.targets
+    agent = vehicles[0]
+    obstacles, source, faces, filtered, note = _obstacles(scene, agent.height, agent.bounding_box)
+    warnings: list[str] = [note] if note else []
+
+    regions = []
+    for target in targets:
+        node = scene.nodes[target.id]
+        if node.box is not None:
+            low, high = np.array(node.box.min), np.array(node.box.max)
+        else:
+            low = high = np.array(node.position)
+            warnings.append(f"{target.name} has no bounding box: its region is drawn around "
+                            f"its position")
+        polygon = interest_region(low, high, delta)
+        blocked = tuple(o.buffer(agent.bounding_box) for o in obstacles
+                        if o.distance(polygon) <= agent.bounding_box)
+        area = standing_room(polygon, blocked)
+        if area < 1e-3:
+            warnings.append(f"the interest region of {target.name} ({symbol(target.id)}) leaves "
+                            f"no free space for a {agent.bounding_box} m robot to stand in; "
+                            f"try a larger delta than {delta} m")
+        regions.append(InterestRegion(target.name, target.id, polygon, area))
+
+    start = problem.start
+    points = [np.array(start)] + [np.array(o.bounds).reshape(2, 2) for o in obstacles] + [
+        np.array(r.polygon.bounds).reshape(2, 2) for r in regions]
+    stacked = np.vstack([np.atleast_2d(p) for p in points])
+    margin = 1.0
+    bounds = (float(stacked[:, 0].min() - margin), float(stacked[:, 1].min() - margin),
+              float(stacked[:, 0].max() + margin), float(stacked[:, 1].max() + margin))
+    return ExecutiveModel(vehicles, obstacles, source, tuple(regions),
+                          (float(start[0]), float(start[1])), bounds, faces, filtered, delta,
+                          tuple(warnings))
+
 
 
 def _ring(coordinates) -> list[list[float]]:

@@ -1,41 +1,53 @@
-"""Writing output files so that nothing is lost: atomically, and never over an input.
+"""Writing output files so that nothing is lost: atomically, never over an input, in run folders.
 
-Owns the temporary-file-and-rename write and the check that an output path is not one of the
-files a command read. It decides no file names and no contents.
+Owns the temporary-file-and-rename write, the check that an output path is not one of the files
+a command read, and the naming of new run folders. It decides no contents.
 """
 
 from __future__ import annotations
 
+import contextlib
+import datetime
 import os
-import tempfile
-from collections.abc import Iterable
+import secrets
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from grammar.errors import GroundplanError
 
-__all__ = ["OverwriteError", "write_atomic", "refuse_inputs"]
+__all__ = ["OverwriteError", "atomic_output", "write_atomic", "refuse_inputs", "new_run_folder"]
 
 
 class OverwriteError(GroundplanError, ValueError):
     """An output would replace one of the command's own input files."""
 
 
-def write_atomic(path: Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename.
+@contextlib.contextmanager
+def atomic_output(path: Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` to write to, renamed over ``path`` when the block ends.
 
-    A reader sees the old file or the new one, never half of one, and a failure leaves the old.
+    A reader sees the old file or the new one, never half of one; a failure in the block leaves
+    the old file and removes the temporary one. The temporary name keeps ``path``'s suffix (some
+    writers choose the format by it) and the file gets the user's umask, like any new file.
     """
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}-")
+    temporary = path.with_name(f".{path.stem}-{secrets.token_hex(4)}{path.suffix}")
+    os.close(os.open(temporary, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
     try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
+        yield temporary
         os.replace(temporary, path)
     except BaseException:
-        if os.path.exists(temporary):
+        with contextlib.suppress(FileNotFoundError):
             os.unlink(temporary)
         raise
-    return path
+
+
+def write_atomic(path: Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (see ``atomic_output``); returns ``path``."""
+    with atomic_output(path) as temporary:
+        temporary.write_bytes(data)
+    return Path(path)
 
 
 def refuse_inputs(outputs: Iterable[Path], inputs: Iterable[Path | None]) -> None:
@@ -45,3 +57,17 @@ def refuse_inputs(outputs: Iterable[Path], inputs: Iterable[Path | None]) -> Non
         if output.exists() and output.resolve() in read:
             raise OverwriteError(f"{output}: refusing to overwrite an input of this command; "
                                  f"choose another output folder")
+
+
+def new_run_folder(parent: Path, name: str) -> Path:
+    """A folder under ``parent`` that does not exist yet, named for ``name`` and the time.
+
+    The folder itself is not created (the first file written makes it).
+    """
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path(parent) / f"{stamp}-{name}".replace(" ", "-")
+    folder, n = base, 1
+    while folder.exists():
+        n += 1
+        folder = base.with_name(f"{base.name}-{n}")
+    return folder

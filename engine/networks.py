@@ -76,6 +76,17 @@ class NetworkReport:
     reasons: tuple[str, ...]
     conflict: tuple[str, ...]
 
+    def to_json(self) -> dict:
+        """The ``network --json`` document (docs/formats.md)."""
+        network = self.network
+        return {"file": network.file, "format": network.format,
+                "events": len(network.events), "links": len(network.links),
+                "contingent_links": len(network.contingent_links),
+                "guarded": network.guarded, "consistent": self.consistent,
+                "strongly_controllable": self.strongly_controllable,
+                "dynamically_controllable": self.dynamically_controllable,
+                "conflict": list(self.conflict), "reasons": list(self.reasons)}
+
 
 def _number(text: str | None, file: str, what: str) -> float:
     if text is None:

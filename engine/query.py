@@ -120,6 +120,13 @@ class Answer:
     value: bool | int | None = None
     rooms: tuple[RoomRow, ...] = ()
 
+    def to_json(self) -> dict:
+        """The ``query --json`` document (docs/formats.md)."""
+        return {"answer": self.sentence, "value": self.value, "objects": [
+            {"id": f.symbol, "name": f.name, "class": f.cls,
+             "room": None if f.room is None else symbol(f.room), "room_type": f.room_type,
+             "position": [round(v, 6) for v in f.position]} for f in self.objects]}
+
 
 class SceneIndex:
     """A scene graph prepared for questions: rooms classified, objects by class and by room.
@@ -374,6 +381,15 @@ class Description:
     objects_by_class: Mapping[str, int]
     limitations: tuple[Limitation, ...]
     notes: tuple[str, ...]
+
+    def to_json(self) -> dict:
+        """The ``world --json`` document (docs/formats.md)."""
+        return {"mesh_faces": self.mesh_faces, "layers": dict(self.layers),
+                "rooms": [{"id": r.symbol, "type": r.type} for r in self.rooms],
+                "objects_by_class": dict(self.objects_by_class),
+                "limitations": [{"missing": lim.missing,
+                                 "removes": [c.name.lower() for c in lim.removes]}
+                                for lim in self.limitations]}
 
 
 def describe(index: SceneIndex) -> Description:

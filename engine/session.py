@@ -1,64 +1,99 @@
 """One operator's working state: the console's only door into the engine.
 
 Every console command, from the command line or a face, is one method here; each returns typed
-values and raises GroundplanError subclasses on bad input. Nothing here prints or formats text.
+values (each with ``to_json()``) and raises GroundplanError subclasses on bad input. The Session
+keeps the operator's domain, the scenes opened, the vehicles and the last mission; nothing here
+prints or formats text. The few engine names a face needs are re-exported here.
 """
 
 from __future__ import annotations
 
-import datetime
-import enum
-import json
-from dataclasses import dataclass, field
+import importlib
+from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 from grammar import ast
+from grammar.command import parse_mission
 from grammar.emit import emit
-from grammar.parse import parse_file
+from grammar.parse import parse, parse_file
+
+from engine.domain import Domain, build_domain
+from engine.planner import plan
+from engine.qsp import PlanResult, PlanStatus
+from engine.tpn import expand
 
 if TYPE_CHECKING:
-    from grammar.command import MissionCommand
-    from engine.executive_model import ExecutiveModel
-    from engine.translate import PlannerProblem, TourOrder, VerifiedMission
-    from engine.vehicles import Vehicle   # the scene-graph modules load on first use, keeping start-up quick
+    from engine.ground import TourOrder
+    from engine.mission import MissionRun, Stage
     from engine.networks import NetworkReport
-    from engine.qsp import PlanResult
     from engine.query import Answer, Description, SceneIndex
 
-__all__ = ["Session", "Stage", "MissionRun"]
+__all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
+           "MissionRun", "symbol"]
+
+# The scene-graph, geometry and drawing stacks (spark-dsg, shapely, scipy, trimesh, matplotlib)
+# take most of a second to import; a command that never opens a scene (parse, plan, network)
+# must not pay for them. ``_engine`` is the one place those modules are imported, on first use.
+_REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "TourOrder": "ground",
+               "symbol": "dsg"}
 
 
-class Stage(enum.Enum):
-    """How far `mission` goes: to the plan, or on to the executive's model."""
-
-    PLAN = "plan"
-    MODEL = "model"
+def _engine(name: str) -> ModuleType:
+    return importlib.import_module(f"engine.{name}")
 
 
-@dataclass(frozen=True)
-class MissionRun:
-    """What one mission produced: each stage's result and the files written (name -> path)."""
+def __getattr__(name: str) -> object:
+    if name in _REEXPORTED:
+        return getattr(_engine(_REEXPORTED[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-    command: MissionCommand
-    verified: VerifiedMission
-    problem: PlannerProblem
-    plan: PlanResult
-    model: ExecutiveModel | None
-    vehicles: tuple[Vehicle, ...]
-    out: Path
-    files: dict[str, Path] = field(default_factory=dict)
+
+@dataclass(frozen=True, slots=True)
+class ProgramSummary:
+    """What one RMPL file holds: counts of its forms, and whether it defines ``main``."""
+
+    name: str
+    classes: int
+    control_programs: int
+    primitives: int
+    initial_states: int
+    has_main: bool
+
+    @classmethod
+    def of(cls, name: str, program: ast.Program) -> ProgramSummary:
+        programs = program.control_programs
+        return cls(name, len(program.classes), len(programs),
+                   sum(p.is_primitive for p in programs), len(program.initial_states),
+                   any(p.name == "main" for p in programs))
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "classes": self.classes,
+                "control_programs": self.control_programs, "primitives": self.primitives,
+                "initial_states": self.initial_states, "main": self.has_main}
 
 
 class Session:
-    """The RMPL programs an operator has loaded, in the order they were loaded."""
+    """One operator's state: the domain loaded, the scenes opened, the last mission run.
 
-    def __init__(self) -> None:
-        self.programs: list[ast.Program] = []
+    Parameters
+    ----------
+    world
+        The built-in world name or spark-dsg file that questions and missions use by default.
+    """
+
+    def __init__(self, world: str | Path = "office") -> None:
+        self.world: str | Path = world
         self.scenes: dict[str, SceneIndex] = {}   # world name or file -> its indexed scene
+        self.domain_programs: tuple[ast.Program, ...] = ()   # () means: the world's own domain
+        self.last_run: MissionRun | None = None
 
-    def load_rmpl(self, paths: list[str | Path]) -> list[ast.Program]:
-        """Parse RMPL files and keep them; a syntax error in any file loads none of them.
+    # ------------------------------------------------------------ RMPL
+
+    @staticmethod
+    def parse_rmpl(paths: list[str | Path]) -> list[ast.Program]:
+        """Parse RMPL files; a syntax error in any file stops at that file.
 
         Raises
         ------
@@ -67,63 +102,58 @@ class Session:
         OSError
             For a file that cannot be read.
         """
-        programs = [parse_file(path) for path in paths]
-        self.programs.extend(programs)
-        return programs
+        return [parse_file(path) for path in paths]
 
     @staticmethod
     def canonical_text(program: ast.Program) -> str:
         """The program as canonical RMPL text."""
         return emit(program)
 
-    def scene(self, world: str | Path = "office") -> SceneIndex:
-        """The scene graph of a built-in world or a spark-dsg file, indexed for questions.
+    @staticmethod
+    def summarise(name: str, program: ast.Program) -> ProgramSummary:
+        """What one parsed file holds."""
+        return ProgramSummary.of(name, program)
 
-        Loaded once per session (built worlds come from the on-disk cache when it is current).
-        Returns an ``engine.query.SceneIndex``; ``.scene`` is the SceneGraph.
-
-        Raises
-        ------
-        engine.dsg.SceneGraphError
-            For an unknown world (with a did-you-mean) or a file that cannot be used.
-        """
-        from engine.query import SceneIndex
-        from engine.worlds import open_scene
-
-        key = str(world)
-        if key not in self.scenes:
-            self.scenes[key] = SceneIndex(open_scene(world))
-        return self.scenes[key]
-
-    def describe_world(self, world: str | Path = "office") -> Description:
-        """What a scene graph holds (``engine.query.Description``): layers, rooms, classes."""
-        from engine.query import describe
-
-        return describe(self.scene(world))
-
-    def export_world(self, world: str | Path, path: str | Path) -> Path:
-        """Write a world or file as a spark-dsg file (JSON for ``.json``, else binary).
+    def load_domain(self, paths: list[str | Path]) -> Domain:
+        """Make the RMPL files the session's domain for the missions that follow.
 
         Raises
         ------
-        engine.dsg.SceneGraphError
-            When ``path`` is the file the scene graph was read from.
+        grammar.errors.RMPLSyntaxError, engine.domain.DomainError
+            When a file does not parse or the files do not make a usable domain (then the
+            session keeps the domain it had).
         """
-        from engine.dsg import save_scene_graph
+        programs = tuple(self.parse_rmpl(paths))
+        domain = build_domain(list(programs))
+        self.domain_programs = programs
+        return domain
 
-        return save_scene_graph(self.scene(world).scene, path)
+    def define(self, text: str, source: str = "<console>") -> Domain:
+        """Join RMPL typed by the operator to the session's domain.
 
-    def ask(self, text: str, world: str | Path = "office") -> Answer:
-        """Answer a question about a scene graph (``engine.query.Answer``).
+        A control program or class with the name of one already there replaces it.
 
         Raises
         ------
-        grammar.command.CommandError
-            For a sentence the grammar does not accept or a word the scene does not know.
+        grammar.errors.RMPLSyntaxError, engine.domain.DomainError
+            When the text does not parse or the domain it makes is unusable (then the session
+            keeps the domain it had).
         """
-        from engine.query import ask
+        added = parse(text, source)
+        names = {form.name for form in added.forms if hasattr(form, "name")}
+        kept = tuple(ast.Program(tuple(form for form in program.forms
+                                       if getattr(form, "name", None) not in names),
+                                 program.file)
+                     for program in self._domain_programs())
+        programs = (*kept, added)
+        domain = build_domain(list(programs))
+        self.domain_programs = programs
+        return domain
 
-        return ask(self.scene(world), text)
+    def _domain_programs(self) -> tuple[ast.Program, ...]:
+        if not self.domain_programs:
+            self.domain_programs = (parse_file(_engine("worlds").domain_path()),)
+        return self.domain_programs
 
     def plan(self, paths: list[str | Path], program: str = "main") -> PlanResult:
         """Plan ``program`` of RMPL files taken together (``engine.qsp.PlanResult``).
@@ -138,12 +168,7 @@ class Session:
         engine.domain.DomainError
             For RMPL that parses but that the planner cannot use (each problem at file:line).
         """
-        from engine.domain import build_domain
-        from engine.planner import plan
-        from engine.tpn import expand
-
-        programs = self.load_rmpl(paths)
-        return plan(expand(build_domain(programs), program))
+        return plan(expand(build_domain(self.parse_rmpl(paths)), program))
 
     def check_network(self, path: str | Path) -> NetworkReport:
         """Consistency and controllability of a temporal-network file (``engine.networks``).
@@ -153,79 +178,87 @@ class Session:
         engine.networks.NetworkFormatError
             For a file that is not MERS TPN XML, CCTP XML or HEATlab STNU JSON.
         """
-        from engine.networks import analyse, read_network
+        networks = _engine("networks")
+        return networks.analyse(networks.read_network(path))
 
-        return analyse(read_network(path))
+    # ------------------------------------------------------------ scenes
 
-    def mission(self, text: str, *, world: str | Path = "office", domain: str | Path | None = None,
-                vehicles: str | Path | None = None, out: str | Path | None = None,
-                until: Stage = Stage.MODEL, order: TourOrder | None = None,
-                delta: float = 0.5) -> MissionRun:
-        """Run a mission through verification, grounding, planning and the executive model.
+    def scene(self, world: str | Path | None = None) -> SceneIndex:
+        """The scene graph of a built-in world or a spark-dsg file, indexed for questions.
 
-        Writes ``initial-state.rmpl``, ``main.rmpl`` and ``qsp.json`` into ``out`` (default a new
-        folder under ``./runs/``), then ``executive-model.yaml`` and ``map.png`` when the plan
-        is feasible and ``until`` is MODEL. The planner reads the written RMPL, so a conflict
-        names lines of ``main.rmpl``. An infeasible plan is a result, not an exception.
+        Loaded once per session (built worlds come from the on-disk cache when it is current);
+        ``.scene`` is the SceneGraph. ``None`` means the session's world.
+
+        Raises
+        ------
+        engine.dsg.SceneGraphError
+            For an unknown world (with a did-you-mean) or a file that cannot be used.
+        """
+        key = str(self.world if world is None else world)
+        if key not in self.scenes:
+            self.scenes[key] = _engine("query").SceneIndex(_engine("worlds").open_scene(key))
+        return self.scenes[key]
+
+    def describe_world(self, world: str | Path | None = None) -> Description:
+        """What a scene graph holds (``engine.query.Description``): layers, rooms, classes."""
+        return _engine("query").describe(self.scene(world))
+
+    def export_world(self, world: str | Path, path: str | Path) -> Path:
+        """Write a world or file as a spark-dsg file (JSON for ``.json``, else binary).
+
+        Raises
+        ------
+        engine.dsg.SceneGraphError
+            When ``path`` is the file the scene graph was read from.
+        """
+        return _engine("dsg").save_scene_graph(self.scene(world).scene, path)
+
+    def ask(self, text: str, world: str | Path | None = None) -> Answer:
+        """Answer a question about a scene graph (``engine.query.Answer``).
+
+        Raises
+        ------
+        grammar.command.CommandError
+            For a sentence the grammar does not accept or a word the scene does not know.
+        """
+        return _engine("query").ask(self.scene(world), text)
+
+    # ------------------------------------------------------------ missions
+
+    def mission(self, text: str, *, world: str | Path | None = None,
+                domain: str | Path | None = None, vehicles: str | Path | None = None,
+                out: str | Path | None = None, until: Stage | None = None,
+                order: TourOrder | None = None, delta: float = 0.5) -> MissionRun:
+        """Run a mission through the stages of ``engine.mission`` up to ``until``.
+
+        The domain is ``domain`` when given, else the session's (``load_domain``, ``define``),
+        else the world's own; the fleet is ``vehicles`` or the world's vehicles file. Files go
+        into ``out``, default a new folder under ``./runs/`` named for the mission. An infeasible
+        plan is a result, not an exception.
 
         Raises
         ------
         grammar.command.CommandError
             A malformed command, or one the domain or the scene cannot carry out
-            (engine.translate's typed errors).
+            (engine.verify's typed errors).
         grammar.errors.GroundplanError
             Bad domain, vehicles or scene-graph files; an output that would replace an input.
         """
-        from grammar.command import parse_mission
-        from engine.domain import build_domain
-        from engine.executive_model import write_map, write_model
-        from engine.files import refuse_inputs, write_atomic
-        from engine.planner import plan
-        from engine.tpn import expand
-        from engine.translate import (TourOrder, executive_domain, planner_domain,
-                                      problem_comments, verify)
-        from engine.vehicles import load_vehicles
-        from engine.worlds import domain_path, vehicles_path
-
+        mission, worlds = _engine("mission"), _engine("worlds")
         command = parse_mission(text)
-        domain_file = Path(domain) if domain is not None else domain_path()
-        vehicles_file = Path(vehicles) if vehicles is not None else vehicles_path()
-        (domain_program,) = self.load_rmpl([domain_file])
-        prior = build_domain([domain_program])
-        verified = verify(command, prior)
-        index = self.scene(world)
-        fleet = load_vehicles(vehicles_file)
-        problem = planner_domain(verified, index, prior, fleet[0],
-                                 order=order or TourOrder.SHORTEST)
-
-        folder = Path(out) if out is not None else _new_run_folder(command)
-        names = ("initial-state.rmpl", "main.rmpl", "qsp.json", "executive-model.yaml", "map.png")
-        world_file = Path(world) if Path(world).is_file() else None
-        refuse_inputs([folder / n for n in names], [domain_file, vehicles_file, world_file])
-        files: dict[str, Path] = {}
-        state_comment, main_comment = problem_comments(problem, fleet[0])
-        for name, comment, form in (("initial-state.rmpl", state_comment, problem.initial_state),
-                                    ("main.rmpl", main_comment, problem.main)):
-            files[name] = write_atomic(folder / name, (comment + "\n" + emit(
-                ast.Program((form,)))).encode())
-        generated = self.load_rmpl([files["initial-state.rmpl"], files["main.rmpl"]])
-        result = plan(expand(build_domain([domain_program, *generated])))
-        files["qsp.json"] = write_atomic(folder / "qsp.json",
-                                         (json.dumps(result.to_json(), indent=2) + "\n").encode())
-        model = None
-        if until is Stage.MODEL and result.qsp is not None:
-            model = executive_domain(verified, index, fleet, problem, delta=delta)
-            files["executive-model.yaml"] = write_model(model, folder / "executive-model.yaml")
-            files["map.png"] = write_map(model, folder / "map.png", command.source)
-        return MissionRun(command, verified, problem, result, model, fleet, folder, files)
-
-
-def _new_run_folder(command: MissionCommand) -> Path:
-    """A folder under ./runs/ that did not exist before, named for the mission and the time."""
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{stamp}-{command.action.text}-{command.target.text}".replace(" ", "-")
-    folder, n = base, 1
-    while folder.exists():
-        n += 1
-        folder = base.with_name(f"{base.name}-{n}")
-    return folder
+        world = self.world if world is None else world
+        domain_programs = (tuple(self.parse_rmpl([domain])) if domain is not None
+                           else self._domain_programs())
+        vehicles_file = Path(vehicles) if vehicles is not None else worlds.vehicles_path()
+        fleet = _engine("vehicles").load_vehicles(vehicles_file)
+        scene = self.scene(world)
+        folder = (Path(out) if out is not None else _engine("files").new_run_folder(
+            Path("runs"), f"{command.action.text}-{command.target.text}"))
+        inputs = tuple(Path(p.file) for p in domain_programs if Path(p.file).is_file())
+        world_file = (Path(world),) if Path(world).is_file() else ()
+        setup = mission.MissionSetup(
+            command, domain_programs, scene, fleet, folder,
+            inputs=(*inputs, vehicles_file, *world_file),
+            order=order or mission.TourOrder.SHORTEST, delta=delta)
+        self.last_run = mission.run_mission(setup, until or mission.Stage.MODEL)
+        return self.last_run

@@ -1,4 +1,8 @@
-"""Shared test fixtures: where the corpus of real files is, and the repository's own fixtures."""
+"""Shared test fixtures: the corpus of real files, the repository's own fixtures, the office.
+
+The office is built coarsely (1 m floor and wall cells) once per test run: the same floor plan,
+rooms, objects and places as the built-in world, with a mesh small enough to build in a second.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,11 @@ import os
 from pathlib import Path
 
 import pytest
+
+from engine import worlds
+from engine.dsg import SceneGraph, save_scene_graph
+from engine.query import SceneIndex
+from engine.worlds import builder
 
 FIXTURES = Path(__file__).parent / "fixtures"
 REPOSITORY = Path(__file__).parent.parent
@@ -26,3 +35,29 @@ def corpus() -> Path:
 @pytest.fixture(scope="session")
 def fixtures() -> Path:
     return FIXTURES
+
+
+@pytest.fixture(scope="session")
+def office_domain_file() -> Path:
+    """The office's RMPL domain as shipped."""
+    return worlds.domain_path()
+
+
+@pytest.fixture(scope="session")
+def coarse_office() -> SceneGraph:
+    """The office world, coarsely meshed (tests must not change it)."""
+    plan = builder.read_floor_plan(worlds.floor_plan_path("office"))
+    return builder.build(plan.coarser(floor_cell=1.0, wall_cell=1.0))
+
+
+@pytest.fixture(scope="session")
+def coarse_office_index(coarse_office: SceneGraph) -> SceneIndex:
+    return SceneIndex(coarse_office)
+
+
+@pytest.fixture(scope="session")
+def coarse_office_file(coarse_office: SceneGraph, tmp_path_factory) -> Path:
+    """The coarse office as a spark-dsg file: a mission reads it like any world."""
+    path = tmp_path_factory.mktemp("world") / "office.sparkdsg"
+    save_scene_graph(coarse_office, path)
+    return path

@@ -83,7 +83,7 @@ def test_an_internal_error_exits_3_and_writes_the_traceback(monkeypatch, capsys)
     def broken(self, paths):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(engine.session.Session, "load_rmpl", broken)
+    monkeypatch.setattr(engine.session.Session, "parse_rmpl", broken)
     assert run("parse", str(DOMAIN))[0] == EXIT_INTERNAL
     err = capsys.readouterr().err
     assert "internal error: RuntimeError: boom" in err

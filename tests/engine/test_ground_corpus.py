@@ -8,7 +8,7 @@ import pytest
 
 from engine.dsg import SceneGraphError
 from engine.session import Session
-from engine.translate import NoTargetsError
+from engine.verify import NoTargetsError
 
 B45 = "omniplanner_b45_clip_final_connected_rooms_and_labelspace.json"
 
@@ -51,7 +51,8 @@ def test_the_agent_layer_gives_the_start(corpus: Path):
 
 
 def test_a_mission_starts_where_the_scene_graph_agent_is(corpus: Path, tmp_path):
-    from engine.translate import planner_domain, verify
+    from engine.ground import ground_mission
+    from engine.verify import verify
     from engine.domain import build_domain
     from engine.query import SceneIndex
     from engine.vehicles import load_vehicles
@@ -71,6 +72,6 @@ def test_a_mission_starts_where_the_scene_graph_agent_is(corpus: Path, tmp_path)
     verified = verify(parse_mission('["robot", "move-and-water", "plant", "any", (0,3600)]'),
                       domain)
     (robot,) = load_vehicles(worlds.vehicles_path())
-    problem = planner_domain(verified, index, domain, robot)
+    problem = ground_mission(verified, index, domain, robot)
     assert problem.start_source == "the scene graph's agent a(101)"
     assert problem.start == pytest.approx((-11.14291, -6.244817))

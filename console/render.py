@@ -1,0 +1,230 @@
+"""Results as text: one function per result the Session returns, shared by every face.
+
+Owns the words, tables and number formats an operator reads (the command line, the REPL, the TUI
+and session replay all print these). It reads the results' fields and decides nothing: what is
+feasible, late or missing is the engine's to say.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
+
+from engine import session
+from engine.session import PlanStatus
+
+if TYPE_CHECKING:
+    from engine.session import (Answer, Description, MissionRun, NetworkReport, PlanResult,
+                                ProgramSummary)
+
+__all__ = ["table", "seconds", "summary", "plan_result", "network_report", "description",
+           "answer", "mission_run", "bench_results"]
+
+
+def table(rows: Sequence[Sequence[str]], indent: str = "  ") -> str:
+    """Rows as left-aligned columns, one line each (the first row is usually the header).
+
+    >>> print(table([("a", "bb"), ("ccc", "d")]), end="")
+      a    bb
+      ccc  d
+    """
+    if not rows:
+        return ""
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    return "".join(indent + "  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() + "\n"
+                   for row in rows)
+
+
+def seconds(value: float | None) -> str:
+    """A time bound as the shortest exact text; no bound is ``inf``."""
+    if value is None or value == float("inf"):
+        return "inf"
+    return f"{value:g}"
+
+
+def _count(n: int, word: str, plural: str | None = None) -> str:
+    return f"{n} {word if n == 1 else plural or word + 's'}"
+
+
+def summary(s: ProgramSummary) -> str:
+    """One line on what a file holds.
+
+    >>> from engine.session import ProgramSummary
+    >>> from grammar.parse import parse
+    >>> program = parse("(defclass r () ()) (define-control-program main () (f))")
+    >>> print(summary(ProgramSummary.of("a.rmpl", program)), end="")
+    a.rmpl: 1 class, 1 control program (0 primitive), 0 initial states, main
+    """
+    parts = [
+        _count(s.classes, "class", "classes"),
+        f"{_count(s.control_programs, 'control program')} ({s.primitives} primitive)",
+        _count(s.initial_states, "initial state"),
+    ]
+    if s.has_main:
+        parts.append("main")
+    return f"{s.name}: " + ", ".join(parts) + "\n"
+
+
+def _arguments(args: Iterable[object]) -> str:
+    return " ".join(str(getattr(a, "name", a)) for a in args)
+
+
+def _conflict(conflict, heading: str = "") -> str:
+    text = heading + conflict.explanation + "\n"
+    if conflict.details:
+        text += f"why: {conflict.details[0]}\n"
+        text += "".join(f"  {line}\n" for line in conflict.details[1:])
+    text += "constraints that cannot hold together:\n"
+    text += table([(item.source, item.bound, item.text) for item in conflict.items])
+    if conflict.relaxation is not None:
+        text += f"smallest single relaxation: {conflict.relaxation.text}\n"
+    return text
+
+
+def plan_result(result: PlanResult, program: str) -> str:
+    """A plan's events in time order with their windows, or why there is none."""
+    if result.status is not PlanStatus.OK:
+        verdict = ("infeasible" if result.status is PlanStatus.INFEASIBLE
+                   else "gave up before finding a plan")
+        text = f"{program}: {verdict}\n"
+        if result.conflict is not None:
+            text += _conflict(result.conflict)
+        return text
+    qsp = result.qsp
+    episodes_at: dict[str, list[str]] = {}
+    for episode in qsp.episodes:
+        args = _arguments(episode.args)
+        episodes_at.setdefault(episode.start, []).append(f"starts ({episode.activity} {args})")
+        episodes_at.setdefault(episode.end, []).append(f"ends ({episode.activity} {args})")
+    threats = sum(c.kind == "threat" for c in qsp.constraints)
+    text = (f"{qsp.program}: planned, {len(qsp.episodes)} activities, "
+            f"{len(qsp.causal_links)} causal links, {threats} threat orderings\n")
+    rows = [("event", "earliest", "latest", "activities")]
+    for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest, int(e.id[1:]))):
+        rows.append((event.id, seconds(event.earliest), seconds(event.latest),
+                     "; ".join(episodes_at.get(event.id, [])) or event.name))
+    text += table(rows)
+    if qsp.choices:
+        text += "choices: " + ", ".join(f"choice {c.choice} -> alternative {c.alternative + 1}"
+                                        f" ({c.source})" for c in qsp.choices) + "\n"
+    return text
+
+
+def network_report(report: NetworkReport) -> str:
+    """A temporal network's size and its three verdicts, with the reasons for each no."""
+    network = report.network
+
+    def verdict(value: bool | None) -> str:
+        return "n/a (no contingent link)" if value is None else ("yes" if value else "no")
+
+    text = (f"{os.path.basename(network.file)}: {network.format}, {len(network.events)} "
+            f"events, {len(network.links)} links ({len(network.contingent_links)} "
+            f"contingent)" + (", guarded links all taken as active" if network.guarded
+                              else "") + "\n")
+    text += table([("consistent", "yes" if report.consistent else "no"),
+                   ("strongly controllable", verdict(report.strongly_controllable)),
+                   ("dynamically controllable", verdict(report.dynamically_controllable))])
+    return text + "".join(f"why: {reason}\n" for reason in report.reasons)
+
+
+def description(d: Description, name: str) -> str:
+    """What a scene graph holds: layers, rooms with their types, objects by class, limits."""
+    layers = ", ".join(f"{n:,} {k if n != 1 else k.rstrip('s')}" for k, n in d.layers.items())
+    text = f"{os.path.basename(name)}: {layers}; mesh {d.mesh_faces:,} faces\n"
+    if d.rooms:
+        text += "rooms:\n" + table([(r.symbol, r.name, r.type, r.explanation.split(": ", 1)[-1])
+                                    for r in d.rooms])
+    if d.objects_by_class:
+        text += "objects by class:\n" + table([(c, str(n)) for c, n in
+                                               d.objects_by_class.items()])
+    text += "".join(f"cannot: {lim}\n" for lim in d.limitations)
+    return text + "".join(f"note: {note}\n" for note in d.notes)
+
+
+def answer(a: Answer) -> str:
+    """The answer's sentence, then a table of the objects it is about."""
+    text = a.sentence + "\n"
+    if a.objects:
+        near = any(f.distance is not None for f in a.objects)
+        rows = [("id", "name", "class", "room", "room type", "place", "position")
+                + (("distance",) if near else ())]
+        for f in a.objects:
+            x, y, z = f.position
+            room = "-" if f.room is None else session.symbol(f.room)
+            place = "-" if f.place is None else session.symbol(f.place)
+            rows.append((f.symbol, f.name, f.cls, room, f.room_type or "-", place,
+                         f"({x:.2f}, {y:.2f}, {z:.2f})")
+                        + ((f"{f.distance:.2f} m",) if near else ()))
+        text += table(rows)
+    return text
+
+
+def mission_run(run: MissionRun) -> str:
+    """A mission, stage by stage: what was verified, the targets and tour, the plan, the model."""
+    verified, problem, result, model = run.verified, run.problem, run.plan, run.model
+    program = verified.program
+    text = (f"verified: {program.name} ({' '.join(program.parameters)}) for "
+            f"{verified.agent_class} and {verified.target_class}\n")
+    text += (f"targets: {len(problem.targets)}, in the {problem.order.value} order, "
+             f"{problem.tour_length:.1f} m from the start "
+             f"{session.symbol(problem.start_place)}\n")
+    rows = [("name", "object", "place", "room", "leg", "at least")]
+    for target, leg, lower in zip(problem.targets, problem.legs, problem.move_lower_bounds):
+        room = "-" if target.room is None else session.symbol(target.room)
+        rows.append((target.name, session.symbol(target.id), session.symbol(target.place), room,
+                     f"{leg:.1f} m", f"{lower:g} s"))
+    text += table(rows)
+    text += "".join(f"skipped: {reason}\n" for reason in problem.skipped)
+    text += "".join(f"warning: {warning}\n" for warning in problem.warnings)
+    if run.feasible:
+        qsp = result.qsp
+        end = max(qsp.events, key=lambda e: e.earliest)
+        text += (f"plan: ok, {len(qsp.episodes)} activities, {len(qsp.causal_links)} causal "
+                 f"links; the mission can end from {seconds(end.earliest)} s\n")
+        window = {e.id: e for e in qsp.events}
+        rows = [("activity", "starts in (s)", "ends in (s)")]
+        for episode in sorted(qsp.episodes, key=lambda e: window[e.start].earliest):
+            start, stop = window[episode.start], window[episode.end]
+            rows.append((f"({episode.activity} {_arguments(episode.args)})",
+                         f"[{seconds(start.earliest)}, {seconds(start.latest)}]",
+                         f"[{seconds(stop.earliest)}, {seconds(stop.latest)}]"))
+        text += table(rows)
+    elif result is not None:
+        text += "plan: infeasible\n"
+        if run.beyond_deadline:
+            speed = run.vehicles[0].top_speed
+            text += (f"the tour is {problem.tour_length:.1f} m, "
+                     f"{problem.tour_length / speed:.1f} s of driving at {speed:.2f} m/s; with "
+                     f"the rest of each call the mission needs at least "
+                     f"{run.least_duration:g} s and allows {seconds(run.command.upper)} s\n")
+        if result.conflict is not None:
+            text += result.conflict.explanation + "\n"
+            if result.conflict.relaxation is not None:
+                text += f"smallest single relaxation: {result.conflict.relaxation.text}\n"
+    if model is not None:
+        text += (f"model: {len(model.obstacles)} obstacles from the {model.obstacle_source}"
+                 + (f" ({model.filtered_faces:,} of {model.mesh_faces:,} faces kept)"
+                    if model.mesh_faces else "")
+                 + f", {len(model.interest_regions)} interest regions\n")
+        text += "".join(f"warning: {warning}\n" for warning in model.warnings)
+    return text + f"wrote {run.out}: {', '.join(run.files)}\n"
+
+
+def _ratio(ratio: float) -> str:
+    """Ours over the baseline's time, and how many times faster or slower that is."""
+    if ratio < 1:
+        return f"{ratio:.3g}x ({1 / ratio:.3g}x faster)"
+    return f"{ratio:.3g}x"
+
+
+def bench_results(results: Iterable) -> str:
+    """The benchmark table: each case's median beside its baseline's, and their ratio."""
+    rows = [("name", "size", "median", "baseline", "baseline median", "ratio")]
+    for r in results:
+        rows.append((
+            r.name, r.size, f"{r.median_s * 1000:.1f} ms", r.baseline or "-",
+            "-" if r.baseline_median_s is None else f"{r.baseline_median_s * 1000:.1f} ms",
+            "-" if r.ratio is None else _ratio(r.ratio),
+        ))
+    return table(rows, indent="")

@@ -1,0 +1,66 @@
+"""Algorithm 3: obstacles from the mesh or boxes, interest regions, the model's warnings."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import shapely
+
+from grammar.command import parse_mission
+from grammar.parse import parse_file
+from engine import worlds
+from engine.domain import build_domain
+from engine.query import SceneIndex
+from engine.executive_model import build_model
+from engine.ground import ground_mission
+from engine.verify import (
+    verify)
+from engine.vehicles import load_vehicles
+
+DOMAIN_PROGRAM = parse_file(worlds.domain_path())
+DOMAIN = build_domain([DOMAIN_PROGRAM])
+(ROBOT,) = load_vehicles(worlds.vehicles_path())
+
+
+def mission(target="plant", room="hallway", action="move-and-water", agent="robot", upper=3600):
+    return parse_mission(f'["{agent}", "{action}", "{target}", "{room}", (0,{upper})]')
+
+
+@pytest.fixture(scope="module")
+def index(coarse_office_index) -> SceneIndex:
+    return coarse_office_index
+
+
+def test_interest_regions_contain_their_objects_and_obstacles_come_from_the_mesh(index):
+    verified = verify(mission(), DOMAIN)
+    problem = ground_mission(verified, index, DOMAIN, ROBOT)
+    model = build_model(verified, index, (ROBOT,), problem, delta=0.5)
+    assert model.obstacle_source == "mesh" and model.obstacles
+    assert 0 < model.filtered_faces < model.mesh_faces == len(index.scene.mesh.faces)
+    for region, target in zip(model.interest_regions, problem.targets):
+        box = index.scene.nodes[target.id].box
+        assert region.polygon.contains(shapely.box(box.min[0], box.min[1], box.max[0], box.max[1]))
+        assert region.object_id == target.id and region.standing_area > 0
+    x0, y0, x1, y1 = model.bounds
+    assert x0 < 0 and y0 < 0 and x1 > 40 and y1 > 30
+    walls = shapely.union_all(model.obstacles)
+    assert walls.intersects(shapely.LineString([(4, 0.5), (4, 6.5)])) is False
+    assert walls.intersects(shapely.LineString([(7.5, 3), (8.5, 3)]))  # office-1 | office-2
+
+
+def test_without_a_mesh_obstacles_come_from_boxes_with_a_warning(index):
+    bare = SceneIndex(dataclasses.replace(index.scene, mesh=None))
+    verified = verify(mission(), DOMAIN)
+    problem = ground_mission(verified, bare, DOMAIN, ROBOT)
+    model = build_model(verified, bare, (ROBOT,), problem)
+    assert model.obstacle_source == "bounding boxes" and model.obstacles
+    assert model.mesh_faces == 0
+    assert any("no mesh" in w and "walls are missing" in w for w in model.warnings)
+
+
+def test_a_region_with_no_room_to_stand_is_warned_about(index):
+    verified = verify(mission(), DOMAIN)
+    problem = ground_mission(verified, index, DOMAIN, ROBOT)
+    model = build_model(verified, index, (ROBOT,), problem, delta=0.05)
+    assert any("no free space" in w for w in model.warnings)

@@ -1,0 +1,136 @@
+"""Algorithm 2: targets in the office, their tour, the generated initial state and main."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from grammar.ast import Program
+from grammar.command import parse_mission
+from grammar.emit import emit
+from grammar.parse import parse, parse_file
+from engine import worlds
+from engine.domain import build_domain
+from engine.dsg import Layer
+from engine.planner import plan
+from engine.qsp import PlanStatus
+from engine.query import SceneIndex
+from engine.tpn import expand
+from engine.ground import GroundingError, TourOrder, _tour, generated_comments, ground_mission
+from engine.verify import (
+    NoTargetsError, verify)
+from engine.vehicles import load_vehicles
+
+DOMAIN_PROGRAM = parse_file(worlds.domain_path())
+DOMAIN = build_domain([DOMAIN_PROGRAM])
+(ROBOT,) = load_vehicles(worlds.vehicles_path())
+
+
+def mission(target="plant", room="hallway", action="move-and-water", agent="robot", upper=3600):
+    return parse_mission(f'["{agent}", "{action}", "{target}", "{room}", (0,{upper})]')
+
+
+@pytest.fixture(scope="module")
+def index(coarse_office_index) -> SceneIndex:
+    return coarse_office_index
+
+
+def test_the_targets_are_what_an_independent_scan_finds(index):
+    scene = index.scene
+    problem = ground_mission(verify(mission(), DOMAIN), index, DOMAIN, ROBOT)
+    hallways = {r for r, c in index.classification.items() if c.type == "hallway"}
+    expected = set()
+    for node in scene.layer(Layer.OBJECTS):
+        room = node.id
+        while room is not None and scene.nodes[room].layer is not Layer.ROOMS:
+            parents = list(scene.containment.predecessors(room))
+            room = parents[0] if parents else None
+        if scene.class_name(node.id) == "plant" and room in hallways:
+            expected.add(node.id)
+    assert {t.id for t in problem.targets} == expected and len(expected) == 6
+    for target in problem.targets:
+        assert scene.place_of(target.id) == target.place
+
+
+def test_the_generated_rmpl_parses_and_plans(index):
+    problem = ground_mission(verify(mission(), DOMAIN), index, DOMAIN, ROBOT)
+    state_comment, main_comment = generated_comments(problem, ROBOT)
+    state = parse(state_comment + emit(Program((problem.initial_state,))), "initial-state.rmpl")
+    main = parse(main_comment + emit(Program((problem.main,))), "main.rmpl")
+    assert state.initial_states[0] == problem.initial_state and main.control_programs[0] == problem.main
+    result = plan(expand(build_domain([DOMAIN_PROGRAM, state, main])))
+    assert result.status is PlanStatus.OK
+    assert "shortest tour" in main_comment and f"{problem.tour_length:.1f} m" in main_comment
+
+
+def test_each_call_is_bounded_below_by_its_move_at_top_speed_and_its_water(index):
+    problem = ground_mission(verify(mission(), DOMAIN), index, DOMAIN, ROBOT)
+    steps = problem.main.body.body.steps
+    for step, leg, lower in zip(steps, problem.legs, problem.move_lower_bounds):
+        assert step.lower == lower == pytest.approx(leg / ROBOT.top_speed + 2, abs=0.011)
+        assert step.body.program == "move-and-water"
+    assert (problem.main.body.lower, problem.main.body.upper) == (0, 3600)
+
+
+def test_the_shortest_order_is_no_longer_than_the_order_found(index):
+    verified = verify(mission(), DOMAIN)
+    shortest = ground_mission(verified, index, DOMAIN, ROBOT)
+    found = ground_mission(verified, index, DOMAIN, ROBOT, order=TourOrder.AS_FOUND)
+    assert shortest.tour_length <= found.tour_length
+    assert [t.id for t in found.targets] == sorted(t.id for t in found.targets)
+    assert {t.id for t in shortest.targets} == {t.id for t in found.targets}
+
+
+def _length(order, d):
+    return sum(d[a, b] for a, b in zip(order, order[1:]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 7), st.integers(0, 10**6))
+def test_the_tour_is_a_two_opt_local_optimum_no_worse_than_nearest_neighbour(count, seed):
+    points = np.random.default_rng(seed).uniform(0, 50, size=(count, 2))
+    d = np.linalg.norm(points[:, None] - points[None], axis=2)
+    order = _tour(d)
+    assert order[0] == 0 and sorted(order) == list(range(count))
+    best = min(_length((0, *p), d) for p in itertools.permutations(range(1, count)))
+    assert _length(order, d) <= 1.5 * best + 1e-9
+    for i, j in itertools.combinations(range(1, count), 2):
+        swapped = order[:i] + order[i:j + 1][::-1] + order[j + 1:]
+        assert _length(order, d) <= _length(swapped, d) + 1e-9
+
+
+def test_a_deadline_no_robot_can_meet_fails_in_the_planner_in_seconds(index):
+    problem = ground_mission(verify(mission(upper=20), DOMAIN), index, DOMAIN, ROBOT)
+    result = plan(expand(build_domain([DOMAIN_PROGRAM, problem.program])))
+    assert result.status is PlanStatus.INFEASIBLE
+    assert "main allows at most 20 s" in result.conflict.explanation
+    assert result.conflict.relaxation.text.endswith(f"to {sum(problem.move_lower_bounds):g}")
+
+
+def test_no_target_says_which_rooms_exist_and_where_the_objects_are(index):
+    with pytest.raises(NoTargetsError) as caught:
+        ground_mission(verify(mission(room="bathroom"), DOMAIN), index, DOMAIN, ROBOT)
+    assert caught.value.message == "no plant in any bathroom in this scene"
+    assert caught.value.hint.startswith("bathrooms: R(")
+    assert "plants are in: " in caught.value.hint and "hallway (6)" in caught.value.hint
+    with pytest.raises(NoTargetsError, match="no room of type garage"):
+        ground_mission(verify(mission(room="garage"), DOMAIN), index, DOMAIN, ROBOT)
+
+
+def test_any_room_takes_every_object_of_the_class(index):
+    problem = ground_mission(verify(mission(room="any"), DOMAIN), index, DOMAIN, ROBOT)
+    assert len(problem.targets) == len(index.by_class["plant"]) == 12
+
+
+def test_a_vehicle_without_a_start_cannot_be_grounded(index):
+    with pytest.raises(GroundingError, match="has no start"):
+        ground_mission(verify(mission(), DOMAIN), index, DOMAIN,
+                       dataclasses.replace(ROBOT, start=None))
+
+
+# ---------------------------------------------------------------- algorithm 3
