@@ -93,7 +93,7 @@ def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Ve
     """
     scene, targets = index.scene, problem.targets
     agent = vehicles[0]
-    obstacles, source, faces, filtered, note = _obstacles(scene, agent.height, agent.bounding_box)
+    obstacles, source, faces, filtered, note = _obstacles(scene, agent.height, agent.radius)
     warnings: list[str] = [note] if note else []
 
     regions = []
@@ -106,12 +106,12 @@ def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Ve
             warnings.append(f"{target.name} has no bounding box: its region is drawn around "
                             f"its position")
         polygon = interest_region(low, high, delta)
-        blocked = tuple(o.buffer(agent.bounding_box) for o in obstacles
-                        if o.distance(polygon) <= agent.bounding_box)
+        blocked = tuple(o.buffer(agent.radius) for o in obstacles
+                        if o.distance(polygon) <= agent.radius)
         area = standing_room(polygon, blocked)
         if area < 1e-3:
             warnings.append(f"the interest region of {target.name} ({symbol(target.id)}) leaves "
-                            f"no free space for a {agent.bounding_box} m robot to stand in; "
+                            f"no free space for a {agent.radius} m robot to stand in; "
                             f"try a larger delta than {delta} m")
         regions.append(InterestRegion(target.name, target.id, polygon, area))
 

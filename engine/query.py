@@ -139,7 +139,6 @@ class SceneIndex:
         self.classification: dict[int, Classification] = classify_rooms(scene, classifier)
         objects = scene.layer(Layer.OBJECTS)
         self.object_ids = np.array([o.id for o in objects], dtype=np.uint64)
-        self.object_xy = np.array([o.position[:2] for o in objects], dtype=float).reshape(-1, 2)
         self.by_class: dict[str, tuple[int, ...]] = {}
         self.by_name: dict[str, int] = {}
         self.room_of: dict[int, int | None] = {}

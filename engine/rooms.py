@@ -21,7 +21,7 @@ import yaml
 from engine.dsg import Layer, SceneGraph, SceneGraphError, symbol
 
 __all__ = ["Source", "Classification", "Classifier", "RoomFeatures", "room_features",
-           "Condition", "Branch", "Leaf", "DecisionTree", "LabelClassifier", "RulesError",
+           "RoomTest", "Branch", "Leaf", "DecisionTree", "LabelClassifier", "RulesError",
            "read_rules", "default_classifier", "classify_rooms"]
 
 
@@ -113,7 +113,7 @@ def room_features(scene: SceneGraph, room: int) -> RoomFeatures:
 
 
 @dataclass(frozen=True, slots=True)
-class Condition:
+class RoomTest:
     """The tests of one tree node; all given tests must hold (see the rules file's header)."""
 
     has_any: tuple[str, ...] = ()
@@ -157,7 +157,7 @@ class Leaf:
 
 @dataclass(frozen=True, slots=True)
 class Branch:
-    condition: Condition
+    condition: RoomTest
     then: Branch | Leaf
     otherwise: Branch | Leaf
 
@@ -168,7 +168,7 @@ class DecisionTree:
 
     Examples
     --------
-    >>> tree = DecisionTree(Branch(Condition(has_any=("toilet",)), Leaf("bathroom"), Leaf("room")))
+    >>> tree = DecisionTree(Branch(RoomTest(has_any=("toilet",)), Leaf("bathroom"), Leaf("room")))
     >>> tree.decide(RoomFeatures({"toilet": 2, "sink": 1}, 5.0, 3.0))
     ('bathroom', ('toilet',))
     """
@@ -220,7 +220,7 @@ def _tree_node(data, where: str) -> Branch | Leaf:
         raise RulesError(f"{where}.if: unknown condition {', '.join(sorted(unknown))} "
                          f"(known: {', '.join(sorted(_CONDITIONS))})")
     try:
-        condition = Condition(
+        condition = RoomTest(
             has_any=tuple(str(c) for c in tests.get("has_any", ())),
             has_all=tuple(str(c) for c in tests.get("has_all", ())),
             at_least={str(k): int(v) for k, v in (tests.get("at_least") or {}).items()},

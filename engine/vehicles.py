@@ -33,8 +33,9 @@ class Vehicle:
         The vehicle's name, as the executive knows it.
     accel_bounds, velocity_bounds
         2 x 2 arrays: row i is [lower, upper] along axis i, in m/s^2 and m/s.
-    bounding_box
-        The radius of the vehicle's footprint, in metres.
+    radius
+        The radius of the vehicle's footprint, in metres (the vehicles file's ``bounding_box``
+        key, named as in the thesis).
     height
         The vehicle's height in metres: faces above it are not obstacles.
     rmpl_vars
@@ -47,7 +48,7 @@ class Vehicle:
     name: str
     accel_bounds: np.ndarray
     velocity_bounds: np.ndarray
-    bounding_box: float
+    radius: float
     height: float
     rmpl_vars: tuple[str, ...]
     start: tuple[float, float] | None = None
@@ -115,7 +116,7 @@ def load_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
             name=str(entry.get("name", key)),
             accel_bounds=_bounds(entry["accel_bounds"], f"{where}: accel_bounds"),
             velocity_bounds=_bounds(entry["velocity_bounds"], f"{where}: velocity_bounds"),
-            bounding_box=_positive(entry["bounding_box"], f"{where}: bounding_box"),
+            radius=_positive(entry["bounding_box"], f"{where}: bounding_box"),
             height=_positive(entry["height"], f"{where}: height"),
             rmpl_vars=rmpl_vars,
             start=start,
@@ -135,7 +136,7 @@ def vehicles_to_data(vehicles: tuple[Vehicle, ...]) -> dict[str, Any]:
     """
     return {"vehicles": {v.name: {
         "accel_bounds": v.accel_bounds.astype(float).tolist(),
-        "bounding_box": v.bounding_box,
+        "bounding_box": v.radius,
         "height": v.height,
         "name": v.name,
         "rmpl_vars": v.rmpl_vars[0] if len(v.rmpl_vars) == 1 else list(v.rmpl_vars),

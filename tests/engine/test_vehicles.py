@@ -18,7 +18,7 @@ def test_the_office_ships_the_thesis_robot():
     (robot,) = load_vehicles(OFFICE)
     assert robot.name == "robot1" and robot.rmpl_vars == ("robot1.location",)
     np.testing.assert_array_equal(robot.velocity_bounds, [[-2, 2], [-2, 2]])
-    assert robot.bounding_box == 0.45 and robot.height == 1.0
+    assert robot.radius == 0.45 and robot.height == 1.0
     assert robot.top_speed == pytest.approx(2 * math.sqrt(2))
 
 
