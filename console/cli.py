@@ -18,7 +18,8 @@ from collections.abc import Sequence
 from typing import TextIO
 
 from console import render
-from engine.session import PlanStatus, Session
+from engine import session as engine
+from engine.session import Session
 from grammar import ast
 from grammar.errors import GroundplanError
 
@@ -163,7 +164,7 @@ def _plan(args: argparse.Namespace, session: Session, out: TextIO) -> int:
         _write_json(result.to_json(), out)
     else:
         out.write(render.plan_result(result, args.program))
-    return EXIT_OK if result.status is PlanStatus.OK else EXIT_INFEASIBLE
+    return EXIT_OK if result.status is engine.PlanStatus.OK else EXIT_INFEASIBLE
 
 
 def _network(args: argparse.Namespace, session: Session, out: TextIO) -> int:
@@ -207,11 +208,9 @@ def _query(args: argparse.Namespace, session: Session, out: TextIO) -> int:
 
 
 def _mission(args: argparse.Namespace, session: Session, out: TextIO) -> int:
-    from engine.session import Stage, TourOrder   # re-exported on first use: they are heavy
-
     run = session.mission(args.command, world=args.world, domain=args.domain,
-                          vehicles=args.vehicles, out=args.out, until=Stage(args.until),
-                          order=TourOrder(args.order), delta=args.delta)
+                          vehicles=args.vehicles, out=args.out, until=engine.Stage(args.until),
+                          order=engine.TourOrder(args.order), delta=args.delta)
     if args.json:
         _write_json(run.to_json(), out)
     else:

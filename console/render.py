@@ -12,7 +12,6 @@ from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
 from engine import session
-from engine.session import PlanStatus
 
 if TYPE_CHECKING:
     from engine.session import (Answer, Description, MissionRun, NetworkReport, PlanResult,
@@ -84,8 +83,8 @@ def _conflict(conflict, heading: str = "") -> str:
 
 def plan_result(result: PlanResult, program: str) -> str:
     """A plan's events in time order with their windows, or why there is none."""
-    if result.status is not PlanStatus.OK:
-        verdict = ("infeasible" if result.status is PlanStatus.INFEASIBLE
+    if result.status is not session.PlanStatus.OK:
+        verdict = ("infeasible" if result.status is session.PlanStatus.INFEASIBLE
                    else "gave up before finding a plan")
         text = f"{program}: {verdict}\n"
         if result.conflict is not None:

@@ -19,13 +19,11 @@ from grammar.command import parse_mission
 from grammar.emit import emit
 from grammar.parse import parse, parse_file
 
-from engine.domain import Domain, build_domain
-from engine.planner import plan
-from engine.qsp import PlanResult, PlanStatus
-from engine.tpn import expand
-
 if TYPE_CHECKING:
+    from engine.domain import Domain
+    from engine.dsg import symbol
     from engine.ground import TourOrder
+    from engine.qsp import PlanResult, PlanStatus
     from engine.mission import MissionRun, Stage
     from engine.networks import NetworkReport
     from engine.query import Answer, Description, SceneIndex
@@ -33,11 +31,11 @@ if TYPE_CHECKING:
 __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
            "MissionRun", "symbol"]
 
-# The scene-graph, geometry and drawing stacks (spark-dsg, shapely, scipy, trimesh, matplotlib)
-# take most of a second to import; a command that never opens a scene (parse, plan, network)
-# must not pay for them. ``_engine`` is the one place those modules are imported, on first use.
+# The engine's modules are imported on first use, here and only here (``_engine``): the scene,
+# geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
+# planner's numpy a tenth, and `groundplan parse` needs neither.
 _REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "TourOrder": "ground",
-               "symbol": "dsg"}
+               "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp"}
 
 
 def _engine(name: str) -> ModuleType:
@@ -124,7 +122,7 @@ class Session:
             session keeps the domain it had).
         """
         programs = tuple(self.parse_rmpl(paths))
-        domain = build_domain(list(programs))
+        domain = _engine("domain").build_domain(list(programs))
         self.domain_programs = programs
         return domain
 
@@ -146,7 +144,7 @@ class Session:
                                  program.file)
                      for program in self._domain_programs())
         programs = (*kept, added)
-        domain = build_domain(list(programs))
+        domain = _engine("domain").build_domain(list(programs))
         self.domain_programs = programs
         return domain
 
@@ -168,7 +166,8 @@ class Session:
         engine.domain.DomainError
             For RMPL that parses but that the planner cannot use (each problem at file:line).
         """
-        return plan(expand(build_domain(self.parse_rmpl(paths)), program))
+        domain = _engine("domain").build_domain(self.parse_rmpl(paths))
+        return _engine("planner").plan(_engine("tpn").expand(domain, program))
 
     def check_network(self, path: str | Path) -> NetworkReport:
         """Consistency and controllability of a temporal-network file (``engine.networks``).

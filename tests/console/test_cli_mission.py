@@ -11,20 +11,14 @@ import yaml
 
 from console.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, main
 from engine import worlds
-from engine.dsg import save_scene_graph
-from engine.worlds import builder
 from grammar.parse import parse_file
 
 THESIS = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 
 
 @pytest.fixture(scope="module")
-def office_file(tmp_path_factory) -> Path:
-    """The office, coarsely meshed, as a spark-dsg file: the mission reads it like any world."""
-    plan = builder.read_floor_plan(worlds.floor_plan_path("office"))
-    path = tmp_path_factory.mktemp("world") / "office.sparkdsg"
-    save_scene_graph(builder.build(plan.coarser(floor_cell=1.0, wall_cell=1.0)), path)
-    return path
+def office_file(coarse_office_file) -> Path:
+    return coarse_office_file
 
 
 def run(*argv: str) -> tuple[int, str]:
