@@ -96,8 +96,13 @@ def _build_parser() -> argparse.ArgumentParser:
     mission.add_argument("--vehicles", metavar="FILE",
                          help="the vehicles file (default: the office's)")
     mission.add_argument("--out", metavar="DIR", help="where to write (default: a new ./runs/ folder)")
-    mission.add_argument("--until", choices=["plan", "model"], default="model",
-                         help="stop after the plan or after the executive model (default)")
+    mission.add_argument("--until", choices=["plan", "model", "execution"], default="execution",
+                         help="stop after the plan, after the executive model, or run the "
+                              "mission in simulation (default)")
+    mission.add_argument("--seed", type=int, default=0, metavar="N",
+                         help="seeds the simulation's random draws (default 0)")
+    mission.add_argument("--disturbance", action="append", default=[], metavar="D",
+                         help="noise:SIGMA, push, slow:F or block:A/B (repeatable)")
     mission.add_argument("--order", choices=["shortest", "as-found"], default="shortest",
                          help="the order of the targets in main (default: the shortest tour)")
     mission.add_argument("--delta", type=_metres, default=0.5, metavar="M",
@@ -208,14 +213,54 @@ def _query(args: argparse.Namespace, session: Session, out: TextIO) -> int:
 
 
 def _mission(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+    progress = None if args.json else _Progress(out)
     run = session.mission(args.command, world=args.world, domain=args.domain,
                           vehicles=args.vehicles, out=args.out, until=engine.Stage(args.until),
-                          order=engine.TourOrder(args.order), delta=args.delta)
+                          order=engine.TourOrder(args.order), delta=args.delta, seed=args.seed,
+                          disturbances=tuple(args.disturbance),
+                          on_step=None if progress is None else progress.show)
     if args.json:
         _write_json(run.to_json(), out)
     else:
+        if progress is not None:
+            progress.close()
         out.write(render.mission_run(run))
-    return EXIT_OK if run.feasible else EXIT_INFEASIBLE
+        if run.execution is not None:
+            out.write(render.execution_summary(run.execution))
+    if not run.feasible or (run.execution is not None and not run.execution.succeeded):
+        return EXIT_INFEASIBLE
+    return EXIT_OK
+
+
+class _Progress:
+    """Each dispatched event as it happens: plain lines when piped; on a terminal, with a bar
+    of the time used against the mission's deadline rewritten under them."""
+
+    def __init__(self, out: TextIO) -> None:
+        self.out = out
+        self.terminal = hasattr(out, "isatty") and out.isatty()
+        self.events = 0
+        self.bar = False
+
+    def show(self, report) -> None:
+        text = render.execution_step(report)
+        self.events += len(report.events)
+        if self.terminal and self.bar:
+            self.out.write("\r\x1b[K")
+        self.out.write(text)
+        if self.terminal and report.status is engine.ExecutionStatus.RUNNING:
+            filled = min(30, self.events // 2)
+            self.out.write(f"[{'#' * filled}{'.' * (30 - filled)}] {self.events} events, "
+                           f"t = {report.time:.1f} s")
+            self.bar = True
+        else:
+            self.bar = False
+        self.out.flush()
+
+    def close(self) -> None:
+        if self.terminal and self.bar:
+            self.out.write("\r\x1b[K")
+            self.bar = False
 
 
 def _internal_error(error: BaseException) -> int:

@@ -14,11 +14,11 @@ from typing import TYPE_CHECKING
 from engine import session
 
 if TYPE_CHECKING:
-    from engine.session import (Answer, Description, MissionRun, NetworkReport, PlanResult,
-                                ProgramSummary)
+    from engine.session import (Answer, Description, Execution, MissionRun, NetworkReport,
+                                PlanResult, ProgramSummary, StepReport)
 
 __all__ = ["table", "seconds", "summary", "plan_result", "network_report", "description",
-           "answer", "mission_run", "bench_results"]
+           "answer", "mission_run", "bench_results", "execution_step", "execution_summary"]
 
 
 def table(rows: Sequence[Sequence[str]], indent: str = "  ") -> str:
@@ -227,3 +227,39 @@ def bench_results(results: Iterable) -> str:
             "-" if r.ratio is None else _ratio(r.ratio),
         ))
     return table(rows, indent="")
+
+
+# ------------------------------------------------------------------ execution
+
+
+def execution_step(report: StepReport) -> str:
+    """One step of an execution: a line per event dispatched and per replan, then how it ended
+    when this step ended it."""
+    timed = [(event.time, 0, f"{event.time:9.2f} s  {event.id:<5} {event.name}")
+             for event in report.events]
+    timed += [(replan.time, 1, f"{replan.time:9.2f} s  replan ({replan.what.value}): "
+                               f"{replan.reason}") for replan in report.replans]
+    lines = [line for _, _, line in sorted(timed, key=lambda item: item[:2])]
+    if report.status is not session.ExecutionStatus.RUNNING:
+        lines.append(f"execution {report.status.value}: {report.reason}")
+    return "".join(line + "\n" for line in lines)
+
+
+def execution_summary(execution: Execution) -> str:
+    """An execution's outcome: status and why, events and replans, the objects' final state."""
+    duration = float(execution.samples[-1, 0]) if len(execution.samples) else 0.0
+    text = (f"execution: {execution.status.value} after {duration:.1f} s, "
+            f"{_count(len(execution.events), 'event')}, "
+            f"{_count(len(execution.replans), 'replan')} (seed {execution.seed}"
+            + (f", disturbances {' '.join(str(d) for d in execution.disturbances)}"
+               if execution.disturbances else "") + ")\n")
+    text += f"  {execution.reason}\n"
+    rows = [("object", "attribute", "final value")]
+    for obj, attributes in execution.final_state.items():
+        for attribute, value in attributes.items():
+            shown = {True: "t", False: "nil"}.get(value, value) if isinstance(value, bool) \
+                else value
+            if isinstance(shown, int) and abs(shown) >= 2 ** 32:
+                shown = session.symbol(shown)
+            rows.append((obj, attribute, str(shown)))
+    return text + table(rows)

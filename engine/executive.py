@@ -29,7 +29,7 @@ from shapely.geometry import LineString, Point, Polygon
 
 from engine import stn as stnlib
 from engine.domain import Domain, Value
-from engine.dsg import SceneGraph
+from engine.dsg import SceneGraph, symbol
 from engine.executive_model import ExecutiveModel
 from engine.files import write_atomic
 from engine.mpc import Tracker, safe_polygon
@@ -126,6 +126,9 @@ class PlanView:
 
 
 def _format_arg(value: object) -> str:
+    # Scene-graph node ids (64-bit symbols) read as the console shows them, P(12).
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 2 ** 32:
+        return symbol(value)
     return getattr(value, "name", None) or str(value)
 
 
@@ -575,6 +578,10 @@ class Executive:
                          np.array(self._samples, dtype=float).reshape(-1, 7),
                          tuple(self._regions), tuple(self.planned), tuple(self.history))
 
+    def current(self) -> StepReport:
+        """Where the execution stands now, with nothing new to report."""
+        return StepReport(self.time, self.plant.state, (), (), (), (), self.status, self.reason)
+
     @property
     def state(self) -> VehicleState:
         return self.plant.state
@@ -655,7 +662,7 @@ class Executive:
         finished = self.ends.get(event)
         started = self.starts.get(event)
         label = (finished or started).text if (finished or started) else None
-        record = DispatchedEvent(info.id, info.name, time, label)
+        record = DispatchedEvent(info.id, info.name, float(time), label)
         self.events.append(record)
         self._step_events.append(record)
         if finished is not None:
@@ -894,7 +901,7 @@ class Executive:
         self._check_schedule(reason)
 
     def _replan(self, reason: str, what: ReplanKind) -> None:
-        replan = Replan(self.time, reason, what)
+        replan = Replan(float(self.time), reason, what)
         self.replans.append(replan)
         self._step_replans.append(replan)
 
@@ -1002,10 +1009,18 @@ class Executive:
                                      label=f"it is now {self.time:.1f} s")
         return network
 
-    @staticmethod
-    def _impossible(cause: str, cycle: list) -> str:
+    def _impossible(self, cause: str, cycle: list) -> str:
+        """Why no schedule fits: the moves' total need against the time left, then the
+        constraints on the cycle that fails (in the order the cycle runs)."""
+        estimates = self._leg_estimates()
+        driving = sum(need for need, _ in estimates.values())
+        left = self.deadline - self.time
+        headline = (f"the moves still to make need at least {driving:.1f} s at "
+                    f"{self.top_speed * self.believed_fraction:.2f} m/s, and the plan leaves "
+                    f"{left:.1f} s until its deadline at {self.deadline:g} s"
+                    if math.isfinite(self.deadline) else "no schedule fits")
         reasons = "; ".join(str(label) for label in dict.fromkeys(cycle))
-        return f"{cause}, and no schedule can still meet the plan: {reasons}"
+        return f"{cause}: {headline} (the constraints that conflict: {reasons})"
 
     def _adopt(self, network: stnlib.STN, cause: str) -> None:
         executed = dict(self.dispatcher.executed)

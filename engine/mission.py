@@ -22,28 +22,34 @@ from grammar.parse import parse_file
 
 from engine.domain import build_domain
 from engine.dsg import symbol
+from engine.executive import (Execution, ExecutionStatus, Executive, StepReport, start_execution,
+                              write_execution)
 from engine.executive_model import ExecutiveModel, build_model, write_map, write_model
 from engine.files import refuse_inputs, write_atomic
 from engine.ground import PlannerProblem, TourOrder, generated_comments, ground_mission
 from engine.planner import plan
 from engine.qsp import PlanResult, PlanStatus
 from engine.query import SceneIndex
+from engine.simulation import Disturbance
 from engine.tpn import expand
 from engine.vehicles import Vehicle
 from engine.verify import VerifiedMission, verify
 
-__all__ = ["Stage", "MissionSetup", "MissionRun", "STAGES", "OUTPUT_FILES", "run_mission"]
+__all__ = ["Stage", "MissionSetup", "MissionRun", "STAGES", "OUTPUT_FILES", "run_mission",
+           "prepare_execution"]
 
 
 class Stage(enum.Enum):
-    """How far a mission goes: to the plan, or on to the executive's model."""
+    """How far a mission goes: to the plan, on to the executive's model, or through execution."""
 
     PLAN = "plan"
     MODEL = "model"
+    EXECUTION = "execution"
 
 
 # Every file a run may write, in the order the stages write them.
-OUTPUT_FILES = ("initial-state.rmpl", "main.rmpl", "qsp.json", "executive-model.yaml", "map.png")
+OUTPUT_FILES = ("initial-state.rmpl", "main.rmpl", "qsp.json", "executive-model.yaml", "map.png",
+                "execution.json", "executed.csv")
 
 
 @dataclass(frozen=True)
@@ -61,6 +67,9 @@ class MissionSetup:
     inputs: tuple[Path, ...] = ()
     order: TourOrder = TourOrder.SHORTEST
     delta: float = 0.5
+    seed: int = 0
+    disturbances: tuple[Disturbance, ...] = ()
+    on_step: Callable[[StepReport], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -78,6 +87,7 @@ class MissionRun:
     vehicles: tuple[Vehicle, ...]
     out: Path
     files: dict[str, Path] = field(default_factory=dict)
+    execution: Execution | None = None
 
     @property
     def feasible(self) -> bool:
@@ -110,6 +120,9 @@ class MissionRun:
         }
         if self.plan is not None and self.plan.conflict is not None:
             document["conflict"] = self.plan.to_json().get("conflict")
+        if self.execution is not None:
+            document["execution"] = {key: value for key, value in self.execution.to_json().items()
+                                     if key in ("status", "reason", "duration")}
         return document
 
 
@@ -147,10 +160,40 @@ def _model(setup: MissionSetup, run: MissionRun) -> MissionRun:
     return dataclasses.replace(run, model=model, files=files)
 
 
+# ------------------------------------------------------------ execution (engine.executive)
+
+
+def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
+    """An executive for a run's plan and model, from the initial state its files hold.
+
+    Raises
+    ------
+    engine.simulation.DisturbanceError
+        For a ``block`` that names no door of the scene.
+    """
+    generated = [parse_file(run.files[name]) for name in ("initial-state.rmpl", "main.rmpl")]
+    domain = build_domain([*setup.domain, *generated])
+    return start_execution(run.plan.qsp, run.model, setup.scene.scene, domain, seed=setup.seed,
+                           disturbances=setup.disturbances)
+
+
+def _execute(setup: MissionSetup, run: MissionRun) -> MissionRun:
+    executive = prepare_execution(setup, run)
+    while executive.status is ExecutionStatus.RUNNING:
+        report = executive.step()
+        if setup.on_step is not None:
+            setup.on_step(report)
+    execution = executive.execution()
+    files = dict(run.files)
+    files.update(write_execution(execution, setup.out))
+    return dataclasses.replace(run, execution=execution, files=files)
+
+
 # The stages after grounding, in order; a stage runs only when the one before succeeded.
 STAGES: tuple[tuple[Stage, Callable[[MissionSetup, MissionRun], MissionRun]], ...] = (
     (Stage.PLAN, _plan),
     (Stage.MODEL, _model),
+    (Stage.EXECUTION, _execute),
 )
 
 

@@ -154,8 +154,7 @@ class Tracker:
         self.normals.value = region.normals
         self.offsets.value = region.offsets
         try:
-            self.problem.solve(solver=cp.OSQP, warm_start=True, eps_abs=1e-5, eps_rel=1e-5,
-                               max_iter=4000)
+            self.problem.solve(solver=cp.CLARABEL)
         except cp.error.SolverError:
             return None
         if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):

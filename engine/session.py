@@ -8,7 +8,9 @@ prints or formats text. The few engine names a face needs are re-exported here.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -16,6 +18,7 @@ from typing import TYPE_CHECKING
 
 from grammar import ast
 from grammar.command import parse_mission
+from grammar.errors import GroundplanError
 from grammar.emit import emit
 from grammar.parse import parse, parse_file
 
@@ -26,16 +29,20 @@ if TYPE_CHECKING:
     from engine.qsp import PlanResult, PlanStatus
     from engine.mission import MissionRun, Stage
     from engine.networks import NetworkReport
+    from engine.executive import Execution, ExecutionStatus, Executive, StepReport
+    from engine.simulation import Disturbance
     from engine.query import Answer, Description, SceneIndex
 
 __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
-           "MissionRun", "symbol"]
+           "MissionRun", "symbol", "ExecutionError", "ExecutionStatus", "StepReport", "Execution"]
 
 # The engine's modules are imported on first use, here and only here (``_engine``): the scene,
 # geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
 # planner's numpy a tenth, and `groundplan parse` needs neither.
 _REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "TourOrder": "ground",
-               "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp"}
+               "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp",
+               "ExecutionStatus": "executive", "StepReport": "executive",
+               "Execution": "executive"}
 
 
 def _engine(name: str) -> ModuleType:
@@ -46,6 +53,10 @@ def __getattr__(name: str) -> object:
     if name in _REEXPORTED:
         return getattr(_engine(_REEXPORTED[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+class ExecutionError(GroundplanError, RuntimeError):
+    """An execution command with nothing to execute (no feasible mission with a model yet)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,6 +97,8 @@ class Session:
         self.scenes: dict[str, SceneIndex] = {}   # world name or file -> its indexed scene
         self.domain_programs: tuple[ast.Program, ...] = ()   # () means: the world's own domain
         self.last_run: MissionRun | None = None
+        self.last_setup = None                    # the MissionSetup of last_run
+        self.executive: Executive | None = None   # the execution under way, if any
 
     # ------------------------------------------------------------ RMPL
 
@@ -227,13 +240,17 @@ class Session:
     def mission(self, text: str, *, world: str | Path | None = None,
                 domain: str | Path | None = None, vehicles: str | Path | None = None,
                 out: str | Path | None = None, until: Stage | None = None,
-                order: TourOrder | None = None, delta: float = 0.5) -> MissionRun:
+                order: TourOrder | None = None, delta: float = 0.5, seed: int = 0,
+                disturbances: tuple[str | Disturbance, ...] = (),
+                on_step: Callable[[StepReport], None] | None = None) -> MissionRun:
         """Run a mission through the stages of ``engine.mission`` up to ``until``.
 
         The domain is ``domain`` when given, else the session's (``load_domain``, ``define``),
         else the world's own; the fleet is ``vehicles`` or the world's vehicles file. Files go
         into ``out``, default a new folder under ``./runs/`` named for the mission. An infeasible
-        plan is a result, not an exception.
+        plan is a result, not an exception. With ``until`` EXECUTION the mission is run in
+        simulation with ``seed`` and ``disturbances`` (``noise:SIGMA``, ``push``, ``slow:F``,
+        ``block:A/B``), ``on_step`` seeing each step's report as it happens.
 
         Raises
         ------
@@ -258,6 +275,94 @@ class Session:
         setup = mission.MissionSetup(
             command, domain_programs, scene, fleet, folder,
             inputs=(*inputs, vehicles_file, *world_file),
-            order=order or mission.TourOrder.SHORTEST, delta=delta)
+            order=order or mission.TourOrder.SHORTEST, delta=delta, seed=seed,
+            disturbances=self._disturbances(disturbances), on_step=on_step)
+        self.executive = None
+        self.last_setup = setup
         self.last_run = mission.run_mission(setup, until or mission.Stage.MODEL)
         return self.last_run
+
+    # ------------------------------------------------------------ execution
+
+    @staticmethod
+    def _disturbances(items: tuple[str | Disturbance, ...]) -> tuple[Disturbance, ...]:
+        parse = _engine("simulation").parse_disturbance
+        return tuple(parse(item) if isinstance(item, str) else item for item in items)
+
+    def execute(self, seed: int = 0, disturbances: tuple[str | Disturbance, ...] = ()
+                ) -> StepReport:
+        """Ready the last mission's plan for execution in simulation (nothing happens yet).
+
+        Returns the report of the start: time 0, the vehicle at rest where it starts.
+
+        Raises
+        ------
+        ExecutionError
+            When no mission has run to a feasible plan with its model.
+        engine.simulation.DisturbanceError
+            For a disturbance the simulation does not know, or a door the scene does not have.
+        """
+        run, setup = self.last_run, self.last_setup
+        if run is None or setup is None or not run.feasible or run.model is None:
+            raise ExecutionError("nothing to execute: run a mission to a feasible plan and its "
+                                 "model first (mission ... --until model)")
+        setup = dataclasses.replace(setup, seed=int(seed),
+                                    disturbances=self._disturbances(disturbances))
+        self.last_setup = setup
+        self.executive = _engine("mission").prepare_execution(setup, run)
+        return self.executive.current()
+
+    def _executive(self) -> Executive:
+        if self.executive is None:
+            raise ExecutionError("no execution under way: start one with execute")
+        return self.executive
+
+    def step(self, n: int = 1) -> StepReport:
+        """Run the execution to its next ``n`` event instants; what happened.
+
+        Raises
+        ------
+        ExecutionError
+            When no execution is under way.
+        """
+        report = self._executive().step(n)
+        self._write_if_done()
+        return report
+
+    def run_execution(self) -> Execution:
+        """Run the execution until it ends or is paused; when it ends, write execution.json
+        and executed.csv into the mission's folder.
+
+        Raises
+        ------
+        ExecutionError
+            When no execution is under way.
+        """
+        execution = self._executive().run()
+        self._write_if_done()
+        return execution
+
+    def pause(self) -> None:
+        """Make a running ``run_execution`` stop after its current step."""
+        self._executive().pause()
+
+    def resume(self) -> Execution:
+        """Clear a pause and run the execution on to its end."""
+        execution = self._executive().resume()
+        self._write_if_done()
+        return execution
+
+    def abort(self) -> StepReport:
+        """Stop the vehicle safely and end the execution as failed."""
+        report = self._executive().abort()
+        self._write_if_done()
+        return report
+
+    def _write_if_done(self) -> None:
+        executive = self._executive()
+        if executive.status is _engine("executive").ExecutionStatus.RUNNING:
+            return
+        execution = executive.execution()
+        files = dict(self.last_run.files)
+        files.update(_engine("executive").write_execution(execution, self.last_setup.out))
+        self.last_run = dataclasses.replace(self.last_run, execution=execution, files=files)

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse
 import shapely
 from scipy.sparse.csgraph import dijkstra
-from shapely.geometry import LineString, Polygon
+from shapely.geometry import Polygon
 
 from grammar.errors import GroundplanError
 
@@ -36,6 +36,7 @@ __all__ = [
     "SimulatedVehicle",
     "WorldState",
     "door_blocker",
+    "effect_target",
 ]
 
 
@@ -385,7 +386,7 @@ class SimulatedVehicle:
         position = s.position + (s.velocity + velocity) / 2 * dt
         if self.noise > 0 and dt > 0:
             position = position + self.rng.normal(0.0, self.noise * np.sqrt(dt), 2)
-        self.state = VehicleState(s.time + dt, position, velocity, accel)
+        self.state = VehicleState(float(s.time + dt), position, velocity, accel)
         return self.state
 
     def push(self, offset: np.ndarray) -> VehicleState:
@@ -461,9 +462,3 @@ def effect_target(effect: str) -> tuple[str, str, Value] | None:
     if match is None:
         return None
     return match["obj"], match["accessor"], _value(match["value"])
-
-
-def segment_clear(a: np.ndarray, b: np.ndarray, obstacles: Iterable[Polygon]) -> bool:
-    """Whether the segment from ``a`` to ``b`` touches none of the polygons."""
-    line = LineString([tuple(a), tuple(b)]) if not np.allclose(a, b) else shapely.Point(tuple(a))
-    return not any(line.intersects(o) for o in obstacles)
