@@ -237,8 +237,9 @@ class IncrementalDispatcher:
         self.executed: dict[int, float] = {}
         self._windows: tuple[np.ndarray, np.ndarray] | None = None
         self.predecessors: list[list[int]] = [[] for _ in range(network.size)]
+        # The edges that alone force an order (ties are settled by the full test in enabled).
         for edge in network.edges:
-            if edge.weight <= 0 and edge.x != edge.y:
+            if edge.weight < 0:
                 self.predecessors[edge.y].append(edge.x)
 
     def window(self, event: int) -> tuple[float, float]:
@@ -404,7 +405,7 @@ class Settings:
     arrival: float = 0.2
     settled_speed: float = 0.15
     sensing: float = 3.0
-    margin: float = 0.1
+    margin: float = 0.05
     push: float = 1.0
     max_time: float | None = None
 
@@ -449,6 +450,21 @@ class _Leg:
         return d / max(float(np.linalg.norm(d)), 1e-12)
 
 
+_FREE_SPACES: list[tuple[ExecutiveModel, float, FreeSpace]] = []
+
+
+def _free_space(model: ExecutiveModel, clearance: float) -> FreeSpace:
+    """The model's free space for a vehicle of this clearance: a copy of one kept for the last
+    few models, since every execution of a mission needs the same."""
+    for kept, kept_clearance, free in _FREE_SPACES:
+        if kept is model and kept_clearance == clearance:
+            return free.copy()
+    free = FreeSpace(model.obstacles, model.bounds, clearance)
+    _FREE_SPACES.append((model, clearance, free))
+    del _FREE_SPACES[:-4]
+    return free.copy()
+
+
 def _travel_time(distance: float, speed: float, accel: float) -> float:
     """Least time to cover ``distance`` from rest to rest at top ``speed`` and ``accel``."""
     if distance <= 0:
@@ -469,6 +485,9 @@ class Executive:
         The executive's model: vehicles, obstacles, start, map bounds.
     places
         The position (x, y) of each place a move may drive to.
+    standing
+        Where the vehicle should stand when a move ends at a place: the interest region of the
+        target at that place (a move to a place without one ends on the place itself).
     initial_state
         The RMPL objects' attributes before the mission (object -> accessor -> value).
     seed
@@ -484,9 +503,10 @@ class Executive:
     def __init__(self, view: PlanView, model: ExecutiveModel, places: Mapping[int, np.ndarray],
                  initial_state: Mapping[str, Mapping[str, Value]], *, seed: int = 0,
                  disturbances: Sequence[Disturbance] = (), doors: Mapping[str, Polygon] = {},
-                 settings: Settings = Settings()) -> None:
+                 standing: Mapping[int, Polygon] = {}, settings: Settings = Settings()) -> None:
         self.view, self.model, self.settings = view, model, settings
         self.places = {k: np.asarray(v, dtype=float) for k, v in places.items()}
+        self.standing = dict(standing)
         self.seed, self.disturbances = int(seed), tuple(disturbances)
         self.rng = np.random.default_rng(self.seed)
         vehicle = model.vehicles[0]
@@ -499,7 +519,8 @@ class Executive:
         self.plant = SimulatedVehicle(np.array(model.start), vehicle.velocity_bounds,
                                       vehicle.accel_bounds, fraction=fraction, noise=noise,
                                       rng=np.random.default_rng([self.seed, 1]))
-        self.free = FreeSpace(model.obstacles, model.bounds, vehicle.radius + settings.margin)
+        self.free = _free_space(model, vehicle.radius + settings.margin)
+        self._routes: dict[tuple, np.ndarray] = {}
         self.closed_doors = dict(doors)
         self.sensed: set[str] = set()
         self.tracker = Tracker(vehicle.velocity_bounds, vehicle.accel_bounds, settings.dt,
@@ -635,7 +656,7 @@ class Executive:
                     self._fail(f"{activity.text} is not done at {self.time:.2f} s, when the plan "
                                f"fixes its end")
                     return happened
-                self._happen(event, self.time)
+                self._happen(event, at)
                 happened = True
         progress = True
         while progress and self.status is ExecutionStatus.RUNNING:
@@ -657,6 +678,10 @@ class Executive:
         return happened
 
     def _happen(self, event: int, time: float) -> None:
+        # An event dispatched within EPSILON of its window happens on the window's edge, so
+        # that the record (and the pinned network) meets the window exactly.
+        earliest, latest = self.dispatcher.window(event)
+        time = float(min(max(time, earliest), latest)) if earliest <= latest else float(time)
         self.dispatcher.execute(event, time)
         info = self.view.events[event]
         finished = self.ends.get(event)
@@ -713,7 +738,8 @@ class Executive:
             earliest, _ = d.window(event)
             if earliest > self.time + EPSILON:
                 due.append(earliest)
-        return max(min(due), self.time + EPSILON * 10)
+        # What is due within EPSILON of now was dealt with now (the same instant).
+        return min(d for d in due if d > self.time + EPSILON)
 
     def _check_windows(self) -> None:
         """A window that has closed on an event still to happen: reschedule, or fail."""
@@ -734,13 +760,12 @@ class Executive:
     # ------------------------------------------------------------ moving
 
     def _begin_leg(self, activity: PlanActivity) -> None:
-        goal = self.places.get(activity.destination)
+        goal = self._goal(activity.destination)
         if goal is None:
             self._fail(f"{activity.text}: the scene graph has no place {activity.destination}")
             return
-        goal = self.free.nearest_free(goal)
         try:
-            route = self.free.route(self.plant.state.position, goal)
+            route = self._route(self.plant.state.position, goal)
         except NoRouteError:
             self._fail(f"{activity.text}: no free path leads from "
                        f"({self.plant.state.position[0]:.1f}, "
@@ -749,6 +774,21 @@ class Executive:
             return
         self.leg = _Leg(activity, goal, route)
         self.planned.append(route)
+
+    def _route(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """A free-space route, kept while the free space stays as it is."""
+        key = (tuple(np.round(start, 9)), tuple(np.round(goal, 9)), self.free.version)
+        if key not in self._routes:
+            self._routes[key] = self.free.route(start, goal)
+        return self._routes[key]
+
+    def _goal(self, place: int) -> np.ndarray | None:
+        """Where a move to ``place`` ends: the free point of the place's interest region nearest
+        the place, or the place itself (moved off a blocked cell) when it has none."""
+        position = self.places.get(place)
+        if position is None:
+            return None
+        return self.free.nearest_free(position, self.standing.get(place))
 
     def _closed_text(self) -> str:
         return (f" (closed: the door {', the door '.join(sorted(self.sensed))})"
@@ -890,7 +930,7 @@ class Executive:
     def _replan_trajectory(self, reason: str) -> None:
         leg = self.leg
         try:
-            route = self.free.route(self.plant.state.position, leg.goal)
+            route = self._route(self.plant.state.position, leg.goal)
         except NoRouteError:
             self._fail(f"{reason}: no free path leads from here to the goal of "
                        f"{leg.activity.text}" + self._closed_text())
@@ -929,12 +969,11 @@ class Executive:
                    and a.id not in self.finished]
         here = self.leg.goal if self.leg is not None else position
         for activity in pending:
-            goal = self.places.get(activity.destination)
+            goal = self._goal(activity.destination)
             if goal is None:
                 continue
-            goal = self.free.nearest_free(goal)
             try:
-                route = self.free.route(here, goal)
+                route = self._route(here, goal)
             except NoRouteError:
                 estimates[activity.id] = (math.inf, f"no free path leads to the goal of "
                                                     f"{activity.text}" + self._closed_text())
@@ -1087,5 +1126,11 @@ def start_execution(qsp: QSP, model: ExecutiveModel, scene: SceneGraph, domain: 
               if a.destination is not None and a.destination in scene.nodes}
     doors = {f"{d.rooms[0]}/{d.rooms[1]}": door_blocker(scene, *d.rooms)
              for d in disturbances if d.kind is DisturbanceKind.BLOCK}
+    standing = {}
+    for region in model.interest_regions:
+        place = scene.place_of(region.object_id)
+        if place is not None:
+            standing.setdefault(place, region.polygon)
     return Executive(view, model, places, initial_values(domain), seed=seed,
-                     disturbances=disturbances, doors=doors, settings=settings)
+                     disturbances=disturbances, doors=doors, standing=standing,
+                     settings=settings)

@@ -142,7 +142,7 @@ class FreeSpace:
     """
 
     def __init__(self, obstacles: Iterable[Polygon], bounds: tuple[float, float, float, float],
-                 clearance: float, cell: float = 0.25) -> None:
+                 clearance: float, cell: float = 0.1) -> None:
         x0, y0, x1, y1 = bounds
         self.cell = float(cell)
         self.clearance = float(clearance)
@@ -150,8 +150,9 @@ class FreeSpace:
         self.shape = (max(1, int(np.ceil((y1 - y0) / cell))), max(1, int(np.ceil((x1 - x0) / cell))))
         self.obstacles = tuple(obstacles)
         self.blocked = np.zeros(self.shape, dtype=bool)
-        self._mark(self.obstacles)
+        self.version = 0
         self._graph = None
+        self._mark(self.obstacles)
 
     def _mark(self, polygons: Iterable[Polygon]) -> None:
         polygons = [p for p in polygons if not p.is_empty]
@@ -166,6 +167,7 @@ class FreeSpace:
         _, hit = tree.query(grown, predicate="intersects")
         self.blocked.flat[np.unique(hit)] = True
         self._graph = None
+        self.version += 1
 
     def close(self, polygon: Polygon) -> None:
         """Block every cell the polygon, grown by the clearance, touches."""
@@ -177,6 +179,7 @@ class FreeSpace:
         other.cell, other.clearance, other.origin = self.cell, self.clearance, self.origin
         other.shape, other.obstacles = self.shape, self.obstacles
         other.blocked = self.blocked.copy()
+        other.version = self.version
         other._graph = self._graph
         return other
 
@@ -202,8 +205,9 @@ class FreeSpace:
         s = np.linspace(0.0, 1.0, steps)[:, None]
         return bool(self.is_free(np.asarray(a) * (1 - s) + np.asarray(b) * s).all())
 
-    def nearest_free(self, point: np.ndarray) -> np.ndarray:
-        """The centre of the free cell nearest ``point`` (the point itself when it is free).
+    def nearest_free(self, point: np.ndarray, within: Polygon | None = None) -> np.ndarray:
+        """The free point nearest ``point``: the point itself when it is free (and ``within``),
+        else the centre of the nearest free cell (inside ``within`` when it has one).
 
         Raises
         ------
@@ -211,12 +215,17 @@ class FreeSpace:
             When no cell of the map is free.
         """
         point = np.asarray(point, dtype=float)
-        if self.is_free(point)[0]:
+        inside = within is None or within.contains(shapely.Point(*point))
+        if inside and self.is_free(point)[0]:
             return point
         free = np.argwhere(~self.blocked)
         if not len(free):
             raise NoRouteError("the map has no free space for the vehicle")
         centres = self.origin + (free[:, ::-1] + 0.5) * self.cell
+        if within is not None:
+            kept = shapely.contains_xy(within, centres[:, 0], centres[:, 1])
+            if kept.any():
+                centres = centres[kept]
         return centres[np.argmin(np.linalg.norm(centres - point, axis=1))]
 
     def _grid_graph(self) -> scipy.sparse.csr_matrix:
@@ -267,8 +276,14 @@ class FreeSpace:
         (r0,), (c0,) = self.cells(first)
         (r1,), (c1,) = self.cells(goal)
         source, target = r0 * cols + c0, r1 * cols + c1
+        # No route worth driving is more than a few times the straight distance: the search
+        # stops there (and searches the whole map only when it found nothing).
+        straight = float(np.linalg.norm(goal - first))
         distances, predecessors = dijkstra(self._grid_graph(), indices=source,
-                                           return_predecessors=True)
+                                           return_predecessors=True, limit=3 * straight + 10)
+        if not np.isfinite(distances[target]):
+            distances, predecessors = dijkstra(self._grid_graph(), indices=source,
+                                               return_predecessors=True)
         if not np.isfinite(distances[target]):
             raise NoRouteError("no free path joins the two points")
         chain = [target]
