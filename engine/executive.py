@@ -61,6 +61,8 @@ __all__ = [
 
 # Times closer than this (s) are the same instant.
 EPSILON = 1e-6
+# How loosely an event that happened is pinned in a network (s), far below EPSILON.
+PIN = 1e-9
 
 
 # ------------------------------------------------------------------ the plan, as read
@@ -272,7 +274,9 @@ class IncrementalDispatcher:
         if event == self.start:
             return
         base = self.executed.get(self.start, 0.0)
-        self.network.add_interval(self.start, event, time - base, time - base,
+        # Pinned to within PIN of its time: an exact pin can close a cycle that is negative by
+        # a float rounding (1e-15) and make the network look inconsistent.
+        self.network.add_interval(self.start, event, time - base - PIN, time - base + PIN,
                                   label=f"event {event} happened at {time:.3f} s")
         self._windows = None
 
@@ -1034,8 +1038,9 @@ class Executive:
         start = self.view.start
         for event, at in self.dispatcher.executed.items():
             if event != start:
-                network.add_interval(start, event, at, at, label=f"{self.view.events[event].name} "
-                                     f"happened at {at:.2f} s")
+                network.add_interval(start, event, at - PIN, at + PIN,
+                                     label=f"{self.view.events[event].name} happened at "
+                                           f"{at:.2f} s")
         speed = self.top_speed * self.believed_fraction
         for activity in self.view.activities:
             if activity.id in estimates:
