@@ -603,6 +603,28 @@ class Executive:
                          np.array(self._samples, dtype=float).reshape(-1, 7),
                          tuple(self._regions), tuple(self.planned), tuple(self.history))
 
+    def tick(self) -> VehicleState:
+        """One control step: dispatch what is due now, else track, simulate and monitor for one
+        control step (or up to the next thing due). The step's news go to the next report."""
+        if self.status is ExecutionStatus.RUNNING and not self._dispatch_now() \
+                and self.status is ExecutionStatus.RUNNING:
+            if len(self.dispatcher.executed) == len(self.view.events):
+                self._succeed()
+            else:
+                self._control_step(self._next_wakeup())
+                self._monitor()
+        return self.plant.state
+
+    def replan(self, reason: str = "asked for by the operator") -> StepReport:
+        """Replan now: a new path from where the vehicle is for the move under way, and the
+        schedule checked against what the moves still need (recomputed when it must be)."""
+        if self.status is ExecutionStatus.RUNNING:
+            if self.leg is not None:
+                self._replan_trajectory(reason)
+            else:
+                self._check_schedule(reason)
+        return self._report()
+
     def current(self) -> StepReport:
         """Where the execution stands now, with nothing new to report."""
         return StepReport(self.time, self.plant.state, (), (), (), (), self.status, self.reason)
