@@ -27,7 +27,8 @@ def run(*argv: str) -> tuple[int, str]:
 
 
 def test_the_thesis_mission_writes_every_file(office_file, tmp_path):
-    code, out = run("mission", THESIS, "--world", str(office_file), "--out", str(tmp_path))
+    code, out = run("mission", THESIS, "--world", str(office_file), "--out", str(tmp_path),
+                    "--until", "model")
     assert code == EXIT_OK
     assert out.splitlines()[0] == "verified: move-and-water (robot plant) for robot and plant"
     assert "targets: 6, in the shortest order" in out and "plan: ok" in out
@@ -42,6 +43,26 @@ def test_the_thesis_mission_writes_every_file(office_file, tmp_path):
     assert len(model["interest_regions"]) == 6 and model["obstacles"]
     assert model["start"] == {"robot1": [2.5, 15.0]}
     assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_mission_runs_in_simulation_by_default_printing_each_event(office_file, tmp_path):
+    code, out = run("mission", THESIS, "--world", str(office_file), "--out", str(tmp_path),
+                    "--seed", "3", "--disturbance", "push")
+    assert code == EXIT_OK
+    lines = out.splitlines()
+    assert lines[0].split()[:3] == ["0.00", "s", "e0"]        # plain lines: not a terminal
+    assert any("replan (trajectory)" in line for line in lines)
+    assert "execution succeeded: every event happened inside its window" in out
+    assert {"execution.json", "executed.csv"} <= {p.name for p in tmp_path.iterdir()}
+    document = json.loads((tmp_path / "execution.json").read_text())
+    assert document["seed"] == 3 and document["disturbances"] == ["push"]
+
+
+def test_a_bad_disturbance_exits_2(office_file, tmp_path, capsys):
+    code, _ = run("mission", THESIS, "--world", str(office_file), "--out", str(tmp_path),
+                  "--disturbance", "wind:3")
+    assert code == EXIT_BAD_INPUT
+    assert "unknown disturbance 'wind:3'" in capsys.readouterr().err
 
 
 def test_mission_json_has_the_documented_keys(office_file, tmp_path):
