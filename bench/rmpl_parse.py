@@ -1,13 +1,21 @@
 """Parsing benchmarks: a large generated initial state and a long sequence of calls.
 
-The baseline is the same text split by one regular-expression tokenizer: the floor for any parser
-written in Python, so the ratio says how much the grammar and AST cost on top of reading tokens.
+Two baselines for the same text. The regex tokenizer splits it with one regular expression: the
+floor for any parser written in Python, so that ratio says how much the grammar and AST cost on
+top of reading tokens. Stock Lark (LALR, ``lexer="contextual"``, the same rmpl.lark) builds its
+own parse tree: that ratio says what groundplan's lexing and AST building cost against Lark used
+as it comes, and a custom lexer would have to show its worth there.
 """
 
 from __future__ import annotations
 
 import re
+from functools import lru_cache
+from typing import Callable
 
+from lark import Lark
+
+import grammar.parse
 from bench.harness import Case, register
 from grammar.parse import parse
 
@@ -31,20 +39,54 @@ def sequence_text(calls: int) -> str:
             "    (sequence (:slack t)\n" + steps + ")))\n")
 
 
-def _case(text: str, what: str) -> Case:
+class _FormWordsAsNames:
+    """Lark's hook to lex NAME and KEYWORD in every parser state (rmpl.lark's contextual rule)."""
+
+    always_accept = ("NAME", "KEYWORD")
+
+    def process(self, stream):
+        return stream
+
+
+@lru_cache(maxsize=1)
+def _stock_lark() -> Lark:
+    return Lark.open("rmpl.lark", rel_to=grammar.parse.__file__, parser="lalr",
+                     lexer="contextual", postlex=_FormWordsAsNames(), maybe_placeholders=False)
+
+
+def _case(text: str, what: str, baseline_name: str, baseline: Callable[[], object]) -> Case:
     return Case(
         size=f"{len(text.encode()) / 1e6:.2f} MB, {what}",
         run=lambda: parse(text, "bench.rmpl"),
-        baseline_name="regex tokenizer",
-        baseline=lambda: _TOKENS.findall(text),
+        baseline_name=baseline_name,
+        baseline=baseline,
     )
+
+
+def _floor(text: str, what: str) -> Case:
+    return _case(text, what, "regex tokenizer", lambda: _TOKENS.findall(text))
+
+
+def _against_lark(text: str, what: str) -> Case:
+    lark = _stock_lark()
+    return _case(text, what, "stock Lark, contextual lexer, parse tree", lambda: lark.parse(text))
 
 
 @register("parse-initial-state")
 def parse_initial_state() -> Case:
-    return _case(initial_state_text(10_000), "10,000 objects")
+    return _floor(initial_state_text(10_000), "10,000 objects")
 
 
 @register("parse-sequence")
 def parse_sequence() -> Case:
-    return _case(sequence_text(5_000), "5,000 calls")
+    return _floor(sequence_text(5_000), "5,000 calls")
+
+
+@register("parse-initial-state-vs-lark")
+def parse_initial_state_vs_lark() -> Case:
+    return _against_lark(initial_state_text(10_000), "10,000 objects")
+
+
+@register("parse-sequence-vs-lark")
+def parse_sequence_vs_lark() -> Case:
+    return _against_lark(sequence_text(5_000), "5,000 calls")
