@@ -1,14 +1,18 @@
 """The RMPL abstract syntax: one frozen dataclass per form, each with the span it came from.
 
-This is all the engine ever sees of RMPL text. It holds no behaviour beyond small derived views and
-a plain-data view for JSON (``to_data``); it knows nothing of parsing or emitting. Spans are excluded from equality, so ``parse(emit(x)) == x``
-compares meaning, not layout.
+This is all the engine ever sees of RMPL text. Beyond the nodes it holds small derived views, a
+plain-data view for JSON (``to_data``) and the walkers over a tree (``walk``, ``bodies``, ``calls``,
+``expressions``, ``equalities``), iterative so that no nesting depth can overflow Python's stack.
+It knows nothing of parsing or emitting. Spans are excluded from equality, so
+``parse(emit(x)) == x`` compares meaning, not layout.
 """
 
 from __future__ import annotations
 
 import enum
+from collections.abc import Iterator
 from dataclasses import dataclass, field, fields, is_dataclass
+from functools import lru_cache
 from typing import Any, Union
 
 __all__ = [
@@ -56,7 +60,13 @@ __all__ = [
     "InitialState",
     "TopLevel",
     "Program",
+    "Node",
     "to_data",
+    "walk",
+    "bodies",
+    "calls",
+    "expressions",
+    "equalities",
 ]
 
 
@@ -462,3 +472,133 @@ def to_data(node: Any) -> Any:
             data[f.name] = to_data(value)
         return data
     return node
+
+
+# ---------------------------------------------------------------- walking a tree
+
+Node = Union[Expression, Condition, Duration, Body, Alternative, Primitive, ControlProgram, SlotType,
+             Slot, ClassOption, DefClass, PackageOption, DefPackage, InPackage, InitArg,
+             ObjectDefinition, InitialState, Program]
+
+
+@lru_cache(maxsize=None)
+def _child_fields(kind: type) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(kind) if f.name not in ("span", "file"))
+
+
+def _children(node: Any) -> list[Any]:
+    """The nodes directly inside ``node``, in source order.
+
+    Fields give the written order (the order emit writes); where every child was read from text,
+    their spans give the order of that text, which may differ for options ("(with-choice :guard C
+    BODY)" has the guard first, a slot's options come in any order).
+    """
+    found: list[Any] = []
+    for name in _child_fields(type(node)):
+        value = getattr(node, name)
+        if isinstance(value, tuple):
+            found.extend(v for v in value if is_dataclass(v))
+        elif is_dataclass(value):
+            found.append(value)
+    spans = [getattr(child, "span", NO_SPAN) for child in found]
+    if len(found) > 1 and all(span is not NO_SPAN for span in spans):
+        order = sorted(range(len(found)), key=lambda i: (spans[i].line, spans[i].column))
+        found = [found[i] for i in order]
+    return found
+
+
+def walk(node: Node) -> Iterator[Node]:
+    """``node`` and every node inside it: depth first, each before what it holds, in source order.
+
+    Spans are not nodes; names and numbers are fields, not nodes.
+
+    Examples
+    --------
+    >>> call = Call("move", (Variable("r"), Application("location", (Variable("p"),))))
+    >>> [type(n).__name__ for n in walk(Sequence((call, Delay(Duration(1)))))]
+    ['Sequence', 'Call', 'Variable', 'Application', 'Variable', 'Delay', 'Duration']
+    """
+    stack = [node]
+    while stack:
+        current = stack.pop()
+        yield current
+        stack.extend(reversed(_children(current)))
+
+
+def bodies(body: Body) -> Iterator[Body]:
+    """``body`` and every body form inside it (steps, branches, alternatives), outermost first.
+
+    >>> steps = Sequence((Call("a", ()), Parallel((Call("b", ()), Call("c", ())))))
+    >>> [b.program if isinstance(b, Call) else type(b).__name__ for b in bodies(steps)]
+    ['Sequence', 'a', 'Parallel', 'b', 'c']
+    """
+    stack: list[Body] = [body]
+    while stack:
+        current = stack.pop()
+        yield current
+        if isinstance(current, Sequence):
+            stack.extend(reversed(current.steps))
+        elif isinstance(current, Parallel):
+            stack.extend(reversed(current.branches))
+        elif isinstance(current, Choose):
+            stack.extend(reversed([a.body for a in current.alternatives]))
+        elif isinstance(current, WithTemporalConstraint):
+            stack.append(current.body)
+
+
+def calls(body: Body) -> Iterator[Call]:
+    """Every call in a body, in the order it is written (a guard's conditions are not bodies).
+
+    >>> [c.program for c in calls(Choose((Alternative(Call("a", ())), Alternative(Call("b", ())))))]
+    ['a', 'b']
+    """
+    return (b for b in bodies(body) if isinstance(b, Call))
+
+
+def expressions(node: Condition | Call | Expression) -> Iterator[Application]:
+    """Every accessor application inside a condition, a call or an expression, outermost first.
+
+    Bare values (variables, numbers) are not yielded: these are the attribute reads, which is what
+    the checks need. A body other than a call yields nothing (walk it with ``calls``).
+
+    >>> condition = Equality(Application("location", (Application("owner", (Variable("p"),)),)),
+    ...                      Variable("x"))
+    >>> [a.function for a in expressions(Negation(condition))]
+    ['location', 'owner']
+    """
+    stack: list[Any] = [node]
+    while stack:
+        current = stack.pop()
+        if isinstance(current, (Conjunction, Disjunction)):
+            stack.extend(reversed(current.items))
+        elif isinstance(current, Negation):
+            stack.append(current.item)
+        elif isinstance(current, Timed):
+            stack.append(current.condition)
+        elif isinstance(current, Equality):
+            stack.extend((current.right, current.left))
+        elif isinstance(current, Application):
+            yield current
+            stack.extend(reversed(current.arguments))
+        elif isinstance(current, Call):
+            stack.extend(reversed(current.arguments))
+
+
+def equalities(node: Condition) -> Iterator[Equality]:
+    """Every ``(= a b)`` inside a condition, in the order it is written.
+
+    >>> first, second = Equality(Variable("a"), Boolean(True)), Equality(Variable("b"), Integer(1))
+    >>> list(equalities(Conjunction((Negation(first), Timed(When.AT_END, second))))) == [first, second]
+    True
+    """
+    stack: list[Any] = [node]
+    while stack:
+        current = stack.pop()
+        if isinstance(current, Equality):
+            yield current
+        elif isinstance(current, (Conjunction, Disjunction)):
+            stack.extend(reversed(current.items))
+        elif isinstance(current, Negation):
+            stack.append(current.item)
+        elif isinstance(current, Timed):
+            stack.append(current.condition)

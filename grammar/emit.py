@@ -4,12 +4,17 @@ Layout follows the thesis listings: two-space indentation, a body form's steps o
 forms on one line, closing parentheses gathered at the end of the last line. The text is a pure
 function of the AST (spans are ignored), so ``parse(emit(x)) == x`` and emitted files are stable.
 It refuses an AST that could not be read back (a name with a space, a call named ``sequence``).
+Nothing here recurses on the depth of the tree: deep nesting is built inside out and laid out with
+an explicit stack.
 """
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import singledispatch
+from typing import Any, Callable
 
 from grammar import ast
 from grammar.symbols import (
@@ -46,15 +51,44 @@ def emit(program: ast.Program) -> str:
 
 def emit_form(form: ast.TopLevel) -> str:
     """The canonical text of one top-level form, ending in a newline."""
-    return _render(_top_level(form), 0) + "\n"
+    return _render(_inside_out(_top_level, form), 0) + "\n"
 
 
 def emit_expression(expression: ast.Expression) -> str:
-    return _render(_expression(expression), 0)
+    return _render(_inside_out(_expression, expression), 0)
 
 
 def emit_condition(condition: ast.Condition) -> str:
-    return _render(_condition(condition), 0)
+    return _render(_inside_out(_condition, condition), 0)
+
+
+# ---------------------------------------------------------------- building inside out
+
+# The layouts of the nested forms already built for the form being emitted, by node identity. Each
+# builder below asks for its children through _built, so that, with the children built first,
+# no builder waits on another more than one level down.
+_done = threading.local()
+
+
+def _built(build: Callable[[Any], _Doc], node: Any) -> _Doc:
+    memo = getattr(_done, "docs", None)
+    if memo is not None and id(node) in memo:
+        return memo[id(node)]
+    return build(node)
+
+
+def _inside_out(build: Callable[[Any], _Doc], root: Any) -> _Doc:
+    """``build(root)``, after building every nested body, condition and accessor application."""
+    memo: dict[int, _Doc] = {}
+    _done.docs = memo
+    try:
+        for node in reversed(list(ast.walk(root))):
+            nested = _NESTED.get(type(node))
+            if nested is not None:
+                memo[id(node)] = nested(node)
+        return build(root)
+    finally:
+        _done.docs = None
 
 
 # ---------------------------------------------------------------- a small layout engine
@@ -83,34 +117,75 @@ class _Column:
 _Doc = str | _Form | _Column
 
 
+def _pieces(doc: _Doc) -> Iterator[str]:
+    """The one-line text of ``doc``, piece by piece."""
+    stack: list[_Doc] = [doc]
+    while stack:
+        current = stack.pop()
+        if isinstance(current, str):
+            yield current
+            continue
+        items = current.items
+        stack.append(")")
+        for index in range(len(items) - 1, -1, -1):
+            stack.append(items[index])
+            if index or isinstance(current, _Form):
+                stack.append(" ")
+        stack.append("(" if isinstance(current, _Column) else "(" + current.head)
+
+
 def _flat(doc: _Doc) -> str:
-    if isinstance(doc, str):
-        return doc
-    if isinstance(doc, _Column):
-        return "(" + " ".join(_flat(item) for item in doc.items) + ")"
-    return "(" + " ".join([doc.head, *(_flat(item) for item in doc.items)]) + ")"
+    return "".join(_pieces(doc))
 
 
 def _fits(doc: _Doc, indent: int) -> bool:
-    if isinstance(doc, str):
-        return True
-    if isinstance(doc, _Column) or doc.broken:
-        return False
-    return all(_fits(item, indent) for item in doc.items) and indent + len(_flat(doc)) <= WIDTH
+    """Whether ``doc`` may stay on one line: nothing inside must break, and the line is short."""
+    stack: list[_Doc] = [doc]
+    while stack:
+        current = stack.pop()
+        if isinstance(current, str):
+            continue
+        if isinstance(current, _Column) or current.broken:
+            return False
+        stack.extend(current.items)
+    width = indent
+    for piece in _pieces(doc):
+        width += len(piece)
+        if width > WIDTH:
+            return False
+    return True
 
 
 def _render(doc: _Doc, indent: int) -> str:
-    if isinstance(doc, str):
-        return doc
-    if not doc.items or _fits(doc, indent):
-        return _flat(doc)
-    if isinstance(doc, _Column):
-        inner = indent + 1
-        return "(" + ("\n" + " " * inner).join(_render(item, inner) for item in doc.items) + ")"
-    inner = indent + len(_INDENT)
-    lines = [f"({doc.head}"]
-    lines += [" " * inner + _render(item, inner) for item in doc.items]
-    return "\n".join(lines) + ")"
+    """``doc`` laid out from column ``indent``: on one line when it fits, else one item a line."""
+    out: list[str] = []
+    stack: list[tuple[_Doc, int] | str] = [(doc, indent)]
+    while stack:
+        task = stack.pop()
+        if isinstance(task, str):
+            out.append(task)
+            continue
+        current, at = task
+        if isinstance(current, str):
+            out.append(current)
+        elif not current.items or _fits(current, at):
+            out.append(_flat(current))
+        elif isinstance(current, _Column):
+            inner = at + 1
+            stack.append(")")
+            for index in range(len(current.items) - 1, -1, -1):
+                stack.append((current.items[index], inner))
+                if index:
+                    stack.append("\n" + " " * inner)
+            stack.append("(")
+        else:
+            inner = at + len(_INDENT)
+            stack.append(")")
+            for item in reversed(current.items):
+                stack.append((item, inner))
+                stack.append("\n" + " " * inner)
+            stack.append(f"({current.head}")
+    return "".join(out)
 
 
 # ---------------------------------------------------------------- atoms
@@ -202,7 +277,7 @@ def _(node: ast.Boolean) -> _Doc:
 
 @_expression.register
 def _(node: ast.Application) -> _Doc:
-    return _Form(_head(node.function, "accessor"), tuple(_expression(a) for a in node.arguments))
+    return _Form(_head(node.function, "accessor"), tuple(_built(_expression, a) for a in node.arguments))
 
 
 @singledispatch
@@ -212,27 +287,27 @@ def _condition(node) -> _Doc:
 
 @_condition.register
 def _(node: ast.Conjunction) -> _Doc:
-    return _Form(Word.AND, tuple(_condition(c) for c in node.items))
+    return _Form(Word.AND, tuple(_built(_condition, c) for c in node.items))
 
 
 @_condition.register
 def _(node: ast.Disjunction) -> _Doc:
-    return _Form(Word.OR, tuple(_condition(c) for c in node.items))
+    return _Form(Word.OR, tuple(_built(_condition, c) for c in node.items))
 
 
 @_condition.register
 def _(node: ast.Negation) -> _Doc:
-    return _Form(Word.NOT, (_condition(node.item),))
+    return _Form(Word.NOT, (_built(_condition, node.item),))
 
 
 @_condition.register
 def _(node: ast.Equality) -> _Doc:
-    return _Form(Word.EQUALS, (_expression(node.left), _expression(node.right)))
+    return _Form(Word.EQUALS, (_built(_expression, node.left), _built(_expression, node.right)))
 
 
 @_condition.register
 def _(node: ast.Timed) -> _Doc:
-    return _Form(node.when.value, (_condition(node.condition),))
+    return _Form(node.when.value, (_built(_condition, node.condition),))
 
 
 def _option_value(value) -> _Doc:
@@ -240,7 +315,9 @@ def _option_value(value) -> _Doc:
         return _Form(Word.MEMBER, tuple(_expression(v) for v in value.values))
     if isinstance(value, ast.SymbolType):
         return _name(value.name, "type")
-    return _condition(value) if isinstance(value, _CONDITION_TYPES) else _expression(value)
+    if isinstance(value, _CONDITION_TYPES):
+        return _built(_condition, value)
+    return _built(_expression, value)
 
 
 _CONDITION_TYPES = (ast.Conjunction, ast.Disjunction, ast.Negation, ast.Equality, ast.Timed)
@@ -269,36 +346,37 @@ def _body(node) -> _Doc:
 
 @_body.register
 def _(node: ast.Call) -> _Doc:
-    return _Form(_head(node.program, "program"), tuple(_expression(a) for a in node.arguments))
+    return _Form(_head(node.program, "program"), tuple(_built(_expression, a) for a in node.arguments))
 
 
 @_body.register
 def _(node: ast.Sequence) -> _Doc:
-    return _Form(_slack_head(Word.SEQUENCE, node.slack), tuple(_body(s) for s in node.steps),
+    return _Form(_slack_head(Word.SEQUENCE, node.slack), tuple(_built(_body, s) for s in node.steps),
                  broken=bool(node.steps))
 
 
 @_body.register
 def _(node: ast.Parallel) -> _Doc:
-    return _Form(_slack_head(Word.PARALLEL, node.slack), tuple(_body(b) for b in node.branches),
+    return _Form(_slack_head(Word.PARALLEL, node.slack), tuple(_built(_body, b) for b in node.branches),
                  broken=bool(node.branches))
 
 
 @_body.register
 def _(node: ast.Choose) -> _Doc:
-    return _Form(Word.CHOOSE, tuple(_alternative(a) for a in node.alternatives), broken=True)
+    return _Form(Word.CHOOSE, tuple(_built(_alternative, a) for a in node.alternatives),
+                 broken=True)
 
 
 def _alternative(node: ast.Alternative) -> _Doc:
     if node.reward is None and node.guard is None:
-        return _body(node.body)
+        return _built(_body, node.body)
     options: list[_Doc] = []
     if node.reward is not None:
         options += [":reward", _number(node.reward)]
     if node.guard is not None:
-        options += [":guard", _condition(node.guard)]
+        options += [":guard", _built(_condition, node.guard)]
     head = " ".join([Word.WITH_CHOICE.value, *(_flat(o) for o in options)])
-    return _Form(head, (_body(node.body),))
+    return _Form(head, (_built(_body, node.body),))
 
 
 @_body.register
@@ -307,7 +385,7 @@ def _(node: ast.WithTemporalConstraint) -> _Doc:
         ("lower-bound", _number_or_none(node.lower)),
         ("upper-bound", _number_or_none(node.upper)),
     ])))
-    return _Form(f"{Word.WITH_TEMPORAL_CONSTRAINT} {_flat(bounds)}", (_body(node.body),),
+    return _Form(f"{Word.WITH_TEMPORAL_CONSTRAINT} {_flat(bounds)}", (_built(_body, node.body),),
                  broken=True)
 
 
@@ -374,16 +452,16 @@ def _(node: ast.ControlProgram) -> _Doc:
     if isinstance(node.body, ast.Primitive):
         items.append(_primitive(node.body))
     else:
-        items.append(_body(node.body))
+        items.append(_built(_body, node.body))
     return _Form(head, tuple(items), broken=True)
 
 
 def _primitive(node: ast.Primitive) -> _Doc:
     clauses: list[_Doc] = []
     if node.requires is not None:
-        clauses.append(_Form(Word.REQUIRES, (_condition(node.requires),)))
+        clauses.append(_Form(Word.REQUIRES, (_built(_condition, node.requires),)))
     if node.effect is not None:
-        clauses.append(_Form(Word.EFFECT, (_condition(node.effect),)))
+        clauses.append(_Form(Word.EFFECT, (_built(_condition, node.effect),)))
     if node.duration is not None:
         clauses.append(_Form(Word.DURATION, tuple(_duration(node.duration))))
     return _Form(f"{Word.DECLARE} ({Word.PRIMITIVE})", tuple(clauses), broken=bool(clauses))
@@ -404,3 +482,13 @@ def _object(node: ast.ObjectDefinition) -> _Doc:
     instance = _Form(f"{Word.MAKE_INSTANCE} {_symbol(chr(39), node.class_name, 'class')}",
                      initargs)
     return _Form(_name(node.name, "object"), (instance,))
+
+
+# The nested forms built inside out before their parents (see _inside_out).
+_NESTED: dict[type, Callable[[Any], _Doc]] = {
+    **{kind: _body for kind in (ast.Sequence, ast.Parallel, ast.Choose,
+                                ast.WithTemporalConstraint)},
+    **{kind: _condition for kind in _CONDITION_TYPES},
+    ast.Alternative: _alternative,
+    ast.Application: _expression,
+}

@@ -1,7 +1,8 @@
-"""The words and literal spellings of RMPL, shared by the parser and the emitter.
+"""The words and literal spellings of RMPL, shared by the parser, its diagnostics and the emitter.
 
-One home for what the two sides must agree on: the form words, the options each form takes, and how
-integers, floats, strings and names are written. No parsing of whole forms happens here.
+One home for what they must agree on: the form words, the token patterns (the one table rmpl.lark's
+terminals are made from), the options each form takes, and how integers, floats, strings and names
+are written. No parsing of whole forms happens here.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import enum
 import math
 import re
+from dataclasses import dataclass
 
 __all__ = [
     "Word",
@@ -18,6 +20,12 @@ __all__ = [
     "TEMPORAL_OPTIONS",
     "STEP_OPTIONS",
     "CHOICE_OPTIONS",
+    "TOKEN_END",
+    "TOKEN_TEXT",
+    "Terminal",
+    "TERMINALS",
+    "terminal_name",
+    "lark_terminals",
     "is_name",
     "is_symbol_text",
     "integer_from_text",
@@ -77,10 +85,53 @@ STEP_OPTIONS = ("slack",)
 CHOICE_OPTIONS = ("reward", "guard")
 
 # A token ends at white space, a parenthesis, a double quote, a quote, a semicolon, a comma or a
-# backquote (rmpl.lark).
-_SYMBOL_CHARS = r"[^\s()\"';,`]"
-_NAME = re.compile(rf"[^\s()\"';,`:#'|]{_SYMBOL_CHARS}*")
-_SYMBOL_TEXT = re.compile(r"[^\s()\"';,`:']+")
+# backquote; TOKEN_TEXT is one character that may stand inside a token.
+TOKEN_END = r"""[\s()"';,`]"""
+TOKEN_TEXT = r"""[^\s()"';,`]"""
+
+
+@dataclass(frozen=True, slots=True)
+class Terminal:
+    """One token pattern of rmpl.lark: its name, regular expression and lexer priority."""
+
+    name: str
+    pattern: str
+    priority: int = 0
+    dotall: bool = False
+
+
+# Numbers outrank names, and only a whole token is a number: 12abc is a name.
+TERMINALS: tuple[Terminal, ...] = (
+    Terminal("INT", rf"[+-]?\d+(?!{TOKEN_TEXT})", priority=3),
+    Terminal("FLOAT", rf"[+-]?(\d+\.\d*|\.\d+|\d+(?=[eE]))([eE][+-]?\d+)?(?!{TOKEN_TEXT})",
+             priority=3),
+    Terminal("STRING", r'"(?:[^"\\]|\\.)*"', dotall=True),
+    Terminal("UNINTERNED", rf"#:{TOKEN_TEXT}+"),
+    Terminal("KEYWORD", r""":[^\s()"';,`:]+"""),
+    Terminal("QUOTED", rf"'{TOKEN_TEXT}+"),
+    Terminal("NAME", rf"""[^\s()"';,`:#'|]{TOKEN_TEXT}*"""),
+    Terminal("LINE_COMMENT", r";[^\n]*"),
+    Terminal("BLOCK_COMMENT", r"#\|(.|\n)*?\|#"),
+)
+_PATTERNS = {t.name: t.pattern for t in TERMINALS}
+
+
+def terminal_name(word: Word) -> str:
+    """The rmpl.lark terminal of a form word: ``_SEQUENCE`` (filtered from the tree), ``TRUE``."""
+    return word.name if word in (Word.TRUE, Word.FALSE) else f"_{word.name}"
+
+
+def lark_terminals() -> str:
+    """The terminal definitions appended to rmpl.lark: form words, then the token patterns."""
+    lines = [f'{terminal_name(w)}: "{w.value}"' for w in Word]
+    for t in TERMINALS:
+        priority = f".{t.priority}" if t.priority else ""
+        lines.append(f"{t.name}{priority}: /{t.pattern}/{'s' if t.dotall else ''}")
+    return "\n".join(lines) + "\n"
+
+
+_NAME = re.compile(_PATTERNS["NAME"])
+_SYMBOL_TEXT = re.compile(_PATTERNS["KEYWORD"].removeprefix(":"))
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 
 # int() and str() refuse more than this many digits (CPython's guard); longer ones go by chunks.
