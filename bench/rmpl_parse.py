@@ -2,9 +2,10 @@
 
 Two baselines for the same text. The regex tokenizer splits it with one regular expression: the
 floor for any parser written in Python, so that ratio says how much the grammar and AST cost on
-top of reading tokens. Stock Lark (LALR, ``lexer="contextual"``, the same rmpl.lark) builds its
-own parse tree: that ratio says what groundplan's lexing and AST building cost against Lark used
-as it comes, and a custom lexer would have to show its worth there.
+top of reading tokens. Stock Lark (LALR, ``lexer="contextual"``, the same grammar and lexer
+settings) builds its own parse tree: that ratio says what groundplan's AST building costs against
+Lark used as it comes. A custom lexer would have to show its worth there: the one groundplan had
+was 1.25-1.3x faster than Lark's contextual lexer and was dropped (the bar was 1.3x).
 """
 
 from __future__ import annotations
@@ -15,9 +16,8 @@ from typing import Callable
 
 from lark import Lark
 
-import grammar.parse
 from bench.harness import Case, register
-from grammar.parse import parse
+from grammar.parse import FormWordsAsNames, parse, rmpl_grammar
 
 _TOKENS = re.compile(r'\s+|;[^\n]*|"(?:[^"\\]|\\.)*"|[()]|[^\s()";]+')
 
@@ -39,19 +39,10 @@ def sequence_text(calls: int) -> str:
             "    (sequence (:slack t)\n" + steps + ")))\n")
 
 
-class _FormWordsAsNames:
-    """Lark's hook to lex NAME and KEYWORD in every parser state (rmpl.lark's contextual rule)."""
-
-    always_accept = ("NAME", "KEYWORD")
-
-    def process(self, stream):
-        return stream
-
-
 @lru_cache(maxsize=1)
 def _stock_lark() -> Lark:
-    return Lark.open("rmpl.lark", rel_to=grammar.parse.__file__, parser="lalr",
-                     lexer="contextual", postlex=_FormWordsAsNames(), maybe_placeholders=False)
+    return Lark(rmpl_grammar(), parser="lalr", lexer="contextual", postlex=FormWordsAsNames(),
+                maybe_placeholders=False)
 
 
 def _case(text: str, what: str, baseline_name: str, baseline: Callable[[], object]) -> Case:
