@@ -139,18 +139,22 @@ def _flat(doc: _Doc) -> str:
 
 
 def _fits(doc: _Doc, indent: int) -> bool:
-    """Whether ``doc`` may stay on one line: nothing inside must break, and the line is short."""
+    """Whether ``doc`` may stay on one line: nothing inside must break, and the line is short.
+
+    Stops as soon as the line is too long, so a deep form costs no more than a line's width.
+    """
+    width = indent
     stack: list[_Doc] = [doc]
     while stack:
         current = stack.pop()
         if isinstance(current, str):
-            continue
-        if isinstance(current, _Column) or current.broken:
+            width += len(current)
+        elif isinstance(current, _Column) or current.broken:
             return False
-        stack.extend(current.items)
-    width = indent
-    for piece in _pieces(doc):
-        width += len(piece)
+        else:
+            # "(" head, a space before each item, ")".
+            width += 2 + len(current.head) + len(current.items)
+            stack.extend(current.items)
         if width > WIDTH:
             return False
     return True

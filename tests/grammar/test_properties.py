@@ -14,7 +14,7 @@ from grammar.emit import emit
 from grammar.errors import RMPLSyntaxError
 from grammar.parse import parse
 
-from .strategies import programs
+from rmpl_strategies import programs
 
 ROOT = Path(__file__).parents[2]
 VALID_FILES = [ROOT / "engine/worlds/office/domain.rmpl",
