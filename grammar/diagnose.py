@@ -342,7 +342,7 @@ def _unclosed(text: str, at: _At) -> RMPLSyntaxError:
     count = len(open_at)
     more = ""
     if count > 1:
-        outer_line, outer_column = _line_column(text, open_at[0])
+        outer_line, _ = _line_column(text, open_at[0])
         more = f"; {count} forms are open at the end, the outermost from line {outer_line}"
     return at(line, column, f"unclosed ( : the form {shown} opened here is never closed",
               hint=f"add ) to close it{more}")

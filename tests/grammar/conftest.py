@@ -11,6 +11,8 @@ import importlib.util
 import sys
 from pathlib import Path
 
+import pytest
+
 _NAME = "rmpl_strategies"
 
 if _NAME not in sys.modules:
@@ -18,3 +20,8 @@ if _NAME not in sys.modules:
     _module = importlib.util.module_from_spec(_spec)
     sys.modules[_NAME] = _module
     _spec.loader.exec_module(_module)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # pyproject.toml registers the mark too; a copy of tests/ run without it still knows it.
+    config.addinivalue_line("markers", "slow: long cases; .ci/run still runs them")

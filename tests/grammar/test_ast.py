@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import fields, is_dataclass
+from importlib.resources import files
 from pathlib import Path
 
 import pytest
@@ -14,7 +15,7 @@ from grammar import ast
 from grammar.emit import emit
 from grammar.parse import parse, parse_file
 
-OFFICE = Path(__file__).parents[2] / "engine/worlds/office/domain.rmpl"
+OFFICE_DOMAIN = Path(str(files("engine") / "worlds/office/domain.rmpl"))  # as installed
 
 
 # ---------------------------------------------------------------- oracles: the plain recursive walks
@@ -131,7 +132,7 @@ def test_walkers_agree_with_the_recursive_oracles(program):
 
 
 def test_walkers_agree_on_the_office_domain():
-    program = parse_file(OFFICE)
+    program = parse_file(OFFICE_DOMAIN)
     _check_walkers(program)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from importlib.resources import files
 from pathlib import Path
 
 import pytest
@@ -11,9 +12,10 @@ from grammar.emit import emit, emit_condition, emit_expression, emit_form
 from grammar.parse import parse, parse_file
 
 ROOT = Path(__file__).parents[2]
+OFFICE_DOMAIN = Path(str(files("engine") / "worlds/office/domain.rmpl"))  # as installed
 GOLDEN = Path(__file__).parent / "golden" / "emit"
 SOURCES = {
-    "office-domain": ROOT / "engine/worlds/office/domain.rmpl",
+    "office-domain": OFFICE_DOMAIN,
     "mixed-forms": ROOT / "tests/fixtures/mixed-forms.rmpl",
     **{p.stem: p for p in (ROOT / "tests/fixtures/thesis/corrected").glob("*.rmpl")},
 }

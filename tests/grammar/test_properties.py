@@ -3,6 +3,7 @@ raises RMPLSyntaxError."""
 
 from __future__ import annotations
 
+from importlib.resources import files
 from pathlib import Path
 
 import pytest
@@ -17,7 +18,8 @@ from grammar.parse import parse
 from rmpl_strategies import programs
 
 ROOT = Path(__file__).parents[2]
-VALID_FILES = [ROOT / "engine/worlds/office/domain.rmpl",
+OFFICE_DOMAIN = Path(str(files("engine") / "worlds/office/domain.rmpl"))  # as installed
+VALID_FILES = [OFFICE_DOMAIN,
                *sorted((ROOT / "tests/fixtures/thesis/corrected").glob("*.rmpl"))]
 SETTINGS = settings(max_examples=300, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
