@@ -6,7 +6,6 @@ It knows nothing of scene graphs or domains: names stay words here; the engine r
 
 from __future__ import annotations
 
-import difflib
 import re
 from dataclasses import dataclass
 from functools import lru_cache
@@ -16,6 +15,7 @@ from lark import UnexpectedInput, UnexpectedToken, v_args
 from lark.exceptions import VisitError
 
 from grammar.errors import GroundplanError, tail_lines
+from grammar.words import did_you_mean
 
 __all__ = [
     "CommandError", "CommandSyntaxError", "Words", "Ref", "Query", "ObjectsQuery",
@@ -265,9 +265,9 @@ def keyword_slip(text: str, upto: int | None = None) -> str:
         word = match.group(0)
         if word in reserved:
             continue
-        close = difflib.get_close_matches(word, reserved, n=1, cutoff=0.75)
+        close = did_you_mean(word, reserved, cutoff=0.75)
         if close:
-            return f"did you mean '{close[0]}' instead of '{word}'?"
+            return f"did you mean '{close}' instead of '{word}'?"
     return ""
 
 
