@@ -66,6 +66,7 @@ _AFTER_WORD = {
 }
 
 
+# explain's ``at``: the error at a line and column of the text being explained.
 _At = Callable[..., RMPLSyntaxError]
 
 

@@ -223,3 +223,32 @@ def test_to_data_is_json_ready():
     assert "8070450532247991688" in text
     call = data["forms"][0]["body"]
     assert call["form"] == "Call" and call["span"]["line"] == 1 and call["span"]["file"] == "f.rmpl"
+
+
+def test_the_parser_lexes_with_the_one_token_table():
+    from lark import Lark
+
+    from grammar.parse import rmpl_grammar
+    from grammar.symbols import TERMINALS, Word, terminal_name
+
+    terminals = {t.name: t for t in Lark(rmpl_grammar(), parser="lalr").terminals}
+    for entry in TERMINALS:
+        # Lark reads a "\n" in a pattern as the newline itself: the same regular expression.
+        assert terminals[entry.name].pattern.value.replace("\n", "\\n") == entry.pattern
+        assert terminals[entry.name].priority == (entry.priority or 0)
+    for word in Word:
+        assert terminals[terminal_name(word)].pattern.value == word.value
+
+
+@pytest.mark.parametrize("text", [
+    "(define-control-program p (duration sequence)\n  (move duration sequence))",
+    "(defclass thing () ((simple :initform 5) defclass))",
+])
+def test_form_words_stay_names_where_the_parser_cannot_take_them(text):
+    program = parse(text)
+    assert program.forms
+
+
+def test_a_form_word_is_a_whole_token():
+    with pytest.raises(RMPLSyntaxError, match="unknown top-level form defclassx"):
+        parse("(defclassx thing () ())")
