@@ -165,7 +165,7 @@ class MissionCommand:
 @lru_cache(maxsize=1)
 def _parser() -> Lark:
     return Lark.open("command.lark", rel_to=__file__, parser="lalr", lexer="basic",
-                     start=["query", "mission"], propagate_positions=True)
+                     start=["query", "mission"], propagate_positions=True, cache=True)
 
 
 def keywords() -> tuple[str, ...]:
