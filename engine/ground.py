@@ -24,7 +24,7 @@ from engine.domain import Domain
 from engine.dsg import Layer, SceneGraph, symbol
 from engine.query import CLASS_SYNONYMS, SceneIndex, plural, singular
 from engine.vehicles import Vehicle
-from engine.verify import NoTargetsError, VerifiedMission, _equalities, mission_error
+from engine.verify import NoTargetsError, VerifiedMission, mission_error
 
 __all__ = [
     "GroundingError",
@@ -214,17 +214,19 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
                 break
         if room_type is None:
             known = sorted(index.rooms_by_type)
-            raise mission_error(NoTargetsError, command, command.room,
-                        f"the scene has no room of type {command.room.text}",
-                        "room types here: " + (", ".join(known) or "none"))
+            raise mission_error(
+                NoTargetsError, command, command.room,
+                f"the scene has no room of type {command.room.text}",
+                "room types here: " + (", ".join(known) or "none"))
         rooms = index.rooms_by_type[room_type]
     found = tuple(sorted({node for cls in _scene_classes(index, verified.target_class)
                           for node in index.objects(cls, rooms)}))
     if not found:
         where = f" in any {room_type}" if room_type else ""
-        raise mission_error(NoTargetsError, command, command.target,
-                    f"no {verified.target_class}{where} in this scene",
-                    _no_targets(verified, index, room_type))
+        raise mission_error(
+            NoTargetsError, command, command.target,
+            f"no {verified.target_class}{where} in this scene",
+            _no_targets(verified, index, room_type))
     if scene.agents:
         agent_node = min(scene.agents)
         x, y, _ = scene.agents[agent_node]
@@ -257,9 +259,10 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
                               scene.nodes[node].name, place, index.room_of.get(node),
                               scene.nodes[node].position))
     if not targets:
-        raise mission_error(NoTargetsError, command, command.target,
-                    f"no {verified.target_class} found is attached to a place",
-                    "; ".join(skipped))
+        raise mission_error(
+            NoTargetsError, command, command.target,
+            f"no {verified.target_class} found is attached to a place",
+            "; ".join(skipped))
 
     position = {p: i for i, p in enumerate(places)}
     stops = [start_place, *(t.place for t in targets)]
@@ -289,7 +292,7 @@ def _moves(program: ast.ControlProgram) -> bool:
     if not isinstance(program.body, ast.Primitive) or program.body.effect is None:
         return False
     return any(isinstance(side, ast.Application) and side.function == "location"
-               for equality in _equalities(program.body.effect)
+               for equality in ast.equalities(program.body.effect)
                for side in (equality.left, equality.right))
 
 

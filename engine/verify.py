@@ -7,13 +7,12 @@ parsed Domain, never text, and knows nothing of scene graphs, plans or files.
 
 from __future__ import annotations
 
-import difflib
 import enum
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 from grammar import ast
 from grammar.command import CommandError, MissionCommand, Words
+from grammar.words import article, suggest
 
 from engine.domain import ClassInfo, Domain
 from engine.query import singular
@@ -98,52 +97,6 @@ class ParameterType:
         return f"{self.parameter}: {self.rule.value}" + (f" ({self.detail})" if self.detail else "")
 
 
-def _expressions(node) -> Iterator[ast.Expression]:
-    """Every expression inside a condition, a body form or an expression, outermost first."""
-    if isinstance(node, (ast.Conjunction, ast.Disjunction)):
-        for item in node.items:
-            yield from _expressions(item)
-    elif isinstance(node, ast.Negation):
-        yield from _expressions(node.item)
-    elif isinstance(node, ast.Timed):
-        yield from _expressions(node.condition)
-    elif isinstance(node, ast.Equality):
-        yield from _expressions(node.left)
-        yield from _expressions(node.right)
-    elif isinstance(node, ast.Application):
-        yield node
-        for argument in node.arguments:
-            yield from _expressions(argument)
-    elif isinstance(node, ast.Call):
-        for argument in node.arguments:
-            yield from _expressions(argument)
-
-
-def _bodies(body: ast.Body) -> Iterator[ast.Body]:
-    yield body
-    children: tuple = ()
-    if isinstance(body, ast.Sequence):
-        children = body.steps
-    elif isinstance(body, ast.Parallel):
-        children = body.branches
-    elif isinstance(body, ast.Choose):
-        children = tuple(a.body for a in body.alternatives)
-    elif isinstance(body, ast.WithTemporalConstraint):
-        children = (body.body,)
-    for child in children:
-        yield from _bodies(child)
-
-
-def _equalities(node) -> Iterator[ast.Equality]:
-    if isinstance(node, ast.Equality):
-        yield node
-    elif isinstance(node, (ast.Conjunction, ast.Disjunction)):
-        for item in node.items:
-            yield from _equalities(item)
-    elif isinstance(node, (ast.Negation, ast.Timed)):
-        yield from _equalities(node.item if isinstance(node, ast.Negation) else node.condition)
-
-
 def _holds_value(domain: Domain, accessor: str) -> str | None:
     """The type of the attribute ``accessor`` reads when it is a value type (not a class)."""
     for cls in domain.classes.values():
@@ -166,10 +119,10 @@ def _uses(domain: Domain, program: ast.ControlProgram, parameter: str,
     if isinstance(program.body, ast.Primitive):
         parts = [p for p in (program.body.requires, program.body.effect) if p is not None]
         for part in parts:
-            for expression in _expressions(part):
+            for expression in ast.expressions(part):
                 if isinstance(expression, ast.Application) and is_it in expression.arguments:
                     accessors.add(expression.function)
-            for equality in _equalities(part):
+            for equality in ast.equalities(part):
                 sides = (equality.left, equality.right)
                 for this, other in (sides, sides[::-1]):
                     if this == is_it and isinstance(other, ast.Application):
@@ -177,10 +130,10 @@ def _uses(domain: Domain, program: ast.ControlProgram, parameter: str,
                         if kind is not None:
                             value = f"({other.function} ...) holds {kind}"
         return accessors, named, value
-    for body in _bodies(program.body):
+    for body in ast.bodies(program.body):
         if not isinstance(body, ast.Call):
             continue
-        for expression in _expressions(body):
+        for expression in ast.expressions(body):
             if isinstance(expression, ast.Application) and is_it in expression.arguments:
                 accessors.add(expression.function)
         callee = domain.programs.get(body.program)
@@ -259,8 +212,8 @@ def _participle(action: str) -> str:
     return verb + ("d" if verb.endswith("e") else "ed")
 
 
-def _article(word: str) -> str:
-    return ("an " if word[:1] in "aeiou" else "a ") + word
+def _a(noun: str) -> str:
+    return f"{article(noun)} {noun}"
 
 
 def verify(command: MissionCommand, domain: Domain) -> VerifiedMission:
@@ -276,34 +229,33 @@ def verify(command: MissionCommand, domain: Domain) -> VerifiedMission:
         The action has no parameter for objects of the target type ("a trashcan cannot be
         watered: move-and-water takes a plant").
     """
-    def close(word: str, names) -> str:
-        match = difflib.get_close_matches(word, sorted(names), n=1)
-        return f"did you mean {match[0]}?" if match else (
-            "known: " + ", ".join(sorted(names)[:10]))
-
     action = command.action.text
     program = domain.programs.get(action)
     if program is None:
-        raise mission_error(UnknownActionError, command, command.action,
-                    f"the action {action} is not defined in the domain",
-                    close(action, domain.programs))
+        raise mission_error(
+            UnknownActionError, command, command.action,
+            f"the action {action} is not defined in the domain",
+            suggest(action, domain.programs, shown="{}", what="control program", listed=10))
     agent_class = _resolve_class(domain, command.agent)
     if agent_class is None:
-        raise mission_error(UnknownAgentTypeError, command, command.agent,
-                    f"the agent type {command.agent.text} does not exist in the domain",
-                    close(command.agent.text, domain.classes))
+        raise mission_error(
+            UnknownAgentTypeError, command, command.agent,
+            f"the agent type {command.agent.text} does not exist in the domain",
+            suggest(command.agent.text, domain.classes, shown="{}", what="class", listed=10))
     target_class = _resolve_class(domain, command.target)
     if target_class is None:
-        raise mission_error(UnknownObjectTypeError, command, command.target,
-                    f"the object type {command.target.text} does not exist in the domain",
-                    close(command.target.text, domain.classes))
+        raise mission_error(
+            UnknownObjectTypeError, command, command.target,
+            f"the object type {command.target.text} does not exist in the domain",
+            suggest(command.target.text, domain.classes, shown="{}", what="class", listed=10))
     typing = parameter_types(domain, program)
     signature = f"{action} ({' '.join(program.parameters)})"
     if len(program.parameters) != 2:
-        raise mission_error(AgentCannotActError, command, command.action,
-                    f"{signature} takes {len(program.parameters)} parameters; a mission binds "
-                    f"two, the agent and the target",
-                    "choose a program of an agent and one object, such as move-and-water")
+        raise mission_error(
+            AgentCannotActError, command, command.action,
+            f"{signature} takes {len(program.parameters)} parameters; a mission binds "
+            f"two, the agent and the target",
+            "choose a program of an agent and one object, such as move-and-water")
     agent_info, target_info = domain.classes[agent_class], domain.classes[target_class]
     agent_slots = [i for i, t in enumerate(typing) if t.accepts(agent_info, domain)]
     target_slots = [i for i, t in enumerate(typing) if t.accepts(target_info, domain)]
@@ -314,22 +266,24 @@ def verify(command: MissionCommand, domain: Domain) -> VerifiedMission:
                                        agent_parameter, target_parameter, typing)
 
     def takes(t: ParameterType) -> str:
-        return " or ".join(_article(c) for c in t.classes) or "a value, not an object"
+        return " or ".join(_a(c) for c in t.classes) or "a value, not an object"
 
     if not agent_slots:
-        raise mission_error(AgentCannotActError, command, command.agent,
-                    f"{_article(agent_class)} cannot carry out {action}: {signature} takes "
-                    f"{' and '.join(takes(t) for t in typing)}",
-                    "decided because " + "; ".join(t.reason for t in typing))
+        raise mission_error(
+            AgentCannotActError, command, command.agent,
+            f"{_a(agent_class)} cannot carry out {action}: {signature} takes "
+            f"{' and '.join(takes(t) for t in typing)}",
+            "decided because " + "; ".join(t.reason for t in typing))
     # Both fit only one and the same parameter: by convention the first is the agent's.
     shared = agent_slots[0] if agent_slots == target_slots else None
     if shared == 1:
-        raise mission_error(AgentCannotActError, command, command.agent,
-                    f"{_article(agent_class)} cannot carry out {action}: its agent parameter "
-                    f"{typing[0].parameter} takes {takes(typing[0])}",
-                    f"decided because {typing[0].reason}")
+        raise mission_error(
+            AgentCannotActError, command, command.agent,
+            f"{_a(agent_class)} cannot carry out {action}: its agent parameter "
+            f"{typing[0].parameter} takes {takes(typing[0])}",
+            f"decided because {typing[0].reason}")
     target_typing = typing[1 - agent_slots[0]]
-    raise mission_error(ActionNotApplicableError, command, command.target,
-                f"{_article(target_class)} cannot be {_participle(action)}: {action} takes "
-                f"{takes(target_typing)}", f"decided because {target_typing.reason}")
-
+    raise mission_error(
+        ActionNotApplicableError, command, command.target,
+        f"{_a(target_class)} cannot be {_participle(action)}: {action} takes "
+        f"{takes(target_typing)}", f"decided because {target_typing.reason}")
