@@ -620,9 +620,9 @@ class Executive:
         schedule checked against what the moves still need (recomputed when it must be)."""
         if self.status is ExecutionStatus.RUNNING:
             if self.leg is not None:
-                self._replan_trajectory(reason)
+                self._replan_trajectory(reason, recompute=True)
             else:
-                self._check_schedule(reason)
+                self._check_schedule(reason, recompute=True)
         return self._report()
 
     def current(self) -> StepReport:
@@ -907,7 +907,8 @@ class Executive:
                              f"acceleration: tracking at the reduced bounds",
                              ReplanKind.TRAJECTORY)
                 self._ratios.clear()
-                self._check_schedule(f"the actuator delivers {observed:.0%} of its bounds")
+                self._check_schedule(f"the actuator delivers {observed:.0%} of its bounds",
+                                     recompute=True)
                 return
         self._check_arrival_window()
 
@@ -931,7 +932,7 @@ class Executive:
             self.free.close(polygon)
             if self.leg is not None and LineString(self.leg.route).distance(polygon) <= \
                     self.free.clearance + self.free.cell:
-                self._replan_trajectory(f"the door {name} is closed")
+                self._replan_trajectory(f"the door {name} is closed", recompute=True)
                 if self.status is not ExecutionStatus.RUNNING:
                     return
 
@@ -953,7 +954,7 @@ class Executive:
                     self._record()
                     return
 
-    def _replan_trajectory(self, reason: str) -> None:
+    def _replan_trajectory(self, reason: str, recompute: bool = False) -> None:
         leg = self.leg
         try:
             route = self._route(self.plant.state.position, leg.goal)
@@ -964,7 +965,7 @@ class Executive:
         self.leg = _Leg(leg.activity, leg.goal, route)
         self.planned.append(route)
         self._replan(reason, ReplanKind.TRAJECTORY)
-        self._check_schedule(reason)
+        self._check_schedule(reason, recompute)
 
     def _replan(self, reason: str, what: ReplanKind) -> None:
         replan = Replan(float(self.time), reason, what)
@@ -1011,28 +1012,20 @@ class Executive:
             here = goal
         return estimates
 
-    def _check_schedule(self, cause: str) -> None:
-        """After a change in what the moves need, make sure the schedule still holds them."""
+    def _check_schedule(self, cause: str, recompute: bool) -> None:
+        """After a change in what the moves need, make sure some schedule still holds them, and
+        when ``recompute`` (the change lasts: a weaker actuator, a closed door) adopt the
+        schedule recomputed from now, so that every window says what is still possible."""
         if self.status is not ExecutionStatus.RUNNING:
             return
-        estimates = self._leg_estimates()
-        network = self._remaining_network(estimates)
+        network = self._remaining_network(self._leg_estimates(), cause)
         if network is None:
             return
         cycle = network.negative_cycle()
         if cycle is not None:
             self._fail(self._impossible(cause, cycle))
-            return
-        # The schedule is kept unless some move can no longer end inside its current window.
-        for activity in self.view.activities:
-            if activity.id not in estimates:
-                continue
-            start_earliest, _ = self.dispatcher.window(activity.start)
-            _, end_latest = self.dispatcher.window(activity.end)
-            begun = self.running.get(activity.id, max(start_earliest, self.time))
-            if begun + estimates[activity.id][0] > end_latest + EPSILON:
-                self._adopt(network, cause)
-                return
+        elif recompute:
+            self._adopt(network, cause)
 
     def _reschedule(self, cause: str) -> None:
         """Replan the schedule from now: what happened stays, each move still to finish needs at

@@ -167,6 +167,18 @@ def test_a_slowed_actuator_that_misses_the_deadline_fails_cleanly(tight_office):
     assert not any(v.get("watered") for v in execution.final_state.values())
 
 
+def test_a_slowed_actuator_with_time_to_spare_replans_and_succeeds(office):
+    execution = execute(office, disturbances=("slow:0.6",))
+    assert execution.status is ExecutionStatus.SUCCEEDED, execution.reason
+    kinds = [(r.what, r.reason) for r in execution.replans]
+    assert kinds[0][0] is ReplanKind.TRAJECTORY and "actuator delivers" in kinds[0][1]
+    assert any(what is ReplanKind.PLAN and "schedule of what is left" in reason
+               for what, reason in kinds)
+    # Never faster than the weakened actuator allows.
+    assert np.abs(execution.samples[:, 3:5]).max() <= 2 * 0.6 + 1e-9
+    check(office.last_run, execution, complete=True)
+
+
 def test_the_tight_mission_succeeds_undisturbed(tight_office):
     execution = execute(tight_office)
     assert execution.status is ExecutionStatus.SUCCEEDED, execution.reason
