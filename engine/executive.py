@@ -137,8 +137,8 @@ def _format_arg(value: object) -> str:
 def plan_view(qsp: QSP, vehicle: Vehicle) -> PlanView:
     """Read a QSP: events by index, each activity's events, and which activities are moves.
 
-    A move is an activity with an effect on the vehicle's location variable (its
-    ``rmpl_vars``, e.g. ``robot1.location``); its destination is the value it writes.
+    A move is an activity with an ``at :end`` effect on the vehicle's location variable (its
+    ``rmpl_vars``, e.g. ``robot1.location``); its destination is the place id it writes.
     """
     index = {e.id: i for i, e in enumerate(qsp.events)}
     events = tuple(PlanEvent(i, e.id, e.name, float(e.earliest), float(e.latest))
@@ -148,7 +148,7 @@ def plan_view(qsp: QSP, vehicle: Vehicle) -> PlanView:
     for ep in qsp.episodes:
         destination = None
         for effect in ep.effects:
-            target = effect_target(effect)
+            target = effect_target(effect) if ":end" in effect else None
             if target is not None and (target[0], target[1]) == location and isinstance(
                     target[2], int) and not isinstance(target[2], bool):
                 destination = target[2]
@@ -169,22 +169,30 @@ def plan_view(qsp: QSP, vehicle: Vehicle) -> PlanView:
 class FastDispatcher:
     """Fast dispatching over a minimal dispatchable network (Muscettola, Morris, Tsamardinos 1998).
 
-    Each rigid component moves as one: its leader's time fixes every member's (``offset``).
-    Windows are absolute times; executing an event tightens only its neighbours in the network.
-    An event's predecessors are the heads of its non-positive edges (``t_x - t_y <= w <= 0``
-    makes ``x`` precede ``y``, or coincide with it): an activity's end is never left behind the
-    events that must wait for it.
+    Each rigid component moves as one: its leader, which must be its earliest member (every
+    ``offset`` >= 0), happens first and the others at their offsets after it. Windows are
+    absolute times; executing a leader tightens only its neighbours in the network. A leader's
+    predecessors are the leaders its non-positive edges reach (``t_x - t_y <= w <= 0`` makes
+    ``x`` precede ``y``, or coincide with it): an activity's end is never left behind the events
+    that wait for it.
+
+    Raises
+    ------
+    ValueError
+        When some component's leader is not its earliest member (a negative offset).
     """
 
     def __init__(self, network: stnlib.DispatchableNetwork, size: int) -> None:
         self.leader = np.asarray(network.leader, dtype=int)
         self.offset = np.asarray(network.offset, dtype=float)
+        if (self.offset < 0).any():
+            raise ValueError("a rigid component is led by a member that is not its earliest")
         self.lower = np.full(size, -math.inf)
         self.upper = np.full(size, math.inf)
         self.executed: dict[int, float] = {}
-        self.predecessors: list[list[int]] = [[] for _ in range(size)]
         self.out: list[list[tuple[int, float]]] = [[] for _ in range(size)]   # y -> (x, w)
         self.into: list[list[tuple[int, float]]] = [[] for _ in range(size)]  # x -> (y, w)
+        self.predecessors: list[list[int]] = [[] for _ in range(size)]
         for edge in network.edges:
             self.out[edge.y].append((edge.x, edge.weight))
             self.into[edge.x].append((edge.y, edge.weight))
@@ -200,10 +208,8 @@ class FastDispatcher:
         return (self.lower[lead] + self.offset[event], self.upper[lead] + self.offset[event])
 
     def enabled(self, event: int) -> bool:
-        """Whether every event that must precede it has happened."""
-        lead = int(self.leader[event])
-        return all(any(m in self.executed for m in self.members[int(self.leader[p])])
-                   for p in self.predecessors[lead])
+        """Whether every event that must precede it (its component's leader) has happened."""
+        return all(p in self.executed for p in self.predecessors[int(self.leader[event])])
 
     def component(self, event: int) -> list[tuple[int, float]]:
         """The events that happen with ``event`` when it happens at time 0, with their offsets."""
@@ -636,8 +642,11 @@ class Executive:
     # ------------------------------------------------------------ dispatching
 
     def _dispatcher(self, view: PlanView):
-        if view.dispatchable is not None:
-            return FastDispatcher(view.dispatchable, len(view.events))
+        # Fast dispatching needs each rigid component led by its earliest member; a network
+        # led otherwise (or none, past the planner's size limit) is dispatched over the STN.
+        network = view.dispatchable
+        if network is not None and not (np.asarray(network.offset) < 0).any():
+            return FastDispatcher(network, len(view.events))
         return IncrementalDispatcher(view.stn(), view.start)
 
     def _to_next_event(self) -> None:
@@ -659,14 +668,22 @@ class Executive:
     def _ready(self, event: int) -> bool:
         # The cheap tests first: the full enabling test may search the whole network.
         d = self.dispatcher
-        if event in d.executed or event in self.pending_rigid:
+        if self.status is not ExecutionStatus.RUNNING or event in d.executed \
+                or event in self.pending_rigid:
             return False
         earliest, latest = d.window(event)
+        activity = self.ends.get(event)
+        if activity is not None and activity.contingent and self.time < earliest - EPSILON \
+                and self._activity_done(activity):
+            # Nature chose the end: it is observed, and it came before the schedule allows.
+            self._fail(f"{activity.text} ended at {self.time:.2f} s, before its window opens at "
+                       f"{earliest:.2f} s: its duration is contingent and the schedule "
+                       f"cannot wait for it")
+            return False
         if self.time < earliest - EPSILON or self.time > latest + EPSILON:
             return False
         if any(offset < -EPSILON for _, offset in d.component(event)):
             return False     # the component begins with an earlier member
-        activity = self.ends.get(event)
         if activity is not None and not self._activity_done(activity):
             return False
         return d.enabled(event)

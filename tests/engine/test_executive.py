@@ -290,7 +290,8 @@ def _empty_model() -> ExecutiveModel:
 @st.composite
 def random_plans(draw):
     """A consistent random STN as a QSP: constraints drawn around a hidden schedule, some of
-    them activities (their durations drawn by the simulation inside their bounds)."""
+    them activities (their durations drawn by the simulation inside their bounds), some of
+    those contingent (their end observed when it comes)."""
     n = draw(st.integers(2, 7))
     times = [0.0] + [draw(st.integers(0, 40)) / 4 for _ in range(n - 1)]
     constraints, episodes = [], []
@@ -322,7 +323,7 @@ def random_plans(draw):
     for k, (a, b, low, high, activity) in enumerate(constraints):
         if activity:
             episodes.append(PlannedEpisode(f"ep{k}", "wait", (), f"e{a}", f"e{b}", low, high,
-                                           False, (), (), "test"))
+                                           draw(st.booleans()), (), (), "test"))
     planned = tuple(PlannedConstraint(f"e{a}", f"e{b}", low, high, "program", "test", f"c{k}")
                     for k, (a, b, low, high, _) in enumerate(constraints))
     dispatchable = stnlib.minimal_dispatchable(network) if draw(st.booleans()) else None
