@@ -234,7 +234,7 @@ def _mission(args: argparse.Namespace, session: Session, out: TextIO) -> int:
 
 class _Progress:
     """Each dispatched event as it happens: plain lines when piped; on a terminal, with a bar
-    of the time used against the mission's deadline rewritten under them."""
+    of the events dispatched so far rewritten under them."""
 
     def __init__(self, out: TextIO) -> None:
         self.out = out
@@ -249,8 +249,9 @@ class _Progress:
             self.out.write("\r\x1b[K")
         self.out.write(text)
         if self.terminal and report.status is engine.ExecutionStatus.RUNNING:
-            filled = min(30, self.events // 2)
-            self.out.write(f"[{'#' * filled}{'.' * (30 - filled)}] {self.events} events, "
+            total = self.events + report.remaining
+            filled = 30 * self.events // max(total, 1)
+            self.out.write(f"[{'#' * filled}{'.' * (30 - filled)}] {self.events}/{total} events, "
                            f"t = {report.time:.1f} s")
             self.bar = True
         else:

@@ -333,7 +333,8 @@ class DispatchedEvent:
 @dataclass(frozen=True)
 class StepReport:
     """What one step did: the time and vehicle state at its end, the events dispatched, the
-    activities started and finished, the replans, and the execution's status after it."""
+    activities started and finished, the replans, the execution's status after it, and how
+    many events are still to happen."""
 
     time: float
     state: VehicleState
@@ -343,12 +344,13 @@ class StepReport:
     replans: tuple[Replan, ...]
     status: ExecutionStatus
     reason: str
+    remaining: int = 0
 
     def to_json(self) -> dict:
         return {"time": round(self.time, 3), "state": self.state.to_json(),
                 "events": [e.to_json() for e in self.events], "started": list(self.started),
                 "finished": list(self.finished), "replans": [r.to_json() for r in self.replans],
-                "status": self.status.value, "reason": self.reason}
+                "status": self.status.value, "reason": self.reason, "remaining": self.remaining}
 
 
 @dataclass(frozen=True)
@@ -633,7 +635,11 @@ class Executive:
 
     def current(self) -> StepReport:
         """Where the execution stands now, with nothing new to report."""
-        return StepReport(self.time, self.plant.state, (), (), (), (), self.status, self.reason)
+        return StepReport(self.time, self.plant.state, (), (), (), (), self.status, self.reason,
+                          self._remaining())
+
+    def _remaining(self) -> int:
+        return len(self.view.events) - len(self.dispatcher.executed)
 
     @property
     def state(self) -> VehicleState:
@@ -1130,7 +1136,8 @@ class Executive:
     def _report(self) -> StepReport:
         report = StepReport(self.time, self.plant.state, tuple(self._step_events),
                             tuple(self._step_started), tuple(self._step_finished),
-                            tuple(self._step_replans), self.status, self.reason)
+                            tuple(self._step_replans), self.status, self.reason,
+                            self._remaining())
         self._step_events, self._step_started = [], []
         self._step_finished, self._step_replans = [], []
         self.history.append(report)
