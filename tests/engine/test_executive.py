@@ -361,3 +361,27 @@ def test_both_dispatchers_carry_out_the_office_plan_alike(office):
     assert np.allclose([e.time for e in incremental.events], [e.time for e in fast.events],
                        atol=2 * Settings().dt)
     check(office.last_run, incremental, complete=True)
+
+
+def test_a_plan_past_the_dispatchable_size_limit_is_dispatched_incrementally():
+    from engine.domain import build_domain
+    from engine.planner import plan
+    from engine.tpn import expand
+    from grammar.parse import parse
+
+    calls = " ".join("(wait)" for _ in range(90))
+    text = ("(define-control-program wait () (declare (primitive)"
+            " (duration (simple :lower-bound 1 :upper-bound 2))))"
+            "(define-control-program main () (with-temporal-constraint"
+            f" (simple-temporal :upper-bound 400) (sequence {calls})))")
+    result = plan(expand(build_domain([parse(text, "long.rmpl")])))
+    qsp = result.qsp
+    assert len(qsp.events) > 150 and qsp.dispatchable is None
+    executive = Executive(plan_view(qsp, _vehicle()), _empty_model(), {}, {}, seed=4,
+                          settings=Settings(dt=0.5))
+    assert isinstance(executive.dispatcher, IncrementalDispatcher)
+    execution = executive.run()
+    assert execution.status is ExecutionStatus.SUCCEEDED, execution.reason
+    assert schedule_violations(qsp, execution.events, complete=True) == []
+    durations = np.diff([e.time for e in execution.events])[::2]
+    assert ((durations >= 1 - 1e-9) & (durations <= 2 + 1e-9)).all()
