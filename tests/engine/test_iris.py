@@ -1,0 +1,197 @@
+"""IRIS regions, the cover and the region graph, checked with shapely and cvxpy as oracles."""
+
+from __future__ import annotations
+
+import json
+
+import cvxpy as cp
+import networkx as nx
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import Point, Polygon
+
+from engine import iris
+from engine.iris import SeedError
+
+BOUNDS = (0.0, 0.0, 10.0, 8.0)
+
+
+def _assert_safe(region: iris.SafeRegion, obstacles) -> None:
+    """The region is convex, counter-clockwise, matches A x <= b, and holds no obstacle point."""
+    polygon = region.polygon
+    assert polygon.is_valid and polygon.area == pytest.approx(region.area)
+    assert shapely.geometry.polygon.orient(polygon, 1.0).equals_exact(polygon, 1e-12)
+    assert polygon.convex_hull.area == pytest.approx(polygon.area, rel=1e-9)
+    assert region.contains(region.vertices, tolerance=1e-7).all()
+    assert np.allclose(np.linalg.norm(region.A, axis=1), 1.0)
+    for obstacle in obstacles:
+        assert polygon.intersection(obstacle).area < 1e-9
+    assert polygon.buffer(-1e-6).disjoint(shapely.union_all(list(obstacles)))
+
+
+def _obstacles(rng: np.random.Generator, n: int) -> list[Polygon]:
+    shapes = []
+    for _ in range(n):
+        centre = rng.uniform([1, 1], [9, 7])
+        corners = centre + rng.normal(scale=0.6, size=(5, 2))
+        hull = shapely.MultiPoint(corners).convex_hull
+        if isinstance(hull, Polygon) and hull.area > 1e-3:
+            shapes.append(hull)
+    return shapes
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10_000), st.integers(1, 12))
+def test_random_regions_hold_their_seed_and_no_obstacle(seed: int, count: int) -> None:
+    rng = np.random.default_rng(seed)
+    obstacles = _obstacles(rng, count)
+    union = shapely.union_all(obstacles) if obstacles else Polygon()
+    free = shapely.box(*BOUNDS).difference(union)
+    start = np.asarray(free.representative_point().coords[0])
+    region = iris.iris_region(obstacles, start, BOUNDS)
+    _assert_safe(region, obstacles)
+    assert region.contains(start).all()
+    # The ellipse lies inside the polygon: points on its rim satisfy every row.
+    angles = np.linspace(0, 2 * np.pi, 64)
+    rim = (region.C @ np.stack([np.cos(angles), np.sin(angles)])).T + region.d
+    assert region.contains(rim, tolerance=1e-6).all()
+
+
+def test_inscribed_ellipse_agrees_with_a_log_det_cone_program() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        angles = np.sort(rng.uniform(0, 2 * np.pi, 9))
+        points = np.stack([3 * np.cos(angles), np.sin(angles)], axis=1) * rng.uniform(1, 2, (9, 1))
+        hull = shapely.geometry.polygon.orient(shapely.MultiPoint(points).convex_hull, 1.0)
+        A, b = iris.halfspaces(np.asarray(hull.exterior.coords)[:-1])
+        C, d = iris.inscribed_ellipse(A, b, 0.05 * np.eye(2), np.asarray(hull.centroid.coords[0]))
+        Cv, dv = cp.Variable((2, 2), PSD=True), cp.Variable(2)
+        problem = cp.Problem(cp.Maximize(cp.log_det(Cv)),
+                             [cp.norm(Cv @ A[i]) + A[i] @ dv <= b[i] for i in range(len(b))])
+        problem.solve(solver=cp.CLARABEL)
+        assert np.log(np.linalg.det(C)) == pytest.approx(problem.value, abs=1e-4)
+        assert np.allclose(d, dv.value, atol=1e-3)
+
+
+def test_thousands_of_tiny_edges_and_slivers() -> None:
+    """A wall made of 20,000 short segments, zero-length ones and needle slivers among them."""
+    xs = np.linspace(0, 10, 20_001)
+    wall = np.stack([np.stack([xs[:-1], np.full(20_000, 4.0)], axis=1),
+                     np.stack([xs[1:], np.full(20_000, 4.0)], axis=1)], axis=1)
+    degenerate = np.array([[[3.0, 6.0], [3.0, 6.0]], [[7.0, 1.0], [7.0 + 1e-9, 1.0]]])
+    edges = np.concatenate([wall, degenerate])
+    region = iris.iris_region(edges, np.array([5.0, 2.0]), BOUNDS)
+    assert region.vertices[:, 1].max() <= 4.0 + 1e-9
+    assert not region.polygon.buffer(-1e-9).contains(Point(7.0, 1.0))
+    assert region.contains(np.array([5.0, 2.0])).all()
+
+
+def test_a_seed_in_an_obstacle_or_outside_the_map_is_refused() -> None:
+    block = shapely.box(4, 4, 6, 6)
+    with pytest.raises(SeedError, match="inside an obstacle"):
+        iris.iris_region([block], np.array([5.0, 5.0]), BOUNDS)
+    with pytest.raises(SeedError, match="outside the map bounds"):
+        iris.iris_region([block], np.array([50.0, 5.0]), BOUNDS)
+    with pytest.raises(SeedError, match="boundary"):
+        iris.iris_region(iris.obstacle_edges(block), np.array([4.0, 5.0]), BOUNDS)
+
+
+def _two_rooms() -> tuple[Polygon, Polygon]:
+    """Two rooms joined by a door, with a pillar in the left one."""
+    walls = shapely.union_all([shapely.box(4.8, 0, 5.2, 3.5), shapely.box(4.8, 4.5, 5.2, 8),
+                               shapely.box(2, 2, 3, 3)])
+    return walls, shapely.box(*BOUNDS).difference(walls)
+
+
+def test_cover_reaches_the_fraction_inside_free_space_and_is_connected() -> None:
+    walls, free = _two_rooms()
+    seeds = np.array([[1.0, 1.0], [7.0, 6.0], [2.5, 2.5]])   # the last is inside the pillar
+    result = iris.cover(free, seeds, BOUNDS, target_fraction=0.9)
+    union = shapely.union_all([r.polygon for r in result.regions])
+    assert union.intersection(free).area / free.area == pytest.approx(result.covered_fraction,
+                                                                      abs=1e-6)
+    assert result.covered_fraction >= 0.9
+    for region in result.regions:
+        _assert_safe(region, [walls])
+    assert [r.id for r in result.regions] == list(range(len(result.regions)))
+    graph = iris.region_graph(result.regions)
+    assert nx.is_connected(graph)
+
+
+def test_cover_only_covers_what_the_origin_reaches() -> None:
+    closed = shapely.box(4.8, 0, 5.2, 8)
+    free = shapely.box(*BOUNDS).difference(closed)
+    result = iris.cover(free, np.array([[7.0, 4.0]]), BOUNDS, origin=np.array([1.0, 1.0]))
+    assert result.reachable_area == pytest.approx(4.8 * 8)
+    assert all(r.vertices[:, 0].max() <= 4.8 + 1e-9 for r in result.regions)
+    with pytest.raises(SeedError, match="not in free space"):
+        iris.cover(free, np.zeros((0, 2)), BOUNDS, origin=np.array([5.0, 4.0]))
+
+
+def test_region_graph_edges_are_the_usable_intersections() -> None:
+    walls, free = _two_rooms()
+    result = iris.cover(free, np.array([[1.0, 1.0], [7.0, 6.0]]), BOUNDS, target_fraction=0.9)
+    graph = iris.region_graph(result.regions, min_radius=0.05)
+    polygons = [r.polygon for r in result.regions]
+    for i in range(len(polygons)):
+        for j in range(i + 1, len(polygons)):
+            overlap = polygons[i].intersection(polygons[j])
+            usable = (overlap.area > 0 and shapely.maximum_inscribed_circle(overlap, 1e-4).length
+                      > 0.05 + 1e-3)
+            if graph.has_edge(i, j):
+                data = graph.edges[i, j]
+                assert Polygon(data["vertices"]).symmetric_difference(overlap).area < 1e-9
+                assert (data["vertices"] @ data["A"].T <= data["b"] + 1e-9).all()
+                assert data["radius"] > 0.05
+            else:
+                assert not usable
+
+
+def test_regions_document_round_trips_and_the_cache_is_used(tmp_path, monkeypatch) -> None:
+    _, free = _two_rooms()
+    seeds = np.array([[1.0, 1.0], [7.0, 6.0]])
+    first = iris.cached_cover(tmp_path, free, seeds, BOUNDS, 0.45, target_fraction=0.9)
+    (entry,) = tmp_path.glob("regions-*.json")
+    document = json.loads(entry.read_text())
+    assert {"regions", "edges", "covered_fraction", "seconds"} <= document.keys()
+
+    def never(*args, **kwargs):
+        raise AssertionError("the cover was recomputed")
+
+    monkeypatch.setattr(iris, "cover", never)
+    second = iris.cached_cover(tmp_path, free, seeds, BOUNDS, 0.45, target_fraction=0.9)
+    assert [r.area for r in second.regions] == [r.area for r in first.regions]
+    assert np.array_equal(second.regions[0].A, first.regions[0].A)
+    assert iris.cover_key(free, seeds, BOUNDS, 0.5, target_fraction=0.9) != entry.stem[8:]
+
+    entry.write_text("{not json")
+    monkeypatch.undo()
+    third = iris.cached_cover(tmp_path, free, seeds, BOUNDS, 0.45, target_fraction=0.9)
+    assert len(third.regions) == len(first.regions)
+
+    shown = iris.to_json(first)
+    assert [r["id"] for r in shown["regions"]] == [r.id for r in first.regions]
+    assert all(len(edge["regions"]) == 2 for edge in shown["edges"])
+    json.dumps(shown)
+
+
+@pytest.mark.slow
+def test_office_cover(office_space) -> None:
+    free, dilated, bounds, seeds, start = office_space
+    result = iris.cover(free, seeds, bounds, origin=start)
+    assert result.covered_fraction >= 0.95
+    for region in result.regions:
+        assert region.polygon.intersection(dilated).area < 1e-7
+        assert region.contains(region.seed).all()
+    one = iris.iris_region(iris.obstacle_edges(free), start, bounds)
+    assert one.contains(start).all() and one.polygon.intersection(dilated).area < 1e-7
+
+
+@pytest.fixture(scope="module")
+def office_space():
+    from bench.regions import office_configuration_space
+
+    return office_configuration_space()
