@@ -1,0 +1,621 @@
+"""Trajectories through safe regions for a double integrator: the thesis' MILP and the
+region-graph planner.
+
+Owns the timing of a tour of targets (arrive inside each window, stay for the dwell), the two
+formulations (ownership and transition binaries of thesis eq. 5.1/5.2 solved by HiGHS; a shortest
+path over the region graph then one convex problem), the Trajectory type, trajectory.csv and the
+figure 6.2 drawing onto a given matplotlib Axes. It computes no regions (engine.iris does) and
+reads no files.
+"""
+
+from __future__ import annotations
+
+import enum
+import io
+import math
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cvxpy as cp
+import networkx as nx
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from engine.files import write_atomic
+from engine.iris import SafeRegion, chebyshev_ball, halfspaces
+from engine.vehicles import Vehicle
+
+__all__ = [
+    "Method",
+    "Status",
+    "State",
+    "Waypoint",
+    "LegReport",
+    "Trajectory",
+    "TrajectoryResult",
+    "LegSolution",
+    "region_path",
+    "convex_leg",
+    "milp_leg",
+    "plan_trajectory",
+    "write_csv",
+    "plot",
+]
+
+
+class Method(enum.Enum):
+    """Which formulation produced a trajectory."""
+
+    MILP = "milp"
+    REGION_GRAPH = "region-graph"
+
+
+class Status(enum.Enum):
+    """How a solve ended. FEASIBLE: the time limit stopped the MILP with a solution in hand."""
+
+    OPTIMAL = "optimal"
+    FEASIBLE = "feasible"
+    INFEASIBLE = "infeasible"
+    NO_PATH = "no path"
+    TIMEOUT = "timeout"
+
+    @property
+    def solved(self) -> bool:
+        return self in (Status.OPTIMAL, Status.FEASIBLE)
+
+
+@dataclass(frozen=True)
+class State:
+    """A position and a velocity, (x, y) in metres and m/s."""
+
+    position: np.ndarray
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """One target of the tour: arrive inside ``target`` in [earliest, latest], stay ``dwell`` s.
+
+    ``target`` is a convex polygon (an interest region); of a non-convex one only its largest
+    convex piece is used.
+    """
+
+    name: str
+    target: Polygon
+    earliest: float
+    latest: float
+    dwell: float = 0.0
+
+
+@dataclass(frozen=True)
+class LegReport:
+    """One leg's solve: the leg from the previous waypoint (or the start) to waypoint ``index``."""
+
+    index: int
+    name: str
+    status: Status
+    duration: float
+    steps: int
+    objective: float | None
+    mip_gap: float | None
+    seconds: float
+    regions: tuple[int, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """Samples of the vehicle's motion.
+
+    ``accelerations[i]`` is held from ``times[i]`` to ``times[i + 1]`` (the last is zero);
+    ``regions[i]`` is the safe region that holds the motion from sample i to i + 1 (and sample
+    i itself). ``arrivals`` and ``departures`` are the times each waypoint is reached and left.
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    regions: np.ndarray
+    arrivals: np.ndarray
+    departures: np.ndarray
+    method: Method
+
+    def bezier_points(self) -> np.ndarray:
+        """The middle control point of each step's parabola (n - 1 x 2): with the two samples
+        it spans a triangle that holds the whole arc."""
+        steps = np.diff(self.times)[:, None]
+        return self.positions[:-1] + self.velocities[:-1] * steps / 2
+
+
+@dataclass(frozen=True)
+class TrajectoryResult:
+    """A solve's outcome: a trajectory, or the leg that cannot be flown in time and by how much.
+
+    ``shortfall`` is the number of seconds the leg's window (or the mission's end) would have to
+    grow by; ``message`` says it in words.
+    """
+
+    status: Status
+    method: Method
+    trajectory: Trajectory | None
+    legs: tuple[LegReport, ...]
+    message: str = ""
+    infeasible_leg: int | None = None
+    shortfall: float | None = None
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class LegSolution:
+    """One leg's solve: samples every ``dt`` from the leg's start, with the owner of each step."""
+
+    status: Status
+    positions: np.ndarray | None = None
+    velocities: np.ndarray | None = None
+    accelerations: np.ndarray | None = None
+    owners: np.ndarray | None = None
+    objective: float | None = None
+    mip_gap: float | None = None
+    seconds: float = 0.0
+
+
+# ---------------------------------------------------------------- geometry
+
+
+def _convex_part(polygon: Polygon) -> Polygon:
+    hull = polygon.convex_hull
+    if hull.area - polygon.area <= 1e-9 * max(hull.area, 1.0):
+        return hull
+    triangles = shapely.constrained_delaunay_triangles(polygon)
+    return max(triangles.geoms, key=lambda t: t.area)
+
+
+def _piece(region: SafeRegion, target: Polygon) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``region`` ∩ ``target`` as A, b and a point inside, or None when they hardly meet."""
+    overlap = region.polygon.intersection(target)
+    if not isinstance(overlap, Polygon) or overlap.area <= 1e-9:
+        return None
+    vertices = np.asarray(shapely.geometry.polygon.orient(overlap, 1.0).exterior.coords)[:-1]
+    A, b = halfspaces(vertices)
+    centre, radius = chebyshev_ball(A, b)
+    return (A, b, centre) if radius > 1e-6 else None
+
+
+def region_path(regions: Sequence[SafeRegion], graph: nx.Graph, start: np.ndarray,
+                target: Polygon) -> tuple[list[int], list[float], float] | None:
+    """The shortest way from ``start`` into ``target`` through the region graph.
+
+    Its nodes are the Chebyshev centres of the regions' intersections (the graph's edges), the
+    start and one point in each region's piece of the target; two of them are joined when one
+    region holds both, so each straight hop is safe.
+
+    Returns
+    -------
+    regions, lengths, total
+        The ids of the regions crossed, the length of the hop in each, and the path's length;
+        None when no region holds the start or no path reaches the target.
+    """
+    start = np.asarray(start, dtype=float)
+    hops = nx.DiGraph()
+    members: dict[int, list[tuple[str, object]]] = {r.id: [] for r in regions}
+    points: dict[object, np.ndarray] = {"start": start}
+    for region in regions:
+        if region.contains(start, tolerance=1e-7).all():
+            members[region.id].append(("node", "start"))
+        piece = _piece(region, target)
+        if piece is not None:
+            goal = ("goal", region.id)
+            points[goal] = piece[2]
+            members[region.id].append(("node", goal))
+    for i, j, data in graph.edges(data=True):
+        key = ("edge", min(i, j), max(i, j))
+        points[key] = data["centre"]
+        members[i].append(("node", key))
+        members[j].append(("node", key))
+    for region_id, nodes in members.items():
+        keys = [k for _, k in nodes]
+        for a in keys:
+            for b in keys:
+                if a == b or b == "start" or (isinstance(a, tuple) and a[0] == "goal"):
+                    continue
+                length = float(np.linalg.norm(points[a] - points[b]))
+                if not hops.has_edge(a, b) or hops.edges[a, b]["weight"] > length:
+                    hops.add_edge(a, b, weight=length, region=region_id)
+        for goal in [k for k in keys if isinstance(k, tuple) and k[0] == "goal"]:
+            hops.add_edge(goal, "finish", weight=0.0, region=region_id)
+    if "start" not in hops or "finish" not in hops:
+        return None
+    try:
+        nodes = nx.dijkstra_path(hops, "start", "finish")
+    except nx.NetworkXNoPath:
+        return None
+    sequence, lengths = [], []
+    for a, b in zip(nodes[:-2], nodes[1:-1]):
+        data = hops.edges[a, b]
+        if sequence and sequence[-1] == data["region"]:
+            lengths[-1] += data["weight"]
+        else:
+            sequence.append(data["region"])
+            lengths.append(data["weight"])
+    return sequence, lengths, float(sum(lengths))
+
+
+def _min_time(length: float, vehicle: Vehicle) -> float:
+    """Rest-to-rest time along a straight line at the slowest axis' limits (bang-coast-bang)."""
+    speed = float(np.abs(vehicle.velocity_bounds).max(axis=1).min())
+    accel = float(np.abs(vehicle.accel_bounds).max(axis=1).min())
+    if length >= speed ** 2 / accel:
+        return length / speed + speed / accel
+    return 2 * math.sqrt(max(length, 0.0) / accel)
+
+
+# ---------------------------------------------------------------- the leg problems
+
+
+def _dynamics(steps: int, dt: float, start: State, vehicle: Vehicle, bounds
+              ) -> tuple[cp.Variable, cp.Variable, cp.Variable, cp.Expression, list]:
+    x = cp.Variable((steps + 1, 2))
+    v = cp.Variable((steps + 1, 2))
+    a = cp.Variable((steps, 2))
+    control = x[:-1] + v[:-1] * (dt / 2)
+    low_v, high_v = vehicle.velocity_bounds[:, 0], vehicle.velocity_bounds[:, 1]
+    low_a, high_a = vehicle.accel_bounds[:, 0], vehicle.accel_bounds[:, 1]
+    constraints = [
+        x[1:] == x[:-1] + v[:-1] * dt + a * (dt ** 2 / 2),
+        v[1:] == v[:-1] + a * dt,
+        x[0] == np.asarray(start.position, float), v[0] == np.asarray(start.velocity, float),
+        v[-1] == 0,
+        v >= low_v[None], v <= high_v[None], a >= low_a[None], a <= high_a[None],
+    ]
+    if bounds is not None:
+        x0, y0, x1, y1 = bounds
+        for points in (x, control):
+            constraints += [points[:, 0] >= x0, points[:, 0] <= x1,
+                            points[:, 1] >= y0, points[:, 1] <= y1]
+    return x, v, a, control, constraints
+
+
+def _status(problem: cp.Problem) -> Status:
+    if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        return Status.OPTIMAL
+    if problem.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+        return Status.INFEASIBLE
+    if problem.status == cp.USER_LIMIT and problem.value is not None and np.isfinite(problem.value):
+        return Status.FEASIBLE
+    return Status.TIMEOUT
+
+
+def convex_leg(regions: Sequence[SafeRegion], sequence: Sequence[int], lengths: Sequence[float],
+               start: State, target: Polygon, steps: int, dt: float, vehicle: Vehicle, *,
+               solver: str = cp.CLARABEL) -> LegSolution:
+    """One leg through a fixed sequence of regions, as a single convex problem (an LP).
+
+    The steps are shared out among the regions in proportion to the path's length in each (at
+    least one each); each step's parabola (both samples and its middle Bézier point) is kept in
+    its region, so consecutive regions meet at a sample in their intersection. The last sample is
+    in the target, at rest. The objective is the total absolute acceleration times dt.
+    """
+    started = time.perf_counter()
+    by_id = {r.id: r for r in regions}
+    count = len(sequence)
+    if steps < count:
+        return LegSolution(Status.INFEASIBLE, seconds=time.perf_counter() - started)
+    weights = np.asarray(lengths, dtype=float) + 1e-3
+    share = np.maximum(1, np.floor(weights / weights.sum() * steps)).astype(int)
+    while share.sum() > steps:
+        share[np.argmax(share)] -= 1
+    while share.sum() < steps:
+        share[np.argmax(weights / share)] += 1
+    owners = np.repeat(np.asarray(sequence), share)
+    x, v, a, control, constraints = _dynamics(steps, dt, start, vehicle, None)
+    first = 0
+    for region_id, count_j in zip(sequence, share):
+        region = by_id[region_id]
+        span = slice(first, first + count_j)
+        ends = slice(first + 1, first + count_j + 1)
+        for points in (x[span], control[span], x[ends]):
+            constraints.append(points @ region.A.T <= region.b[None])
+        first += count_j
+    piece = _piece(by_id[sequence[-1]], _convex_part(target))
+    if piece is None:
+        return LegSolution(Status.NO_PATH, seconds=time.perf_counter() - started)
+    constraints.append(piece[0] @ x[-1] <= piece[1])
+    problem = cp.Problem(cp.Minimize(cp.sum(cp.abs(a)) * dt), constraints)
+    try:
+        problem.solve(solver=solver)
+    except cp.SolverError:
+        return LegSolution(Status.INFEASIBLE, seconds=time.perf_counter() - started)
+    status = _status(problem)
+    if not status.solved:
+        return LegSolution(status, seconds=time.perf_counter() - started)
+    return LegSolution(status, x.value, v.value, a.value, owners, float(problem.value), None,
+                       time.perf_counter() - started)
+
+
+def _big_m(A: np.ndarray, b: np.ndarray, bounds) -> np.ndarray:
+    """Per row, the most ``a . x - b`` can be anywhere in the map bounds: a tight big-M."""
+    x0, y0, x1, y1 = bounds
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    return np.maximum((corners @ A.T).max(axis=0) - b, 0.0)
+
+
+def milp_leg(regions: Sequence[SafeRegion], graph: nx.Graph, start: State, target: Polygon,
+             steps: int, dt: float, vehicle: Vehicle, bounds, *, corner_rule: bool = True,
+             time_limit: float = 10.0) -> LegSolution:
+    """One leg as the thesis' mixed-integer program, solved by HiGHS.
+
+    Ownership binaries ``p[n, i]``: sample i is in region n, exactly one owner per sample (eq.
+    5.1, big-M per row from the map bounds). With ``corner_rule`` (the default), transition
+    binaries ``c[e, i]`` for each directed region-graph edge e = (j, h): a sample owned by j
+    followed by one owned by h must lie in their intersection (eq. 5.2), the owner may change only
+    along an edge, and the step's middle Bézier point lies in the next owner too, so the whole
+    parabola between the samples stays in one region. Without it, only eq. 5.1 holds: the samples
+    are safe but the motion between them may cut a corner (thesis figure 5.1).
+    """
+    started = time.perf_counter()
+    regions = list(regions)
+    count = len(regions)
+    index = {r.id: k for k, r in enumerate(regions)}
+    x, v, a, control, constraints = _dynamics(steps, dt, start, vehicle, bounds)
+    p = cp.Variable((count, steps + 1), boolean=True)
+    constraints.append(cp.sum(p, axis=0) == 1)
+    for n, region in enumerate(regions):
+        big = _big_m(region.A, region.b, bounds)
+        constraints.append(x @ region.A.T <= region.b[None] + cp.multiply(
+            1 - p[n][:, None], big[None]))
+    if corner_rule:
+        directed = [(index[i], index[j]) for i, j in graph.edges if i in index and j in index]
+        directed += [(h, j) for j, h in directed]
+        if directed:
+            c = cp.Variable((len(directed), steps), boolean=True)
+            entering = {h: [] for h in range(count)}
+            for e, (j, h) in enumerate(directed):
+                data = graph.edges[regions[j].id, regions[h].id]
+                big = _big_m(data["A"], data["b"], bounds)
+                constraints += [
+                    c[e] >= p[j, :-1] + p[h, 1:] - 1, c[e] <= p[j, :-1], c[e] <= p[h, 1:],
+                    x[:-1] @ data["A"].T <= data["b"][None] + cp.multiply(
+                        1 - c[e][:, None], big[None]),
+                ]
+                entering[h].append(e)
+            for h in range(count):
+                incoming = cp.sum(c[entering[h]], axis=0) if entering[h] else 0
+                constraints.append(p[h, 1:] <= p[h, :-1] + incoming)
+        else:
+            constraints.append(p[:, 1:] == p[:, :-1])
+        for n, region in enumerate(regions):
+            big = _big_m(region.A, region.b, bounds)
+            constraints.append(control @ region.A.T <= region.b[None] + cp.multiply(
+                1 - p[n, 1:][:, None], big[None]))
+    convex = _convex_part(target)
+    target_A, target_b = halfspaces(
+        np.asarray(shapely.geometry.polygon.orient(convex, 1.0).exterior.coords)[:-1])
+    constraints.append(target_A @ x[-1] <= target_b)
+    problem = cp.Problem(cp.Minimize(cp.sum(cp.abs(a)) * dt), constraints)
+    try:
+        with warnings.catch_warnings():   # the inaccurate-solution warning: the status says it
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=cp.HIGHS, time_limit=float(time_limit))
+    except cp.SolverError:
+        return LegSolution(Status.TIMEOUT, seconds=time.perf_counter() - started)
+    status = _status(problem)
+    info = problem.solver_stats.extra_stats
+    gap = getattr(info, "mip_gap", None)
+    gap = float(gap) if gap is not None and np.isfinite(gap) else None
+    # Stopped by the time limit, cvxpy may call it optimal (inaccurate); HiGHS knows better:
+    # primal_solution_status 2 is a feasible solution in hand.
+    if status.solved and getattr(info, "primal_solution_status", 2) != 2:
+        status = Status.TIMEOUT
+    elif status is Status.OPTIMAL and gap is not None and gap > 1e-3:
+        status = Status.FEASIBLE
+    if not status.solved:
+        return LegSolution(status, mip_gap=gap, seconds=time.perf_counter() - started)
+    owner_rows = np.argmax(p.value, axis=0)
+    ids = np.array([regions[k].id for k in owner_rows])
+    # The step from sample i to i + 1 is held by the owner of i + 1 (eq. 5.2 puts sample i there).
+    owners = ids[1:] if corner_rule else ids[:-1]
+    return LegSolution(status, x.value, v.value, a.value, owners, float(problem.value), gap,
+                       time.perf_counter() - started)
+
+
+# ---------------------------------------------------------------- the tour
+
+
+def _milp_regions(regions: Sequence[SafeRegion], graph: nx.Graph, sequence: list[int],
+                  limit: int) -> list[SafeRegion]:
+    """The regions the MILP may use on a leg: the shortest path's, then their neighbours."""
+    chosen = list(dict.fromkeys(sequence))
+    for region_id in sequence:
+        for neighbour in sorted(graph.neighbors(region_id)):
+            if len(chosen) >= limit:
+                break
+            if neighbour not in chosen:
+                chosen.append(neighbour)
+    by_id = {r.id: r for r in regions}
+    return [by_id[i] for i in chosen[:max(limit, len(sequence))]]
+
+
+def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State,
+                    waypoints: Sequence[Waypoint], vehicle: Vehicle, *,
+                    end_window: tuple[float, float] = (0.0, math.inf),
+                    method: Method = Method.REGION_GRAPH, bounds=None, step: float = 0.5,
+                    time_limit: float = 10.0, max_milp_regions: int = 10,
+                    max_stretch: int = 14) -> TrajectoryResult:
+    """A trajectory from ``start`` through every waypoint in order, inside the safe regions.
+
+    Each leg ends at rest in its waypoint's target and the vehicle stays there for the dwell, so
+    the legs are independent problems that meet at rest (solving them together would give the
+    same optimum). A leg's duration starts from the shortest path's rest-to-rest time at the
+    vehicle's limits and grows by 20% until its problem is feasible; the vehicle waits at the
+    leg's start when the window opens later. Times start at 0 at ``start``.
+
+    Parameters
+    ----------
+    regions, graph
+        The safe regions and their region graph (engine.iris).
+    start
+        The vehicle's state at time 0; it must be inside a region.
+    waypoints
+        The targets in visiting order, with their windows and dwells (seconds from the start).
+    vehicle
+        Its velocity and acceleration bounds, per axis.
+    end_window
+        [earliest, latest] for the end of the mission (the last departure).
+    method
+        REGION_GRAPH: a shortest path over the region graph then a convex problem per leg (any
+        map size). MILP: thesis eq. 5.1/5.2, with the regions of the shortest path and their
+        neighbours, at most ``max_milp_regions`` (short legs, few regions).
+    bounds
+        The map bounds (the MILP's big-M); by default the regions' bounding box.
+    step
+        The nominal time step in seconds; each leg's step is its duration over a whole number.
+    time_limit
+        HiGHS' time limit per MILP solve, in seconds.
+    max_stretch
+        How many times a leg's duration may grow by 20% before the leg is declared infeasible.
+
+    Returns
+    -------
+    TrajectoryResult
+        With status INFEASIBLE, ``infeasible_leg`` and ``shortfall`` when a window cannot be met;
+        NO_PATH when the region graph does not reach a target.
+    """
+    started = time.perf_counter()
+    regions = list(regions)
+    if bounds is None:
+        corners = np.vstack([r.vertices for r in regions])
+        bounds = (*corners.min(axis=0), *corners.max(axis=0))
+    by_id = {r.id: r for r in regions}
+    now = 0.0
+    state = State(np.asarray(start.position, float), np.asarray(start.velocity, float))
+    times, positions, velocities, accelerations, owners = [], [], [], [], []
+    arrivals, departures, reports = [], [], []
+
+    def fail(status: Status, message: str, leg: int | None = None,
+             shortfall: float | None = None) -> TrajectoryResult:
+        return TrajectoryResult(status, method, None, tuple(reports), message, leg, shortfall,
+                                time.perf_counter() - started)
+
+    for index, waypoint in enumerate(waypoints):
+        found = region_path(regions, graph, state.position, waypoint.target)
+        if found is None:
+            return fail(Status.NO_PATH, f"leg {index + 1} to {waypoint.name}: no chain of safe "
+                                        f"regions joins {_where(state.position)} to its target",
+                        index)
+        sequence, lengths, total = found
+        duration = max(_min_time(total, vehicle), step)
+        milp_regions = _milp_regions(regions, graph, sequence, max_milp_regions)
+        solution = None
+        for _ in range(max_stretch + 1):
+            steps = max(2 * len(sequence) + 2, math.ceil(duration / step))
+            dt = duration / steps
+            if method is Method.MILP:
+                solution = milp_leg(milp_regions, graph, state, waypoint.target, steps, dt,
+                                    vehicle, bounds, time_limit=time_limit)
+            else:
+                solution = convex_leg(regions, sequence, lengths, state, waypoint.target, steps,
+                                      dt, vehicle)
+            if solution.status.solved or solution.status in (Status.NO_PATH, Status.TIMEOUT):
+                break
+            duration *= 1.2
+        reports.append(LegReport(index, waypoint.name, solution.status, duration, steps,
+                                 solution.objective, solution.mip_gap, solution.seconds,
+                                 tuple(dict.fromkeys(int(o) for o in solution.owners))
+                                 if solution.owners is not None else tuple(sequence)))
+        if not solution.status.solved:
+            return fail(solution.status if solution.status is not Status.INFEASIBLE
+                        else Status.INFEASIBLE,
+                        f"leg {index + 1} to {waypoint.name}: no trajectory within "
+                        f"{duration:.1f} s ({solution.status.value})", index)
+        leave = max(now, waypoint.earliest - duration)
+        arrive = leave + duration
+        if arrive > waypoint.latest + 1e-9:
+            short = arrive - waypoint.latest
+            return fail(Status.INFEASIBLE,
+                        f"leg {index + 1} to {waypoint.name} needs {duration:.1f} s from "
+                        f"t = {now:.1f} s: it arrives at {arrive:.1f} s, {short:.1f} s after its "
+                        f"window [{waypoint.earliest:g}, {waypoint.latest:g}] closes", index, short)
+        if leave > now:   # wait where the leg starts, at rest
+            times.append(now)
+            positions.append(state.position)
+            velocities.append(np.zeros(2))
+            accelerations.append(np.zeros(2))
+            owners.append(int(solution.owners[0]))
+        leg_times = leave + np.arange(steps + 1) * dt
+        times.extend(leg_times[:-1])
+        positions.extend(solution.positions[:-1])
+        velocities.extend(solution.velocities[:-1])
+        accelerations.extend(solution.accelerations)
+        owners.extend(int(o) for o in solution.owners)
+        arrivals.append(arrive)
+        now = arrive + waypoint.dwell
+        departures.append(now)
+        state = State(solution.positions[-1], np.zeros(2))
+        if waypoint.dwell > 0:
+            times.append(arrive)
+            positions.append(state.position)
+            velocities.append(np.zeros(2))
+            accelerations.append(np.zeros(2))
+            owners.append(int(solution.owners[-1]))
+    end = max(now, end_window[0])
+    if end > end_window[1] + 1e-9:
+        short = end - end_window[1]
+        return fail(Status.INFEASIBLE, f"the tour ends at {end:.1f} s, {short:.1f} s after the "
+                                       f"mission's latest end {end_window[1]:g} s",
+                    len(waypoints) - 1 if waypoints else None, short)
+    last_owner = owners[-1] if owners else next(
+        (r.id for r in regions if r.contains(state.position, 1e-7).all()), regions[0].id)
+    times.append(end)
+    positions.append(state.position)
+    velocities.append(np.zeros(2))
+    accelerations.append(np.zeros(2))
+    owners.append(int(last_owner))
+    assert all(o in by_id for o in owners)
+    trajectory = Trajectory(np.asarray(times, float), np.asarray(positions, float),
+                            np.asarray(velocities, float), np.asarray(accelerations, float),
+                            np.asarray(owners, int), np.asarray(arrivals, float),
+                            np.asarray(departures, float), method)
+    worst = Status.FEASIBLE if any(r.status is Status.FEASIBLE for r in reports) else Status.OPTIMAL
+    return TrajectoryResult(worst, method, trajectory, tuple(reports),
+                            f"{len(waypoints)} legs by {method.value}, {end:.1f} s",
+                            seconds=time.perf_counter() - started)
+
+
+def _where(point: np.ndarray) -> str:
+    return f"({point[0]:.2f}, {point[1]:.2f})"
+
+
+# ---------------------------------------------------------------- output
+
+
+def write_csv(trajectory: Trajectory, path: Path) -> Path:
+    """Write ``trajectory.csv``: ``t,x,y,vx,vy,ax,ay,region``, one row per sample (atomic)."""
+    buffer = io.StringIO()
+    buffer.write("t,x,y,vx,vy,ax,ay,region\n")
+    for t, (x, y), (vx, vy), (ax, ay), region in zip(
+            trajectory.times, trajectory.positions, trajectory.velocities,
+            trajectory.accelerations, trajectory.regions):
+        buffer.write(f"{t:.4f},{x:.4f},{y:.4f},{vx:.4f},{vy:.4f},{ax:.4f},{ay:.4f},{region}\n")
+    return write_atomic(Path(path), buffer.getvalue().encode())
+
+
+def plot(axes, trajectory: Trajectory, *, colour: str = "#d62728") -> list:
+    """Draw a trajectory on ``axes`` like the thesis' figure 6.2.
+
+    Solid lines join the places of consecutive events (the start, each arrival and departure,
+    the end); a dashed line follows the sampled motion. Returns the artists added.
+    """
+    times = trajectory.times
+    events = np.concatenate([[times[0]], trajectory.arrivals, trajectory.departures, [times[-1]]])
+    events = np.unique(events)
+    where = np.stack([np.interp(events, times, trajectory.positions[:, k]) for k in (0, 1)], axis=1)
+    artists = axes.plot(where[:, 0], where[:, 1], "-", color=colour, linewidth=1.4, alpha=0.8,
+                        label="events")
+    artists += axes.plot(trajectory.positions[:, 0], trajectory.positions[:, 1], "--",
+                         color="black", linewidth=0.9, label="trajectory")
+    artists += axes.plot(where[:, 0], where[:, 1], "o", color=colour, markersize=3.5)
+    return artists
