@@ -32,9 +32,10 @@ def office_configuration_space(radius: float = OFFICE_RADIUS, height: float = 1.
 
     Returns
     -------
-    free, dilated, bounds, seeds, start
+    free, dilated, bounds, seeds, start, obstacles
         The free space (the building minus the dilated obstacles), the dilated obstacles, the
-        map bounds, the scene graph's places (n x 2) and the robot's start (the lobby).
+        map bounds, the scene graph's places (n x 2), the robot's start (the lobby) and the
+        undilated obstacles.
     """
     scene = worlds.load_world("office")
     mesh = scene.mesh
@@ -45,7 +46,8 @@ def office_configuration_space(radius: float = OFFICE_RADIUS, height: float = 1.
     x0, y0, x1, y1 = shapely.union_all(obstacles).bounds
     free = shapely.box(x0, y0, x1, y1).difference(dilated)
     seeds = np.array([n.position[:2] for n in scene.layer(Layer.PLACES)], dtype=float)
-    return free, dilated, (x0 - 1, y0 - 1, x1 + 1, y1 + 1), seeds, np.array([2.5, 15.0])
+    return (free, dilated, (x0 - 1, y0 - 1, x1 + 1, y1 + 1), seeds, np.array([2.5, 15.0]),
+            obstacles)
 
 
 def _drake_iris():
@@ -54,7 +56,7 @@ def _drake_iris():
         from pydrake.geometry.optimization import HPolyhedron, Iris, IrisOptions
     except ImportError:
         return None
-    free, _, bounds, _, _ = office_configuration_space()
+    free, _, bounds, _, _, _ = office_configuration_space()
     edges = iris.obstacle_edges(free)
     x0, y0, x1, y1 = bounds
     domain = HPolyhedron.MakeBox([x0, y0], [x1, y1])
@@ -74,7 +76,7 @@ def _drake_iris():
 
 @register("regions-iris-one-office", repeat=10)
 def one_region() -> Case:
-    free, _, bounds, _, _ = office_configuration_space()
+    free, _, bounds, _, _, _ = office_configuration_space()
     edges = iris.obstacle_edges(free)
     ours = iris.iris_region(edges, OFFICE_SEED, bounds)
     drake = _drake_iris()
@@ -91,7 +93,7 @@ def one_region() -> Case:
 
 @register("regions-cover-office", repeat=3)
 def whole_cover() -> Case:
-    free, _, bounds, seeds, start = office_configuration_space()
+    free, _, bounds, seeds, start, _ = office_configuration_space()
     result = iris.cover(free, seeds, bounds, origin=start)
     graph = iris.region_graph(result.regions)
     return Case(size=(f"{len(seeds):,} places, {len(result.regions)} regions, "
@@ -101,7 +103,7 @@ def whole_cover() -> Case:
 
 @register("regions-graph-office", repeat=5)
 def graph() -> Case:
-    free, _, bounds, seeds, start = office_configuration_space()
+    free, _, bounds, seeds, start, _ = office_configuration_space()
     result = iris.cover(free, seeds, bounds, origin=start)
     return Case(size=f"{len(result.regions)} regions",
                 run=lambda: iris.region_graph(result.regions))

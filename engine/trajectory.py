@@ -39,6 +39,7 @@ __all__ = [
     "TrajectoryResult",
     "LegSolution",
     "region_path",
+    "ConvexLeg",
     "convex_leg",
     "milp_leg",
     "plan_trajectory",
@@ -289,51 +290,144 @@ def _status(problem: cp.Problem) -> Status:
     return Status.TIMEOUT
 
 
-def convex_leg(regions: Sequence[SafeRegion], sequence: Sequence[int], lengths: Sequence[float],
-               start: State, target: Polygon, steps: int, dt: float, vehicle: Vehicle, *,
-               solver: str = cp.CLARABEL) -> LegSolution:
-    """One leg through a fixed sequence of regions, as a single convex problem (an LP).
+_CONVEX_SOLVER = cp.CLARABEL
 
-    The steps are shared out among the regions in proportion to the path's length in each (at
-    least one each); each step's parabola (both samples and its middle Bézier point) is kept in
-    its region, so consecutive regions meet at a sample in their intersection. The last sample is
-    in the target, at rest. The objective is the total absolute acceleration times dt.
+
+class ConvexLeg:
+    """One leg through a fixed sequence of regions, as one parametric convex problem (an LP).
+
+    Each step's parabola (both samples and its middle Bézier point) is kept in the region that
+    owns the step; steps are owned in order, region after region, so two consecutive regions
+    meet at a sample in their intersection. The last sample is in the target, at rest. The
+    objective is the total absolute acceleration times dt. The problem is built once; the step
+    length and the ownership of the steps are parameters, so trying another duration or moving
+    the switch from one region to the next is a re-solve, not a rebuild.
+
+    Parameters
+    ----------
+    regions, sequence
+        The safe regions and the ids of those the leg crosses, in order.
+    start, target
+        The state the leg starts in and the polygon it ends in.
+    steps
+        The number of steps, at least one per region of the sequence.
+    vehicle
+        Its velocity and acceleration bounds.
+    bounds
+        The map bounds: a step outside its owner is held only to these (a per-row big-M).
     """
-    started = time.perf_counter()
-    by_id = {r.id: r for r in regions}
-    count = len(sequence)
-    if steps < count:
-        return LegSolution(Status.INFEASIBLE, seconds=time.perf_counter() - started)
-    weights = np.asarray(lengths, dtype=float) + 1e-3
-    share = np.maximum(1, np.floor(weights / weights.sum() * steps)).astype(int)
-    while share.sum() > steps:
-        share[np.argmax(share)] -= 1
-    while share.sum() < steps:
-        share[np.argmax(weights / share)] += 1
-    owners = np.repeat(np.asarray(sequence), share)
-    x, v, a, control, constraints = _dynamics(steps, dt, start, vehicle, None)
-    first = 0
-    for region_id, count_j in zip(sequence, share):
-        region = by_id[region_id]
-        span = slice(first, first + count_j)
-        ends = slice(first + 1, first + count_j + 1)
-        for points in (x[span], control[span], x[ends]):
-            constraints.append(points @ region.A.T <= region.b[None])
-        first += count_j
-    piece = _piece(by_id[sequence[-1]], _convex_part(target))
-    if piece is None:
-        return LegSolution(Status.NO_PATH, seconds=time.perf_counter() - started)
-    constraints.append(piece[0] @ x[-1] <= piece[1])
-    problem = cp.Problem(cp.Minimize(cp.sum(cp.abs(a)) * dt), constraints)
-    try:
-        problem.solve(solver=solver)
-    except cp.SolverError:
-        return LegSolution(Status.INFEASIBLE, seconds=time.perf_counter() - started)
-    status = _status(problem)
-    if not status.solved:
-        return LegSolution(status, seconds=time.perf_counter() - started)
-    return LegSolution(status, x.value, v.value, a.value, owners, float(problem.value), None,
-                       time.perf_counter() - started)
+
+    def __init__(self, regions: Sequence[SafeRegion], sequence: Sequence[int], start: State,
+                 target: Polygon, steps: int, vehicle: Vehicle, bounds) -> None:
+        by_id = {r.id: r for r in regions}
+        self.sequence = [int(i) for i in sequence]
+        self.steps = steps
+        if steps < len(self.sequence):
+            raise ValueError(f"{steps} steps cannot cross {len(self.sequence)} regions")
+        self.piece = _piece(by_id[self.sequence[-1]], _convex_part(target))
+        self.dt = cp.Parameter(nonneg=True, value=1.0)
+        self.half = cp.Parameter(nonneg=True, value=0.5)
+        self.square = cp.Parameter(nonneg=True, value=0.5)
+        self.own = cp.Parameter((len(self.sequence), steps), nonneg=True)
+        x = cp.Variable((steps + 1, 2))
+        v = cp.Variable((steps + 1, 2))
+        a = cp.Variable((steps, 2))
+        control = x[:-1] + v[:-1] * self.half
+        low_v, high_v = vehicle.velocity_bounds[:, 0], vehicle.velocity_bounds[:, 1]
+        low_a, high_a = vehicle.accel_bounds[:, 0], vehicle.accel_bounds[:, 1]
+        x0, y0, x1, y1 = bounds
+        constraints = [
+            x[1:] == x[:-1] + v[:-1] * self.dt + a * self.square,
+            v[1:] == v[:-1] + a * self.dt,
+            x[0] == np.asarray(start.position, float), v[0] == np.asarray(start.velocity, float),
+            v[-1] == 0,
+            v >= low_v[None], v <= high_v[None], a >= low_a[None], a <= high_a[None],
+        ]
+        for points in (x, control):
+            constraints += [points[:, 0] >= x0, points[:, 0] <= x1,
+                            points[:, 1] >= y0, points[:, 1] <= y1]
+        for j, region_id in enumerate(self.sequence):
+            region = by_id[region_id]
+            slack = cp.multiply(1 - self.own[j][:, None], _big_m(region.A, region.b, bounds)[None])
+            for points in (x[:-1], control, x[1:]):
+                constraints.append(points @ region.A.T <= region.b[None] + slack)
+        if self.piece is not None:
+            constraints.append(self.piece[0] @ x[-1] <= self.piece[1])
+        self.x, self.v, self.a = x, v, a
+        self.problem = cp.Problem(cp.Minimize(self.dt * cp.sum(cp.abs(a))), constraints)
+
+    def _owners(self, switches: Sequence[int]) -> np.ndarray:
+        edges = np.concatenate([[0], switches, [self.steps]]).astype(int)
+        return np.repeat(np.arange(len(self.sequence)), np.diff(edges))
+
+    def solve(self, duration: float, switches: Sequence[int]) -> LegSolution:
+        """Solve for a leg of ``duration`` seconds whose j-th region owns the steps from
+        ``switches[j - 1]`` to ``switches[j]`` (the first from 0, the last to the end)."""
+        started = time.perf_counter()
+        if self.piece is None:
+            return LegSolution(Status.NO_PATH, seconds=time.perf_counter() - started)
+        dt = duration / self.steps
+        self.dt.value, self.half.value, self.square.value = dt, dt / 2, dt * dt / 2
+        index = self._owners(switches)
+        own = np.zeros((len(self.sequence), self.steps))
+        own[index, np.arange(self.steps)] = 1.0
+        self.own.value = own
+        try:
+            self.problem.solve(solver=_CONVEX_SOLVER)
+        except cp.SolverError:
+            return LegSolution(Status.INFEASIBLE, seconds=time.perf_counter() - started)
+        status = _status(self.problem)
+        if not status.solved:
+            return LegSolution(status, seconds=time.perf_counter() - started)
+        return LegSolution(status, self.x.value, self.v.value, self.a.value,
+                           np.asarray(self.sequence)[index], float(self.problem.value), None,
+                           time.perf_counter() - started)
+
+    def allocation(self, lengths: Sequence[float]) -> list[int]:
+        """Switches that share the steps out in proportion to the path's length in each region."""
+        weights = np.asarray(lengths, dtype=float) + 1e-3
+        share = np.maximum(1, np.floor(weights / weights.sum() * self.steps)).astype(int)
+        while share.sum() > self.steps:
+            share[np.argmax(share)] -= 1
+        while share.sum() < self.steps:
+            share[np.argmax(weights / share)] += 1
+        return np.cumsum(share)[:-1].tolist()
+
+    def best(self, duration: float, switches: Sequence[int], budget: int = 12
+             ) -> tuple[LegSolution, list[int]]:
+        """Solve, then move each switch a step earlier or later while that lowers the objective
+        (or makes an infeasible leg feasible), within ``budget`` solves."""
+        switches = list(switches)
+        best = self.solve(duration, switches)
+        solves = 1
+        improved = True
+        while improved and solves < budget:
+            improved = False
+            for q in range(len(switches)):
+                for delta in (1, -1):
+                    trial = list(switches)
+                    trial[q] += delta
+                    edges = [0, *trial, self.steps]
+                    if any(b <= a for a, b in zip(edges, edges[1:])) or solves >= budget:
+                        continue
+                    solution = self.solve(duration, trial)
+                    solves += 1
+                    if solution.status.solved and (not best.status.solved
+                                                   or solution.objective < best.objective - 1e-6):
+                        best, switches, improved = solution, trial, True
+                        break
+        return best, switches
+
+
+def convex_leg(regions: Sequence[SafeRegion], sequence: Sequence[int], lengths: Sequence[float],
+               start: State, target: Polygon, steps: int, dt: float, vehicle: Vehicle, bounds
+               ) -> LegSolution:
+    """One leg through ``sequence`` in ``steps`` steps of ``dt``: ConvexLeg with the switches
+    placed by path length, then improved by moving them (see ConvexLeg.best)."""
+    if steps < len(sequence):
+        return LegSolution(Status.INFEASIBLE)
+    leg = ConvexLeg(regions, sequence, start, target, steps, vehicle, bounds)
+    return leg.best(steps * dt, leg.allocation(lengths))[0]
 
 
 def _big_m(A: np.ndarray, b: np.ndarray, bounds) -> np.ndarray:
@@ -399,7 +493,7 @@ def milp_leg(regions: Sequence[SafeRegion], graph: nx.Graph, start: State, targe
     try:
         with warnings.catch_warnings():   # the inaccurate-solution warning: the status says it
             warnings.simplefilter("ignore", UserWarning)
-            problem.solve(solver=cp.HIGHS, time_limit=float(time_limit))
+            problem.solve(solver=cp.HIGHS, time_limit=float(time_limit), output_flag=False)
     except cp.SolverError:
         return LegSolution(Status.TIMEOUT, seconds=time.perf_counter() - started)
     status = _status(problem)
@@ -437,6 +531,72 @@ def _milp_regions(regions: Sequence[SafeRegion], graph: nx.Graph, sequence: list
                 chosen.append(neighbour)
     by_id = {r.id: r for r in regions}
     return [by_id[i] for i in chosen[:max(limit, len(sequence))]]
+
+
+_STRETCH = 1.2
+
+
+def _milp_duration(regions, graph, state, target, vehicle, bounds, duration, crossings, *,
+                   step, time_limit, max_stretch) -> tuple[LegSolution, float, int, float]:
+    """The MILP at growing durations (by 20%) until one is feasible."""
+    solved = 0.0
+    for _ in range(max_stretch + 1):
+        steps = max(2 * crossings + 2, math.ceil(duration / step))
+        dt = duration / steps
+        solution = milp_leg(regions, graph, state, target, steps, dt, vehicle, bounds,
+                            time_limit=time_limit)
+        solved += solution.seconds
+        if solution.status.solved or solution.status in (Status.NO_PATH, Status.TIMEOUT):
+            break
+        duration *= _STRETCH
+    return (LegSolution(solution.status, solution.positions, solution.velocities,
+                        solution.accelerations, solution.owners, solution.objective,
+                        solution.mip_gap, solved), duration, steps, dt)
+
+
+def _convex_duration(regions, sequence, lengths, state, target, vehicle, bounds, duration, *,
+                     step, max_stretch, refine: int = 2) -> tuple[LegSolution, float, int, float]:
+    """The shortest duration (to a few per cent) at which the leg's convex problem is feasible.
+
+    Grows the duration by 20% until feasible, then bisects ``refine`` times between the last
+    infeasible duration and the first feasible one; every solve re-uses one parametric problem
+    (rebuilt only when the step would grow past 1.5 times the nominal one).
+    """
+    solved = 0.0
+
+    def build(duration: float) -> ConvexLeg:
+        steps = max(2 * len(sequence) + 2, math.ceil(duration / step))
+        return ConvexLeg(regions, sequence, state, target, steps, vehicle, bounds)
+
+    leg = build(duration)
+    switches = leg.allocation(lengths)
+    found, low = None, None
+    for _ in range(max_stretch + 1):
+        if duration / leg.steps > 1.5 * step:
+            leg = build(duration)
+            switches = leg.allocation(lengths)
+        solution, switches = leg.best(duration, switches)
+        solved += solution.seconds
+        if solution.status.solved or solution.status is Status.NO_PATH:
+            found = (solution, duration, leg, switches)
+            break
+        low = duration
+        duration *= _STRETCH
+    if found is None:
+        return LegSolution(solution.status, seconds=solved), duration, leg.steps, duration / leg.steps
+    solution, high, leg, switches = found
+    if solution.status.solved and low is not None:
+        for _ in range(refine):
+            middle = (low + high) / 2
+            trial, trial_switches = leg.best(middle, switches, budget=6)
+            solved += trial.seconds
+            if trial.status.solved:
+                solution, high, switches = trial, middle, trial_switches
+            else:
+                low = middle
+    return (LegSolution(solution.status, solution.positions, solution.velocities,
+                        solution.accelerations, solution.owners, solution.objective, None,
+                        solved), high, leg.steps, high / leg.steps)
 
 
 def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State,
@@ -508,20 +668,15 @@ def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State
                         index)
         sequence, lengths, total = found
         duration = max(_min_time(total, vehicle), step)
-        milp_regions = _milp_regions(regions, graph, sequence, max_milp_regions)
-        solution = None
-        for _ in range(max_stretch + 1):
-            steps = max(2 * len(sequence) + 2, math.ceil(duration / step))
-            dt = duration / steps
-            if method is Method.MILP:
-                solution = milp_leg(milp_regions, graph, state, waypoint.target, steps, dt,
-                                    vehicle, bounds, time_limit=time_limit)
-            else:
-                solution = convex_leg(regions, sequence, lengths, state, waypoint.target, steps,
-                                      dt, vehicle)
-            if solution.status.solved or solution.status in (Status.NO_PATH, Status.TIMEOUT):
-                break
-            duration *= 1.2
+        if method is Method.MILP:
+            solution, duration, steps, dt = _milp_duration(
+                _milp_regions(regions, graph, sequence, max_milp_regions), graph, state,
+                waypoint.target, vehicle, bounds, duration, len(sequence), step=step,
+                time_limit=time_limit, max_stretch=max_stretch)
+        else:
+            solution, duration, steps, dt = _convex_duration(
+                regions, sequence, lengths, state, waypoint.target, vehicle, bounds, duration,
+                step=step, max_stretch=max_stretch)
         reports.append(LegReport(index, waypoint.name, solution.status, duration, steps,
                                  solution.objective, solution.mip_gap, solution.seconds,
                                  tuple(dict.fromkeys(int(o) for o in solution.owners))

@@ -180,7 +180,7 @@ def test_regions_document_round_trips_and_the_cache_is_used(tmp_path, monkeypatc
 
 @pytest.mark.slow
 def test_office_cover(office_space) -> None:
-    free, dilated, bounds, seeds, start = office_space
+    free, dilated, bounds, seeds, start, _ = office_space
     result = iris.cover(free, seeds, bounds, origin=start)
     assert result.covered_fraction >= 0.95
     for region in result.regions:

@@ -1,0 +1,255 @@
+"""Trajectories through safe regions, checked against the geometry with shapely and against
+the dynamics from the samples themselves."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+import shapely
+from matplotlib.figure import Figure
+from shapely.geometry import LineString, Point
+
+from engine import iris
+from engine import trajectory as tr
+from engine.trajectory import Method, State, Status, Waypoint
+from engine.vehicles import Vehicle
+
+RADIUS = 0.2
+VEHICLE = Vehicle("robot", np.array([[-2.0, 2.0], [-1.5, 1.5]]), np.array([[-1.0, 1.0], [-0.8, 0.8]]),
+                  RADIUS, 1.0, ("robot.location",))
+
+
+def _check(result: tr.TrajectoryResult, regions, obstacles, vehicle: Vehicle = VEHICLE,
+           radius: float = RADIUS, slack: float = 1e-6) -> tr.Trajectory:
+    """Every sample, straight segment and parabola is in a safe region, far enough from every
+    undilated obstacle; the samples obey the dynamics and the bounds."""
+    assert result.status.solved, result.message
+    t = result.trajectory
+    by_id = {r.id: r for r in regions}
+    union = shapely.union_all([r.polygon for r in regions]).buffer(1e-7)
+    walls = shapely.union_all(list(obstacles))
+    steps = np.diff(t.times)
+    assert (steps > 0).all()
+    for i in range(len(t.times) - 1):
+        segment = LineString(t.positions[i:i + 2]) if steps[i] and not np.allclose(
+            t.positions[i], t.positions[i + 1]) else Point(t.positions[i])
+        assert union.covers(segment)
+        assert segment.distance(walls) >= radius - slack
+        tau = np.linspace(0, steps[i], 9)[:, None]
+        arc = t.positions[i] + t.velocities[i] * tau + t.accelerations[i] * tau ** 2 / 2
+        assert by_id[t.regions[i]].contains(arc, tolerance=1e-6).all()
+        # the samples follow the double integrator with the held acceleration
+        assert np.allclose(arc[-1], t.positions[i + 1], atol=1e-5)
+        assert np.allclose(t.velocities[i] + t.accelerations[i] * steps[i], t.velocities[i + 1],
+                           atol=1e-5)
+        if t.regions[i] != t.regions[i + 1]:   # a change of region happens in the intersection
+            assert by_id[t.regions[i]].contains(t.positions[i + 1], tolerance=1e-6).all()
+            assert by_id[t.regions[i + 1]].contains(t.positions[i + 1], tolerance=1e-6).all()
+    assert (t.velocities >= vehicle.velocity_bounds[:, 0] - 1e-6).all()
+    assert (t.velocities <= vehicle.velocity_bounds[:, 1] + 1e-6).all()
+    assert (t.accelerations >= vehicle.accel_bounds[:, 0] - 1e-6).all()
+    assert (t.accelerations <= vehicle.accel_bounds[:, 1] + 1e-6).all()
+    return t
+
+
+def _at(t: tr.Trajectory, when: float) -> np.ndarray:
+    return np.array([np.interp(when, t.times, t.positions[:, k]) for k in (0, 1)])
+
+
+def _check_visits(t: tr.Trajectory, waypoints) -> None:
+    for k, waypoint in enumerate(waypoints):
+        arrive, leave = t.arrivals[k], t.departures[k]
+        assert waypoint.earliest - 1e-6 <= arrive <= waypoint.latest + 1e-6
+        assert leave - arrive == pytest.approx(waypoint.dwell)
+        inside = (t.times >= arrive - 1e-9) & (t.times <= leave + 1e-9)
+        assert inside.any()
+        for when in (arrive, leave, *t.times[inside]):
+            assert waypoint.target.buffer(1e-6).covers(Point(_at(t, when)))
+        assert np.allclose(t.velocities[inside], 0, atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def two_rooms():
+    """Two rooms joined by a door, with a pillar; the regions cover the configuration space."""
+    walls = [shapely.box(4.8, 0, 5.2, 3.5), shapely.box(4.8, 4.5, 5.2, 8), shapely.box(2, 2, 3, 3)]
+    bounds = (0.0, 0.0, 10.0, 8.0)
+    dilated = shapely.union_all([w.buffer(RADIUS) for w in walls])
+    room = shapely.box(*bounds).buffer(-RADIUS, join_style="mitre")
+    free = room.difference(dilated)
+    cover = iris.cover(free, np.array([[1.0, 1.0], [7.0, 6.0], [5.0, 4.0]]), bounds,
+                       target_fraction=0.9)
+    return cover.regions, iris.region_graph(cover.regions), walls, bounds
+
+
+def test_two_rooms_tour_is_safe_and_on_time(two_rooms) -> None:
+    regions, graph, walls, bounds = two_rooms
+    waypoints = [Waypoint("far", shapely.box(8, 6, 9, 7), 5, 60, 3.0),
+                 Waypoint("back", shapely.box(1, 5, 2, 6), 0, 120, 2.0)]
+    result = tr.plan_trajectory(regions, graph, State(np.array([1.0, 1.0])), waypoints, VEHICLE,
+                                bounds=bounds)
+    assert result.method is Method.REGION_GRAPH and result.status is Status.OPTIMAL
+    t = _check(result, regions, walls)
+    _check_visits(t, waypoints)
+    assert len(result.legs) == 2 and all(leg.status is Status.OPTIMAL for leg in result.legs)
+
+
+def test_a_late_window_makes_the_vehicle_wait_and_arrive_when_it_opens(two_rooms) -> None:
+    regions, graph, walls, bounds = two_rooms
+    waypoints = [Waypoint("later", shapely.box(1, 5, 2, 6), 40, 60, 1.0)]
+    result = tr.plan_trajectory(regions, graph, State(np.array([1.0, 1.0])), waypoints, VEHICLE,
+                                bounds=bounds, end_window=(50, 100))
+    t = _check(result, regions, walls)
+    _check_visits(t, waypoints)
+    assert t.arrivals[0] == pytest.approx(40)
+    assert t.times[-1] == pytest.approx(50)
+    assert np.allclose(t.positions[t.times <= 40 - result.legs[0].duration], [1.0, 1.0])
+
+
+def test_an_impossible_window_names_the_leg_and_the_shortfall(two_rooms) -> None:
+    regions, graph, _, bounds = two_rooms
+    start = State(np.array([1.0, 1.0]))
+    near = Waypoint("near", shapely.box(1, 5, 2, 6), 0, 100, 4.0)
+    relaxed = tr.plan_trajectory(regions, graph, start,
+                                 [near, Waypoint("far", shapely.box(8, 6, 9, 7), 0, 1000, 0)],
+                                 VEHICLE, bounds=bounds)
+    needed = relaxed.trajectory.arrivals[1]
+    result = tr.plan_trajectory(regions, graph, start,
+                                [near, Waypoint("far", shapely.box(8, 6, 9, 7), 0, 10, 0)],
+                                VEHICLE, bounds=bounds)
+    assert result.status is Status.INFEASIBLE and result.trajectory is None
+    assert result.infeasible_leg == 1
+    assert result.shortfall == pytest.approx(needed - 10)
+    assert "leg 2 to far" in result.message and f"{needed - 10:.1f} s" in result.message
+
+    late = tr.plan_trajectory(regions, graph, start, [near], VEHICLE, bounds=bounds,
+                              end_window=(0, 3))
+    assert late.status is Status.INFEASIBLE and "latest end" in late.message
+
+
+def test_an_unreachable_target_is_no_path(two_rooms) -> None:
+    regions, graph, _, bounds = two_rooms
+    result = tr.plan_trajectory(regions, graph, State(np.array([1.0, 1.0])),
+                                [Waypoint("inside the pillar", shapely.box(2.3, 2.3, 2.7, 2.7),
+                                          0, 100)], VEHICLE, bounds=bounds)
+    assert result.status is Status.NO_PATH and result.infeasible_leg == 0
+
+
+def test_both_formulations_agree_on_a_leg_of_the_same_duration(two_rooms) -> None:
+    regions, graph, walls, bounds = two_rooms
+    start, target = State(np.array([1.0, 1.0])), shapely.box(8, 6, 9, 7)
+    sequence, lengths, _ = tr.region_path(regions, graph, start.position, target)
+    convex = tr.convex_leg(regions, sequence, lengths, start, target, 20, 1.1, VEHICLE, bounds)
+    milp = tr.milp_leg(regions, graph, start, target, 20, 1.1, VEHICLE, bounds)
+    assert convex.status is Status.OPTIMAL and milp.status is Status.OPTIMAL
+    assert milp.mip_gap is not None and milp.mip_gap <= 1e-3
+    # The MILP also chooses the regions and the switching steps, so it is never worse.
+    assert milp.objective <= convex.objective + 1e-6
+    assert convex.objective == pytest.approx(milp.objective, rel=0.03)
+    for solution in (convex, milp):
+        assert np.allclose(solution.positions[0], start.position)
+        assert target.buffer(1e-6).covers(Point(solution.positions[-1]))
+        ends = np.linalg.norm(np.diff(solution.positions, axis=0), axis=1).sum()
+        assert ends == pytest.approx(np.linalg.norm(np.diff(convex.positions, axis=0),
+                                                    axis=1).sum(), rel=0.05)
+
+
+def test_both_formulations_plan_the_same_tour_round_a_corner(corner) -> None:
+    regions, graph, wall = corner
+    waypoints = [Waypoint("top", shapely.box(3.2, 3.2, 3.8, 3.8), 0, 60, 2.0)]
+    results = [tr.plan_trajectory(regions, graph, State(np.array([0.5, 0.5])), waypoints, VEHICLE,
+                                  bounds=(0, 0, 4, 4), method=method) for method in Method]
+    undilated = wall.buffer(-RADIUS, join_style="mitre")   # the wall the robot's disc grew
+    for result, method in zip(results, Method):
+        assert result.method is method and result.trajectory.method is method
+        _check(result, regions, [undilated])
+        _check_visits(result.trajectory, waypoints)
+    convex, milp = results[1], results[0]
+    assert milp.legs[0].mip_gap is not None
+    assert milp.trajectory.arrivals[0] == pytest.approx(convex.trajectory.arrivals[0], rel=0.1)
+
+
+@pytest.fixture(scope="module")
+def corner():
+    """An L-shaped corridor round a wall corner at (3, 1): regions are its two arms."""
+    arms = [iris.iris_region(np.zeros((0, 2, 2)), np.array([1.0, 0.5]), (0, 0, 4, 1)),
+            iris.iris_region(np.zeros((0, 2, 2)), np.array([3.5, 2.0]), (3, 0, 4, 4),
+                             region_id=1)]
+    return arms, iris.region_graph(arms), shapely.box(0, 1, 3, 4)
+
+
+def test_the_corner_rule_forbids_cutting_the_corner(corner) -> None:
+    """Thesis figures 5.1 and 5.2: in 6 s with 5 steps, only cutting the corner is fast enough."""
+    regions, graph, wall = corner
+    start, target = State(np.array([0.5, 0.5])), shapely.box(3.2, 3.2, 3.8, 3.8)
+    args = (regions, graph, start, target, 5, 6.0 / 5, VEHICLE, (0, 0, 4, 4))
+    loose = tr.milp_leg(*args, corner_rule=False)
+    assert loose.status is Status.OPTIMAL
+    assert all(any(r.contains(p, 1e-7).all() for r in regions)
+               for p in loose.positions)              # every sample is in a region ...
+    crossings = [LineString(loose.positions[i:i + 2]).intersection(wall).length
+                 for i in range(5)]
+    assert max(crossings) > 0.05                          # ... but a segment crosses the wall
+    assert tr.milp_leg(*args).status is Status.INFEASIBLE
+
+    slower = tr.milp_leg(regions, graph, start, target, 8, 8.0 / 8, VEHICLE, (0, 0, 4, 4))
+    assert slower.status is Status.OPTIMAL
+    for i in range(8):
+        assert LineString(slower.positions[i:i + 2]).intersection(wall).length < 1e-7
+
+
+def test_csv_and_plot(two_rooms, tmp_path) -> None:
+    regions, graph, _, bounds = two_rooms
+    waypoints = [Waypoint("far", shapely.box(8, 6, 9, 7), 0, 60, 3.0)]
+    t = tr.plan_trajectory(regions, graph, State(np.array([1.0, 1.0])), waypoints, VEHICLE,
+                           bounds=bounds).trajectory
+    path = tr.write_csv(t, tmp_path / "trajectory.csv")
+    with path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert list(rows[0]) == ["t", "x", "y", "vx", "vy", "ax", "ay", "region"]
+    assert len(rows) == len(t.times)
+    assert np.allclose([float(r["x"]) for r in rows], t.positions[:, 0], atol=1e-4)
+    assert [int(r["region"]) for r in rows] == t.regions.tolist()
+
+    figure = Figure()
+    axes = figure.add_subplot()
+    artists = tr.plot(axes, t)
+    solid, dashed = artists[0], artists[1]
+    assert solid.get_linestyle() == "-" and dashed.get_linestyle() == "--"
+    assert len(dashed.get_xdata()) == len(t.times)
+    # the solid line goes start -> arrival -> departure -> end
+    assert len(solid.get_xdata()) == len(np.unique([t.times[0], *t.arrivals, *t.departures,
+                                                    t.times[-1]]))
+
+
+@pytest.fixture(scope="module")
+def office():
+    from bench.regions import office_configuration_space
+    from engine.geometry import interest_region
+    from engine.query import SceneIndex, ask
+    from engine.vehicles import load_vehicles
+    from engine.worlds import load_world, vehicles_path
+
+    free, dilated, bounds, seeds, start, obstacles = office_configuration_space()
+    cover = iris.cover(free, seeds, bounds, origin=start)
+    scene = load_world("office")
+    plants = ask(SceneIndex(scene), "plants in hallway?").objects
+    boxes = [scene.nodes[p.id].box for p in plants]
+    waypoints = [Waypoint(p.name, interest_region(np.array(b.min), np.array(b.max), 0.5),
+                          0, 3600, 10.0) for p, b in zip(plants, boxes)]
+    vehicle = load_vehicles(vehicles_path("office"))[0]
+    return cover.regions, iris.region_graph(cover.regions), obstacles, bounds, start, waypoints, \
+        vehicle
+
+
+@pytest.mark.slow
+def test_office_tour_of_the_six_hallway_plants(office) -> None:
+    regions, graph, obstacles, bounds, start, waypoints, vehicle = office
+    assert len(waypoints) == 6
+    result = tr.plan_trajectory(regions, graph, State(start), waypoints, vehicle, bounds=bounds,
+                                end_window=(0, 3600))
+    assert result.status is Status.OPTIMAL, result.message
+    # buffer() draws the robot's disc as a 32-gon: the dilated walls sit up to 2.2 mm closer
+    t = _check(result, regions, obstacles, vehicle, vehicle.bounding_box, slack=3e-3)
+    _check_visits(t, waypoints)
