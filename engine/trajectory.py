@@ -39,6 +39,7 @@ __all__ = [
     "TrajectoryResult",
     "LegSolution",
     "region_path",
+    "milp_regions",
     "ConvexLeg",
     "convex_leg",
     "milp_leg",
@@ -519,7 +520,7 @@ def milp_leg(regions: Sequence[SafeRegion], graph: nx.Graph, start: State, targe
 # ---------------------------------------------------------------- the tour
 
 
-def _milp_regions(regions: Sequence[SafeRegion], graph: nx.Graph, sequence: list[int],
+def milp_regions(regions: Sequence[SafeRegion], graph: nx.Graph, sequence: list[int],
                   limit: int) -> list[SafeRegion]:
     """The regions the MILP may use on a leg: the shortest path's, then their neighbours."""
     chosen = list(dict.fromkeys(sequence))
@@ -670,7 +671,7 @@ def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State
         duration = max(_min_time(total, vehicle), step)
         if method is Method.MILP:
             solution, duration, steps, dt = _milp_duration(
-                _milp_regions(regions, graph, sequence, max_milp_regions), graph, state,
+                milp_regions(regions, graph, sequence, max_milp_regions), graph, state,
                 waypoint.target, vehicle, bounds, duration, len(sequence), step=step,
                 time_limit=time_limit, max_stretch=max_stretch)
         else:
