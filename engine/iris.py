@@ -42,6 +42,7 @@ __all__ = [
     "cover_from_json",
     "cover_key",
     "cached_cover",
+    "draw_regions",
 ]
 
 Bounds = tuple[float, float, float, float]
@@ -694,3 +695,18 @@ def cached_cover(folder: Path, free, seeds: np.ndarray, bounds: Bounds, radius: 
     document = to_json(result, graph=nx.Graph(), digits=None)
     write_atomic(path, json.dumps(document).encode())
     return result
+
+
+def draw_regions(axes, regions: Sequence[SafeRegion], *, colour: str = "#1f77b4",
+                 alpha: float = 0.25) -> list:
+    """Fill each region on a matplotlib ``axes`` in blue, like the thesis' figure 6.1 and A.2;
+    overlaps show darker. Returns the patches added."""
+    from matplotlib.patches import Polygon as Patch
+
+    patches = []
+    for region in regions:
+        patch = Patch(region.vertices, closed=True, facecolor=colour, edgecolor=colour,
+                      alpha=alpha, linewidth=0.6)
+        axes.add_patch(patch)
+        patches.append(patch)
+    return patches

@@ -28,8 +28,10 @@ from shapely.geometry import Polygon
 from engine.files import write_atomic
 from engine.iris import SafeRegion, chebyshev_ball, halfspaces
 from engine.vehicles import Vehicle
+from grammar.errors import GroundplanError
 
 __all__ = [
+    "TrajectoryInputError",
     "Method",
     "Status",
     "State",
@@ -47,6 +49,11 @@ __all__ = [
     "write_csv",
     "plot",
 ]
+
+
+class TrajectoryInputError(GroundplanError, ValueError):
+    """A tour that cannot be posed: a window that closes before it opens, a negative dwell, no
+    regions, bounds that do not fit a vehicle."""
 
 
 class Method(enum.Enum):
@@ -644,9 +651,15 @@ def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State
     TrajectoryResult
         With status INFEASIBLE, ``infeasible_leg`` and ``shortfall`` when a window cannot be met;
         NO_PATH when the region graph does not reach a target.
+
+    Raises
+    ------
+    TrajectoryInputError
+        For a window that closes before it opens, a negative dwell, an empty target, no regions.
     """
     started = time.perf_counter()
     regions = list(regions)
+    _validate(regions, waypoints, end_window, step)
     if bounds is None:
         corners = np.vstack([r.vertices for r in regions])
         bounds = (*corners.min(axis=0), *corners.max(axis=0))
@@ -711,7 +724,7 @@ def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State
         now = arrive + waypoint.dwell
         departures.append(now)
         state = State(solution.positions[-1], np.zeros(2))
-        if waypoint.dwell > 0:
+        if now > arrive:   # a dwell too short to move the clock adds no row
             times.append(arrive)
             positions.append(state.position)
             velocities.append(np.zeros(2))
@@ -739,6 +752,27 @@ def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State
     return TrajectoryResult(worst, method, trajectory, tuple(reports),
                             f"{len(waypoints)} legs by {method.value}, {end:.1f} s",
                             seconds=time.perf_counter() - started)
+
+
+def _validate(regions: list[SafeRegion], waypoints: Sequence[Waypoint],
+              end_window: tuple[float, float], step: float) -> None:
+    if not regions:
+        raise TrajectoryInputError("there are no safe regions to plan in; compute a cover first")
+    if not step > 0:
+        raise TrajectoryInputError(f"the time step must be positive, not {step!r}")
+    for k, waypoint in enumerate(waypoints):
+        where = f"waypoint {k + 1} ({waypoint.name})"
+        if not waypoint.earliest <= waypoint.latest:
+            raise TrajectoryInputError(f"{where}: its window [{waypoint.earliest:g}, "
+                                       f"{waypoint.latest:g}] closes before it opens")
+        if not waypoint.dwell >= 0:
+            raise TrajectoryInputError(f"{where}: the dwell must not be negative, "
+                                       f"not {waypoint.dwell:g} s")
+        if waypoint.target.is_empty or waypoint.target.area <= 0:
+            raise TrajectoryInputError(f"{where}: its target has no area")
+    if not end_window[0] <= end_window[1]:
+        raise TrajectoryInputError(f"the mission's end window [{end_window[0]:g}, "
+                                   f"{end_window[1]:g}] closes before it opens")
 
 
 def _where(point: np.ndarray) -> str:

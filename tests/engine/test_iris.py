@@ -178,6 +178,17 @@ def test_regions_document_round_trips_and_the_cache_is_used(tmp_path, monkeypatc
     json.dumps(shown)
 
 
+def test_regions_are_drawn_as_blue_patches() -> None:
+    from matplotlib.figure import Figure
+
+    _, free = _two_rooms()
+    result = iris.cover(free, np.array([[1.0, 1.0]]), BOUNDS, target_fraction=0.5)
+    axes = Figure().add_subplot()
+    patches = iris.draw_regions(axes, result.regions)
+    assert len(patches) == len(result.regions) == len(axes.patches)
+    assert np.allclose(patches[0].get_xy()[:-1], result.regions[0].vertices)
+
+
 @pytest.mark.slow
 def test_office_cover(office_space) -> None:
     free, dilated, bounds, seeds, start, _ = office_space

@@ -8,6 +8,8 @@ import csv
 import numpy as np
 import pytest
 import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from matplotlib.figure import Figure
 from shapely.geometry import LineString, Point
 
@@ -47,6 +49,9 @@ def _check(result: tr.TrajectoryResult, regions, obstacles, vehicle: Vehicle = V
         if t.regions[i] != t.regions[i + 1]:   # a change of region happens in the intersection
             assert by_id[t.regions[i]].contains(t.positions[i + 1], tolerance=1e-6).all()
             assert by_id[t.regions[i + 1]].contains(t.positions[i + 1], tolerance=1e-6).all()
+    middles = t.bezier_points()
+    for i, middle in enumerate(middles):   # the parabola's hull: both samples and this point
+        assert by_id[t.regions[i]].contains(middle, tolerance=1e-6).all()
     assert (t.velocities >= vehicle.velocity_bounds[:, 0] - 1e-6).all()
     assert (t.velocities <= vehicle.velocity_bounds[:, 1] + 1e-6).all()
     assert (t.accelerations >= vehicle.accel_bounds[:, 0] - 1e-6).all()
@@ -252,4 +257,38 @@ def test_office_tour_of_the_six_hallway_plants(office) -> None:
     assert result.status is Status.OPTIMAL, result.message
     # buffer() draws the robot's disc as a 32-gon: the dilated walls sit up to 2.2 mm closer
     t = _check(result, regions, obstacles, vehicle, vehicle.bounding_box, slack=3e-3)
+    _check_visits(t, waypoints)
+
+
+def test_bad_tours_are_refused_with_the_waypoint_named(two_rooms) -> None:
+    regions, graph, _, bounds = two_rooms
+    start = State(np.array([1.0, 1.0]))
+    box = shapely.box(8, 6, 9, 7)
+    cases = [([Waypoint("w", box, 10, 5)], {}, "waypoint 1 \\(w\\): its window \\[10, 5\\]"),
+             ([Waypoint("w", box, 0, 5, -1)], {}, "dwell must not be negative"),
+             ([Waypoint("w", shapely.Polygon(), 0, 5)], {}, "no area"),
+             ([], {"end_window": (5, 1)}, "end window")]
+    for waypoints, extra, message in cases:
+        with pytest.raises(tr.TrajectoryInputError, match=message):
+            tr.plan_trajectory(regions, graph, start, waypoints, VEHICLE, bounds=bounds, **extra)
+    with pytest.raises(tr.TrajectoryInputError, match="no safe regions"):
+        tr.plan_trajectory([], graph, start, [], VEHICLE)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(st.floats(0.5, 9.0), st.floats(0.5, 7.0), st.floats(0.0, 40.0), st.floats(0.0, 5.0))
+def test_random_targets_are_reached_safely_or_refused_for_a_reason(two_rooms, x, y, opens,
+                                                                   dwell) -> None:
+    regions, graph, walls, bounds = two_rooms
+    target = shapely.box(x - 0.4, y - 0.4, x + 0.4, y + 0.4)
+    waypoints = [Waypoint("random", target, opens, opens + 30, dwell)]
+    result = tr.plan_trajectory(regions, graph, State(np.array([1.0, 1.0])), waypoints, VEHICLE,
+                                bounds=bounds)
+    reachable = shapely.union_all([r.polygon for r in regions])
+    if result.status is Status.NO_PATH:
+        # only a target the regions barely touch may be unreachable
+        assert target.intersection(reachable).area < 1e-3
+        return
+    t = _check(result, regions, walls)
     _check_visits(t, waypoints)
