@@ -1,8 +1,9 @@
 """Safe-region benchmarks on the office: one IRIS region, the whole cover cold, the region graph.
 
-Targets (issue 11): one region under 0.1 s, the cover under 10 s. When pydrake is importable (the
-``bench`` extra), Drake's ``Iris`` on the same obstacles, seed and bounds is the baseline, and the
-size column gives the area ratio of our region to Drake's.
+Targets (issue 11): one region under 0.1 s (the IRIS row grows one region from each of six seeds:
+divide by six), the cover under 10 s. When pydrake is importable (the ``bench`` extra), Drake's
+``Iris`` on the same obstacle segments, seeds and bounds is the baseline, and the size column gives
+the area ratio of our region to Drake's for each seed.
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ from engine import iris, worlds
 from engine.dsg import Layer
 from engine.geometry import fill_narrow_holes, obstacle_polygons, project_triangles, relevant_faces
 
-__all__ = ["office_configuration_space", "OFFICE_RADIUS", "OFFICE_SEED"]
+__all__ = ["office_configuration_space", "OFFICE_RADIUS", "OFFICE_SEEDS"]
 
 OFFICE_RADIUS = 0.45
 """The office robot's radius (engine/worlds/office/vehicles.yaml)."""
 
-OFFICE_SEED = np.array([10.0, 8.2])
-"""A seed in the south hallway, among door notches and plants."""
+OFFICE_SEEDS = np.array([[10.0, 8.2], [2.5, 15.0], [13.0, 15.0], [20.0, 22.0], [38.7, 15.0],
+                         [25.0, 8.2]])
+"""Seeds in the hallways (among door notches and plants), the lobby and the conference room."""
 
 
 @functools.cache
@@ -50,45 +52,47 @@ def office_configuration_space(radius: float = OFFICE_RADIUS, height: float = 1.
             obstacles)
 
 
-def _drake_iris():
-    """Drake's Iris on the same segments as a baseline, or None without pydrake."""
+def _drake_iris(edges: np.ndarray, bounds):
+    """Drake's Iris from each seed on the same segments and bounds, or None without pydrake."""
     try:
-        from pydrake.geometry.optimization import HPolyhedron, Iris, IrisOptions
+        from pydrake.geometry.optimization import HPolyhedron, Iris, IrisOptions, VPolytope
     except ImportError:
         return None
-    free, _, bounds, _, _, _ = office_configuration_space()
-    edges = iris.obstacle_edges(free)
     x0, y0, x1, y1 = bounds
     domain = HPolyhedron.MakeBox([x0, y0], [x1, y1])
     options = IrisOptions()
     options.require_sample_point_is_contained = True
     options.termination_threshold = 1e-2
-    obstacles = [segment.T for segment in edges]   # Iris takes each obstacle as 2 x k vertices
-    from pydrake.geometry.optimization import VPolytope
+    obstacles = [VPolytope(segment.T) for segment in edges]   # each a 2 x 2 vertex matrix
 
-    polytopes = [VPolytope(points) for points in obstacles]
-
-    def run():
-        return Iris(polytopes, OFFICE_SEED, domain, options)
+    def run() -> list[float]:
+        areas = []
+        for seed in OFFICE_SEEDS:
+            region = Iris(obstacles, seed, domain, options)
+            corners = VPolytope(region).vertices().T
+            areas.append(shapely.MultiPoint(corners).convex_hull.area)
+        return areas
 
     return run
 
 
-@register("regions-iris-one-office", repeat=10)
+@register("regions-iris-office", repeat=3)
 def one_region() -> Case:
     free, _, bounds, _, _, _ = office_configuration_space()
     edges = iris.obstacle_edges(free)
-    ours = iris.iris_region(edges, OFFICE_SEED, bounds)
-    drake = _drake_iris()
-    size = f"{len(edges):,} obstacle segments, region {ours.area:.2f} m2"
-    if drake is not None:
-        theirs = drake()
-        from pydrake.geometry.optimization import VPolytope
 
-        area = shapely.MultiPoint(VPolytope(theirs).vertices().T).convex_hull.area
-        size += f", Drake's {area:.2f} m2 (area ratio {ours.area / area:.3f})"
-    return Case(size=size, run=lambda: iris.iris_region(edges, OFFICE_SEED, bounds),
-                baseline_name="Drake Iris" if drake else None, baseline=drake)
+    def run() -> list[float]:
+        return [iris.iris_region(edges, seed, bounds).area for seed in OFFICE_SEEDS]
+
+    ours = np.array(run())
+    size = f"{len(edges):,} obstacle segments, {len(OFFICE_SEEDS)} seeds (one region each)"
+    drake = _drake_iris(edges, bounds)
+    if drake is not None:
+        ratios = ours / np.array(drake())
+        size += (f", area ratio to Drake's per seed "
+                 f"{' '.join(f'{r:.3f}' for r in ratios)}")
+    return Case(size=size, run=run, baseline_name="Drake Iris, same seeds" if drake else None,
+                baseline=drake)
 
 
 @register("regions-cover-office", repeat=3)

@@ -209,6 +209,7 @@ def region_path(regions: Sequence[SafeRegion], graph: nx.Graph, start: np.ndarra
         None when no region holds the start or no path reaches the target.
     """
     start = np.asarray(start, dtype=float)
+    target = _convex_part(target)
     hops = nx.DiGraph()
     members: dict[int, list[tuple[str, object]]] = {r.id: [] for r in regions}
     points: dict[object, np.ndarray] = {"start": start}
@@ -280,11 +281,10 @@ def _dynamics(steps: int, dt: float, start: State, vehicle: Vehicle, bounds
         v[-1] == 0,
         v >= low_v[None], v <= high_v[None], a >= low_a[None], a <= high_a[None],
     ]
-    if bounds is not None:
-        x0, y0, x1, y1 = bounds
-        for points in (x, control):
-            constraints += [points[:, 0] >= x0, points[:, 0] <= x1,
-                            points[:, 1] >= y0, points[:, 1] <= y1]
+    x0, y0, x1, y1 = bounds
+    for points in (x, control):   # inside the map, so that the big-M of every row is valid
+        constraints += [points[:, 0] >= x0, points[:, 0] <= x1,
+                        points[:, 1] >= y0, points[:, 1] <= y1]
     return x, v, a, control, constraints
 
 
@@ -663,7 +663,6 @@ def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State
     if bounds is None:
         corners = np.vstack([r.vertices for r in regions])
         bounds = (*corners.min(axis=0), *corners.max(axis=0))
-    by_id = {r.id: r for r in regions}
     now = 0.0
     state = State(np.asarray(start.position, float), np.asarray(start.velocity, float))
     times, positions, velocities, accelerations, owners = [], [], [], [], []
@@ -696,8 +695,7 @@ def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State
                                  tuple(dict.fromkeys(int(o) for o in solution.owners))
                                  if solution.owners is not None else tuple(sequence)))
         if not solution.status.solved:
-            return fail(solution.status if solution.status is not Status.INFEASIBLE
-                        else Status.INFEASIBLE,
+            return fail(solution.status,
                         f"leg {index + 1} to {waypoint.name}: no trajectory within "
                         f"{duration:.1f} s ({solution.status.value})", index)
         leave = max(now, waypoint.earliest - duration)
@@ -743,7 +741,6 @@ def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State
     velocities.append(np.zeros(2))
     accelerations.append(np.zeros(2))
     owners.append(int(last_owner))
-    assert all(o in by_id for o in owners)
     trajectory = Trajectory(np.asarray(times, float), np.asarray(positions, float),
                             np.asarray(velocities, float), np.asarray(accelerations, float),
                             np.asarray(owners, int), np.asarray(arrivals, float),
