@@ -13,6 +13,8 @@ from __future__ import annotations
 import enum
 import io
 import math
+import os
+import sys
 import time
 import warnings
 from collections.abc import Sequence
@@ -49,6 +51,31 @@ __all__ = [
     "write_csv",
     "plot",
 ]
+
+
+def _silence_highs_banner() -> None:
+    """Construct HiGHS once with the process' stdout pointed at /dev/null.
+
+    HiGHS prints its banner on the first construction in a process, whatever its options, and
+    cvxpy constructs one before it passes ``output_flag``; on stdout it would corrupt a command's
+    JSON. Done once, at import, before any console owns the terminal.
+    """
+    try:
+        import highspy
+    except ImportError:
+        return
+    sys.stdout.flush()
+    saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    try:
+        highspy.Highs()
+    finally:
+        os.dup2(saved, 1)
+        os.close(null)
+        os.close(saved)
+
+
+_silence_highs_banner()
 
 
 class TrajectoryInputError(GroundplanError, ValueError):

@@ -292,3 +292,36 @@ def test_random_targets_are_reached_safely_or_refused_for_a_reason(two_rooms, x,
         return
     t = _check(result, regions, walls)
     _check_visits(t, waypoints)
+
+
+def test_solving_a_milp_prints_nothing() -> None:
+    """HiGHS' banner would corrupt `--json` output on stdout; the engine keeps stdout clean."""
+    import subprocess
+    import sys
+
+    program = """
+import numpy as np, shapely
+from engine import iris, trajectory as tr
+from engine.vehicles import Vehicle
+vehicle = Vehicle("r", np.array([[-2, 2], [-2, 2.0]]), np.array([[-1, 1], [-1, 1.0]]), 0.2, 1.0, ())
+region = iris.iris_region(np.zeros((0, 2, 2)), np.array([1.0, 1.0]), (0, 0, 4, 4))
+solution = tr.milp_leg([region], iris.region_graph([region]), tr.State(np.array([1.0, 1.0])),
+                       shapely.box(3, 3, 3.5, 3.5), 10, 0.6, vehicle, (0, 0, 4, 4))
+assert solution.status is tr.Status.OPTIMAL, solution.status
+"""
+    done = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == ""
+
+
+def test_the_milp_time_limit_is_reported_not_raised(two_rooms) -> None:
+    regions, graph, _, bounds = two_rooms
+    start, target = State(np.array([1.0, 1.0])), shapely.box(8, 6, 9, 7)
+    solution = tr.milp_leg(regions, graph, start, target, 30, 0.8, VEHICLE, bounds,
+                           time_limit=0.01)
+    assert solution.status in (Status.TIMEOUT, Status.FEASIBLE)
+    if solution.status is Status.TIMEOUT:
+        assert solution.positions is None
+    else:
+        assert solution.mip_gap is not None and solution.mip_gap > 1e-3
