@@ -36,6 +36,7 @@ __all__ = [
     "iris_region",
     "cover",
     "region_graph",
+    "unreachable_targets",
     "halfspaces",
     "chebyshev_ball",
     "to_json",
@@ -522,7 +523,10 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
             candidates = candidates[np.linalg.norm(candidates - seed, axis=1) > 1e-9]
             continue
         regions.append(region)
+        # A difference can leave stray lines and points (a GeometryCollection); only area counts.
         uncovered = uncovered.difference(region.polygon)
+        if not isinstance(uncovered, (Polygon, MultiPolygon)):
+            uncovered = MultiPolygon(_polygons(uncovered))
         if uncovered.is_empty:
             break
     regions += _connect(regions, edges, reachable, seeds, bounds, max_regions - len(regions),
@@ -620,6 +624,27 @@ def region_graph(regions: Sequence[SafeRegion], *, min_radius: float = 0.05) -> 
             graph.add_edge(regions[i].id, regions[j].id, A=A, b=b, vertices=vertices,
                            centre=centre, radius=radius)
     return graph
+
+
+def unreachable_targets(regions: Sequence[SafeRegion], targets: Sequence[Polygon], *,
+                        min_area: float = 1e-4) -> tuple[int, ...]:
+    """The indices of the ``targets`` (interest regions) that no safe region meets in at least
+    ``min_area`` square metres: nowhere to stand in them safely.
+
+    >>> square = iris_region(np.zeros((0, 2, 2)), np.array([1.0, 1.0]), (0, 0, 2, 2))
+    >>> unreachable_targets([square], [shapely.box(1, 1, 3, 3), shapely.box(5, 5, 6, 6)])
+    (1,)
+    """
+    if not regions:
+        return tuple(range(len(targets)))
+    tree = shapely.STRtree([r.polygon for r in regions])
+    polygons = tree.geometries
+    missing = []
+    for index, target in enumerate(targets):
+        near = tree.query(target, predicate="intersects")
+        if not any(polygons[k].intersection(target).area >= min_area for k in near):
+            missing.append(index)
+    return tuple(missing)
 
 
 # ---------------------------------------------------------------- the document and the cache

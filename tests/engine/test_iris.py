@@ -178,6 +178,17 @@ def test_regions_document_round_trips_and_the_cache_is_used(tmp_path, monkeypatc
     json.dumps(shown)
 
 
+def test_targets_no_region_meets_are_named() -> None:
+    walls, free = _two_rooms()
+    result = iris.cover(free, np.array([[1.0, 1.0]]), BOUNDS, origin=np.array([1.0, 1.0]))
+    targets = [shapely.box(0.5, 0.5, 1.5, 1.5), shapely.box(2.2, 2.2, 2.8, 2.8),
+               shapely.box(20, 20, 21, 21), shapely.box(7, 6, 8, 7)]
+    missing = iris.unreachable_targets(result.regions, targets)
+    union = shapely.union_all([r.polygon for r in result.regions])
+    assert missing == tuple(k for k, t in enumerate(targets) if t.intersection(union).area < 1e-4)
+    assert 1 in missing and 2 in missing and 0 not in missing
+
+
 def test_regions_are_drawn_as_blue_patches() -> None:
     from matplotlib.figure import Figure
 
