@@ -256,7 +256,9 @@ def test_office_tour_of_the_six_hallway_plants(office) -> None:
                                 end_window=(0, 3600))
     assert result.status is Status.OPTIMAL, result.message
     # buffer() draws the robot's disc as a 32-gon: the dilated walls sit up to 2.2 mm closer
-    t = _check(result, regions, obstacles, vehicle, vehicle.bounding_box, slack=3e-3)
+    from bench.regions import OFFICE_RADIUS
+
+    t = _check(result, regions, obstacles, vehicle, OFFICE_RADIUS, slack=3e-3)
     _check_visits(t, waypoints)
 
 
