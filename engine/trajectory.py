@@ -101,6 +101,7 @@ class Status(enum.Enum):
 
     @property
     def solved(self) -> bool:
+        """Whether there is a trajectory to use (optimal, or the best found in the time limit)."""
         return self in (Status.OPTIMAL, Status.FEASIBLE)
 
 
