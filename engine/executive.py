@@ -57,6 +57,7 @@ __all__ = [
     "Executive",
     "start_execution",
     "write_execution",
+    "plot_execution",
 ]
 
 # Times closer than this (s) are the same instant.
@@ -391,6 +392,21 @@ class Execution:
         for row, region in zip(self.samples, self.regions):
             out.write(",".join(f"{v:.4f}" for v in row) + f",{region}\n")
         return out.getvalue()
+
+
+def plot_execution(axes, execution: Execution, *, colour: str = "#d62728") -> list:
+    """Draw an execution on matplotlib ``axes``: each planned route dashed (replans included),
+    the executed path solid, the vehicle's last position a dot. Returns the artists added."""
+    artists = []
+    for k, route in enumerate(execution.planned):
+        artists += axes.plot(route[:, 0], route[:, 1], linestyle="--", linewidth=0.8,
+                             color="#1f4e9c", label="planned" if k == 0 else None)
+    if len(execution.samples):
+        xy = execution.samples[:, 1:3]
+        artists += axes.plot(xy[:, 0], xy[:, 1], linewidth=1.2, color=colour, label="executed")
+        artists += axes.plot(xy[-1, 0], xy[-1, 1], marker="o", markersize=5, color=colour,
+                             linestyle="none")
+    return artists
 
 
 def write_execution(execution: Execution, folder: Path) -> dict[str, Path]:

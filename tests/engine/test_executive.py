@@ -385,3 +385,20 @@ def test_a_plan_past_the_dispatchable_size_limit_is_dispatched_incrementally():
     assert schedule_violations(qsp, execution.events, complete=True) == []
     durations = np.diff([e.time for e in execution.events])[::2]
     assert ((durations >= 1 - 1e-9) & (durations <= 2 + 1e-9)).all()
+
+
+def test_an_execution_draws_its_planned_and_executed_paths(office):
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    from matplotlib.figure import Figure
+
+    from engine.executive import plot_execution
+
+    execution = execute(office, disturbances=("push",))
+    axes = Figure().add_subplot()
+    artists = plot_execution(axes, execution)
+    assert len(artists) == len(execution.planned) + 2
+    drawn = artists[-2].get_xydata()
+    assert np.array_equal(drawn, execution.samples[:, 1:3])
+    assert len(execution.planned) == 7        # six legs and the push's replan
