@@ -834,8 +834,8 @@ class Executive:
         except NoRouteError:
             self._fail(f"{activity.text}: no free path leads from "
                        f"({self.plant.state.position[0]:.1f}, "
-                       f"{self.plant.state.position[1]:.1f}) to its goal"
-                       + self._closed_text())
+                       f"{self.plant.state.position[1]:.1f}) to its goal at "
+                       f"({goal[0]:.1f}, {goal[1]:.1f})" + self._closed_text())
             return
         self.leg = _Leg(activity, goal, route)
         self.planned.append(route)
@@ -856,8 +856,12 @@ class Executive:
         return self.free.nearest_free(position, self.standing.get(place))
 
     def _closed_text(self) -> str:
-        return (f" (closed: the door {', the door '.join(sorted(self.sensed))})"
-                if self.sensed else "")
+        """Why no path: the doors seen closed, else the passages too narrow for the vehicle."""
+        if self.sensed:
+            return f" (closed: the door {', the door '.join(sorted(self.sensed))})"
+        return (f" (for a vehicle of radius {self.vehicle.radius:g} m, kept "
+                f"{self.settings.margin:g} m further from obstacles: every way there is narrower "
+                f"than {2 * self.free.clearance:.2f} m)")
 
     def _reference(self, leg: _Leg) -> tuple[np.ndarray, np.ndarray]:
         """Where to be at the next N control steps: along the route at a speed that can stop
