@@ -225,10 +225,10 @@ def _plan(args: argparse.Namespace, session, out: TextIO) -> int:
         episodes_at.setdefault(episode.end, []).append(f"ends ({episode.activity} {args_text})")
     out.write(f"{qsp.program}: planned, {len(qsp.episodes)} activities, "
               f"{len(qsp.causal_links)} causal links, "
-              f"{sum(c.kind == 'threat' for c in qsp.constraints)} threat orderings\n")
+              f"{sum(c.kind.value == 'threat' for c in qsp.constraints)} threat orderings\n")
     rows = [("event", "earliest", "latest", "activities")]
-    for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest, int(e.id[1:]))):
-        rows.append((event.id, _time(event.earliest), _time(event.latest),
+    for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest, e.id)):
+        rows.append((event.label, _time(event.earliest), _time(event.latest),
                      "; ".join(episodes_at.get(event.id, [])) or event.name))
     _table(rows, out)
     if qsp.choices:

@@ -7,6 +7,8 @@ source span and a hint. It does not expand programs into networks (engine.tpn) a
 from __future__ import annotations
 
 import difflib
+import math
+import sys
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -16,7 +18,7 @@ from grammar.errors import GroundplanError
 __all__ = [
     "Symbol",
     "Value",
-    "Problem",
+    "DomainIssue",
     "DomainError",
     "SlotInfo",
     "ClassInfo",
@@ -144,8 +146,8 @@ def _type_text(slot_type: ast.SlotType | None) -> str:
 
 
 @dataclass(frozen=True, slots=True)
-class Problem:
-    """One thing wrong with the domain: where, what, and how to fix it."""
+class DomainIssue:
+    """One thing wrong with the domain (an error message): where, what, and how to fix it."""
 
     span: ast.Span
     message: str
@@ -160,13 +162,13 @@ class Problem:
 class DomainError(GroundplanError, ValueError):
     """RMPL that parses but that a planner cannot use; lists every problem found, in file order.
 
-    >>> print(DomainError([Problem(ast.Span("d.rmpl", 3, 5, 3, 9), "unknown class 'plnt'",
+    >>> print(DomainError([DomainIssue(ast.Span("d.rmpl", 3, 5, 3, 9), "unknown class 'plnt'",
     ...                            "did you mean 'plant'?")]))
     d.rmpl:3:5: error: unknown class 'plnt'
       hint: did you mean 'plant'?
     """
 
-    def __init__(self, problems: Iterable[Problem]) -> None:
+    def __init__(self, problems: Iterable[DomainIssue]) -> None:
         self.problems = tuple(problems)
         super().__init__("\n".join(str(p) for p in self.problems))
 
@@ -265,10 +267,10 @@ class Domain:
 
 class _Checker:
     def __init__(self) -> None:
-        self.problems: list[Problem] = []
+        self.problems: list[DomainIssue] = []
 
     def add(self, span: ast.Span, message: str, hint: str = "") -> None:
-        self.problems.append(Problem(span, message, hint))
+        self.problems.append(DomainIssue(span, message, hint))
 
 
 def _build_classes(defs: Sequence[ast.DefClass], check: _Checker) -> dict[str, ClassInfo]:
@@ -483,8 +485,29 @@ def _is_member_value(name: str, domain: Domain) -> bool:
     return False
 
 
+def _check_number(value: int | float | None, span: ast.Span, what: str,
+                  check: _Checker) -> bool:
+    """A bound or reward must be a finite number that a float can hold: 1e400 (read as
+    infinity), an integer written out past 1.8e308, ``inf`` or ``nan`` are bad input."""
+    if value is None:
+        return True
+    if isinstance(value, float) and not math.isfinite(value) or \
+            isinstance(value, int) and abs(value) > sys.float_info.max:
+        text = f"{value:.3g}" if isinstance(value, int) else str(value)
+        check.add(span, f"{what} is {text}, not a finite number",
+                  f"write a number of magnitude below {sys.float_info.max:.3g}")
+        return False
+    return True
+
+
 def _check_duration(duration: ast.Duration, what: str, check: _Checker) -> None:
     lower, upper = duration.lower, duration.upper
+    finite = [_check_number(value, duration.span, f"{name} of {what}", check)
+              for name, value in (("the lower bound", lower), ("the upper bound", upper),
+                                  ("the min observation delay", duration.min_observation_delay),
+                                  ("the max observation delay", duration.max_observation_delay))]
+    if not all(finite):
+        return
     if lower is not None and lower < 0:
         check.add(duration.span, f"{what} has a negative lower bound {lower}",
                   "durations are at least 0")
@@ -496,55 +519,65 @@ def _check_duration(duration: ast.Duration, what: str, check: _Checker) -> None:
                   "a contingent duration needs a finite :upper-bound")
 
 
-def _check_body(body: ast.Body, program: ast.ControlProgram, domain: Domain,
+def _check_body(root: ast.Body, program: ast.ControlProgram, domain: Domain,
                 check: _Checker) -> None:
-    if isinstance(body, ast.Call):
-        callee = domain.programs.get(body.program)
-        if callee is None:
-            check.add(body.span, f"unknown control program '{body.program}'",
-                      _did_you_mean(body.program, domain.programs, "control program"))
-        elif len(callee.parameters) != len(body.arguments):
-            check.add(body.span, f"'{body.program}' takes {len(callee.parameters)} argument"
-                      f"{'s' if len(callee.parameters) != 1 else ''} "
-                      f"({' '.join(callee.parameters)}), given {len(body.arguments)}",
-                      f"write ({body.program} {' '.join(callee.parameters)})")
-        for argument in body.arguments:
-            _check_expression(argument, program, domain, check)
-    elif isinstance(body, ast.Sequence):
-        for step in body.steps:
-            _check_body(step, program, domain, check)
-    elif isinstance(body, ast.Parallel):
-        for branch in body.branches:
-            _check_body(branch, program, domain, check)
-    elif isinstance(body, ast.Choose):
-        for alternative in body.alternatives:
-            if alternative.guard is not None:
-                _check_condition(alternative.guard, program, domain, check, effect=False)
-            _check_body(alternative.body, program, domain, check)
-    elif isinstance(body, ast.WithTemporalConstraint):
-        if body.lower is not None and body.upper is not None and body.lower > body.upper:
-            check.add(body.span, f"temporal constraint has lower bound {body.lower} above upper "
-                      f"bound {body.upper}", "swap or correct the bounds")
-        if body.lower is not None and body.lower < 0:
-            check.add(body.span, f"temporal constraint has a negative lower bound {body.lower}",
-                      "the end of a form cannot precede its start")
-        _check_body(body.body, program, domain, check)
-    elif isinstance(body, ast.Delay):
-        _check_duration(body.duration, "delay", check)
+    # An explicit stack, not recursion: sketches may nest hundreds of forms deep.
+    pending = [root]
+    while pending:
+        body = pending.pop()
+        if isinstance(body, ast.Call):
+            callee = domain.programs.get(body.program)
+            if callee is None:
+                check.add(body.span, f"unknown control program '{body.program}'",
+                          _did_you_mean(body.program, domain.programs, "control program"))
+            elif len(callee.parameters) != len(body.arguments):
+                check.add(body.span, f"'{body.program}' takes {len(callee.parameters)} argument"
+                          f"{'s' if len(callee.parameters) != 1 else ''} "
+                          f"({' '.join(callee.parameters)}), given {len(body.arguments)}",
+                          f"write ({body.program} {' '.join(callee.parameters)})")
+            for argument in body.arguments:
+                _check_expression(argument, program, domain, check)
+        elif isinstance(body, ast.Sequence):
+            pending.extend(reversed(body.steps))
+        elif isinstance(body, ast.Parallel):
+            pending.extend(reversed(body.branches))
+        elif isinstance(body, ast.Choose):
+            for alternative in body.alternatives:
+                _check_number(alternative.reward, alternative.span, "the reward", check)
+                if alternative.guard is not None:
+                    _check_condition(alternative.guard, program, domain, check, effect=False)
+            pending.extend(reversed([alternative.body for alternative in body.alternatives]))
+        elif isinstance(body, ast.WithTemporalConstraint):
+            lower, upper = body.lower, body.upper
+            finite = [_check_number(value, body.span, f"the {name} bound of the temporal "
+                                    "constraint", check)
+                      for name, value in (("lower", lower), ("upper", upper))]
+            if all(finite) and lower is not None and upper is not None and lower > upper:
+                check.add(body.span, f"temporal constraint has lower bound {lower} above upper "
+                          f"bound {upper}", "swap or correct the bounds")
+            if finite[0] and lower is not None and lower < 0:
+                check.add(body.span, f"temporal constraint has a negative lower bound {lower}",
+                          "the end of a form cannot precede its start")
+            pending.append(body.body)
+        elif isinstance(body, ast.Delay):
+            _check_duration(body.duration, "delay", check)
 
 
-def _calls(body: ast.Body) -> list[ast.Call]:
-    if isinstance(body, ast.Call):
-        return [body]
-    if isinstance(body, ast.Sequence):
-        return [c for step in body.steps for c in _calls(step)]
-    if isinstance(body, ast.Parallel):
-        return [c for branch in body.branches for c in _calls(branch)]
-    if isinstance(body, ast.Choose):
-        return [c for alternative in body.alternatives for c in _calls(alternative.body)]
-    if isinstance(body, ast.WithTemporalConstraint):
-        return _calls(body.body)
-    return []
+def _calls(root: ast.Body) -> list[ast.Call]:
+    calls, pending = [], [root]
+    while pending:
+        body = pending.pop()
+        if isinstance(body, ast.Call):
+            calls.append(body)
+        elif isinstance(body, ast.Sequence):
+            pending.extend(reversed(body.steps))
+        elif isinstance(body, ast.Parallel):
+            pending.extend(reversed(body.branches))
+        elif isinstance(body, ast.Choose):
+            pending.extend(reversed([alternative.body for alternative in body.alternatives]))
+        elif isinstance(body, ast.WithTemporalConstraint):
+            pending.append(body.body)
+    return calls
 
 
 def _check_recursion(programs: Mapping[str, ast.ControlProgram], check: _Checker) -> None:

@@ -287,11 +287,11 @@ def analyse(network: TemporalNetwork) -> NetworkReport:
         conflict = tuple(dict.fromkeys(str(label) for label in cycle))
         reasons.append("inconsistent: the bounds on this cycle cannot hold together: "
                        + ", ".join(conflict))
-    contingents = [stnlib.Contingent(link.start, link.end, link.lb, link.ub, link.name)
+    contingents = [stnlib.ContingentLink(link.start, link.end, link.lb, link.ub, link.name)
                    for link in network.links if link.contingent]
     if not contingents:
         return NetworkReport(network, cycle is None, None, None, tuple(reasons), conflict)
-    requirements = [stnlib.Requirement(link.start, link.end, link.lb, link.ub, link.name)
+    requirements = [stnlib.RequirementLink(link.start, link.end, link.lb, link.ub, link.name)
                     for link in network.links if not link.contingent]
     if cycle is not None:
         return NetworkReport(network, False, False, False, tuple(reasons), conflict)

@@ -9,9 +9,11 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 
 from engine.domain import Symbol, Value
 from engine.stn import DispatchableNetwork
+from engine.tpn import ConstraintKind
 
 __all__ = [
     "PlanStatus",
@@ -36,11 +38,22 @@ class PlanStatus(enum.Enum):
     GAVE_UP = "gave-up"
 
 
-def _number(value: float) -> float | int | None:
-    """JSON has no infinity: open bounds print as null; whole numbers print without ``.0``."""
-    if value is None or math.isinf(value):
+def _number(value: float | Fraction | None) -> float | int | None:
+    """JSON has no infinity: open bounds print as null; whole numbers print without ``.0``
+    (and exactly, at any size); other exact values print as the nearest float."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return None
+    if isinstance(value, Fraction):
+        return int(value) if value.denominator == 1 else float(value)
     return int(value) if float(value).is_integer() else float(value)
+
+
+def _event(event: int) -> str:
+    return f"e{event}"
+
+
+def _episode(episode: int) -> str:
+    return f"ep{episode}"
 
 
 def _value(value: Value) -> object:
@@ -49,52 +62,67 @@ def _value(value: Value) -> object:
 
 @dataclass(frozen=True, slots=True)
 class EventWindow:
-    """An event and its ``[earliest, latest]`` time relative to the mission start."""
+    """An event and its ``[earliest, latest]`` time (s) relative to the mission start."""
 
-    id: str
+    id: int
     name: str
     earliest: float
     latest: float
+
+    @property
+    def label(self) -> str:
+        """``e12``: the event as JSON and text name it."""
+        return _event(self.id)
 
 
 @dataclass(frozen=True, slots=True)
 class PlannedEpisode:
     """An activity of the plan between two events, with its state constraints and source."""
 
-    id: str
+    id: int
     activity: str
     args: tuple[Value, ...]
-    start: str
-    end: str
-    lb: float
-    ub: float
+    start: int
+    end: int
+    lb: Fraction
+    ub: Fraction | float
     contingent: bool
     requirements: tuple[str, ...]
     effects: tuple[str, ...]
     source: str
+
+    @property
+    def label(self) -> str:
+        """``ep3``: the episode as JSON names it."""
+        return _episode(self.id)
 
 
 @dataclass(frozen=True, slots=True)
 class PlannedConstraint:
     """``lb <= t_to - t_from <= ub`` with its kind (program, episode, causal-link, threat, ...)."""
 
-    source_event: str
-    target_event: str
-    lb: float
-    ub: float
-    kind: str
+    source_event: int
+    target_event: int
+    lb: Fraction
+    ub: Fraction | float
+    kind: ConstraintKind
     source: str
     text: str
 
 
 @dataclass(frozen=True, slots=True)
 class CausalLink:
-    """``producer`` (an episode id, or ``initial`` for the initial state) gives ``consumer`` its
+    """``producer`` (an episode id, or None for the initial state) gives ``consumer`` its
     ``condition``; the value is protected from the production until the consumer is done."""
 
-    producer: str
-    consumer: str
+    producer: int | None
+    consumer: int
     condition: str
+
+    @property
+    def producer_label(self) -> str:
+        """``ep3``, or ``initial``."""
+        return "initial" if self.producer is None else _episode(self.producer)
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,8 +144,8 @@ class QSP:
     """
 
     program: str
-    start: str
-    end: str
+    start: int
+    end: int
     events: tuple[EventWindow, ...]
     episodes: tuple[PlannedEpisode, ...]
     constraints: tuple[PlannedConstraint, ...]
@@ -133,28 +161,31 @@ class QSP:
         data: dict = {
             "status": PlanStatus.OK.value,
             "program": self.program,
-            "start": self.start,
-            "end": self.end,
+            "start": _event(self.start),
+            "end": _event(self.end),
             "reward": _number(self.reward),
             "strongly_controllable": self.strongly_controllable,
             "dynamically_controllable": self.dynamically_controllable,
-            "events": [{"id": e.id, "name": e.name, "earliest": _number(e.earliest),
+            "events": [{"id": e.label, "name": e.name, "earliest": _number(e.earliest),
                         "latest": _number(e.latest)} for e in self.events],
-            "episodes": [{"id": e.id, "activity": e.activity,
-                          "args": [_value(a) for a in e.args], "start": e.start, "end": e.end,
+            "episodes": [{"id": e.label, "activity": e.activity,
+                          "args": [_value(a) for a in e.args], "start": _event(e.start),
+                          "end": _event(e.end),
                           "lb": _number(e.lb), "ub": _number(e.ub), "contingent": e.contingent,
                           "requirements": list(e.requirements), "effects": list(e.effects),
                           "source": e.source} for e in self.episodes],
-            "constraints": [{"from": c.source_event, "to": c.target_event, "lb": _number(c.lb),
-                             "ub": _number(c.ub), "kind": c.kind, "source": c.source,
+            "constraints": [{"from": _event(c.source_event), "to": _event(c.target_event),
+                             "lb": _number(c.lb), "ub": _number(c.ub), "kind": c.kind.value,
+                             "source": c.source,
                              "text": c.text} for c in self.constraints],
-            "causal_links": [{"producer": link.producer, "consumer": link.consumer,
+            "causal_links": [{"producer": link.producer_label,
+                              "consumer": _episode(link.consumer),
                               "condition": link.condition} for link in self.causal_links],
             "choices": [{"choice": c.choice, "alternative": c.alternative, "source": c.source}
                         for c in self.choices],
         }
         if self.dispatchable is not None:
-            ids = [e.id for e in self.events]
+            ids = [e.label for e in self.events]
             leaders = self.dispatchable.leader
             data["dispatchable"] = {
                 "rigid": [{"event": ids[i], "leader": ids[int(leaders[i])],
@@ -182,8 +213,8 @@ class Relaxation:
 
     source: str
     bound: str
-    old: float
-    new: float
+    old: Fraction
+    new: Fraction
     text: str
 
 
@@ -231,6 +262,12 @@ class PlanResult:
     conflict: Conflict | None
     learned: tuple[Conflict, ...] = ()
     candidates: int = 0
+
+    def __post_init__(self) -> None:
+        if (self.status is PlanStatus.OK) != (self.qsp is not None):
+            raise ValueError(f"a {self.status.value} plan result "
+                             f"{'without' if self.qsp is None else 'with'} a QSP: OK exactly when "
+                             "there is a QSP")
 
     def to_json(self) -> dict:
         """The QSP JSON, or the conflict JSON, with the search figures."""

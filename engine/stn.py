@@ -19,8 +19,8 @@ __all__ = [
     "INF",
     "STN",
     "Edge",
-    "Requirement",
-    "Contingent",
+    "RequirementLink",
+    "ContingentLink",
     "Verdict",
     "Controllability",
     "DispatchableNetwork",
@@ -39,7 +39,7 @@ class Edge:
 
     x: int
     y: int
-    weight: float
+    weight: int | float
     label: Hashable
 
 
@@ -58,6 +58,8 @@ class STN:
     ``add(x, y, b)`` states ``x - y <= b``: an edge from ``y`` to ``x`` of weight ``b``. The network
     is consistent when no cycle has negative total weight; a consistent network keeps a feasible
     potential (a schedule) that the incremental check repairs locally when one edge is added.
+    Weights may be Python ints (exact at any size: engine.planner works in integer ticks) or
+    floats; the network keeps whatever arithmetic its weights use.
 
     Examples
     --------
@@ -76,7 +78,7 @@ class STN:
         self.edges: list[Edge] = []
         self._out: list[list[int]] = [[] for _ in range(events)]
         self._in: list[list[int]] = [[] for _ in range(events)]
-        self._potential: list[float] = [0.0] * events
+        self._potential: list[int | float] = [0] * events
         self._potential_valid = True
         self._trail: list[tuple[int, float]] = []
 
@@ -91,7 +93,7 @@ class STN:
         """Add an event; returns its index."""
         self._out.append([])
         self._in.append([])
-        self._potential.append(0.0)
+        self._potential.append(0)
         return len(self._out) - 1
 
     def add(self, x: int, y: int, b: float, label: Hashable = None) -> None:
@@ -100,7 +102,7 @@ class STN:
             return
         self._out[y].append(len(self.edges))
         self._in[x].append(len(self.edges))
-        self.edges.append(Edge(x, y, float(b), label))
+        self.edges.append(Edge(x, y, b, label))
         if self._potential_valid and self._potential[y] + b < self._potential[x]:
             self._potential_valid = False
 
@@ -144,7 +146,7 @@ class STN:
         n = self.size
         edges = self.edges
         arcs = [[(edges[i].x, edges[i].weight, i) for i in out] for out in self._out]
-        dist = [0.0] * n
+        dist: list[int | float] = [0] * n
         parent = [-1] * n
         labelled: Iterable[int] = range(n)
         # Every pass does at least a Bellman-Ford round's work, so n passes without settling
@@ -317,7 +319,7 @@ class STN:
             raise ValueError("try_add needs a consistent network; check it first")
         potential = self._potential
         new_index = len(self.edges)
-        self.edges.append(Edge(x, y, float(b), label))
+        self.edges.append(Edge(x, y, b, label))
         self._out[y].append(new_index)
         self._in[x].append(new_index)
         if potential[y] + b >= potential[x]:
@@ -334,7 +336,7 @@ class STN:
             self._out[y].pop()
             self._in[x].pop()
             return [label] + [self.edges[i].label for i in cycle]
-        sign = 1.0 if later else -1.0
+        sign = 1 if later else -1
         for event, amount in shift.items():
             self._trail.append((event, potential[event]))
             potential[event] += sign * amount
@@ -385,7 +387,7 @@ class STN:
                 reduced = edge.weight + pu - potential[v] if earlier else \
                     edge.weight + potential[v] - pu
                 moved = du - reduced
-                if moved > shift.get(v, 0.0) and v not in settled:
+                if moved > shift.get(v, 0) and v not in settled:
                     shift[v] = moved
                     parent[v] = index
                     heapq.heappush(heap, (-moved, v))
@@ -442,39 +444,55 @@ class STN:
             raise ValueError("the network is inconsistent")
         return list(self._potential)
 
-    def distances_from(self, origin: int, reverse: bool = False) -> list[float]:
+    def distances_from(self, origin: int, reverse: bool = False) -> list[int | float]:
         """Shortest-path distances from ``origin`` (Dijkstra on costs reduced by the schedule).
 
         ``distances_from(o)[e]`` is the tightest implied bound on ``t_e - t_o``; with
         ``reverse=True`` it is the tightest bound on ``t_o - t_e``.
         """
         potential = self.schedule()
+        reduced, _ = self._dijkstra(origin, reverse, potential)
+        sign = -1 if reverse else 1
+        return [r + sign * (potential[v] - potential[origin]) if r != INF else INF
+                for v, r in enumerate(reduced)]
+
+    def tightest_path(self, origin: int, target: int, reverse: bool = False) -> list[Hashable]:
+        """The labels of the edges whose sum is ``distances_from(origin, reverse)[target]``
+        (empty when ``target`` is ``origin`` or out of reach), from ``origin`` on."""
+        reduced, parent = self._dijkstra(origin, reverse, self.schedule())
+        labels = []
+        node = target
+        while node != origin and parent[node] >= 0:
+            edge = self.edges[parent[node]]
+            labels.append(edge.label)
+            node = edge.y if not reverse else edge.x
+        return labels[::-1]
+
+    def _dijkstra(self, origin: int, reverse: bool, potential: list
+                  ) -> tuple[list[int | float], list[int]]:
         n = self.size
-        if reverse:
-            adjacency: list[list[tuple[int, float]]] = [[] for _ in range(n)]
-            for edge in self.edges:
-                # reduced cost of y->x is w + p[y] - p[x] >= 0; reversed, x->y.
-                cost = edge.weight + potential[edge.y] - potential[edge.x]
-                adjacency[edge.x].append((edge.y, cost))
-        else:
-            adjacency = [[] for _ in range(n)]
-            for edge in self.edges:
-                cost = edge.weight + potential[edge.y] - potential[edge.x]
-                adjacency[edge.y].append((edge.x, cost))
-        reduced = [INF] * n
-        reduced[origin] = 0.0
-        heap = [(0.0, origin)]
+        adjacency: list[list[tuple[int, int | float, int]]] = [[] for _ in range(n)]
+        for index, edge in enumerate(self.edges):
+            # The reduced cost of y -> x is w + p[y] - p[x] >= 0; reversed, x -> y.
+            cost = edge.weight + potential[edge.y] - potential[edge.x]
+            if reverse:
+                adjacency[edge.x].append((edge.y, cost, index))
+            else:
+                adjacency[edge.y].append((edge.x, cost, index))
+        reduced: list[int | float] = [INF] * n
+        parent = [-1] * n
+        reduced[origin] = 0
+        heap = [(0, origin)]
         while heap:
             d, u = heapq.heappop(heap)
             if d > reduced[u]:
                 continue
-            for v, w in adjacency[u]:
+            for v, w, index in adjacency[u]:
                 if d + w < reduced[v]:
                     reduced[v] = d + w
+                    parent[v] = index
                     heapq.heappush(heap, (d + w, v))
-        sign = -1.0 if reverse else 1.0
-        return [r + sign * (potential[v] - potential[origin]) if r != INF else INF
-                for v, r in enumerate(reduced)]
+        return reduced, parent
 
     def windows(self, origin: int) -> tuple[np.ndarray, np.ndarray]:
         """Earliest and latest time of every event relative to ``origin`` (infinite when open)."""
@@ -580,7 +598,7 @@ def minimal_dispatchable(stn: STN) -> DispatchableNetwork:
 
 
 @dataclass(frozen=True, slots=True)
-class Requirement:
+class RequirementLink:
     """A requirement link ``lb <= t_end - t_start <= ub`` (None: open) with a caller's label."""
 
     start: int
@@ -591,7 +609,7 @@ class Requirement:
 
 
 @dataclass(frozen=True, slots=True)
-class Contingent:
+class ContingentLink:
     """A contingent link: nature picks ``t_end - t_start`` in ``[lb, ub]``, ``0 <= lb <= ub``."""
 
     start: int
@@ -621,7 +639,7 @@ class Controllability:
         return self.verdict is Verdict.CONTROLLABLE
 
 
-def _check_contingents(events: int, contingents: Sequence[Contingent]) -> None:
+def _check_contingents(events: int, contingents: Sequence[ContingentLink]) -> None:
     ends = [c.end for c in contingents]
     if len(set(ends)) != len(ends):
         raise ValueError("two contingent links end at the same event")
@@ -631,8 +649,8 @@ def _check_contingents(events: int, contingents: Sequence[Contingent]) -> None:
                              "on known events")
 
 
-def strongly_controllable(events: int, requirements: Iterable[Requirement],
-                          contingents: Sequence[Contingent]) -> Controllability:
+def strongly_controllable(events: int, requirements: Iterable[RequirementLink],
+                          contingents: Sequence[ContingentLink]) -> Controllability:
     """Strong controllability (Vidal & Fargier): one schedule of the free events fits every outcome.
 
     Each contingent end is written as its controllable ancestor plus an uncertain offset; every
@@ -640,10 +658,10 @@ def strongly_controllable(events: int, requirements: Iterable[Requirement],
 
     Examples
     --------
-    >>> c = [Contingent(0, 1, 1, 10)]
-    >>> strongly_controllable(3, [Requirement(1, 2, 0, 2)], c).controllable
+    >>> c = [ContingentLink(0, 1, 1, 10)]
+    >>> strongly_controllable(3, [RequirementLink(1, 2, 0, 2)], c).controllable
     False
-    >>> strongly_controllable(3, [Requirement(0, 2, 10, 12)], c).controllable
+    >>> strongly_controllable(3, [RequirementLink(0, 2, 10, 12)], c).controllable
     True
     """
     _check_contingents(events, contingents)
@@ -678,8 +696,8 @@ def strongly_controllable(events: int, requirements: Iterable[Requirement],
                            tuple(dict.fromkeys(cycle)))
 
 
-def dynamically_controllable(events: int, requirements: Iterable[Requirement],
-                             contingents: Sequence[Contingent]) -> Controllability:
+def dynamically_controllable(events: int, requirements: Iterable[RequirementLink],
+                             contingents: Sequence[ContingentLink]) -> Controllability:
     """Dynamic controllability by the labelled-distance-graph reductions (Morris & Muscettola 2005).
 
     The no-case (all-pairs closure), upper-case, lower-case, cross-case and label-removal rules are
@@ -689,10 +707,10 @@ def dynamically_controllable(events: int, requirements: Iterable[Requirement],
 
     Examples
     --------
-    >>> c = [Contingent(0, 1, 20, 40)]
-    >>> dynamically_controllable(3, [Requirement(1, 2, 0, 10)], c).controllable
+    >>> c = [ContingentLink(0, 1, 20, 40)]
+    >>> dynamically_controllable(3, [RequirementLink(1, 2, 0, 10)], c).controllable
     True
-    >>> late = [Requirement(0, 2, 0, 30), Requirement(1, 2, 0, 10)]
+    >>> late = [RequirementLink(0, 2, 0, 30), RequirementLink(1, 2, 0, 10)]
     >>> dynamically_controllable(3, late, c).controllable
     False
     """

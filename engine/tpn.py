@@ -1,19 +1,22 @@
 """Temporal plan networks: a control program expanded into events, episodes, constraints, choices.
 
 Owns the expansion of RMPL bodies (calls with bound arguments, sequence, parallel, choose,
-with-temporal-constraint, delay) and the grounding of conditions and effects. It does not decide
-anything: causal links, threats and schedules belong to engine.planner and engine.stn.
+with-temporal-constraint, delay; iterative, so nesting depth is not limited by Python's stack), the
+grounding of requirements and effects, and the exact value of every bound (``Fraction`` seconds).
+It does not decide anything: causal links, threats and schedules belong to engine.planner.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from collections.abc import Callable, Generator
+from dataclasses import dataclass, replace
+from fractions import Fraction
 
 from grammar import ast
 
-from engine.domain import (Domain, DomainError, Problem, Symbol, Value, format_value,
+from engine.domain import (Domain, DomainError, DomainIssue, Symbol, Value, format_value,
                            literal_value, same_value, type_accepts)
 
 __all__ = [
@@ -22,18 +25,39 @@ __all__ = [
     "Fluent",
     "Const",
     "Term",
-    "Condition",
+    "Requirement",
     "Effect",
     "Episode",
+    "EpisodeBounds",
     "Constraint",
     "Alternative",
     "Choice",
     "TPN",
+    "exact_seconds",
     "expand",
 ]
 
 # A guard is the set of (choice id, alternative index) an element needs; empty: always there.
 _ALWAYS: frozenset[tuple[int, int]] = frozenset()
+
+Seconds = Fraction | float
+"""An exact bound in seconds; an open upper bound is ``math.inf`` (the only float)."""
+
+
+def exact_seconds(value: int | float) -> Fraction:
+    """The exact decimal a bound was written as: ``1.1`` is 11/10, not the float nearest it.
+
+    A float parsed from the text is the nearest binary number to the decimal written; its
+    shortest repr is that decimal again, so the exact value is recovered from the repr.
+
+    >>> exact_seconds(1.1) + exact_seconds(2.2) == exact_seconds(3.3)
+    True
+    >>> exact_seconds(2 ** 53 + 1) > 2 ** 53
+    True
+    """
+    if isinstance(value, int):
+        return Fraction(value)
+    return Fraction(repr(float(value)))
 
 
 class ConstraintKind(enum.Enum):
@@ -57,6 +81,11 @@ class Event:
     name: str
     guard: frozenset[tuple[int, int]] = _ALWAYS
 
+    @property
+    def label(self) -> str:
+        """``e12``: how the event is named in JSON and in text."""
+        return f"e{self.id}"
+
 
 @dataclass(frozen=True, slots=True)
 class Fluent:
@@ -71,7 +100,7 @@ class Fluent:
 
 @dataclass(frozen=True, slots=True)
 class Const:
-    """A value in a condition."""
+    """A value in a requirement."""
 
     value: Value
 
@@ -83,7 +112,7 @@ Term = Fluent | Const
 
 
 @dataclass(frozen=True, slots=True)
-class Condition:
+class Requirement:
     """A ground requirement ``(= left right)`` (or its negation) over part of an episode."""
 
     when: ast.When
@@ -125,10 +154,10 @@ class Episode:
     args: tuple[Value, ...]
     start: int
     end: int
-    lb: float
-    ub: float
+    lb: Fraction
+    ub: Seconds
     contingent: bool
-    conditions: tuple[Condition, ...]
+    requirements: tuple[Requirement, ...]
     effects: tuple[Effect, ...]
     span: ast.Span
     definition: ast.Span
@@ -136,25 +165,54 @@ class Episode:
     guard: frozenset[tuple[int, int]] = _ALWAYS
 
     @property
-    def label(self) -> str:
+    def text(self) -> str:
         """``(water robot-1 plant-1)``."""
         return "(" + " ".join([self.activity, *(format_value(a) for a in self.args)]) + ")"
+
+    @property
+    def label(self) -> str:
+        """``ep3``: how the episode is named in JSON."""
+        return f"ep{self.id}"
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeBounds:
+    """Duration bounds from outside the domain (e.g. geometry), intersected with the domain's.
+
+    ``reason`` names them where a conflict or relaxation would otherwise name file:line: "the
+    12.4 m free path from p(1) to p(7) at 1.0 m/s".
+    """
+
+    lower: float
+    upper: float | None
+    reason: str
 
 
 @dataclass(frozen=True, slots=True)
 class Constraint:
-    """``lb <= t_end - t_start <= ub`` with where it came from and a phrase for explanations."""
+    """``lb <= t_end - t_start <= ub`` with where it came from and a phrase for explanations.
+
+    ``lower_reason``/``upper_reason`` are set when that side came from an ``EpisodeBounds`` hook:
+    they then replace the file:line of ``span`` in conflicts and relaxations.
+    """
 
     id: int
     start: int
     end: int
-    lb: float
-    ub: float
+    lb: Fraction
+    ub: Seconds
     kind: ConstraintKind
     span: ast.Span
     text: str
     guard: frozenset[tuple[int, int]] = _ALWAYS
     episode: int | None = None
+    lower_reason: str = ""
+    upper_reason: str = ""
+
+    def source(self, upper: bool) -> str:
+        """Where the bound on that side comes from: file:line, or the hook's reason."""
+        reason = self.upper_reason if upper else self.lower_reason
+        return reason or f"{self.span.file}:{self.span.line}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,7 +220,7 @@ class Alternative:
     """One branch of a choice; ``allowed`` is False when its guard fails in the initial state."""
 
     index: int
-    reward: float
+    reward: Fraction
     allowed: bool
     span: ast.Span
 
@@ -194,6 +252,16 @@ class TPN:
     initial: dict[Fluent, Value]
 
 
+_Part = tuple[int, int] | None
+# A body being expanded: it yields the sub-bodies it needs (body, env, guard, path) and is sent
+# back each one's (start, end) events; its return value is its own.
+_Expansion = Generator[tuple, _Part, _Part]
+
+
+def _bound(value: int | float | None, default: Seconds) -> Seconds:
+    return default if value is None else exact_seconds(value)
+
+
 class _Builder:
     def __init__(self, domain: Domain) -> None:
         self.domain = domain
@@ -201,18 +269,17 @@ class _Builder:
         self.episodes: list[Episode] = []
         self.constraints: list[Constraint] = []
         self.choices: list[Choice] = []
-        self.problems: list[Problem] = []
+        self.problems: list[DomainIssue] = []
 
     def event(self, name: str, guard: frozenset) -> int:
         self.events.append(Event(len(self.events), name, guard))
         return len(self.events) - 1
 
-    def constrain(self, start: int, end: int, lb: float | None, ub: float | None,
-                  kind: ConstraintKind, span: ast.Span, text: str, guard: frozenset,
+    def constrain(self, start: int, end: int, lb: Fraction, ub: Seconds, kind: ConstraintKind,
+                  span: ast.Span, text: str, guard: frozenset,
                   episode: int | None = None) -> None:
-        self.constraints.append(Constraint(
-            len(self.constraints), start, end, 0.0 if lb is None else float(lb),
-            math.inf if ub is None else float(ub), kind, span, text, guard, episode))
+        self.constraints.append(Constraint(len(self.constraints), start, end, lb, ub, kind,
+                                           span, text, guard, episode))
 
     # -------------------------------------------------------- values
 
@@ -226,9 +293,9 @@ class _Builder:
                 return None
             _, value = self.domain.attribute(fluent.obj, fluent.accessor)
             if value is None:
-                self.problems.append(Problem(expression.span, f"{fluent} has no value in the "
-                                             "initial state", f"give {fluent.obj} a :"
-                                             f"{fluent.accessor} or the slot an :initform"))
+                self.problems.append(DomainIssue(
+                    expression.span, f"{fluent} has no value in the initial state",
+                    f"give {fluent.obj} a :{fluent.accessor} or the slot an :initform"))
             return value
         return literal_value(expression)
 
@@ -237,17 +304,17 @@ class _Builder:
         if argument is None:
             return None
         if not isinstance(argument, Symbol) or argument.name not in self.domain.objects:
-            self.problems.append(Problem(expression.span, f"({expression.function} "
-                                         f"{format_value(argument)}): "
-                                         f"{format_value(argument)} is not an object",
-                                         "pass an object of the initial state"))
+            self.problems.append(DomainIssue(expression.span, f"({expression.function} "
+                                             f"{format_value(argument)}): "
+                                             f"{format_value(argument)} is not an object",
+                                             "pass an object of the initial state"))
             return None
         slot, _ = self.domain.attribute(argument.name, expression.function)
         if slot is None:
             cls = self.domain.objects[argument.name].class_name
-            self.problems.append(Problem(expression.span, f"{argument.name} is a {cls}, which "
-                                         f"has no attribute '{expression.function}'",
-                                         "call the program with an object of another class"))
+            self.problems.append(DomainIssue(expression.span, f"{argument.name} is a {cls}, "
+                                             f"which has no attribute '{expression.function}'",
+                                             "call the program with an object of another class"))
             return None
         return Fluent(expression.function, argument.name)
 
@@ -261,11 +328,11 @@ class _Builder:
         slot, _ = self.domain.attribute(fluent.obj, fluent.accessor)
         if slot is not None and not type_accepts(slot.type, value, self.domain.objects,
                                                  self.domain.classes):
-            self.problems.append(Problem(span, f"{fluent} would be {format_value(value)}, not of "
-                                         f"type {slot.type_text}",
-                                         "pass a value of the slot's :type"))
+            self.problems.append(DomainIssue(span, f"{fluent} would be {format_value(value)}, "
+                                             f"not of type {slot.type_text}",
+                                             "pass a value of the slot's :type"))
 
-    # -------------------------------------------------------- conditions and effects
+    # -------------------------------------------------------- requirements and effects
 
     def ground(self, condition: ast.Condition | None, env: dict[str, Value], when: ast.When,
                effect: bool, into: list) -> None:
@@ -279,7 +346,7 @@ class _Builder:
         elif isinstance(condition, ast.Negation) and isinstance(condition.item, ast.Equality):
             left, right = self.term(condition.item.left, env), self.term(condition.item.right, env)
             if left is not None and right is not None:
-                into.append(Condition(when, left, right, False, condition.span))
+                into.append(Requirement(when, left, right, False, condition.span))
         elif isinstance(condition, ast.Equality):
             left, right = self.term(condition.left, env), self.term(condition.right, env)
             if left is None or right is None:
@@ -292,128 +359,180 @@ class _Builder:
             for side, other in ((left, right), (right, left)):
                 if isinstance(side, Fluent) and isinstance(other, Const):
                     self.check_type(side, other.value, condition.span)
-            into.append(Condition(when, left, right, True, condition.span))
+            into.append(Requirement(when, left, right, True, condition.span))
+
+    def check_single_writes(self, label: str, effects: list[Effect]) -> None:
+        """One activity cannot give one attribute two values at one instant."""
+        seen: dict[tuple[Fluent, ast.When], Effect] = {}
+        for effect in effects:
+            first = seen.setdefault((effect.fluent, effect.when), effect)
+            if not same_value(first.value, effect.value):
+                self.problems.append(DomainIssue(
+                    effect.span, f"{label} sets {effect.fluent} to both "
+                    f"{format_value(first.value)} and {format_value(effect.value)} "
+                    f"{effect.when.value}", f"the first is at {first.span.file}:"
+                    f"{first.span.line}; an attribute has one value at a time"))
 
     # -------------------------------------------------------- bodies
 
     def call(self, body: ast.Call, env: dict[str, Value], guard: frozenset,
-             path: str) -> tuple[int, int] | None:
+             path: str) -> _Expansion:
         before = len(self.problems)
-        result = self._call(body, env, guard, path)
+        program = self.domain.programs[body.program]
+        values = [self.evaluate(argument, env) for argument in body.arguments]
+        result: _Part = None
+        if all(v is not None for v in values):
+            bound = dict(zip(program.parameters, values))
+            if isinstance(program.body, ast.Primitive):
+                result = self.primitive(program, body, values, bound, guard, path)
+            else:
+                result = yield (program.body, bound, guard, f"{path}/{body.program}")
         # A problem inside a program is reported where it is written, with the chain of calls
         # that led there, innermost first.
         where = f"called from {body.span.file}:{body.span.line}"
         for index in range(before, len(self.problems)):
             p = self.problems[index]
-            self.problems[index] = Problem(p.span, p.message, f"{p.hint}; {where}" if p.hint
-                                           else where)
+            self.problems[index] = DomainIssue(p.span, p.message, f"{p.hint}; {where}"
+                                               if p.hint else where)
         return result
 
-    def _call(self, body: ast.Call, env: dict[str, Value], guard: frozenset,
-              path: str) -> tuple[int, int] | None:
-        program = self.domain.programs[body.program]
-        values = [self.evaluate(argument, env) for argument in body.arguments]
-        if any(v is None for v in values):
-            return None
-        bound = dict(zip(program.parameters, values))
-        here = f"{path}/{body.program}"
-        if not isinstance(program.body, ast.Primitive):
-            return self.body(program.body, bound, guard, here)
+    def primitive(self, program: ast.ControlProgram, body: ast.Call, values: list[Value],
+                  bound: dict[str, Value], guard: frozenset, path: str) -> _Part:
         primitive = program.body
         duration = primitive.duration or ast.Duration()
         label = "(" + " ".join([program.name, *(format_value(v) for v in values)]) + ")"
         start = self.event(f"start {label}", guard)
         end = self.event(f"end {label}", guard)
-        conditions: list[Condition] = []
+        requirements: list[Requirement] = []
         effects: list[Effect] = []
         # Untimed requirements hold over the whole episode; untimed effects happen at its end.
-        self.ground(primitive.requires, bound, ast.When.OVER_ALL, False, conditions)
+        self.ground(primitive.requires, bound, ast.When.OVER_ALL, False, requirements)
         self.ground(primitive.effect, bound, ast.When.AT_END, True, effects)
-        lb = 0.0 if duration.lower is None else float(duration.lower)
-        ub = math.inf if duration.upper is None else float(duration.upper)
+        self.check_single_writes(label, effects)
+        lb = _bound(duration.lower, Fraction(0))
+        ub = _bound(duration.upper, math.inf)
         episode = Episode(len(self.episodes), program.name, tuple(values), start, end, lb, ub,
-                          duration.contingent, tuple(conditions), tuple(effects), body.span,
-                          program.span, here, guard)
+                          duration.contingent, tuple(requirements), tuple(effects), body.span,
+                          program.span, f"{path}/{body.program}", guard)
         self.episodes.append(episode)
         self.constrain(start, end, lb, ub, ConstraintKind.EPISODE,
                        duration.span if duration.span is not ast.NO_SPAN else program.span,
                        program.name, guard, episode.id)
         return start, end
 
+    def instant(self, span: ast.Span, text: str, guard: frozenset, path: str) -> _Part:
+        """An empty ``(sequence)`` or ``(parallel)``: two events at one instant."""
+        first = self.event(f"begin {path}", guard)
+        last = self.event(f"finish {path}", guard)
+        self.constrain(first, last, Fraction(0), Fraction(0), ConstraintKind.SEQUENCE, span, text,
+                       guard)
+        return first, last
+
     def body(self, body: ast.Body, env: dict[str, Value], guard: frozenset,
-             path: str) -> tuple[int, int] | None:
+             path: str) -> _Expansion:
         if isinstance(body, ast.Call):
-            return self.call(body, env, guard, path)
+            return (yield from self.call(body, env, guard, path))
+        zero = Fraction(0)
         if isinstance(body, ast.Sequence):
             slack = body.slack is not False
-            parts = [self.body(step, env, guard, path) for step in body.steps]
-            if any(p is None for p in parts) or not parts:
+            if not body.steps:
+                return self.instant(body.span, "the empty sequence", guard, path)
+            parts = []
+            for step in body.steps:
+                parts.append((yield (step, env, guard, path)))
+            if any(p is None for p in parts):
                 return None
             for (_, end), (start, _) in zip(parts, parts[1:]):
-                self.constrain(end, start, 0.0, None if slack else 0.0, ConstraintKind.SEQUENCE,
-                               body.span, "the sequence" + ("" if slack else " (no slack)"), guard)
+                self.constrain(end, start, zero, math.inf if slack else zero,
+                               ConstraintKind.SEQUENCE, body.span,
+                               "the sequence" + ("" if slack else " (no slack)"), guard)
             return parts[0][0], parts[-1][1]
         if isinstance(body, ast.Parallel):
-            slack = body.slack is not False
+            if not body.branches:
+                return self.instant(body.span, "the empty parallel", guard, path)
+            gap = math.inf if body.slack is not False else zero
             fork = self.event(f"fork {path}", guard)
             join = self.event(f"join {path}", guard)
             for branch in body.branches:
-                part = self.body(branch, env, guard, path)
+                part = yield (branch, env, guard, path)
                 if part is None:
                     return None
-                gap = None if slack else 0.0
-                self.constrain(fork, part[0], 0.0, gap, ConstraintKind.PARALLEL, body.span,
+                self.constrain(fork, part[0], zero, gap, ConstraintKind.PARALLEL, body.span,
                                "the parallel fork", guard)
-                self.constrain(part[1], join, 0.0, gap, ConstraintKind.PARALLEL, body.span,
+                self.constrain(part[1], join, zero, gap, ConstraintKind.PARALLEL, body.span,
                                "the parallel join", guard)
             return fork, join
         if isinstance(body, ast.Choose):
-            choice_id = len(self.choices)
-            decision = self.event(f"choose {path}", guard)
-            merge = self.event(f"merge {path}", guard)
-            alternatives = []
-            # Reserve the id so that nested choices number after this one.
-            self.choices.append(Choice(choice_id, decision, merge, (), body.span, guard))
-            for index, alternative in enumerate(body.alternatives):
-                inner = guard | {(choice_id, index)}
-                allowed = self.guard_holds(alternative.guard, env)
-                part = self.body(alternative.body, env, inner, f"{path}/choice{choice_id}.{index}")
-                if part is None:
-                    return None
-                self.constrain(decision, part[0], 0.0, 0.0, ConstraintKind.CHOICE, alternative.span,
-                               f"alternative {index + 1} of the choice", inner)
-                self.constrain(part[1], merge, 0.0, 0.0, ConstraintKind.CHOICE, alternative.span,
-                               f"alternative {index + 1} of the choice", inner)
-                alternatives.append(Alternative(index, float(alternative.reward or 0.0), allowed,
-                                                alternative.span))
-            self.choices[choice_id] = Choice(choice_id, decision, merge, tuple(alternatives),
-                                             body.span, guard)
-            # Whatever is chosen, the merge cannot precede the decision (durations are >= 0).
-            # Stated without a guard on the alternatives, it lets a conflict elsewhere hold for
-            # every alternative of this choice, so the planner can learn it without them.
-            self.constrain(decision, merge, 0.0, None, ConstraintKind.CHOICE, body.span,
-                           "the choice", guard)
-            return decision, merge
+            return (yield from self.choose(body, env, guard, path))
         if isinstance(body, ast.WithTemporalConstraint):
-            part = self.body(body.body, env, guard, path)
+            part = yield (body.body, env, guard, path)
             if part is None:
                 return None
             owner = path.rsplit("/", 1)[-1]
-            self.constrain(part[0], part[1], body.lower, body.upper, ConstraintKind.PROGRAM,
-                           body.span, owner, guard)
+            self.constrain(part[0], part[1], _bound(body.lower, zero), _bound(body.upper, math.inf),
+                           ConstraintKind.PROGRAM, body.span, owner, guard)
             return part
         if isinstance(body, ast.Delay):
             start = self.event(f"delay start {path}", guard)
             end = self.event(f"delay end {path}", guard)
-            self.constrain(start, end, body.duration.lower, body.duration.upper,
-                           ConstraintKind.DELAY, body.span, "the delay", guard)
+            self.constrain(start, end, _bound(body.duration.lower, zero),
+                           _bound(body.duration.upper, math.inf), ConstraintKind.DELAY,
+                           body.span, "the delay", guard)
             return start, end
         raise TypeError(f"not an RMPL body: {body!r}")
+
+    def choose(self, body: ast.Choose, env: dict[str, Value], guard: frozenset,
+               path: str) -> _Expansion:
+        zero = Fraction(0)
+        choice_id = len(self.choices)
+        decision = self.event(f"choose {path}", guard)
+        merge = self.event(f"merge {path}", guard)
+        alternatives = []
+        # Reserve the id so that nested choices number after this one.
+        self.choices.append(Choice(choice_id, decision, merge, (), body.span, guard))
+        for index, alternative in enumerate(body.alternatives):
+            inner = guard | {(choice_id, index)}
+            allowed = self.guard_holds(alternative.guard, env)
+            part = yield (alternative.body, env, inner, f"{path}/choice{choice_id}.{index}")
+            if part is None:
+                return None
+            self.constrain(decision, part[0], zero, zero, ConstraintKind.CHOICE, alternative.span,
+                           f"alternative {index + 1} of the choice", inner)
+            self.constrain(part[1], merge, zero, zero, ConstraintKind.CHOICE, alternative.span,
+                           f"alternative {index + 1} of the choice", inner)
+            alternatives.append(Alternative(index, _bound(alternative.reward, zero), allowed,
+                                            alternative.span))
+        self.choices[choice_id] = Choice(choice_id, decision, merge, tuple(alternatives),
+                                         body.span, guard)
+        # Whatever is chosen, the merge cannot precede the decision (durations are >= 0).
+        # Stated without a guard on the alternatives, it lets a conflict elsewhere hold for
+        # every alternative of this choice, so the planner can learn it without them.
+        self.constrain(decision, merge, zero, math.inf, ConstraintKind.CHOICE, body.span,
+                       "the choice", guard)
+        return decision, merge
+
+    def run(self, body: ast.Body, env: dict[str, Value], guard: frozenset, path: str,
+            call: ast.Call | None = None) -> _Part:
+        """Expand ``body`` (or ``call``) with an explicit stack of expansions, not recursion."""
+        first = self.call(call, env, guard, path) if call is not None else \
+            self.body(body, env, guard, path)
+        stack: list[_Expansion] = [first]
+        result: _Part = None
+        while stack:
+            try:
+                request = stack[-1].send(result)
+            except StopIteration as done:
+                stack.pop()
+                result = done.value
+                continue
+            stack.append(self.body(*request))
+            result = None
+        return result
 
     def guard_holds(self, condition: ast.Condition | None, env: dict[str, Value]) -> bool:
         if condition is None:
             return True
-        ground: list[Condition] = []
+        ground: list[Requirement] = []
         self.ground(condition, env, ast.When.AT_START, False, ground)
         for item in ground:
             values = []
@@ -428,54 +547,91 @@ class _Builder:
         return True
 
 
-def expand(domain: Domain, program: str = "main") -> TPN:
+def _apply_bounds(tpn: TPN, hook: Callable[[TPN, Episode], EpisodeBounds | None]) -> TPN:
+    """Intersect every primitive episode's duration with what ``hook`` says about it."""
+    episodes = list(tpn.episodes)
+    constraints = list(tpn.constraints)
+    by_episode = {c.episode: c for c in tpn.constraints if c.kind is ConstraintKind.EPISODE}
+    for episode in tpn.episodes:
+        bounds = hook(tpn, episode)
+        if bounds is None:
+            continue
+        constraint = by_episode[episode.id]
+        lb, ub = episode.lb, episode.ub
+        lower_reason = upper_reason = ""
+        lower = exact_seconds(bounds.lower)
+        if lower > lb:
+            lb, lower_reason = lower, bounds.reason
+        if bounds.upper is not None and exact_seconds(bounds.upper) < ub:
+            ub, upper_reason = exact_seconds(bounds.upper), bounds.reason
+        episodes[episode.id] = replace(episode, lb=lb, ub=ub)
+        constraints[constraint.id] = replace(constraint, lb=lb, ub=ub, lower_reason=lower_reason,
+                                             upper_reason=upper_reason)
+    return replace(tpn, episodes=tuple(episodes), constraints=tuple(constraints))
+
+
+def expand(domain: Domain, program: str = "main", *,
+           episode_bounds: Callable[[TPN, Episode], EpisodeBounds | None] | None = None) -> TPN:
     """Expand a control program of the domain into its temporal plan network.
 
     The program's parameters are bound to the objects of the same name (as ``main`` is written).
     Sequences chain their steps with ``[0, inf]`` (``(:slack t)`` or no option) or ``[0, 0]``
     (``(:slack nil)``); parallel branches hang between a fork and a join the same way; a choose
-    puts each alternative between a decision and a merge event, ``[0, 0]`` on either side.
-    Attribute arguments such as ``(location plant)`` are read in the initial state.
+    puts each alternative between a decision and a merge event, ``[0, 0]`` on either side; an
+    empty sequence or parallel is one instant. Attribute arguments such as ``(location plant)``
+    are read in the initial state. Every bound is exact (``Fraction`` seconds).
+
+    Parameters
+    ----------
+    domain
+        The checked domain (engine.domain.build_domain).
+    program
+        The control program to expand.
+    episode_bounds
+        Called once per primitive episode after the whole network is built (so it can look at
+        the constraints around the episode); the bounds it returns are intersected with the
+        domain's, and conflicts name its ``reason`` for each side it tightened.
 
     Raises
     ------
     DomainError
         Unknown program, parameters that are not objects, attributes an object lacks, values of
-        the wrong type, attributes without an initial value used as arguments.
+        the wrong type, attributes without an initial value used as arguments, an activity that
+        writes two values to one attribute at one instant.
 
     Examples
     --------
     >>> from grammar.parse import parse
     >>> from engine.domain import build_domain
     >>> d = build_domain([parse('''(define-control-program go () (declare (primitive)
-    ...   (duration (simple :lower-bound 1 :upper-bound 2))))
+    ...   (duration (simple :lower-bound 1 :upper-bound 2.5))))
     ... (define-control-program main () (sequence (go) (go)))''')])
     >>> tpn = expand(d)
-    >>> [(e.activity, e.lb, e.ub) for e in tpn.episodes], len(tpn.events)
-    ([('go', 1.0, 2.0), ('go', 1.0, 2.0)], 4)
+    >>> [(e.activity, str(e.lb), str(e.ub)) for e in tpn.episodes], len(tpn.events)
+    ([('go', '1', '5/2'), ('go', '1', '5/2')], 4)
     """
     if program not in domain.programs:
         known = ", ".join(sorted(domain.programs)) or "none"
-        raise DomainError([Problem(ast.Span("<command line>", 0, 0, 0, 0),
-                                   f"no control program named '{program}'",
-                                   f"defined programs: {known}")])
+        raise DomainError([DomainIssue(ast.Span("<command line>", 0, 0, 0, 0),
+                                       f"no control program named '{program}'",
+                                       f"defined programs: {known}")])
     definition = domain.programs[program]
     builder = _Builder(domain)
     env: dict[str, Value] = {}
     for parameter in definition.parameters:
         if parameter not in domain.objects:
-            builder.problems.append(Problem(definition.span, f"parameter '{parameter}' of "
-                                            f"'{program}' is not an object of the initial state",
-                                            "name an object defined by define-initial-state"))
+            builder.problems.append(DomainIssue(
+                definition.span, f"parameter '{parameter}' of '{program}' is not an object of "
+                "the initial state", "name an object defined by define-initial-state"))
         env[parameter] = Symbol(parameter)
     if builder.problems:
         raise DomainError(builder.problems)
-    call = ast.Call(program, tuple(ast.Variable(p) for p in definition.parameters),
-                    definition.span)
     if isinstance(definition.body, ast.Primitive):
-        part = builder.call(call, env, _ALWAYS, "")
+        call = ast.Call(program, tuple(ast.Variable(p) for p in definition.parameters),
+                        definition.span)
+        part = builder.run(definition.body, env, _ALWAYS, "", call)
     else:
-        part = builder.body(definition.body, env, _ALWAYS, program)
+        part = builder.run(definition.body, env, _ALWAYS, program)
     if builder.problems or part is None:
         raise DomainError(builder.problems)
     start, end = part
@@ -483,5 +639,6 @@ def expand(domain: Domain, program: str = "main") -> TPN:
                for obj in domain.objects.values()
                for slot in domain.classes[obj.class_name].slots.values()
                if slot.accessor is not None and slot.name in obj.values}
-    return TPN(program, definition.span, tuple(builder.events), tuple(builder.episodes),
-               tuple(builder.constraints), tuple(builder.choices), start, end, initial)
+    tpn = TPN(program, definition.span, tuple(builder.events), tuple(builder.episodes),
+              tuple(builder.constraints), tuple(builder.choices), start, end, initial)
+    return tpn if episode_bounds is None else _apply_bounds(tpn, episode_bounds)

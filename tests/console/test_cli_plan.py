@@ -23,8 +23,9 @@ def run(*argv: str) -> tuple[int, str]:
 def test_plan_prints_a_table_of_events_windows_and_activities():
     code, text = run("plan", OFFICE, STATE, MAIN)
     assert code == EXIT_OK
-    assert text.splitlines()[0] == "main: planned, 6 activities, 3 causal links, 0 threat orderings"
-    assert "e11    6         100     ends (water robot-1 plant-3)" in text
+    # Moves may take 0 s: each later move is ordered strictly after the watering before it.
+    assert text.splitlines()[0] == "main: planned, 6 activities, 3 causal links, 2 threat orderings"
+    assert "e11    6.002     100     ends (water robot-1 plant-3)" in text
 
 
 def test_plan_json_is_the_qsp(tmp_path):
@@ -59,19 +60,18 @@ def test_a_deadline_missed_only_once_serialised_leads_with_one_sentence(tmp_path
     assert code == EXIT_INFEASIBLE
     lines = text.splitlines()
     assert lines[:2] == ["main: infeasible",
-                         "serialised because they all use (location robot-1), the 3 waters and 3 "
-                         "moves need at least 6 s, but main allows at most 5 s between its start "
-                         "and end (short by 1 s)"]
-    assert lines[2].startswith("why: ") and lines[2].endswith("every way to satisfy it fails:")
-    assert lines[3].startswith("  option 1: ")
+                         "3 waters need (location robot-1) at 3 different values, one at a time: "
+                         "at least 6.002 s of work in a 5 s window (from 0 s to 5 s after the "
+                         "start; short by 1.002 s)"]
+    assert lines[2].startswith("why: ")
     assert lines[-1] == f"smallest single relaxation: raise the upper bound of main ({tight}:2) " \
-        "from 5 to 6"
+        "from 5 to 6.002"
     code, text = run("plan", OFFICE, STATE, str(tight), "--json")
     data = json.loads(text)
     assert code == EXIT_INFEASIBLE and data["status"] == "infeasible"
     assert data["explanation"] == lines[1]
     assert all({"source", "bound", "text"} <= set(item) for item in data["conflict"])
-    assert data["relaxation"] == {"source": f"{tight}:2", "bound": "<= 5", "old": 5, "new": 6,
+    assert data["relaxation"] == {"source": f"{tight}:2", "bound": "<= 5", "old": 5, "new": 6.002,
                                   "text": lines[-1].split(": ", 1)[1]}
     assert data["details"][0] == lines[2][len("why: "):]
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -11,9 +12,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine.domain import build_domain
-from engine.planner import INSTANT, _smallest_loosening, plan
+from engine.planner import INSTANT, plan
+from engine.relax import smallest_loosening
 from engine.qsp import PlanStatus
-from engine.tpn import expand
+from engine.tpn import ConstraintKind, expand
 from grammar.parse import parse, parse_file
 
 REPOSITORY = Path(__file__).resolve().parents[2]
@@ -27,6 +29,12 @@ STATE = """(define-initial-state s () (:objects
   (robot-1 (make-instance 'robot :id 1 :location 0))
   (robot-2 (make-instance 'robot :id 2 :location 5))))
 """
+
+
+def line_of(path: Path, text: str) -> int:
+    """The first line of ``path`` that contains ``text`` (1-based)."""
+    return next(number for number, line in enumerate(path.read_text().splitlines(), 1)
+                if text in line)
 
 
 def plan_text(main: str, extra: str = ""):
@@ -51,13 +59,17 @@ def test_thesis_mission_plans_with_the_right_windows():
     result = thesis()
     assert result.status is PlanStatus.OK
     qsp = result.qsp
-    # move [0, 3600], water [2, 5], slack between steps, main within [5, 100]: the three waters
-    # need 6 s, so each event may slip by 94 s at most, and the end lies in [6, 100].
-    assert windows(qsp) == [(0, 0), (0, 94), (0, 94), (2, 96), (2, 96), (2, 96), (2, 96),
-                            (4, 98), (4, 98), (4, 98), (4, 98), (6, 100)]
-    assert [(link.producer, link.consumer) for link in qsp.causal_links] == [
-        ("ep0", "ep1"), ("ep2", "ep3"), ("ep4", "ep5")]
-    assert not [c for c in qsp.constraints if c.kind == "threat"]
+    # move [0, 3600], water [2, 5], slack between steps, main within [5, 100]. A move may take
+    # 0 s, so the next move's write could fall on the last instant of a watering: it is ordered
+    # strictly after it (INSTANT, 1 ms). The three waters need 6.002 s; events slip by 93.998 s.
+    assert windows(qsp) == [(0, 0), (0, 93.998), (0, 93.998), (2, 95.998), (2, 95.999),
+                            (2.001, 95.999), (2.001, 95.999), (4.001, 97.999), (4.001, 98),
+                            (4.002, 98), (4.002, 98), (6.002, 100)]
+    assert [(link.producer_label, link.consumer) for link in qsp.causal_links] == [
+        ("ep0", 1), ("ep2", 3), ("ep4", 5)]
+    threats = [c for c in qsp.constraints if c.kind is ConstraintKind.THREAT]
+    assert [(c.source_event, c.target_event, c.lb) for c in threats] == [
+        (3, 5, INSTANT), (7, 9, INSTANT)]
     assert qsp.dispatchable is not None
 
 
@@ -72,11 +84,14 @@ def test_thesis_mission_with_a_deadline_too_short_explains_itself():
                                            "its start and end")
     sources = {item.source: item.bound for item in conflict.items}
     assert sources["listing-3.5.rmpl:2"] == "<= 5"
-    assert sources[f"{OFFICE}:83"] == ">= 2"
+    assert sources[f"{OFFICE}:{line_of(OFFICE, ':lower-bound 2 :upper-bound 5')}"] == ">= 2"
     relaxation = conflict.relaxation
-    assert (relaxation.source, relaxation.old, relaxation.new) == ("listing-3.5.rmpl:2", 5, 6)
-    relaxed = thesis(text.replace(":upper-bound 5", ":upper-bound 6"))
-    assert relaxed.status is PlanStatus.OK
+    # 6 s of watering and two moves ordered strictly after the waterings before them.
+    assert (relaxation.source, relaxation.old, relaxation.new) == (
+        "listing-3.5.rmpl:2", 5, Fraction("6.002"))
+    assert thesis(text.replace(":upper-bound 5", ":upper-bound 6.002")).status is PlanStatus.OK
+    assert thesis(text.replace(":upper-bound 5", ":upper-bound 6.001")).status is \
+        PlanStatus.INFEASIBLE
 
 
 def test_minimum_duration_that_cannot_fit_is_relaxed_at_its_source():
@@ -96,7 +111,7 @@ def test_parallel_sketch_is_serialised_by_threat_orderings():
     (move-and-water robot-1 plant-3)))""")
     assert result.status is PlanStatus.OK
     qsp = result.qsp
-    threats = [c for c in qsp.constraints if c.kind == "threat"]
+    threats = [c for c in qsp.constraints if c.kind is ConstraintKind.THREAT]
     assert threats
     check_location_semantics(qsp)
     # Serialised: the waters cannot overlap in any schedule, so the mission takes at least 6 s.
@@ -178,7 +193,8 @@ def test_requirement_nobody_produces_is_a_conflict_not_an_invention():
     result = plan_text("(define-control-program main (robot-1 plant-1) (water robot-1 plant-1))")
     assert result.status is PlanStatus.INFEASIBLE
     assert "never invents activities" in result.conflict.explanation
-    assert result.conflict.items[0].source == f"{OFFICE}:81"
+    assert result.conflict.items[0].source == \
+        f"{OFFICE}:{line_of(OFFICE, '(requires (over :all (= (location robot) (location plant))))')}"
 
 
 def test_initial_state_produces():
@@ -189,11 +205,12 @@ def test_initial_state_produces():
         parse("(define-control-program main (robot-1 plant-1)\n"
               "  (parallel (water robot-1 plant-1) (move robot-1 9)))", "m.rmpl")])))
     qsp = result.qsp
-    assert [(link.producer, link.consumer) for link in qsp.causal_links] == [("initial", "ep0")]
-    # The move away threatens the initial location: it is promoted after the watering
+    assert [(link.producer_label, link.consumer) for link in qsp.causal_links] == [
+        ("initial", 0)]
+    # The move away threatens the initial location: it is promoted after the watering, strictly
     # (events: e0 fork, e1 join, e2/e3 water, e4/e5 move).
-    (threat,) = [c for c in qsp.constraints if c.kind == "threat"]
-    assert (threat.source_event, threat.target_event, threat.lb) == ("e3", "e5", 0.0)
+    (threat,) = [c for c in qsp.constraints if c.kind is ConstraintKind.THREAT]
+    assert (threat.source_event, threat.target_event, threat.lb) == (3, 5, INSTANT)
 
 
 def test_equality_between_two_attributes_both_changed_by_the_plan():
@@ -203,7 +220,7 @@ def test_equality_between_two_attributes_both_changed_by_the_plan():
     result = plan_text("""(define-control-program main (robot-1 robot-2)
   (sequence (parallel (move robot-1 7) (move robot-2 7)) (meet robot-1 robot-2)))""", meet)
     assert result.status is PlanStatus.OK
-    assert sorted(link.producer for link in result.qsp.causal_links) == ["ep0", "ep1"]
+    assert sorted(link.producer for link in result.qsp.causal_links) == [0, 1]
     apart = plan_text("""(define-control-program main (robot-1 robot-2)
   (sequence (parallel (move robot-1 7) (move robot-2 8)) (meet robot-1 robot-2)))""", meet)
     assert apart.status is PlanStatus.INFEASIBLE
@@ -225,8 +242,8 @@ def test_demotion_keeps_writes_apart():
     (move robot-1 99)))""")
     qsp = result.qsp
     check_location_semantics(qsp)
-    gaps = [c.lb for c in qsp.constraints if c.kind == "threat"]
-    assert gaps and set(gaps) <= {0.0, INSTANT}
+    gaps = [c.lb for c in qsp.constraints if c.kind is ConstraintKind.THREAT]
+    assert gaps and set(gaps) == {INSTANT}
 
 
 def test_budget_exhaustion_is_gave_up_not_infeasible():
@@ -330,14 +347,15 @@ def test_threats_that_cannot_be_ordered_are_explained():
     assert conflict.explanation == (
         "serialised because they all use (location robot-1), the 2 waters and 2 moves do not fit "
         "their bounds; the smallest fix is to raise the upper bound of the parallel join "
-        "(main.rmpl:2) from 0 to 2")
+        "(main.rmpl:2) from 0 to 2.001")
     assert "every way to satisfy it fails" in conflict.details[0]
     options = " ".join(conflict.details[1:])
     assert "the parallel join allows at most 0 s" in options
     assert "the water needs at least 2 s" in options
-    # The join's [0, 0] holds both branch ends (2 s lets one water finish before the other).
+    # The join's [0, 0] holds both branch ends (2 s lets one water finish before the other, and
+    # the second move's write must come strictly after the first watering).
     assert (conflict.relaxation.source, conflict.relaxation.old, conflict.relaxation.new) == (
-        "main.rmpl:2", 0, 2)
+        "main.rmpl:2", 0, Fraction("2.001"))
     assert any(item.source == "main.rmpl:2" for item in conflict.items)
 
 
@@ -350,24 +368,23 @@ TIGHT = """(define-control-program main (robot-1 plant-1 plant-2 plant-3)
 
 
 def test_a_deadline_that_serialised_activities_miss_is_relaxed_by_the_planner():
-    # The STN of the sketch is consistent (the waters may overlap); only threat resolution, which
-    # serialises them, shows that 5 s is too short: 3 waters of 2 s, moves of 0 s.
+    # The STN of the sketch is consistent (the waters may overlap); the waters need the robot at
+    # three places, one at a time, so 5 s is too short: 3 waters of 2 s, moves of 0 s, and a
+    # write strictly between two waterings.
     result = plan_text(TIGHT.format(deadline=5))
     assert result.status is PlanStatus.INFEASIBLE
     conflict = result.conflict
     assert conflict.explanation == (
-        "serialised because they all use (location robot-1), the 3 waters and 3 moves need at "
-        "least 6 s, but main allows at most 5 s between its start and end (short by 1 s)")
+        "3 waters need (location robot-1) at 3 different values, one at a time: at least "
+        "6.002 s of work in a 5 s window (from 0 s to 5 s after the start; short by 1.002 s)")
     relaxation = conflict.relaxation
     assert (relaxation.source, relaxation.bound, relaxation.old, relaxation.new) == (
-        "main.rmpl:2", "<= 5", 5, 6)
-    assert relaxation.text == "raise the upper bound of main (main.rmpl:2) from 5 to 6"
-    assert conflict.details[0].endswith("every way to satisfy it fails:")
-    assert all(line.startswith("option ") for line in conflict.details[1:])
+        "main.rmpl:2", "<= 5", 5, Fraction("6.002"))
+    assert relaxation.text == "raise the upper bound of main (main.rmpl:2) from 5 to 6.002"
     assert result.learned[0] is conflict
     # The smallest: at the relaxed bound the mission plans, a millisecond less it does not.
-    assert plan_text(TIGHT.format(deadline=6)).status is PlanStatus.OK
-    assert plan_text(TIGHT.format(deadline=5.999)).status is PlanStatus.INFEASIBLE
+    assert plan_text(TIGHT.format(deadline=6.002)).status is PlanStatus.OK
+    assert plan_text(TIGHT.format(deadline=6.001)).status is PlanStatus.INFEASIBLE
 
 
 def test_relaxation_search_has_a_budget():
@@ -377,17 +394,20 @@ def test_relaxation_search_has_a_budget():
     assert result.status is PlanStatus.INFEASIBLE
     assert result.conflict.relaxation is None
     assert result.conflict.explanation.endswith(
-        "do not fit their bounds (the search for a relaxation ran out of attempts)")
+        "(the search for a relaxation ran out of attempts)")
 
 
-@given(st.integers(1, 10**8), st.floats(1e-4, 1e4))
-def test_loosening_search_finds_a_round_threshold_exactly(millis, guess):
-    threshold = millis / 1000
-    assert _smallest_loosening(lambda d: d >= threshold, guess, math.inf) == threshold
-    assert _smallest_loosening(lambda d: d >= threshold, guess, threshold / 2) is None
+@given(st.integers(1, 10**12), st.integers(1, 10**9), st.one_of(st.none(), st.integers(1, 10**13)))
+def test_loosening_search_finds_the_least_tick_exactly(threshold, guess, limit):
+    probes = []
 
+    def feasible(delta):
+        probes.append(delta)
+        return delta >= threshold
 
-@given(st.floats(1e-3, 1e6), st.floats(1e-4, 1e4))
-def test_loosening_search_lands_within_a_millisecond_above_any_threshold(threshold, guess):
-    found = _smallest_loosening(lambda d: d >= threshold, guess, math.inf)
-    assert threshold <= found <= threshold + INSTANT * (1 + 1e-9 * threshold)
+    found = smallest_loosening(feasible, guess, limit)
+    if limit is not None and limit < threshold:
+        assert found is None
+    else:
+        assert found == threshold
+    assert 0 not in probes and (limit is None or max(probes) <= limit)

@@ -16,6 +16,12 @@ OFFICE = REPOSITORY / "engine" / "worlds" / "office" / "domain.rmpl"
 THESIS = REPOSITORY / "tests" / "fixtures" / "thesis" / "corrected"
 
 
+def line_of(path: Path, text: str) -> int:
+    """The first line of ``path`` that contains ``text`` (1-based)."""
+    return next(number for number, line in enumerate(path.read_text().splitlines(), 1)
+                if text in line)
+
+
 def thesis(upper: int = 100):
     text = (THESIS / "listing-3.5.rmpl").read_text().replace(":upper-bound 100",
                                                                f":upper-bound {upper}")
@@ -31,7 +37,8 @@ def test_plan_json_has_the_documented_keys():
     assert {"id", "activity", "args", "start", "end", "lb", "ub", "contingent", "source"} <= \
         set(episode)
     assert episode["activity"] == "move" and episode["args"] == ["robot-1", 8070450532247991688]
-    assert episode["source"].endswith("domain.rmpl:105") and episode["contingent"] is False
+    assert episode["source"] == f"{OFFICE}:{line_of(OFFICE, '(move robot (location plant))')}"
+    assert episode["contingent"] is False
     kinds = {c["kind"] for c in data["constraints"]}
     assert {"program", "episode", "sequence", "causal-link"} <= kinds
     slack = next(c for c in data["constraints"] if c["kind"] == "sequence")
@@ -43,6 +50,7 @@ def test_plan_json_has_the_documented_keys():
         "condition": "(over :all (= (location robot-1) (location plant-1)))"}
     assert data["choices"] == []
     assert data["dispatchable"]["edges"]
+    assert "NaN" not in json.dumps(data) and "Infinity" not in json.dumps(data)
 
 
 def test_infeasible_json_has_conflict_and_relaxation():
@@ -51,7 +59,8 @@ def test_infeasible_json_has_conflict_and_relaxation():
     data = json.loads(json.dumps(result.to_json()))
     assert data["status"] == "infeasible"
     assert {"source", "bound", "text"} <= set(data["conflict"][0])
-    assert data["relaxation"]["new"] == 6 and data["relaxation"]["source"] == "main.rmpl:2"
+    # 6 s of watering, and each later move's write strictly after the watering before it.
+    assert data["relaxation"]["new"] == 6.002 and data["relaxation"]["source"] == "main.rmpl:2"
     assert "6 s" in data["explanation"]
 
 

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine.stn import (INF, STN, Contingent, Requirement, dynamically_controllable,
+from engine.stn import (INF, STN, ContingentLink, RequirementLink, dynamically_controllable,
                         floyd_warshall, minimal_dispatchable, strongly_controllable)
 
 edges_strategy = st.integers(2, 7).flatmap(lambda n: st.tuples(
@@ -270,8 +270,8 @@ def test_strong_implies_dynamic_implies_consistent(case):
         if end in used or end <= start:
             continue
         used.add(end)
-        contingents.append(Contingent(start, end, lb, lb + extra, f"c{i}"))
-    requirements = [Requirement(a, b, min(lo, hi), max(lo, hi), f"r{i}")
+        contingents.append(ContingentLink(start, end, lb, lb + extra, f"c{i}"))
+    requirements = [RequirementLink(a, b, min(lo, hi), max(lo, hi), f"r{i}")
                     for i, (a, b, lo, hi) in enumerate(raw_requirements) if a != b]
     plain = STN(n)
     for r in requirements:
@@ -285,20 +285,20 @@ def test_strong_implies_dynamic_implies_consistent(case):
 
 
 def test_controllability_reasons_name_the_links():
-    contingents = [Contingent(0, 1, 1, 10, "drive")]
-    strong = strongly_controllable(3, [Requirement(1, 2, 0, 2, "unload soon after")], contingents)
+    contingents = [ContingentLink(0, 1, 1, 10, "drive")]
+    strong = strongly_controllable(3, [RequirementLink(1, 2, 0, 2, "unload soon after")], contingents)
     assert not strong.controllable and "unload soon after" in strong.reason
     dynamic = dynamically_controllable(
-        3, [Requirement(0, 2, 0, 5, "finish by 5"), Requirement(1, 2, 0, 1, "right after")],
+        3, [RequirementLink(0, 2, 0, 5, "finish by 5"), RequirementLink(1, 2, 0, 1, "right after")],
         contingents)
     assert not dynamic.controllable and "drive" in dynamic.reason
 
 
 def test_contingent_links_are_validated():
     with pytest.raises(ValueError, match="lb <= ub"):
-        strongly_controllable(2, [], [Contingent(0, 1, 5, 2, "bad")])
+        strongly_controllable(2, [], [ContingentLink(0, 1, 5, 2, "bad")])
     with pytest.raises(ValueError, match="same event"):
-        dynamically_controllable(3, [], [Contingent(0, 2, 1, 2), Contingent(1, 2, 1, 2)])
+        dynamically_controllable(3, [], [ContingentLink(0, 2, 1, 2), ContingentLink(1, 2, 1, 2)])
 
 
 @settings(max_examples=80, deadline=None)
@@ -313,8 +313,8 @@ def test_strong_controllability_matches_the_vertex_oracle(case):
         if end in used or end <= 0:
             continue
         used.add(end)
-        contingents.append(Contingent(0, end, lb, lb + extra, f"c{i}"))
-    requirements = [Requirement(a, b, min(lo, hi), max(lo, hi), f"r{i}")
+        contingents.append(ContingentLink(0, end, lb, lb + extra, f"c{i}"))
+    requirements = [RequirementLink(a, b, min(lo, hi), max(lo, hi), f"r{i}")
                     for i, (a, b, lo, hi) in enumerate(raw_requirements) if a != b]
     by_end = {c.end: c for c in contingents}
     oracle_stn = STN(n)
@@ -335,12 +335,12 @@ def test_strong_controllability_matches_the_vertex_oracle(case):
 def test_dynamic_controllability_needs_waits():
     # C = A + [2, 5] is observed; B must come at most 2 before C, not after it, and by 4: wait
     # until 3 for C, then go (at C if it came): dynamically but not strongly controllable.
-    contingent = [Contingent(0, 1, 2, 5, "c")]
-    waits = [Requirement(2, 1, 0, 2, "near"), Requirement(0, 2, 0, 4, "soon")]
+    contingent = [ContingentLink(0, 1, 2, 5, "c")]
+    waits = [RequirementLink(2, 1, 0, 2, "near"), RequirementLink(0, 2, 0, 4, "soon")]
     assert dynamically_controllable(3, waits, contingent).controllable
     assert not strongly_controllable(3, waits, contingent).controllable
     # At most 1 before C and by 3: if C comes at 5, B at 3 is too early and any later too late.
-    tighter = [Requirement(2, 1, 0, 1, "near"), Requirement(0, 2, 0, 3, "soon")]
+    tighter = [RequirementLink(2, 1, 0, 1, "near"), RequirementLink(0, 2, 0, 3, "soon")]
     verdict = dynamically_controllable(3, tighter, contingent)
     assert not verdict.controllable and "c" in verdict.labels
 

@@ -41,7 +41,7 @@ def test_thesis_mission_expands_with_bound_arguments_and_spans():
     assert move.effects[0].fluent == Fluent("location", "robot-1")
     assert move.effects[0].value == 8070450532247991688 and move.effects[0].when is ast.When.AT_END
     assert (move.lb, move.ub, move.contingent) == (0.0, 3600.0, False)
-    condition = water.conditions[0]
+    condition = water.requirements[0]
     assert condition.when is ast.When.OVER_ALL
     assert (condition.left, condition.right) == (Fluent("location", "robot-1"),
                                                 Fluent("location", "plant-1"))
@@ -101,7 +101,7 @@ def test_negated_requirements_ground():
     tpn = tpn_of("""(define-control-program check (plant) (declare (primitive)
   (requires (at :start (not (= (watered plant) t))))))
 (define-control-program main (plant-1) (check plant-1))""")
-    (condition,) = tpn.episodes[0].conditions
+    (condition,) = tpn.episodes[0].requirements
     assert not condition.positive and condition.right == Const(True)
     assert condition.when is ast.When.AT_START
 

@@ -1,0 +1,514 @@
+"""Support and threats for one choice assignment: causal links, threat orderings, exact time.
+
+Owns the exact timebase (integer ticks), the typed labels the planner puts on STN edges, and the
+search that links every requirement of a candidate to a producer and orders every threat (the
+semantics of docs/rmpl.md, "What a plan means"). Explanations are engine.explain's; the choice
+search and relaxations are engine.planner's and engine.relax's. It never prints.
+"""
+
+from __future__ import annotations
+
+import enum
+import itertools
+import math
+from collections.abc import Hashable
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+from grammar import ast
+
+from engine import stn as stnlib
+from engine.domain import Value, format_value, same_value
+from engine.tpn import TPN, Const, Constraint, ConstraintKind, Episode, Fluent, Requirement
+
+__all__ = [
+    "INSTANT",
+    "Timebase",
+    "Side",
+    "BoundLabel",
+    "Ordering",
+    "Label",
+    "Link",
+    "Task",
+    "FailureKind",
+    "Failure",
+    "GaveUp",
+    "Candidate",
+]
+
+INSTANT = Fraction(1, 1000)
+"""The least time between two events that must be strictly ordered (s): two writes of different
+values to one attribute, or a write and a requirement it would break at that instant."""
+
+
+@dataclass(frozen=True, slots=True)
+class Timebase:
+    """Exact time for one network: ``per_second`` ticks make a second, every bound an integer.
+
+    ``per_second`` is the least common multiple of 1000 (so that INSTANT is one or more ticks)
+    and the denominators of every finite bound (all decimals: a power of ten for most sketches).
+    """
+
+    per_second: int
+
+    @staticmethod
+    def of(tpn: TPN) -> Timebase:
+        scale = INSTANT.denominator
+        for c in tpn.constraints:
+            for bound in (c.lb, c.ub):
+                if isinstance(bound, Fraction):
+                    scale = math.lcm(scale, bound.denominator)
+        return Timebase(scale)
+
+    @property
+    def instant(self) -> int:
+        return int(INSTANT * self.per_second)
+
+    def ticks(self, seconds: Fraction | float) -> int | float:
+        """Seconds as ticks; an open bound (infinity) stays infinite."""
+        if isinstance(seconds, float):
+            return seconds
+        return int(seconds * self.per_second)
+
+    def seconds(self, ticks: int | float) -> Fraction | float:
+        return ticks if isinstance(ticks, float) else Fraction(ticks, self.per_second)
+
+
+class Side(enum.Enum):
+    """Which bound of a constraint an STN edge carries."""
+
+    LOWER = "lb"
+    UPPER = "ub"
+
+
+@dataclass(frozen=True, slots=True)
+class BoundLabel:
+    """The STN edge of one bound of a TPN constraint (``constraint`` is its id)."""
+
+    constraint: int
+    side: Side
+
+
+@dataclass(frozen=True, slots=True)
+class Ordering:
+    """An ordering the planner adds, ``t_end - t_start >= gap`` (ticks), with its reason."""
+
+    start: int
+    end: int
+    gap: int
+    kind: ConstraintKind
+    text: str
+    span: ast.Span
+
+
+Label = BoundLabel | Ordering
+
+
+@dataclass(frozen=True, slots=True)
+class Link:
+    """``producer_event`` (of episode ``producer``, None for the initial state) gives ``fluent``
+    the ``value`` that ``consumer`` needs from ``begin`` to ``finish``; ``forbidden`` is set for a
+    negated requirement, which only a write of that value breaks."""
+
+    fluent: Fluent
+    producer: int | None
+    producer_event: int
+    value: Value
+    consumer: Episode
+    begin: int
+    finish: int
+    requirement: Requirement
+    forbidden: Value | None = None
+
+    def broken_by(self, value: Value) -> bool:
+        if self.forbidden is not None:
+            return same_value(value, self.forbidden)
+        return not same_value(value, self.value)
+
+
+@dataclass(slots=True)
+class Task:
+    """A decision: each option is a tuple of orderings to add, with the links it makes.
+
+    ``fluent`` is the attribute the decision is about; ``episodes`` are those whose presence made
+    the decision (their guards belong to any conflict learned from it).
+    """
+
+    text: str
+    span: ast.Span
+    fluent: Fluent
+    episodes: tuple[Episode, ...]
+    options: list[tuple[Ordering, ...]] = field(default_factory=list)
+    links: list[tuple[Link, ...]] = field(default_factory=list)
+
+
+class FailureKind(enum.Enum):
+    """What made a candidate fail; engine.explain turns each into a Conflict."""
+
+    TEMPORAL = "temporal"          # the candidate's own network has a negative cycle
+    NO_VALUE = "no value"          # a requirement reads an attribute that never has a value
+    NEVER_HOLDS = "never holds"    # a requirement over attributes nobody writes is false
+    OVERLOAD = "overload"          # requirements of one attribute cannot fit their window
+    SEARCH = "search"              # a decision none of whose options fits
+
+
+class Failure(Exception):
+    """A candidate that cannot be completed and the facts that show it.
+
+    ``cycle``: the labels of a negative cycle (TEMPORAL). ``episode``/``requirement``: the
+    requirement that cannot hold. ``task``/``cycles``: the decision whose every option failed,
+    with the cycle each closed; ``involved`` every decision the search made on the way (SEARCH).
+    ``overload``: the requirements that do not fit (OVERLOAD).
+    """
+
+    def __init__(self, kind: FailureKind, *, cycle: tuple[Label, ...] = (),
+                 episode: Episode | None = None, requirement: Requirement | None = None,
+                 task: Task | None = None, cycles: tuple[tuple[Label, ...], ...] = (),
+                 involved: tuple[Task, ...] = (), overload=None) -> None:
+        super().__init__(kind.value)
+        self.kind = kind
+        self.cycle = cycle
+        self.episode = episode
+        self.requirement = requirement
+        self.task = task
+        self.cycles = cycles
+        self.involved = involved
+        self.overload = overload
+
+
+class GaveUp(Exception):
+    """A budget ran out before the candidate was decided; ``limit`` says which."""
+
+    def __init__(self, attempts: int, limit: str) -> None:
+        super().__init__(limit)
+        self.attempts = attempts
+        self.limit = limit
+
+
+@dataclass(frozen=True, slots=True)
+class _Write:
+    episode: Episode
+    event: int
+    value: Value
+
+
+class Candidate:
+    """One complete choice assignment being planned, in integer ticks."""
+
+    def __init__(self, tpn: TPN, assignment: frozenset[tuple[int, int]], timebase: Timebase,
+                 max_attempts: int) -> None:
+        self.tpn = tpn
+        self.assignment = assignment
+        self.timebase = timebase
+        self.instant = timebase.instant
+        self.episodes = [e for e in tpn.episodes if e.guard <= assignment]
+        self.constraints = [c for c in tpn.constraints if c.guard <= assignment]
+        self.active_events = sorted({c.start for c in self.constraints}
+                                    | {c.end for c in self.constraints} | {tpn.start, tpn.end})
+        self.added: list[Ordering] = []
+        self.links: list[Link] = []
+        self.max_attempts = max_attempts
+        self.attempts = 0
+        self.writers: dict[Fluent, list[_Write]] = {}
+        for episode in self.episodes:
+            for effect in episode.effects:
+                event = episode.start if effect.when is ast.When.AT_START else episode.end
+                self.writers.setdefault(effect.fluent, []).append(
+                    _Write(episode, event, effect.value))
+        self.stn = stnlib.STN(len(tpn.events))
+        for c in self.constraints:
+            self.add_constraint(self.stn, c)
+        self._texts: dict[int, str] = {}
+
+    def add_constraint(self, stn: stnlib.STN, c: Constraint, lb: Fraction | None = None,
+                       ub: Fraction | float | None = None) -> None:
+        """``c`` (or ``c`` with other bounds) as two labelled STN edges in ticks."""
+        ticks = self.timebase.ticks
+        stn.add(c.end, c.start, ticks(c.ub if ub is None else ub), BoundLabel(c.id, Side.UPPER))
+        stn.add(c.start, c.end, -ticks(c.lb if lb is None else lb), BoundLabel(c.id, Side.LOWER))
+
+    def text(self, episode: Episode) -> str:
+        """``episode.text``, formatted once: threat texts repeat it quadratically often."""
+        text = self._texts.get(episode.id)
+        if text is None:
+            text = self._texts[episode.id] = episode.text
+        return text
+
+    # -------------------------------------------------------- precedence
+
+    def precedence(self, orderings: list[Ordering] = ()) -> tuple[list[int], list[int]]:
+        """Bitsets from the program (and ``orderings``): bit b of ``after[a]`` says ``t_a <= t_b``
+        always; of ``strictly[a]``, ``t_b >= t_a + INSTANT`` (through an edge at least that long).
+        """
+        n = len(self.tpn.events)
+        ticks = self.timebase.ticks
+        successors: list[list[tuple[int, bool]]] = [[] for _ in range(n)]
+        for c in self.constraints:
+            lb, ub = ticks(c.lb), ticks(c.ub)
+            if lb >= 0:
+                successors[c.start].append((c.end, lb >= self.instant))
+            if ub <= 0:
+                successors[c.end].append((c.start, -ub >= self.instant))
+        for o in orderings:
+            successors[o.start].append((o.end, o.gap >= self.instant))
+        after = [0] * n
+        strictly = [0] * n
+        state = [0] * n
+        for root in range(n):
+            if state[root]:
+                continue
+            stack = [(root, iter(successors[root]))]
+            state[root] = 1
+            while stack:
+                node, children = stack[-1]
+                child = next(children, None)
+                if child is None:
+                    stack.pop()
+                    bits, strict = 1 << node, 0
+                    for s, long in successors[node]:
+                        bits |= after[s]
+                        strict |= after[s] if long else strictly[s]
+                    after[node], strictly[node] = bits, strict
+                    state[node] = 2
+                elif state[child[0]] == 0:
+                    state[child[0]] = 1
+                    stack.append((child[0], iter(successors[child[0]])))
+                # state 1: a zero-length cycle (rigid [0, 0]); its members share bits later.
+        return after, strictly
+
+    # -------------------------------------------------------- requirements
+
+    def resolve(self, term) -> Fluent | Const | None:
+        """A fluent nobody writes is its initial value (None: it has none)."""
+        if isinstance(term, Fluent) and term not in self.writers:
+            value = self.tpn.initial.get(term)
+            return None if value is None else Const(value)
+        return term
+
+    def support_task(self, episode: Episode, requirement: Requirement, begin: int, finish: int,
+                     left: Fluent | Const, right: Fluent | Const) -> Task:
+        """Every way to support ``requirement``: one producer per fluent it reads."""
+        def producers(fluent: Fluent) -> list[tuple[int | None, int, Value]]:
+            found = [(w.episode.id, w.event, w.value) for w in self.writers.get(fluent, ())]
+            # The nearest earlier activity is the likeliest producer: try it first.
+            found.sort(key=lambda p: (p[0] > episode.id, abs(p[0] - episode.id)))
+            if fluent in self.tpn.initial:
+                found.append((None, self.tpn.start, self.tpn.initial[fluent]))
+            return found
+
+        text = f"{self.text(episode)} requires {requirement}"
+        fluent_side = left if isinstance(left, Fluent) else right
+        task = Task(text, requirement.span, fluent_side, (episode,))
+        if isinstance(left, Fluent) and isinstance(right, Fluent):
+            pairs = [((left, p), (right, q))
+                     for p, q in itertools.product(producers(left), producers(right))
+                     if same_value(p[2], q[2]) == requirement.positive]
+            supports = [(pair, None) for pair in pairs]
+        else:
+            const = right if isinstance(left, Fluent) else left
+            supports = [(((fluent_side, p),), None if requirement.positive else const.value)
+                        for p in producers(fluent_side)
+                        if same_value(p[2], const.value) == requirement.positive]
+        for support, forbidden in supports:
+            orderings, links = [], []
+            for fluent, (producer, event, value) in support:
+                own = producer == episode.id
+                if own and event == begin:
+                    break  # an activity's own write at an instant is not there for its check
+                # Added even when the program already implies it: the QSP lists every link.
+                orderings.append(Ordering(event, begin, self.instant if own else 0,
+                                          ConstraintKind.CAUSAL_LINK, f"causal link for {text}",
+                                          requirement.span))
+                links.append(Link(fluent, producer, event, value, episode, begin, finish,
+                                  requirement, forbidden))
+            else:
+                task.options.append(tuple(orderings))
+                task.links.append(tuple(links))
+        return task
+
+    def requirements(self) -> list[Task]:
+        """The support tasks; a requirement that can never hold fails the candidate at once."""
+        tasks = []
+        for episode in self.episodes:
+            for requirement in episode.requirements:
+                begin = episode.end if requirement.when is ast.When.AT_END else episode.start
+                finish = episode.start if requirement.when is ast.When.AT_START else episode.end
+                left, right = self.resolve(requirement.left), self.resolve(requirement.right)
+                if left is None or right is None:
+                    raise Failure(FailureKind.NO_VALUE, episode=episode, requirement=requirement)
+                if isinstance(left, Const) and isinstance(right, Const):
+                    if same_value(left.value, right.value) != requirement.positive:
+                        raise Failure(FailureKind.NEVER_HOLDS, episode=episode,
+                                      requirement=requirement)
+                    continue
+                tasks.append(self.support_task(episode, requirement, begin, finish, left, right))
+        return tasks
+
+    # -------------------------------------------------------- threats
+
+    def threat_tasks(self, links: tuple[Link, ...], after: list[int],
+                     strictly: list[int]) -> list[Task]:
+        """A task for every write that could break one of ``links``."""
+        tasks = []
+        instant = self.instant
+        for link in links:
+            relies = (f"while {self.text(link.consumer)} relies on "
+                      f"{format_value(link.value)}")
+            for write in self.writers.get(link.fluent, ()):
+                if write.episode.id == link.producer and write.event == link.producer_event:
+                    continue
+                if not link.broken_by(write.value):
+                    continue
+                own = write.episode.id == link.consumer.id
+                # After the check (an own write at the last instant of its check is not seen).
+                if own and (write.event == link.finish or (after[link.finish] >> write.event) & 1):
+                    continue
+                if not own and (strictly[link.finish] >> write.event) & 1:
+                    continue
+                # ... or before the producer, strictly.
+                if link.producer is not None and (strictly[write.event] >> link.producer_event) & 1:
+                    continue
+                text = f"{self.text(write.episode)} sets {link.fluent} = " \
+                       f"{format_value(write.value)} {relies}"
+                span = link.requirement.span
+                options = [(Ordering(link.finish, write.event, 0 if own else instant,
+                                     ConstraintKind.THREAT, text, span),)]
+                if link.producer is not None:
+                    options.append((Ordering(write.event, link.producer_event, instant,
+                                             ConstraintKind.THREAT, text, span),))
+                tasks.append(Task(text, span, link.fluent, (write.episode, link.consumer),
+                                  options))
+        return tasks
+
+    def mutex_tasks(self) -> list[Task]:
+        """Writes of different values to one attribute that could still share an instant."""
+        after, strictly = self.precedence(self.added)
+        tasks = []
+        instant = self.instant
+        for fluent, writes in self.writers.items():
+            for a, b in itertools.combinations(writes, 2):
+                if a.episode.id == b.episode.id or same_value(a.value, b.value):
+                    continue
+                if (strictly[a.event] >> b.event) & 1 or (strictly[b.event] >> a.event) & 1:
+                    continue
+                text = (f"{self.text(a.episode)} and {self.text(b.episode)} set {fluent} to "
+                        f"{format_value(a.value)} and {format_value(b.value)}")
+                span = a.episode.span
+                tasks.append(Task(text, span, fluent, (a.episode, b.episode), [
+                    (Ordering(a.event, b.event, instant, ConstraintKind.THREAT, text, span),),
+                    (Ordering(b.event, a.event, instant, ConstraintKind.THREAT, text, span),)]))
+        return tasks
+
+    # -------------------------------------------------------- the search
+
+    def check_network(self) -> None:
+        """Raise Failure when the candidate's own network is inconsistent."""
+        cycle = self.stn.negative_cycle()
+        if cycle is not None:
+            raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
+
+    def support(self, tasks: list[Task]) -> None:
+        """Link every requirement of ``tasks`` and order every threat, or raise Failure."""
+        # A requirement none of whose supports fits the candidate's own network fails whatever
+        # else is decided: found before any search, it names only what it involves.
+        for task in tasks:
+            cycles = []
+            for option in task.options:
+                mark = (self.stn.mark(), len(self.added), len(self.links))
+                cycle = self.apply(option)
+                self._undo(mark)
+                if cycle is None:
+                    break
+                cycles.append(tuple(cycle))
+            else:
+                raise Failure(FailureKind.SEARCH, task=task, cycles=tuple(cycles),
+                              involved=(task,))
+        after, strictly = self.precedence()
+        self.search(tasks, after, strictly)
+
+    def apply(self, orderings: tuple[Ordering, ...]) -> list[Hashable] | None:
+        for o in orderings:
+            self.added.append(o)
+            # end - start >= gap, i.e. start - end <= -gap.
+            cycle = self.stn.try_add(o.start, o.end, -o.gap, o)
+            if cycle is not None:
+                return cycle
+        return None
+
+    def _meets(self, option: tuple[Ordering, ...]) -> bool:
+        meets = self.stn.schedule_meets
+        return all(meets(o.start, o.end, -o.gap) for o in option)
+
+    def _undo(self, mark) -> None:
+        stn_mark, added, links = mark
+        self.stn.undo(stn_mark)
+        del self.added[added:]
+        del self.links[links:]
+
+    def search(self, tasks: list[Task], after: list[int], strictly: list[int]) -> None:
+        """Chronological backtracking over an agenda that grows as links create threat tasks;
+        once everything is supported, writes that could still coincide are ordered too."""
+        agenda: list[Task] = []
+        # A trail entry: where the agenda stood (position, requirements taken, length), the
+        # marks of the STN, added and links, and the option taken.
+        trail: list[tuple[tuple[int, int, int], tuple, int]] = []
+        position = requirement = option = 0
+        mutex_from: int | None = None  # where the agenda's write-apart tasks begin
+        deepest: tuple[int, tuple, Task] | None = None
+        tried: list[tuple[Label, ...]] = []
+        while True:
+            base = (position, requirement, len(agenda))
+            if position == len(agenda):
+                if requirement < len(tasks):
+                    agenda.append(tasks[requirement])
+                    requirement += 1
+                elif mutex_from is not None:
+                    return
+                else:
+                    mutex_from = len(agenda)
+                    agenda.extend(self.mutex_tasks())
+                    continue
+            task = agenda[position]
+            if option == 0:
+                tried = []
+                if len(task.options) == 2 and not task.links and \
+                        self._meets(task.options[1]) and not self._meets(task.options[0]):
+                    # Try first the ordering the current schedule already meets: it costs
+                    # nothing, where the other would move events (and may fail after a long
+                    # repair).
+                    task.options.reverse()
+            placed = False
+            while option < len(task.options):
+                self.attempts += 1
+                if self.attempts > self.max_attempts:
+                    raise GaveUp(self.attempts, f"{self.max_attempts} orderings tried for one "
+                                 "choice assignment (max_attempts)")
+                mark = (self.stn.mark(), len(self.added), len(self.links))
+                cycle = self.apply(task.options[option])
+                if cycle is None:
+                    trail.append((base, mark, option))
+                    if task.links:
+                        new_links = task.links[option]
+                        self.links.extend(new_links)
+                        agenda.extend(self.threat_tasks(new_links, after, strictly))
+                    position += 1
+                    option = 0
+                    placed = True
+                    break
+                tried.append(tuple(cycle))
+                self._undo(mark)
+                option += 1
+            if placed:
+                continue
+            if deepest is None or len(trail) >= deepest[0]:
+                deepest = (len(trail), tuple(tried), task)
+            if not trail:
+                raise Failure(FailureKind.SEARCH, task=deepest[2], cycles=deepest[1],
+                              involved=tuple(agenda))
+            (position, requirement, size), mark, last = trail.pop()
+            self._undo(mark)
+            del agenda[size:]
+            if mutex_from is not None and size <= mutex_from:
+                mutex_from = None
+            option = last + 1
+            tried = []  # the task backed into: its earlier options failed deeper, not here
