@@ -493,7 +493,8 @@ def _check_number(value: int | float | None, span: ast.Span, what: str,
         return True
     if isinstance(value, float) and not math.isfinite(value) or \
             isinstance(value, int) and abs(value) > sys.float_info.max:
-        text = f"{value:.3g}" if isinstance(value, int) else str(value)
+        text = f"an integer of {len(str(abs(value)))} digits" if isinstance(value, int) else \
+            str(value)
         check.add(span, f"{what} is {text}, not a finite number",
                   f"write a number of magnitude below {sys.float_info.max:.3g}")
         return False

@@ -15,6 +15,8 @@ import math
 from dataclasses import dataclass, replace
 from fractions import Fraction
 
+import numpy as np
+
 from engine import stn as stnlib
 from engine.explain import SourceBound, analyse, conflict_of
 from engine.qsp import (QSP, CausalLink, ChosenBranch, Conflict, ConflictItem, EventWindow,
@@ -288,7 +290,7 @@ def build_qsp(candidate: Candidate, reward: Fraction) -> QSP:
                    for c, a in sorted(candidate.assignment))
     dispatchable = None
     if len(active) <= _DISPATCHABLE_UP_TO:
-        dispatchable = stnlib.minimal_dispatchable(_seconds_stn(candidate, active))
+        dispatchable = _dispatchable(candidate, active)
     strong, dynamic = _controllability(candidate, active)
     return QSP(tpn.program, tpn.start, tpn.end, events, episodes, tuple(constraints), links,
                chosen, reward, dispatchable, strong, dynamic)
@@ -315,13 +317,16 @@ def _controllability(candidate: Candidate, active: set[int]) -> tuple[bool | Non
     return strong, dynamic
 
 
-def _seconds_stn(candidate: Candidate, active: set[int]) -> stnlib.STN:
-    """The active part of the candidate's network, in float seconds (for the dispatchable form
-    that the QSP prints)."""
+def _dispatchable(candidate: Candidate, active: set[int]) -> stnlib.DispatchableNetwork:
+    """The minimal dispatchable network of the active events, computed exactly in ticks and
+    given in seconds (as the QSP prints it)."""
     order = sorted(active)
     index = {event: i for i, event in enumerate(order)}
     compact = stnlib.STN(len(order))
-    per_second = candidate.timebase.per_second
     for edge in candidate.stn.edges:
-        compact.add(index[edge.x], index[edge.y], edge.weight / per_second)
-    return compact
+        compact.add(index[edge.x], index[edge.y], edge.weight)
+    network = stnlib.minimal_dispatchable(compact)
+    per_second = candidate.timebase.per_second
+    return stnlib.DispatchableNetwork(
+        network.leader, np.array([float(Fraction(o) / per_second) for o in network.offset]),
+        tuple(replace(e, weight=float(Fraction(e.weight) / per_second)) for e in network.edges))

@@ -501,9 +501,14 @@ class STN:
         return earliest, latest
 
     def apsp(self) -> np.ndarray:
-        """All-pairs tightest bounds: ``D[y, x]`` bounds ``t_x - t_y`` (Floyd-Warshall; small)."""
-        matrix = np.full((self.size, self.size), INF)
-        np.fill_diagonal(matrix, 0.0)
+        """All-pairs tightest bounds: ``D[y, x]`` bounds ``t_x - t_y`` (Floyd-Warshall; small).
+
+        Exact: integer weights beyond a float's 53 bits make it a matrix of Python ints.
+        """
+        exact = any(isinstance(e.weight, int) and abs(e.weight) > 2 ** 53 for e in self.edges)
+        matrix = np.full((self.size, self.size), INF, dtype=object if exact else float)
+        for i in range(self.size):
+            matrix[i, i] = 0
         for edge in self.edges:
             if edge.weight < matrix[edge.y, edge.x]:
                 matrix[edge.y, edge.x] = edge.weight
@@ -518,7 +523,7 @@ def floyd_warshall(matrix: np.ndarray) -> np.ndarray:
     >>> floyd_warshall(np.array([[0.0, 5.0], [-2.0, 0.0]])).tolist()
     [[0.0, 5.0], [-2.0, 0.0]]
     """
-    distances = np.array(matrix, dtype=float)
+    distances = np.array(matrix, dtype=object if matrix.dtype == object else float)
     for k in range(distances.shape[0]):
         np.minimum(distances, distances[:, k, None] + distances[None, k, :], out=distances)
     return distances
@@ -566,7 +571,7 @@ def minimal_dispatchable(stn: STN) -> DispatchableNetwork:
     d = stn.apsp()
     n = stn.size
     leader = np.arange(n)
-    offset = np.zeros(n)
+    offset = np.zeros(n, dtype=d.dtype)
     for e in range(n):
         for f in range(e):
             if leader[f] == f and d[f, e] != INF and d[f, e] == -d[e, f]:
@@ -590,7 +595,7 @@ def minimal_dispatchable(stn: STN) -> DispatchableNetwork:
                     dominated = True
                     break
             if not dominated:
-                kept.append(Edge(int(b), int(a), float(d[a, b]), None))
+                kept.append(Edge(int(b), int(a), d[a, b], None))
     return DispatchableNetwork(leader, offset, tuple(kept))
 
 

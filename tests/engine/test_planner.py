@@ -16,6 +16,7 @@ from engine.planner import INSTANT, plan
 from engine.relax import smallest_loosening
 from engine.qsp import PlanStatus
 from engine.tpn import ConstraintKind, expand
+from engine.validate import validate
 from grammar.parse import parse, parse_file
 
 REPOSITORY = Path(__file__).resolve().parents[2]
@@ -37,18 +38,26 @@ def line_of(path: Path, text: str) -> int:
                 if text in line)
 
 
+def checked(tpn, **options):
+    """``plan(tpn)``, with every plan it returns checked by the independent validator."""
+    result = plan(tpn, **options)
+    if result.status is PlanStatus.OK:
+        assert validate(tpn, result.qsp) == []
+    return result
+
+
 def plan_text(main: str, extra: str = ""):
     programs = [parse_file(OFFICE), parse(STATE, "state.rmpl"), parse(main, "main.rmpl")]
     if extra:
         programs.append(parse(extra, "extra.rmpl"))
-    return plan(expand(build_domain(programs)))
+    return checked(expand(build_domain(programs)))
 
 
 def thesis(main_text: str | None = None):
     main = parse_file(THESIS / "listing-3.5.rmpl") if main_text is None else \
         parse(main_text, "listing-3.5.rmpl")
-    return plan(expand(build_domain([parse_file(OFFICE), parse_file(THESIS / "listing-3.4.rmpl"),
-                                     main])))
+    return checked(expand(build_domain([parse_file(OFFICE),
+                                        parse_file(THESIS / "listing-3.4.rmpl"), main])))
 
 
 def windows(qsp):
@@ -198,7 +207,7 @@ def test_requirement_nobody_produces_is_a_conflict_not_an_invention():
 
 
 def test_initial_state_produces():
-    result = plan(expand(build_domain([
+    result = checked(expand(build_domain([
         parse_file(OFFICE),
         parse("(define-initial-state s () (:objects (plant-1 (make-instance 'plant :location 4))"
               " (robot-1 (make-instance 'robot :location 4))))", "s.rmpl"),
