@@ -595,7 +595,9 @@ def minimal_dispatchable(stn: STN) -> DispatchableNetwork:
                     dominated = True
                     break
             if not dominated:
-                kept.append(Edge(int(b), int(a), d[a, b], None))
+                weight = d[a, b]
+                kept.append(Edge(int(b), int(a), weight if d.dtype == object else float(weight),
+                                 None))
     return DispatchableNetwork(leader, offset, tuple(kept))
 
 
