@@ -18,13 +18,13 @@ from fractions import Fraction
 import numpy as np
 
 from engine import stn as stnlib
-from engine.explain import SourceBound, analyse, conflict_of
+from engine.explain import SourceBound, analyse, conflict_of, excluded_writers
 from engine.qsp import (QSP, CausalLink, ChosenBranch, Conflict, ConflictItem, EventWindow,
                         PlanResult, PlanStatus, PlannedConstraint, PlannedEpisode)
 from engine.relax import Judge, Outcome
 from engine.resource import unary_overload
 from engine.support import (INSTANT, Candidate, Failure, FailureKind, GaveUp, Side, Timebase)
-from engine.tpn import TPN, Choice
+from engine.tpn import TPN, Choice, Const
 
 __all__ = ["INSTANT", "plan"]
 
@@ -101,6 +101,40 @@ def _attempt(candidate: Candidate) -> None:
     candidate.support(tasks)
 
 
+def _reads(tpn: TPN, assignment: frozenset[tuple[int, int]]) -> set:
+    return {term for e in tpn.episodes if e.guard <= assignment for r in e.requirements
+            for term in (r.left, r.right) if not isinstance(term, Const)}
+
+
+def _shrink(candidate: Candidate, max_attempts: int) -> frozenset[tuple[int, int]]:
+    """A small conflict for a candidate whose ordering search failed (deletion filter).
+
+    A part ``S`` of the assignment that fails on its own is a conflict once every writer of what
+    its requirements read is in ``S`` already (a larger assignment then only adds requirements,
+    constraints and threats, which never help) and the writers outside the assignment are kept
+    out by choices of it (``excluded_writers``).
+    """
+    tpn, assignment = candidate.tpn, candidate.assignment
+    kept = set(assignment)
+    for pair in sorted(assignment):
+        if pair not in kept:
+            continue
+        trial = frozenset(kept - {pair})
+        trial = frozenset(p for p in trial if tpn.choices[p[0]].guard <= trial)
+        reads = _reads(tpn, trial)
+        if any(e.guard <= assignment and not e.guard <= trial and
+               any(x.fluent in reads for x in e.effects) for e in tpn.episodes):
+            continue
+        try:
+            _attempt(Candidate(tpn, trial, candidate.timebase, max_attempts))
+        except Failure:
+            kept = set(trial)
+        except GaveUp:
+            continue
+    found = frozenset(kept)
+    return found | excluded_writers(candidate, _reads(tpn, found))
+
+
 @dataclass(slots=True)
 class _Run:
     """What one run of the choice search ends with; ``failure`` explains the first failure."""
@@ -137,6 +171,8 @@ def _solve(tpn: TPN, max_candidates: int, max_attempts: int,
         except Failure as failure:
             attempts += max(candidate.attempts, 1)
             conflict = conflict_of(candidate, failure)
+            if failure.kind is FailureKind.SEARCH and len(conflict.choices) > 1:
+                conflict = replace(conflict, choices=_shrink(candidate, max_attempts))
             if first is None:
                 first = (candidate, failure, conflict)
             learned.append(conflict)
