@@ -143,10 +143,12 @@ def analyse(candidate: Candidate, labels: tuple[Label, ...]) -> Analysis:
     allowed = " and ".join(allow_parts) or "nothing allows more"
     deficit = total_need - total_allow
     explanation = f"{needed}, but {allowed} (short by {seconds_text(deficit)})"
-    guards = frozenset().union(*(tpn.constraints[label.constraint].guard for label in labels
-                                 if isinstance(label, BoundLabel)))
     if all(isinstance(label, BoundLabel) for label in labels):
-        guards = minimise(candidate, guards)
+        guards = minimise(candidate, frozenset().union(
+            *(tpn.constraints[label.constraint].guard for label in labels)))
+    else:
+        # The planner's orderings come from requirements of the assignment's activities.
+        guards = candidate.assignment
     return Analysis(Conflict(tuple(items), explanation, None, guards), groups, deficit)
 
 

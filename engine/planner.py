@@ -24,12 +24,14 @@ from engine.qsp import (QSP, CausalLink, ChosenBranch, Conflict, ConflictItem, E
 from engine.relax import Judge, Outcome
 from engine.resource import unary_overload
 from engine.support import (INSTANT, Candidate, Failure, FailureKind, GaveUp, Side, Timebase)
-from engine.tpn import TPN, Choice, Const
+from engine.tpn import TPN, Choice, Const, ConstraintKind
 
 __all__ = ["INSTANT", "plan"]
 
 # Beyond this many events the QSP carries no dispatchable network (all-pairs bounds are dense).
 _DISPATCHABLE_UP_TO = 150
+# How many orderings each trial of the conflict-shrinking deletion filter may try.
+_SHRINK_ATTEMPTS = 2_000
 # Beyond this many events dynamic controllability is not checked (the reductions are dense).
 _DYNAMIC_CHECK_UP_TO = 200
 
@@ -171,8 +173,8 @@ def _solve(tpn: TPN, max_candidates: int, max_attempts: int,
         except Failure as failure:
             attempts += max(candidate.attempts, 1)
             conflict = conflict_of(candidate, failure)
-            if failure.kind is FailureKind.SEARCH and len(conflict.choices) > 1:
-                conflict = replace(conflict, choices=_shrink(candidate, max_attempts))
+            if len(conflict.choices) > 1 and conflict.choices == assignment:
+                conflict = replace(conflict, choices=_shrink(candidate, _SHRINK_ATTEMPTS))
             if first is None:
                 first = (candidate, failure, conflict)
             learned.append(conflict)
@@ -223,6 +225,12 @@ def _relaxed(tpn: TPN, run: _Run, max_candidates: int, max_attempts: int,
                 continue
             guess = analysis.deficit / members if analysis.deficit > 0 else INSTANT
             sources[source] = min(sources.get(source, guess), guess)
+
+    # The mission's own deadlines may close a cycle the deepest decision did not show.
+    for c in candidate.constraints:
+        if c.kind is ConstraintKind.PROGRAM and c.ub != math.inf:
+            source = SourceBound(c.kind, c.source(True), c.text, Side.UPPER, c.ub)
+            sources.setdefault(source, INSTANT)
 
     def solve(loosened: TPN, budget: float) -> Outcome:
         outcome = _solve(loosened, max_candidates, max_attempts, budget)

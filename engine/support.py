@@ -15,6 +15,8 @@ from collections.abc import Hashable
 from dataclasses import dataclass, field
 from fractions import Fraction
 
+import numpy as np
+
 from grammar import ast
 
 from engine import stn as stnlib
@@ -30,6 +32,7 @@ __all__ = [
     "Label",
     "Link",
     "Task",
+    "Threat",
     "FailureKind",
     "Failure",
     "GaveUp",
@@ -140,6 +143,7 @@ class Task:
     episodes: tuple[Episode, ...]
     options: list[tuple[Ordering, ...]] = field(default_factory=list)
     links: list[tuple[Link, ...]] = field(default_factory=list)
+    preferred: bool = False  # the options come in the order to try them
 
 
 class FailureKind(enum.Enum):
@@ -192,6 +196,58 @@ class _Write:
     value: Value
 
 
+@dataclass(frozen=True, slots=True)
+class Threat:
+    """A write that could break a link, not yet decided; ``rank`` is the link's place in the
+    schedule's order of links, ``writer_rank`` that of the link the write produces (inf: none).
+    """
+
+    link: Link
+    write: _Write
+    rank: int
+    writer_rank: int | float
+
+
+def _rows(bitsets: list[int], n: int) -> np.ndarray:
+    """Python-int bitsets as the rows of a boolean matrix."""
+    width = (n + 7) // 8
+    data = b"".join(bits.to_bytes(width, "little") for bits in bitsets)
+    return np.unpackbits(np.frombuffer(data, dtype=np.uint8).reshape(n, width), axis=1,
+                         bitorder="little")[:, :n].astype(bool)
+
+
+class _Closure:
+    """Which events are ordered, kept closed as orderings are added: ``reach[a, b]`` says
+    ``t_a <= t_b`` in every schedule, ``strict[a, b]`` that ``t_b >= t_a + INSTANT``.
+
+    Adding ``a -> b`` joins what follows ``b`` to every event that precedes ``a`` (a boolean
+    row operation over the ancestors of ``a``), so a threat that earlier orderings already
+    resolve costs one lookup.
+    """
+
+    def __init__(self, after: list[int], strictly: list[int]) -> None:
+        n = len(after)
+        self.reach = _rows(after, n)
+        self.strict = _rows(strictly, n)
+
+    def implies(self, a: int, b: int, strict: bool) -> bool:
+        return bool((self.strict if strict else self.reach)[a, b])
+
+    def add(self, a: int, b: int, strict: bool) -> None:
+        if self.reach[a, b] and (not strict or self.strict[a, b]):
+            return
+        before = self.reach[:, a]
+        strictly_before = self.strict[:, a]
+        follows, strictly_follows = self.reach[b], self.strict[b]
+        self.strict[before] |= strictly_follows
+        self.strict[before if strict else strictly_before] |= follows
+        self.reach[before] |= follows
+
+
+# Beyond this many events the orderings are not kept closed (two n-by-n boolean matrices).
+_CLOSURE_UP_TO = 6000
+
+
 class Candidate:
     """One complete choice assignment being planned, in integer ticks."""
 
@@ -219,6 +275,10 @@ class Candidate:
         for c in self.constraints:
             self.add_constraint(self.stn, c)
         self._texts: dict[int, str] = {}
+        self._closure: _Closure | None = None
+        self._closed = 0  # how many of ``added`` the closure holds
+        self._producer_write = {(w.episode.id, w.event, fluent): w
+                                for fluent, writes in self.writers.items() for w in writes}
 
     def add_constraint(self, stn: stnlib.STN, c: Constraint, lb: Fraction | None = None,
                        ub: Fraction | float | None = None) -> None:
@@ -275,6 +335,29 @@ class Candidate:
                     stack.append((child[0], iter(successors[child[0]])))
                 # state 1: a zero-length cycle (rigid [0, 0]); its members share bits later.
         return after, strictly
+
+    def closure(self) -> _Closure | None:
+        """The closure of the program and every ordering added so far (None when too large)."""
+        if len(self.tpn.events) > _CLOSURE_UP_TO:
+            return None
+        if self._closure is None:
+            self._closure = _Closure(*self.precedence(self.added))
+            self._closed = len(self.added)
+        for o in self.added[self._closed:]:
+            self._closure.add(o.start, o.end, o.gap >= self.instant)
+        self._closed = len(self.added)
+        return self._closure
+
+    def implied(self, a: int, b: int, strict: bool) -> bool:
+        """Whether ``t_a <= t_b`` (``strict``: ``t_a + INSTANT <= t_b``) holds already."""
+        closure = self._closure
+        if closure is not None and self._closed == len(self.added):
+            return bool((closure.strict if strict else closure.reach)[a, b])
+        closure = self.closure()
+        if closure is not None:
+            return closure.implies(a, b, strict)
+        after, strictly = self._static
+        return bool(((strictly if strict else after)[a] >> b) & 1)
 
     # -------------------------------------------------------- requirements
 
@@ -346,50 +429,91 @@ class Candidate:
 
     # -------------------------------------------------------- threats
 
-    def threat_tasks(self, links: tuple[Link, ...], after: list[int],
-                     strictly: list[int]) -> list[Task]:
-        """A task for every write that could break one of ``links``."""
-        tasks = []
-        instant = self.instant
-        for link in links:
-            relies = (f"while {self.text(link.consumer)} relies on "
-                      f"{format_value(link.value)}")
+    def threats(self, links: tuple[Link, ...]) -> list[Threat]:
+        """Every write that could break one of ``links``; a threat between links that are
+        neighbours in the current schedule first, so that ordering each link after its
+        predecessor resolves the threats between links further apart through the closure."""
+        found: list[Threat] = []
+        potential = self.stn.schedule()
+        order = sorted(range(len(links)), key=lambda i: (potential[links[i].begin], i))
+        rank = {i: r for r, i in enumerate(order)}
+        produces: dict[tuple[int | None, int], int] = {}
+        for i, link in enumerate(links):
+            key = (link.producer, link.producer_event)
+            produces[key] = min(produces.get(key, rank[i]), rank[i])
+        for index, link in enumerate(links):
             for write in self.writers.get(link.fluent, ()):
                 if write.episode.id == link.producer and write.event == link.producer_event:
                     continue
-                if not link.broken_by(write.value):
+                if link.broken_by(write.value):
+                    found.append(Threat(link, write, rank[index], produces.get(
+                        (write.episode.id, write.event), math.inf)))
+        found.sort(key=lambda t: abs(t.rank - t.writer_rank))
+        return found
+
+    def link_threats(self, new: tuple[Link, ...]) -> list[Threat]:
+        """The threats between ``new`` links and the links made before them: each link's
+        producer against the other's check, once both links exist (nearest in the current
+        schedule first, each preferring the order the schedule has)."""
+        potential = self.stn.schedule()
+        found: list[Threat] = []
+        for link in new:
+            for other in self.links:
+                if other is link or other.fluent != link.fluent:
                     continue
-                own = write.episode.id == link.consumer.id
-                # After the check (an own write at the last instant of its check is not seen).
-                if own and (write.event == link.finish or (after[link.finish] >> write.event) & 1):
-                    continue
-                if not own and (strictly[link.finish] >> write.event) & 1:
-                    continue
-                # ... or before the producer, strictly.
-                if link.producer is not None and (strictly[write.event] >> link.producer_event) & 1:
-                    continue
-                text = f"{self.text(write.episode)} sets {link.fluent} = " \
-                       f"{format_value(write.value)} {relies}"
-                span = link.requirement.span
-                options = [(Ordering(link.finish, write.event, 0 if own else instant,
-                                     ConstraintKind.THREAT, text, span),)]
-                if link.producer is not None:
-                    options.append((Ordering(write.event, link.producer_event, instant,
-                                             ConstraintKind.THREAT, text, span),))
-                tasks.append(Task(text, span, link.fluent, (write.episode, link.consumer),
-                                  options))
-        return tasks
+                for checked, writing in ((link, other), (other, link)):
+                    if writing.producer is None or (writing.producer == checked.producer and
+                                                    writing.producer_event ==
+                                                    checked.producer_event):
+                        continue
+                    if not checked.broken_by(writing.value):
+                        continue
+                    write = self._producer_write[(writing.producer, writing.producer_event,
+                                                  writing.fluent)]
+                    found.append(Threat(checked, write, potential[checked.begin],
+                                        potential[writing.begin]))
+        found.sort(key=lambda t: abs(t.rank - t.writer_rank))
+        return found
+
+    def resolved(self, threat: Threat) -> bool:
+        """Whether the orderings so far put the write after the check or before the producer."""
+        link, write = threat.link, threat.write
+        if write.episode.id == link.consumer.id:
+            # An own write at the last instant of its check is not seen there.
+            if write.event == link.finish or self.implied(link.finish, write.event, False):
+                return True
+        elif self.implied(link.finish, write.event, True):
+            return True
+        return link.producer is not None and \
+            self.implied(write.event, link.producer_event, True)
+
+    def threat_task(self, threat: Threat) -> Task:
+        """The decision of a threat: promote the write after the check, or demote it before the
+        producer (first the way that keeps the schedule's order of the links)."""
+        link, write = threat.link, threat.write
+        own = write.episode.id == link.consumer.id
+        text = (f"{self.text(write.episode)} sets {link.fluent} = {format_value(write.value)} "
+                f"while {self.text(link.consumer)} relies on {format_value(link.value)}")
+        span = link.requirement.span
+        options = [(Ordering(link.finish, write.event, 0 if own else self.instant,
+                             ConstraintKind.THREAT, text, span),)]
+        if link.producer is not None:
+            demotion = (Ordering(write.event, link.producer_event, self.instant,
+                                 ConstraintKind.THREAT, text, span),)
+            options.insert(0 if threat.writer_rank < threat.rank else 1, demotion)
+        return Task(text, span, link.fluent, (write.episode, link.consumer), options,
+                    preferred=threat.writer_rank != math.inf)
 
     def mutex_tasks(self) -> list[Task]:
         """Writes of different values to one attribute that could still share an instant."""
-        after, strictly = self.precedence(self.added)
         tasks = []
         instant = self.instant
+        implied = self.implied
         for fluent, writes in self.writers.items():
             for a, b in itertools.combinations(writes, 2):
                 if a.episode.id == b.episode.id or same_value(a.value, b.value):
                     continue
-                if (strictly[a.event] >> b.event) & 1 or (strictly[b.event] >> a.event) & 1:
+                if implied(a.event, b.event, True) or implied(b.event, a.event, True):
                     continue
                 text = (f"{self.text(a.episode)} and {self.text(b.episode)} set {fluent} to "
                         f"{format_value(a.value)} and {format_value(b.value)}")
@@ -423,8 +547,39 @@ class Candidate:
             else:
                 raise Failure(FailureKind.SEARCH, task=task, cycles=tuple(cycles),
                               involved=(task,))
-        after, strictly = self.precedence()
-        self.search(tasks, after, strictly)
+        self._static = self.precedence()
+        self.search(self.force(tasks))
+
+    def force(self, tasks: list[Task]) -> list[Task]:
+        """Take every support that is the only one, and every threat ordering that is the only
+        way left, at once (one consistency check, not one repair each); the tasks that remain.
+        """
+        remaining = []
+        for task in tasks:
+            if len(task.options) == 1:
+                self.added.extend(task.options[0])
+                self.links.extend(task.links[0])
+            else:
+                remaining.append(task)
+        after, strictly = self._static
+        for threat in self.threats(tuple(self.links)):
+            link, write = threat.link, threat.write
+            own = write.episode.id == link.consumer.id
+            later = (after if own else strictly)[link.finish] >> write.event & 1
+            earlier = link.producer is not None and \
+                strictly[write.event] >> link.producer_event & 1
+            possible = link.producer is not None and \
+                not after[link.producer_event] >> write.event & 1
+            if later or earlier or possible or own and write.event == link.finish:
+                continue  # resolved already, or it could still go before the producer
+            self.added.append(next(o for (o,) in self.threat_task(threat).options
+                                   if o.start == link.finish))
+        for o in self.added:
+            self.stn.add(o.start, o.end, -o.gap, o)
+        cycle = self.stn.negative_cycle()
+        if cycle is not None:
+            raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
+        return remaining
 
     def apply(self, orderings: tuple[Ordering, ...]) -> list[Hashable] | None:
         for o in orderings:
@@ -444,16 +599,21 @@ class Candidate:
         self.stn.undo(stn_mark)
         del self.added[added:]
         del self.links[links:]
+        if self._closed > added:
+            self._closure = None  # it holds orderings that are gone
 
-    def search(self, tasks: list[Task], after: list[int], strictly: list[int]) -> None:
-        """Chronological backtracking over an agenda that grows as links create threat tasks;
-        once everything is supported, writes that could still coincide are ordered too."""
-        agenda: list[Task] = []
+    def search(self, tasks: list[Task]) -> None:
+        """Chronological backtracking over an agenda in three phases: a support for every
+        requirement, each followed by the threats between its links and the links before it;
+        then every other threat to the links chosen (neighbours in the current schedule first,
+        so that a few orderings resolve the rest through the closure); then writes that could
+        still coincide."""
+        agenda: list[Task | Threat] = []
         # A trail entry: where the agenda stood (position, requirements taken, length), the
         # marks of the STN, added and links, and the option taken.
         trail: list[tuple[tuple[int, int, int], tuple, int]] = []
         position = requirement = option = 0
-        mutex_from: int | None = None  # where the agenda's write-apart tasks begin
+        phases: list[int] = []  # where the agenda's threat and write-apart tasks begin
         deepest: tuple[int, tuple, Task] | None = None
         tried: list[tuple[Label, ...]] = []
         while True:
@@ -462,16 +622,31 @@ class Candidate:
                 if requirement < len(tasks):
                     agenda.append(tasks[requirement])
                     requirement += 1
-                elif mutex_from is not None:
+                elif len(phases) == 2:
                     return
                 else:
-                    mutex_from = len(agenda)
-                    agenda.extend(self.mutex_tasks())
+                    phases.append(len(agenda))
+                    agenda.extend(self.threats(tuple(self.links)) if len(phases) == 1
+                                  else self.mutex_tasks())
                     continue
             task = agenda[position]
+            if isinstance(task, Threat):
+                if option == 0 and self.resolved(task):
+                    trail.append((base, (self.stn.mark(), len(self.added), len(self.links)), 2))
+                    position += 1
+                    continue
+                task = agenda[position] = self.threat_task(task)
+            if option == 0 and not task.links and any(
+                    all(self.implied(o.start, o.end, o.gap >= self.instant) for o in choice)
+                    for choice in task.options):
+                # Orderings made since the task was raised resolve it already.
+                trail.append((base, (self.stn.mark(), len(self.added), len(self.links)),
+                              len(task.options)))
+                position += 1
+                continue
             if option == 0:
                 tried = []
-                if len(task.options) == 2 and not task.links and \
+                if len(task.options) == 2 and not task.links and not task.preferred and \
                         self._meets(task.options[1]) and not self._meets(task.options[0]):
                     # Try first the ordering the current schedule already meets: it costs
                     # nothing, where the other would move events (and may fail after a long
@@ -488,9 +663,8 @@ class Candidate:
                 if cycle is None:
                     trail.append((base, mark, option))
                     if task.links:
-                        new_links = task.links[option]
-                        self.links.extend(new_links)
-                        agenda.extend(self.threat_tasks(new_links, after, strictly))
+                        self.links.extend(task.links[option])
+                        agenda.extend(self.link_threats(task.links[option]))
                     position += 1
                     option = 0
                     placed = True
@@ -508,7 +682,7 @@ class Candidate:
             (position, requirement, size), mark, last = trail.pop()
             self._undo(mark)
             del agenda[size:]
-            if mutex_from is not None and size <= mutex_from:
-                mutex_from = None
+            while phases and size <= phases[-1]:
+                phases.pop()
             option = last + 1
             tried = []  # the task backed into: its earlier options failed deeper, not here

@@ -259,7 +259,7 @@ def test_budget_exhaustion_is_gave_up_not_infeasible():
     result = plan(expand(build_domain([parse_file(OFFICE), parse(STATE, "s.rmpl"), parse(
         """(define-control-program main (robot-1 plant-1 plant-2 plant-3)
   (parallel (:slack t) (move-and-water robot-1 plant-1) (move-and-water robot-1 plant-2)
-    (move-and-water robot-1 plant-3)))""", "m.rmpl")])), max_attempts=3)
+    (move-and-water robot-1 plant-3)))""", "m.rmpl")])), max_attempts=1)
     assert result.status is PlanStatus.GAVE_UP
 
 
