@@ -13,6 +13,7 @@ import networkx as nx
 from bench.harness import Case, register
 from engine.domain import build_domain
 from engine.planner import plan
+from engine.qsp import PlanStatus
 from engine.stn import STN
 from engine.tpn import expand
 from grammar.parse import parse, parse_file
@@ -139,6 +140,59 @@ def _mission_case(plants: int, shape: str) -> Case:
         return result
 
     return Case(size=f"{plants} plants, {4 * plants} events", run=run)
+
+
+def _short_deadline_case(plants: int) -> Case:
+    """The parallel sketch with a deadline 1 s shorter than its waterings alone: proved
+    infeasible, explained and relaxed (the unary-resource bound, no ordering search)."""
+    domain_ast = parse_file(_DOMAIN)
+    mission = parse(office_mission(plants, "parallel", deadline=2 * plants - 1),
+                    f"short-{plants}.rmpl")
+
+    def run():
+        result = plan(expand(build_domain([domain_ast, mission])))
+        if result.status is not PlanStatus.INFEASIBLE or result.conflict.relaxation is None:
+            raise RuntimeError(f"the {plants}-plant short parallel was not proved infeasible")
+        return result
+
+    return Case(size=f"{plants} plants, {4 * plants} events, deadline {2 * plants - 1} s",
+                run=run)
+
+
+for _plants in (8, 20, 100):
+    register(f"plan-office-parallel-{_plants}-short", repeat=3)(
+        lambda plants=_plants: _short_deadline_case(plants))
+
+
+def _independent_choices_case(count: int) -> Case:
+    """``count`` binary choices whose rewarding branch breaks its own check (a write at the
+    instant of the check): only the all-zero combination plans; conflicts name one choice each."""
+    things = "".join(
+        f"(defclass thing-{i} () ((x :initarg :x :accessor x-{i} :type integer)))\n"
+        f"(define-control-program need-{i} (o) (declare (primitive) (requires (at :start "
+        f"(= (x-{i} o) 1))) (duration (simple :lower-bound 1 :upper-bound 1))))\n"
+        f"(define-control-program set-{i} (o) (declare (primitive) (effect (at :start "
+        f"(= (x-{i} o) 2))) (duration (simple :lower-bound 1 :upper-bound 1))))\n"
+        for i in range(count))
+    objects = "(define-initial-state s () (:objects " + " ".join(
+        f"(a-{i} (make-instance 'thing-{i} :x 1))" for i in range(count)) + "))\n"
+    branches = " ".join(
+        f"(choose (with-choice :reward 10 (parallel (:slack nil) (need-{i} a-{i}) "
+        f"(set-{i} a-{i}))) (with-choice :reward 0 (need-{i} a-{i})))" for i in range(count))
+    params = " ".join(f"a-{i}" for i in range(count))
+    program = parse(things + objects + f"(define-control-program main ({params}) "
+                    f"(parallel {branches}))", f"choices-{count}.rmpl")
+
+    def run():
+        result = plan(expand(build_domain([program])))
+        if result.status is not PlanStatus.OK or result.candidates > count + 1:
+            raise RuntimeError(f"{count} independent choices took {result.candidates} candidates")
+        return result
+
+    return Case(size=f"{count} binary choices, {2 ** count} assignments", run=run)
+
+
+register("plan-independent-choices-10", repeat=3)(lambda: _independent_choices_case(10))
 
 
 for _plants in (6, 60, 600):

@@ -66,7 +66,7 @@ def _claims(candidate: Candidate) -> dict[Fluent, list[Claim]]:
 
 
 def unary_overload(candidate: Candidate) -> Overload | None:
-    """The first window in which the requirements of one attribute cannot fit, or None.
+    """The window in which the requirements of one attribute fall shortest, or None.
 
     The candidate's own network must be consistent. For each attribute needed at two or more
     values, every window from some claim's earliest start to some claim's latest finish is
@@ -79,6 +79,7 @@ def unary_overload(candidate: Candidate) -> Overload | None:
     stn, start = candidate.stn, candidate.tpn.start
     latest = stn.distances_from(start)
     earliest = [-d for d in stn.distances_from(start, reverse=True)]
+    worst: tuple = (0, None)  # the window short by the most
     for fluent, claims in by_fluent.items():
         # Two claimers of the fluent that also write it may see it differently at one instant
         # (an activity does not see its own write there), so no gap is then assumed.
@@ -101,10 +102,13 @@ def unary_overload(candidate: Candidate) -> Overload | None:
                     continue
                 work = sum(longest.values()) + (len(longest) - 1) * gap
                 last = latest[claim.finish]
-                if work > last - first:
-                    return _overload(candidate, fluent, tuple(members.values()), work, first,
-                                     last, earliest, latest)
-    return None
+                if work - (last - first) > worst[0]:
+                    worst = (work - (last - first), fluent, tuple(members.values()), work, first,
+                             last)
+    if worst[1] is None:
+        return None
+    _, fluent, members, work, first, last = worst
+    return _overload(candidate, fluent, members, work, first, last, earliest, latest)
 
 
 def _overload(candidate: Candidate, fluent: Fluent, claims: tuple[Claim, ...], work: int,
