@@ -15,9 +15,10 @@ from dataclasses import dataclass, field
 from grammar import ast
 from grammar.errors import GroundplanError
 
+from engine.values import (BUILTIN_TYPES, Symbol, Value, format_value, literal_value, same_value,
+                           type_accepts, type_text)
+
 __all__ = [
-    "Symbol",
-    "Value",
     "DomainIssue",
     "DomainError",
     "SlotInfo",
@@ -25,124 +26,7 @@ __all__ = [
     "ObjectInfo",
     "Domain",
     "build_domain",
-    "literal_value",
-    "same_value",
-    "type_accepts",
-    "format_value",
 ]
-
-
-@dataclass(frozen=True, slots=True)
-class Symbol:
-    """A symbolic value: an object name, a quoted symbol or a keyword (kept with its colon)."""
-
-    name: str
-
-    def __str__(self) -> str:
-        return self.name
-
-
-Value = int | float | bool | str | Symbol
-
-
-def same_value(a: Value, b: Value) -> bool:
-    """Equality of RMPL values: booleans only equal booleans, numbers compare numerically.
-
-    >>> same_value(1, True), same_value(2, 2.0), same_value(Symbol(":tidy"), Symbol(":tidy"))
-    (False, True, True)
-    """
-    if isinstance(a, bool) or isinstance(b, bool):
-        return isinstance(a, bool) and isinstance(b, bool) and a == b
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-        return a == b
-    return type(a) is type(b) and a == b
-
-
-def format_value(value: Value) -> str:
-    """A value as RMPL writes it.
-
-    >>> format_value(True), format_value(Symbol("plant-1")), format_value("hi")
-    ('t', 'plant-1', '"hi"')
-    """
-    if isinstance(value, bool):
-        return "t" if value else "nil"
-    if isinstance(value, str):
-        return f'"{value}"'
-    return str(value)
-
-
-def literal_value(expression: ast.Expression) -> Value | None:
-    """The value of an expression that needs no state (None for an accessor call).
-
-    >>> literal_value(ast.Keyword("tidy")), literal_value(ast.Boolean(False))
-    (Symbol(name=':tidy'), False)
-    """
-    if isinstance(expression, ast.Boolean):
-        return expression.value
-    if isinstance(expression, (ast.Integer, ast.Float, ast.String)):
-        return expression.value
-    if isinstance(expression, ast.Keyword):
-        return Symbol(":" + expression.name)
-    if isinstance(expression, (ast.Quoted, ast.Uninterned, ast.Variable)):
-        return Symbol(expression.name)
-    return None
-
-
-_INTEGER_TYPES = {"integer", "fixnum", "bignum"}
-_NUMBER_TYPES = {"float", "real", "number", "double-float", "single-float", "rational"}
-_BOOLEAN_TYPES = {"boolean"}
-_STRING_TYPES = {"string"}
-_SYMBOL_TYPES = {"symbol", "keyword"}
-_ANY_TYPES = {"t"}
-_BUILTIN_TYPES = (_INTEGER_TYPES | _NUMBER_TYPES | _BOOLEAN_TYPES | _STRING_TYPES | _SYMBOL_TYPES
-                  | _ANY_TYPES)
-
-
-def type_accepts(slot_type: ast.SlotType | None, value: Value,
-                 objects: Mapping[str, ObjectInfo] | None = None,
-                 classes: Mapping[str, ClassInfo] | None = None) -> bool:
-    """Whether ``value`` is of the slot's ``:type`` (a missing type accepts everything).
-
-    A class name as type accepts the names of objects of that class or of a subclass.
-
-    >>> type_accepts(ast.SymbolType("integer"), 8070450532247991688)
-    True
-    >>> type_accepts(ast.SymbolType("integer"), True)
-    False
-    >>> type_accepts(ast.MemberType((ast.Keyword("tidy"),)), Symbol(":scattered"))
-    False
-    """
-    if slot_type is None:
-        return True
-    if isinstance(slot_type, ast.MemberType):
-        return any(same_value(value, literal_value(v)) for v in slot_type.values
-                   if literal_value(v) is not None)
-    name = slot_type.name.lower()
-    if name in _ANY_TYPES:
-        return True
-    if name in _INTEGER_TYPES:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if name in _NUMBER_TYPES:
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if name in _BOOLEAN_TYPES:
-        return isinstance(value, bool)
-    if name in _STRING_TYPES:
-        return isinstance(value, str)
-    if name in _SYMBOL_TYPES:
-        return isinstance(value, Symbol)
-    if classes is not None and name in classes:
-        if not isinstance(value, Symbol) or objects is None or value.name not in objects:
-            return False
-        return classes[objects[value.name].class_name].is_a(name, classes)
-    return True
-
-
-def _type_text(slot_type: ast.SlotType | None) -> str:
-    if slot_type is None:
-        return "t"
-    if isinstance(slot_type, ast.MemberType):
-        return "(member " + " ".join(format_value(literal_value(v)) for v in slot_type.values) + ")"
-    return slot_type.name
 
 
 @dataclass(frozen=True, slots=True)
@@ -198,7 +82,7 @@ class SlotInfo:
 
     @property
     def type_text(self) -> str:
-        return _type_text(self.type)
+        return type_text(self.type)
 
 
 @dataclass(frozen=True, slots=True)
@@ -316,7 +200,7 @@ def _build_classes(defs: Sequence[ast.DefClass], check: _Checker) -> dict[str, C
                               "give each slot its own accessor")
                 accessors[slot.accessor] = slot.name
             if isinstance(slot.type, ast.SymbolType) and slot.type.name.lower() not in \
-                    _BUILTIN_TYPES and slot.type.name not in by_name:
+                    BUILTIN_TYPES and slot.type.name not in by_name:
                 check.add(slot.type.span if slot.type.span is not ast.NO_SPAN else slot.span,
                           f"unknown type '{slot.type.name}' for slot '{slot.name}'",
                           "use integer, float, boolean, string, symbol, (member ...) or a class")
@@ -328,7 +212,7 @@ def _build_classes(defs: Sequence[ast.DefClass], check: _Checker) -> dict[str, C
                               "write a literal value")
                 elif not type_accepts(slot.type, initform):
                     check.add(slot.initform.span, f"initform {format_value(initform)} of slot "
-                              f"'{slot.name}' is not of type {_type_text(slot.type)}",
+                              f"'{slot.name}' is not of type {type_text(slot.type)}",
                               "change the initform or the :type")
             slots[slot.name] = SlotInfo(slot.name, name, slot.accessor, slot.initarg, slot.type,
                                         initform, slot.span)

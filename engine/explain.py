@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 from engine import stn as stnlib
-from engine.domain import format_value
+from engine.values import format_value
 from engine.qsp import Conflict, ConflictItem
 from engine.resource import Overload
 from engine.support import (BoundLabel, Candidate, Failure, FailureKind, Label, Ordering, Side,

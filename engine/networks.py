@@ -15,6 +15,7 @@ from pathlib import Path
 from grammar.errors import GroundplanError
 
 from engine import stn as stnlib
+from engine import stnu
 
 __all__ = ["NetworkFormatError", "Link", "TemporalNetwork", "NetworkReport", "read_network",
            "analyse"]
@@ -287,16 +288,16 @@ def analyse(network: TemporalNetwork) -> NetworkReport:
         conflict = tuple(dict.fromkeys(str(label) for label in cycle))
         reasons.append("inconsistent: the bounds on this cycle cannot hold together: "
                        + ", ".join(conflict))
-    contingents = [stnlib.ContingentLink(link.start, link.end, link.lb, link.ub, link.name)
+    contingents = [stnu.ContingentLink(link.start, link.end, link.lb, link.ub, link.name)
                    for link in network.links if link.contingent]
     if not contingents:
         return NetworkReport(network, cycle is None, None, None, tuple(reasons), conflict)
-    requirements = [stnlib.RequirementLink(link.start, link.end, link.lb, link.ub, link.name)
+    requirements = [stnu.RequirementLink(link.start, link.end, link.lb, link.ub, link.name)
                     for link in network.links if not link.contingent]
     if cycle is not None:
         return NetworkReport(network, False, False, False, tuple(reasons), conflict)
-    strong = stnlib.strongly_controllable(n, requirements, contingents)
-    dynamic = stnlib.dynamically_controllable(n, requirements, contingents)
+    strong = stnu.strongly_controllable(n, requirements, contingents)
+    dynamic = stnu.dynamically_controllable(n, requirements, contingents)
     if not strong.controllable:
         reasons.append("not strongly controllable: " + (strong.reason or ""))
     if not dynamic.controllable:

@@ -18,6 +18,7 @@ from fractions import Fraction
 import numpy as np
 
 from engine import stn as stnlib
+from engine import stnu
 from engine.explain import SourceBound, analyse, conflict_of, excluded_writers
 from engine.qsp import (QSP, CausalLink, ChosenBranch, Conflict, ConflictItem, EventWindow,
                         PlanResult, PlanStatus, PlannedConstraint, PlannedEpisode)
@@ -346,18 +347,18 @@ def _controllability(candidate: Candidate, active: set[int]) -> tuple[bool | Non
     if not contingent:
         return None, None
     index = {event: i for i, event in enumerate(sorted(active))}
-    requirements = [stnlib.RequirementLink(index[c.start], index[c.end], float(c.lb),
+    requirements = [stnu.RequirementLink(index[c.start], index[c.end], float(c.lb),
                                            float(c.ub), c.text)
                     for c in candidate.constraints if c.episode not in contingent]
-    requirements += [stnlib.RequirementLink(index[o.start], index[o.end],
+    requirements += [stnu.RequirementLink(index[o.start], index[o.end],
                                             float(candidate.timebase.seconds(o.gap)), None,
                                             o.text) for o in candidate.added]
-    links = [stnlib.ContingentLink(index[e.start], index[e.end], float(e.lb), float(e.ub),
+    links = [stnu.ContingentLink(index[e.start], index[e.end], float(e.lb), float(e.ub),
                                    e.activity) for e in candidate.episodes if e.id in contingent]
-    strong = stnlib.strongly_controllable(len(index), requirements, links).controllable
+    strong = stnu.strongly_controllable(len(index), requirements, links).controllable
     dynamic = None
     if len(index) <= _DYNAMIC_CHECK_UP_TO:
-        dynamic = stnlib.dynamically_controllable(len(index), requirements, links).controllable
+        dynamic = stnu.dynamically_controllable(len(index), requirements, links).controllable
     return strong, dynamic
 
 

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 from fractions import Fraction
 
-from engine.domain import Symbol, Value
+from engine.values import Symbol, Value
 from engine.stn import DispatchableNetwork
 from engine.tpn import ConstraintKind
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from grammar import ast
 
-from engine.domain import Value, format_value
+from engine.values import Value, format_value
 from engine.support import BoundLabel, Candidate, Label, Side
 from engine.tpn import Const, ConstraintKind, Episode, Fluent
 

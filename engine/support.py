@@ -20,7 +20,7 @@ import numpy as np
 from grammar import ast
 
 from engine import stn as stnlib
-from engine.domain import Value, format_value, same_value
+from engine.values import Value, format_value, same_value
 from engine.tpn import TPN, Const, Constraint, ConstraintKind, Episode, Fluent, Requirement
 
 __all__ = [

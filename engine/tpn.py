@@ -16,8 +16,8 @@ from fractions import Fraction
 
 from grammar import ast
 
-from engine.domain import (Domain, DomainError, DomainIssue, Symbol, Value, format_value,
-                           literal_value, same_value, type_accepts)
+from engine.domain import Domain, DomainError, DomainIssue
+from engine.values import Symbol, Value, format_value, literal_value, same_value, type_accepts
 
 __all__ = [
     "ConstraintKind",

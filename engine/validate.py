@@ -16,7 +16,7 @@ import numpy as np
 
 from grammar import ast
 
-from engine.domain import Value, same_value
+from engine.values import Value, same_value
 from engine.qsp import QSP
 from engine.tpn import TPN, Const, Episode, Fluent, Requirement
 

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from engine.domain import DomainError, Symbol, build_domain, same_value
+from engine.domain import DomainError, build_domain
+from engine.values import Symbol, same_value
 from grammar import ast
 from grammar.parse import parse, parse_file
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from engine.domain import DomainError, Symbol, build_domain
+from engine.domain import DomainError, build_domain
+from engine.values import Symbol
 from engine.tpn import Const, ConstraintKind, Fluent, expand
 from grammar import ast
 from grammar.parse import parse, parse_file
