@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 from grammar import ast
 from grammar.errors import GroundplanError
 
-from engine.values import (BUILTIN_TYPES, Symbol, Value, format_value, literal_value, same_value,
-                           type_accepts, type_text)
+from engine.values import (BUILTIN_TYPES, Value, format_value, literal_value, type_accepts,
+                           type_text)
 
 __all__ = [
     "DomainIssue",

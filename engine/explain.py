@@ -14,8 +14,8 @@ from engine import stn as stnlib
 from engine.values import format_value
 from engine.qsp import Conflict, ConflictItem
 from engine.resource import Overload
-from engine.support import (BoundLabel, Candidate, Failure, FailureKind, Label, Ordering, Side,
-                            Task)
+from engine.labels import BoundLabel, Failure, FailureKind, Label, Ordering, Side, Task
+from engine.support import Candidate
 from engine.tpn import TPN, Constraint, ConstraintKind, Fluent
 
 __all__ = ["SourceBound", "Analysis", "seconds_text", "bound_text", "analyse", "conflict_of",

@@ -24,7 +24,8 @@ from engine.qsp import (QSP, CausalLink, ChosenBranch, Conflict, ConflictItem, E
                         PlanResult, PlanStatus, PlannedConstraint, PlannedEpisode)
 from engine.relax import Judge, Outcome
 from engine.resource import unary_overload
-from engine.support import (INSTANT, Candidate, Failure, FailureKind, GaveUp, Side, Timebase)
+from engine.labels import INSTANT, Failure, FailureKind, GaveUp, Side, Timebase
+from engine.support import Candidate
 from engine.tpn import TPN, Choice, Const, ConstraintKind
 
 __all__ = ["INSTANT", "plan"]

@@ -13,7 +13,7 @@ from fractions import Fraction
 
 from engine.explain import SourceBound, bound_text, seconds_text
 from engine.qsp import Conflict, PlanStatus, Relaxation
-from engine.support import GaveUp, Side, Timebase
+from engine.labels import GaveUp, Side, Timebase
 from engine.tpn import TPN, ConstraintKind
 
 __all__ = ["smallest_loosening", "relaxation", "loosened", "Judge",

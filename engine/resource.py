@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from grammar import ast
 
 from engine.values import Value, format_value
-from engine.support import BoundLabel, Candidate, Label, Side
+from engine.labels import BoundLabel, Label, Side
+from engine.support import Candidate
 from engine.tpn import Const, ConstraintKind, Episode, Fluent
 
 __all__ = ["Claim", "Overload", "unary_overload"]
