@@ -66,14 +66,14 @@ class TemporalNetwork:
 class NetworkReport:
     """The verdicts on a network and the figures behind them.
 
-    ``strongly_controllable`` and ``dynamically_controllable`` are None when the network has no
-    contingent link. ``reasons`` explains each negative verdict.
+    Without a contingent link a network is strongly and dynamically controllable exactly when it
+    is consistent. ``reasons`` explains each negative verdict.
     """
 
     network: TemporalNetwork
     consistent: bool
-    strongly_controllable: bool | None
-    dynamically_controllable: bool | None
+    strongly_controllable: bool
+    dynamically_controllable: bool
     reasons: tuple[str, ...]
     conflict: tuple[str, ...]
 
@@ -291,7 +291,10 @@ def analyse(network: TemporalNetwork) -> NetworkReport:
     contingents = [stnu.ContingentLink(link.start, link.end, link.lb, link.ub, link.name)
                    for link in network.links if link.contingent]
     if not contingents:
-        return NetworkReport(network, cycle is None, None, None, tuple(reasons), conflict)
+        # Without contingent links every schedule is the agent's: strongly and dynamically
+        # controllable exactly when consistent.
+        return NetworkReport(network, cycle is None, cycle is None, cycle is None,
+                             tuple(reasons), conflict)
     requirements = [stnu.RequirementLink(link.start, link.end, link.lb, link.ub, link.name)
                     for link in network.links if not link.contingent]
     if cycle is not None:

@@ -100,7 +100,8 @@ def test_network_command(corpus, capsys):
             data["dynamically_controllable"]) == (True, False, False)
     plain = str(corpus / "tpn-bench" / "cdru" / "test1.tpn")
     data = json.loads(run("network", plain, "--json")[1])
-    assert data["consistent"] is True and data["dynamically_controllable"] is None
+    # No contingent link: controllable exactly when consistent (published as SC and DC).
+    assert data["consistent"] is True and data["dynamically_controllable"] is True
 
 
 def test_network_bad_file_exits_2(tmp_path, capsys):

@@ -31,12 +31,7 @@ def test_every_expected_answer_of_tpn_bench(corpus):
         for field, got in (("expected_SC", report.strongly_controllable),
                            ("expected_DC", report.dynamically_controllable)):
             want = _expected(row[field])
-            if want is None:
-                continue
-            if got is None:
-                # No contingent link: trivially controllable exactly when consistent.
-                assert want == report.consistent, (path.name, field)
-            else:
+            if want is not None:
                 assert got == want, (path.name, field)
         checked += 1
     assert checked == 17
@@ -81,11 +76,16 @@ def test_bad_files_are_reported(tmp_path):
             read_network(path)
 
 
-def test_network_without_contingent_links_has_no_controllability_verdict():
+def test_network_without_contingent_links_is_controllable_exactly_when_consistent():
     net = TemporalNetwork("x", "stnu-json", ("a", "b"), (Link(0, 1, 1, 2, False, "r"),))
     report = analyse(net)
-    assert report.consistent and report.strongly_controllable is None
-    assert report.dynamically_controllable is None
+    assert (report.consistent, report.strongly_controllable,
+            report.dynamically_controllable) == (True, True, True)
+    bad = TemporalNetwork("x", "stnu-json", ("a", "b"),
+                          (Link(0, 1, 1, 2, False, "r"), Link(1, 0, 0, 0, False, "back")))
+    report = analyse(bad)
+    assert (report.consistent, report.strongly_controllable,
+            report.dynamically_controllable) == (False, False, False)
 
 
 def test_dollabs_tpn_json(corpus):
