@@ -22,7 +22,7 @@ from engine import stnu
 from engine.explain import SourceBound, analyse, conflict_of, excluded_writers
 from engine.qsp import (QSP, CausalLink, ChosenBranch, Conflict, ConflictItem, EventWindow,
                         PlanResult, PlanStatus, PlannedConstraint, PlannedEpisode)
-from engine.relax import Judge, Outcome
+from engine.relax import KIND_RANK, Judge, Outcome, bound_set, relaxation
 from engine.resource import unary_overload
 from engine.labels import INSTANT, Failure, FailureKind, GaveUp, Side, Timebase
 from engine.support import Candidate
@@ -240,8 +240,24 @@ def _relaxed(tpn: TPN, run: _Run, max_candidates: int, max_attempts: int,
 
     judge = Judge(tpn, solve, relax_attempts)
     subject = conflict.explanation.removesuffix(" do not fit their bounds")
-    return judge.explain(conflict, sources, subject,
-                         keep_explanation=failure.kind is not FailureKind.SEARCH)
+    explained = judge.explain(conflict, sources, subject,
+                              keep_explanation=failure.kind is not FailureKind.SEARCH)
+    return replace(explained, relaxations=_relaxations(candidate, judge, explained))
+
+
+def _relaxations(candidate: Candidate, judge: Judge, conflict: Conflict) -> tuple:
+    """The single relaxation when there is one; else the network's least total loosening of
+    several bounds, when the whole mission plans with it."""
+    if conflict.relaxation is not None:
+        return (conflict.relaxation,)
+    changes = bound_set(candidate)
+    try:
+        if not changes or not judge.feasible_with(changes):
+            return ()
+    except GaveUp:
+        return ()
+    return tuple(relaxation(s, delta) for s, delta in sorted(
+        changes.items(), key=lambda entry: (KIND_RANK.get(entry[0].kind, 4), entry[0].where)))
 
 
 def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000,

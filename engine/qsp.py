@@ -223,7 +223,8 @@ class Conflict:
     """Constraints that cannot hold together, the explanation with numbers, and a relaxation.
 
     ``choices`` are the choice assignments the conflict depends on (empty: it holds for every
-    assignment, so the mission is infeasible). ``details`` are the sentences behind a one-line
+    assignment, so the mission is infeasible). ``relaxations`` is the smallest set of bound
+    changes (in total seconds moved) found to make the mission feasible together: one or several. ``details`` are the sentences behind a one-line
     explanation: when no ordering works, the decision that failed and why each of its options did.
     """
 
@@ -232,6 +233,7 @@ class Conflict:
     relaxation: Relaxation | None
     choices: frozenset[tuple[int, int]] = frozenset()
     details: tuple[str, ...] = ()
+    relaxations: tuple[Relaxation, ...] = ()
 
     def to_json(self) -> dict:
         """``{"status": "infeasible", "conflict": [...], ...}`` (docs/formats.md)."""
@@ -246,6 +248,8 @@ class Conflict:
                 "text": self.relaxation.text},
             "choices": [{"choice": c, "alternative": a} for c, a in sorted(self.choices)],
             "details": list(self.details),
+            "relaxations": [{"source": r.source, "bound": r.bound, "old": _number(r.old),
+                             "new": _number(r.new), "text": r.text} for r in self.relaxations],
         }
 
 

@@ -7,17 +7,21 @@ loosened. It explains nothing itself (engine.explain) and never prints.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from fractions import Fraction
 
+import numpy as np
+
+from engine import stn as stnlib
 from engine.explain import SourceBound, bound_text, seconds_text
-from engine.qsp import Conflict, PlanStatus, Relaxation
 from engine.labels import GaveUp, Side, Timebase
+from engine.qsp import Conflict, PlanStatus, Relaxation
+from engine.support import Candidate
 from engine.tpn import TPN, ConstraintKind
 
-__all__ = ["smallest_loosening", "relaxation", "loosened", "Judge",
-           "KIND_RANK"]
+__all__ = ["smallest_loosening", "relaxation", "loosened", "bound_set", "Judge", "KIND_RANK"]
 
 KIND_RANK = {ConstraintKind.PROGRAM: 0, ConstraintKind.DELAY: 1, ConstraintKind.SEQUENCE: 2,
              ConstraintKind.PARALLEL: 2, ConstraintKind.CHOICE: 2, ConstraintKind.EPISODE: 3}
@@ -118,6 +122,17 @@ class Judge:
             raise GaveUp(outcome.attempts, "the relaxation search's budget (relax_attempts)")
         return outcome.status is PlanStatus.OK
 
+    def feasible_with(self, changes: dict[SourceBound, Fraction]) -> bool:
+        """Whether the mission plans with every change applied at once (GaveUp past the
+        budget)."""
+        if self.left <= 0:
+            raise GaveUp(0, "the relaxation search's budget (relax_attempts)")
+        outcome = self.solve(loosened(self.tpn, changes), self.left)
+        self.left -= outcome.attempts
+        if outcome.status is PlanStatus.GAVE_UP:
+            raise GaveUp(outcome.attempts, "the relaxation search's budget (relax_attempts)")
+        return outcome.status is PlanStatus.OK
+
     def explain(self, conflict: Conflict, sources: dict[SourceBound, Fraction],
                 subject: str, keep_explanation: bool) -> Conflict:
         """``conflict`` with its smallest single relaxation over ``sources`` (each with a first
@@ -168,3 +183,63 @@ class Judge:
             explanation = (f"{subject} do not fit their bounds (the search for a relaxation ran "
                            "out of attempts)")
         return replace(conflict, explanation=explanation, relaxation=relaxation_found)
+
+
+def bound_set(candidate: Candidate) -> dict[SourceBound, Fraction] | None:
+    """The changes of the user's bounds, smallest in total (each weighed by how many constraints
+    it moves), that make the candidate's network consistent: a linear program over the schedule
+    and one loosening per source bound (HiGHS), rounded up to ticks and checked exactly. None
+    when no loosening of these bounds helps."""
+    # scipy is imported only when a conflict asks for a set of changes: it is slow to import.
+    from scipy.optimize import linprog
+
+    tpn, timebase = candidate.tpn, candidate.timebase
+    sources: list[SourceBound] = []
+    index: dict[SourceBound, int] = {}
+    count: list[int] = []
+    rows: list[tuple[int, int, int | float, list[int]]] = []  # x - y <= b + sum of deltas
+    for c in candidate.constraints:
+        for side, x, y, bound in ((Side.UPPER, c.end, c.start, c.ub),
+                                  (Side.LOWER, c.start, c.end, -c.lb)):
+            if bound == math.inf:
+                continue
+            deltas = []
+            value = c.ub if side is Side.UPPER else c.lb
+            if c.kind in KIND_RANK and (side is Side.UPPER or value > 0):
+                source = SourceBound(c.kind, c.source(side is Side.UPPER), c.text, side, value)
+                if source not in index:
+                    index[source] = len(sources)
+                    sources.append(source)
+                    count.append(0)
+                count[index[source]] += 1
+                deltas.append(index[source])
+            rows.append((x, y, timebase.ticks(bound), deltas))
+    n, k = len(tpn.events), len(sources)
+    if not k:
+        return None
+    matrix = np.zeros((len(rows), n + k))
+    limits = np.zeros(len(rows))
+    for r, (x, y, bound, deltas) in enumerate(rows):
+        matrix[r, x] += 1
+        matrix[r, y] -= 1
+        for d in deltas:
+            matrix[r, n + d] -= 1
+        limits[r] = bound
+    # Ties go to the mission's own bounds before durations (a millionth of a tick per rank).
+    cost = np.concatenate([np.zeros(n), np.array(count, dtype=float) + 1e-6 * np.array(
+        [KIND_RANK.get(s.kind, 4) for s in sources])])
+    bounds = [(None, None)] * n + [
+        (0, float(timebase.ticks(s.bound)) if s.side is Side.LOWER else None) for s in sources]
+    solved = linprog(cost, A_ub=matrix, b_ub=limits, bounds=bounds, method="highs")
+    if solved.status != 0:
+        return None
+    changes = {s: timebase.seconds(math.ceil(solved.x[n + i] - 1e-6))
+               for i, s in enumerate(sources) if solved.x[n + i] > 1e-6}
+    trial = stnlib.STN(n)
+    for c in candidate.constraints:
+        lb, ub = c.lb, c.ub
+        for s, delta in changes.items():
+            if s.matches(c):
+                lb, ub = (lb, ub + delta) if s.side is Side.UPPER else (lb - delta, ub)
+        candidate.add_constraint(trial, c, lb=lb, ub=ub)
+    return changes if changes and trial.is_consistent() else None

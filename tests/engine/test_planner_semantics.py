@@ -252,3 +252,32 @@ def test_windows_are_exact_to_the_millisecond():
     result = run(LOCK.format(deadline="9.002"))
     assert result.qsp.events[-1].latest in (9.002, math.inf) or \
         max(e.latest for e in result.qsp.events) == 9.002
+
+
+# ------------------------------------------------------------------ relaxations
+
+
+TWO_DEADLINES = """(define-control-program main () (sequence
+  (with-temporal-constraint (simple-temporal :upper-bound {first})
+    (delay (simple :lower-bound 6 :upper-bound 7)))
+  (with-temporal-constraint (simple-temporal :upper-bound {second})
+    (delay (simple :lower-bound 3.5 :upper-bound 7)))))"""
+
+
+def test_a_conflict_that_needs_two_bounds_loosened_gets_both():
+    result = run(TWO_DEADLINES.format(first=5, second=2))
+    assert result.status is PlanStatus.INFEASIBLE
+    assert result.conflict.relaxation is None  # no single bound is enough
+    changes = [(r.source, r.old, r.new) for r in result.conflict.relaxations]
+    assert changes == [("main.rmpl:2", 5, 6), ("main.rmpl:4", 2, Fraction("3.5"))]
+    assert run(TWO_DEADLINES.format(first=6, second="3.5")).status is PlanStatus.OK
+    # Each is needed: less on either side stays infeasible.
+    assert run(TWO_DEADLINES.format(first="5.999", second="3.5")).status is PlanStatus.INFEASIBLE
+    assert run(TWO_DEADLINES.format(first=6, second="3.499")).status is PlanStatus.INFEASIBLE
+    data = result.to_json()
+    assert [r["new"] for r in data["relaxations"]] == [6, 3.5]
+
+
+def test_a_single_relaxation_is_also_the_set():
+    result = run(TWO_DEADLINES.format(first=5, second=4))
+    assert [r.text for r in result.conflict.relaxations] == [result.conflict.relaxation.text]
