@@ -282,4 +282,13 @@ def conflict_of(candidate: Candidate, failure: Failure) -> Conflict:
         return _requirement_conflict(candidate, failure)
     if failure.kind is FailureKind.OVERLOAD:
         return _overload_conflict(candidate, failure.overload)
+    if failure.kind is FailureKind.UNCONTROLLABLE:
+        verdict = failure.verdict
+        contingent = [e for e in candidate.episodes if e.contingent]
+        items = tuple(ConflictItem(f"{e.span.file}:{e.span.line}",
+                                   f"[{bound_text(e.lb)}, {bound_text(e.ub)}]",
+                                   f"{e.text} lasts as long as nature decides")
+                      for e in contingent)
+        return Conflict(items, f"the plan is not controllable: {verdict.reason}", None,
+                        candidate.assignment)
     return _search_conflict(candidate, failure)

@@ -147,6 +147,7 @@ class FailureKind(enum.Enum):
     NEVER_HOLDS = "never holds"    # a requirement over attributes nobody writes is false
     OVERLOAD = "overload"          # requirements of one attribute cannot fit their window
     SEARCH = "search"              # a decision none of whose options fits
+    UNCONTROLLABLE = "uncontrollable"  # contingent durations break the plan
 
 
 class Failure(Exception):
@@ -155,13 +156,14 @@ class Failure(Exception):
     ``cycle``: the labels of a negative cycle (TEMPORAL). ``episode``/``requirement``: the
     requirement that cannot hold. ``task``/``cycles``: the decision whose every option failed,
     with the cycle each closed; ``involved`` every decision the search made on the way (SEARCH).
-    ``overload``: the requirements that do not fit (OVERLOAD).
+    ``overload``: the requirements that do not fit (OVERLOAD). ``verdict``: the controllability
+    check that failed, naming the contingent durations (UNCONTROLLABLE).
     """
 
     def __init__(self, kind: FailureKind, *, cycle: tuple[Label, ...] = (),
                  episode: Episode | None = None, requirement: Requirement | None = None,
                  task: Task | None = None, cycles: tuple[tuple[Label, ...], ...] = (),
-                 involved: tuple[Task, ...] = (), overload=None) -> None:
+                 involved: tuple[Task, ...] = (), overload=None, verdict=None) -> None:
         super().__init__(kind.value)
         self.kind = kind
         self.cycle = cycle
@@ -171,6 +173,7 @@ class Failure(Exception):
         self.cycles = cycles
         self.involved = involved
         self.overload = overload
+        self.verdict = verdict
 
 
 class GaveUp(Exception):

@@ -9,6 +9,7 @@ invents activities and never prints.
 
 from __future__ import annotations
 
+import enum
 import heapq
 import itertools
 import math
@@ -28,7 +29,7 @@ from engine.labels import INSTANT, Failure, FailureKind, GaveUp, Side, Timebase
 from engine.support import Candidate
 from engine.tpn import TPN, Choice, Const, ConstraintKind
 
-__all__ = ["INSTANT", "plan"]
+__all__ = ["INSTANT", "Control", "plan"]
 
 # Beyond this many events the QSP carries no dispatchable network (all-pairs bounds are dense).
 _DISPATCHABLE_UP_TO = 150
@@ -95,14 +96,35 @@ def _assignments(tpn: TPN, learned: list[Conflict]):
                                       child_reward, child))
 
 
-def _attempt(candidate: Candidate) -> None:
-    """Plan one candidate: its network, its requirements, the resource bound, the search."""
+class Control(enum.Enum):
+    """What a plan with contingent durations must be: merely consistent (some outcome works),
+    strongly controllable (one schedule fits every outcome) or dynamically controllable (a
+    schedule can be chosen as the outcomes are observed)."""
+
+    CONSISTENT = "consistent"
+    STRONG = "strong"
+    DYNAMIC = "dynamic"
+
+
+def _attempt(candidate: Candidate, control: Control = Control.DYNAMIC) -> None:
+    """Plan one candidate: its network, its requirements, the resource bound, the search, and
+    the controllability ``control`` asks for."""
     candidate.check_network()
     tasks = candidate.requirements()
     overload = unary_overload(candidate)
     if overload is not None:
         raise Failure(FailureKind.OVERLOAD, overload=overload)
     candidate.support(tasks)
+    if control is Control.CONSISTENT or not any(e.contingent for e in candidate.episodes):
+        return
+    active = set(candidate.active_events)
+    if control is Control.DYNAMIC and len(active) > _DYNAMIC_CHECK_UP_TO:
+        raise GaveUp(0, f"dynamic controllability of more than {_DYNAMIC_CHECK_UP_TO} events "
+                     "(use --controllability strong or consistent)")
+    strong, dynamic = _controllability(candidate, active, detailed=True)
+    verdict = strong if control is Control.STRONG else dynamic
+    if not verdict.controllable:
+        raise Failure(FailureKind.UNCONTROLLABLE, verdict=verdict)
 
 
 def _reads(tpn: TPN, assignment: frozenset[tuple[int, int]]) -> set:
@@ -110,7 +132,8 @@ def _reads(tpn: TPN, assignment: frozenset[tuple[int, int]]) -> set:
             for term in (r.left, r.right) if not isinstance(term, Const)}
 
 
-def _shrink(candidate: Candidate, max_attempts: int) -> frozenset[tuple[int, int]]:
+def _shrink(candidate: Candidate, max_attempts: int,
+            control: Control) -> frozenset[tuple[int, int]]:
     """A small conflict for a candidate whose ordering search failed (deletion filter).
 
     A part ``S`` of the assignment that fails on its own is a conflict once every writer of what
@@ -130,7 +153,7 @@ def _shrink(candidate: Candidate, max_attempts: int) -> frozenset[tuple[int, int
                any(x.fluent in reads for x in e.effects) for e in tpn.episodes):
             continue
         try:
-            _attempt(Candidate(tpn, trial, candidate.timebase, max_attempts))
+            _attempt(Candidate(tpn, trial, candidate.timebase, max_attempts), control)
         except Failure:
             kept = set(trial)
         except GaveUp:
@@ -154,7 +177,7 @@ class _Run:
 
 
 def _solve(tpn: TPN, max_candidates: int, max_attempts: int,
-           total_attempts: float = math.inf) -> _Run:
+           total_attempts: float = math.inf, control: Control = Control.DYNAMIC) -> _Run:
     """The choice search, candidate by candidate, within the budgets (no QSP is built)."""
     timebase = Timebase.of(tpn)
     learned: list[Conflict] = []
@@ -171,12 +194,12 @@ def _solve(tpn: TPN, max_candidates: int, max_attempts: int,
         budget = min(max_attempts, total_attempts - attempts)
         candidate = Candidate(tpn, assignment, timebase, budget)
         try:
-            _attempt(candidate)
+            _attempt(candidate, control)
         except Failure as failure:
             attempts += max(candidate.attempts, 1)
             conflict = conflict_of(candidate, failure)
             if len(conflict.choices) > 1 and conflict.choices == assignment:
-                conflict = replace(conflict, choices=_shrink(candidate, _SHRINK_ATTEMPTS))
+                conflict = replace(conflict, choices=_shrink(candidate, _SHRINK_ATTEMPTS, control))
             if first is None:
                 first = (candidate, failure, conflict)
             learned.append(conflict)
@@ -203,7 +226,7 @@ def _solve(tpn: TPN, max_candidates: int, max_attempts: int,
 
 
 def _relaxed(tpn: TPN, run: _Run, max_candidates: int, max_attempts: int,
-             relax_attempts: int) -> Conflict:
+             relax_attempts: int, control: Control) -> Conflict:
     """The explaining conflict of an infeasible run with its smallest single relaxation."""
     candidate, failure, conflict = run.failure
     if failure.kind is FailureKind.TEMPORAL:
@@ -235,7 +258,7 @@ def _relaxed(tpn: TPN, run: _Run, max_candidates: int, max_attempts: int,
             sources.setdefault(source, INSTANT)
 
     def solve(loosened: TPN, budget: float) -> Outcome:
-        outcome = _solve(loosened, max_candidates, max_attempts, budget)
+        outcome = _solve(loosened, max_candidates, max_attempts, budget, control)
         return Outcome(outcome.status, outcome.attempts)
 
     judge = Judge(tpn, solve, relax_attempts)
@@ -261,7 +284,8 @@ def _relaxations(candidate: Candidate, judge: Judge, conflict: Conflict) -> tupl
 
 
 def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000,
-         relax_attempts: int = 100_000) -> PlanResult:
+         relax_attempts: int = 100_000, controllability: Control = Control.DYNAMIC
+         ) -> PlanResult:
     """Plan a TPN: choose branches, link every requirement to a producer, order every threat.
 
     Parameters
@@ -275,6 +299,10 @@ def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000,
     relax_attempts
         How many orderings, over all its planner runs, the search for the smallest relaxation
         of a failed ordering search may try (it re-plans the mission with one bound loosened).
+    controllability
+        What a plan with contingent durations must be (``Control``); the QSP reports strong and
+        dynamic controllability either way. A candidate that falls short is a conflict like any
+        other, so its choices are pruned.
 
     Returns
     -------
@@ -301,7 +329,8 @@ def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000,
     >>> print(result.conflict.relaxation.text)
     raise the upper bound of main (m.rmpl:3) from 2.1 to 2.2
     """
-    run = _solve(tpn, max_candidates, max_attempts)
+    control = controllability
+    run = _solve(tpn, max_candidates, max_attempts, control=control)
     if run.status is PlanStatus.OK:
         return PlanResult(PlanStatus.OK, build_qsp(run.candidate, run.reward), None,
                           tuple(run.learned), run.candidates)
@@ -319,7 +348,7 @@ def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000,
         return PlanResult(PlanStatus.INFEASIBLE, None, learned[0], tuple(learned),
                           run.candidates)
     conflict = run.failure[2]
-    final = _relaxed(tpn, run, max_candidates, max_attempts, relax_attempts)
+    final = _relaxed(tpn, run, max_candidates, max_attempts, relax_attempts, control)
     learned = [final if k is conflict else k for k in learned]
     return PlanResult(PlanStatus.INFEASIBLE, None, final, tuple(learned), run.candidates)
 
@@ -358,25 +387,31 @@ def build_qsp(candidate: Candidate, reward: Fraction) -> QSP:
                chosen, reward, dispatchable, strong, dynamic)
 
 
-def _controllability(candidate: Candidate, active: set[int]) -> tuple[bool | None, bool | None]:
-    """Strong and dynamic controllability of the plan when some duration is contingent."""
+def _controllability(candidate: Candidate, active: set[int], detailed: bool = False):
+    """Strong and dynamic controllability of the plan when some duration is contingent: the
+    verdicts (``detailed``) or whether each held (None: no contingent duration, or too large
+    for the dense dynamic check)."""
     contingent = {e.id for e in candidate.episodes if e.contingent}
     if not contingent:
         return None, None
+    seconds = candidate.timebase.seconds
     index = {event: i for i, event in enumerate(sorted(active))}
     requirements = [stnu.RequirementLink(index[c.start], index[c.end], float(c.lb),
-                                           float(c.ub), c.text)
+                                         float(c.ub), c.text)
                     for c in candidate.constraints if c.episode not in contingent]
-    requirements += [stnu.RequirementLink(index[o.start], index[o.end],
-                                            float(candidate.timebase.seconds(o.gap)), None,
-                                            o.text) for o in candidate.added]
+    requirements += [stnu.RequirementLink(index[o.start], index[o.end], float(seconds(o.gap)),
+                                          None, o.text) for o in candidate.added]
     links = [stnu.ContingentLink(index[e.start], index[e.end], float(e.lb), float(e.ub),
-                                   e.activity) for e in candidate.episodes if e.id in contingent]
-    strong = stnu.strongly_controllable(len(index), requirements, links).controllable
+                                 f"the contingent duration of {e.text} ({_where(e.span)}, "
+                                 f"[{float(e.lb):g}, {float(e.ub):g}] s)")
+             for e in candidate.episodes if e.id in contingent]
+    strong = stnu.strongly_controllable(len(index), requirements, links)
     dynamic = None
     if len(index) <= _DYNAMIC_CHECK_UP_TO:
-        dynamic = stnu.dynamically_controllable(len(index), requirements, links).controllable
-    return strong, dynamic
+        dynamic = stnu.dynamically_controllable(len(index), requirements, links)
+    if detailed:
+        return strong, dynamic
+    return strong.controllable, None if dynamic is None else dynamic.controllable
 
 
 def _dispatchable(candidate: Candidate, active: set[int]) -> stnlib.DispatchableNetwork:

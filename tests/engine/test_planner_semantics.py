@@ -281,3 +281,45 @@ def test_a_conflict_that_needs_two_bounds_loosened_gets_both():
 def test_a_single_relaxation_is_also_the_set():
     result = run(TWO_DEADLINES.format(first=5, second=4))
     assert [r.text for r in result.conflict.relaxations] == [result.conflict.relaxation.text]
+
+
+# ------------------------------------------------------------------ uncertainty
+
+
+WAITS = """(define-control-program wait () (declare (primitive)
+  (duration (simple :lower-bound 20 :upper-bound 40) :contingent t)))
+(define-control-program go () (declare (primitive) (duration (simple :lower-bound 1 :upper-bound 2))))
+"""
+
+
+def test_a_plan_must_be_dynamically_controllable_by_default():
+    from engine.planner import Control
+    late = WAITS + "(define-control-program main () (with-temporal-constraint " \
+                   "(simple-temporal :upper-bound 30) (wait)))"
+    tpn = expand(build_domain([parse(late, "w.rmpl")]))
+    result = plan(tpn)
+    assert result.status is PlanStatus.INFEASIBLE
+    assert result.conflict.items[0].bound == "[20, 40]"
+    assert "not controllable" in result.conflict.explanation
+    assert "(wait)" in result.conflict.explanation
+    assert plan(tpn, controllability=Control.CONSISTENT).status is PlanStatus.OK
+
+
+def test_strong_controllability_can_be_required():
+    from engine.planner import Control
+    tight = WAITS + "(define-control-program main () (sequence (:slack nil) (wait) (go)))"
+    tpn = expand(build_domain([parse(tight, "w.rmpl")]))
+    # The go must start the instant the wait ends: reactive dispatch manages, a fixed schedule
+    # does not.
+    assert plan(tpn).status is PlanStatus.OK
+    assert plan(tpn, controllability=Control.STRONG).status is PlanStatus.INFEASIBLE
+
+
+def test_a_branch_that_is_not_controllable_is_pruned_like_any_conflict():
+    text = WAITS + """(define-control-program main ()
+  (choose (with-choice :reward 5 (with-temporal-constraint (simple-temporal :upper-bound 30) (wait)))
+          (with-choice :reward 1 (wait))))"""
+    result = plan(expand(build_domain([parse(text, "w.rmpl")])))
+    assert result.status is PlanStatus.OK and result.qsp.reward == 1
+    assert [sorted(k.choices) for k in result.learned] == [[(0, 0)]]
+    assert result.qsp.dynamically_controllable is True
