@@ -26,20 +26,20 @@ __all__ = ["Candidate"]
 
 
 def _rows(bitsets: list[int], n: int) -> np.ndarray:
-    """Python-int bitsets as the rows of a boolean matrix."""
-    width = (n + 7) // 8
-    data = b"".join(bits.to_bytes(width, "little") for bits in bitsets)
-    return np.unpackbits(np.frombuffer(data, dtype=np.uint8).reshape(n, width), axis=1,
-                         bitorder="little")[:, :n].astype(bool)
+    """Python-int bitsets as the rows of a matrix of 64-bit words (bit b of row a: word b >> 6,
+    bit b & 63)."""
+    words = (n + 63) // 64
+    data = b"".join(bits.to_bytes(8 * words, "little") for bits in bitsets)
+    return np.frombuffer(data, dtype="<u8").reshape(n, words).astype(np.uint64)
 
 
 class _Closure:
-    """Which events are ordered, kept closed as orderings are added: ``reach[a, b]`` says
-    ``t_a <= t_b`` in every schedule, ``strict[a, b]`` that ``t_b >= t_a + INSTANT``.
+    """Which events are ordered, kept closed as orderings are added: bit ``b`` of row ``a`` of
+    ``reach`` says ``t_a <= t_b`` in every schedule, of ``strict`` that ``t_b >= t_a + INSTANT``.
 
-    Adding ``a -> b`` joins what follows ``b`` to every event that precedes ``a`` (a boolean
-    row operation over the ancestors of ``a``), so a threat that earlier orderings already
-    resolve costs one lookup.
+    Adding ``a -> b`` joins what follows ``b`` to every event that precedes ``a`` (one row
+    operation over the ancestors of ``a``, 64 events a word), so a threat that earlier orderings
+    already resolve costs one lookup.
     """
 
     def __init__(self, after: list[int], strictly: list[int]) -> None:
@@ -48,20 +48,23 @@ class _Closure:
         self.strict = _rows(strictly, n)
 
     def implies(self, a: int, b: int, strict: bool) -> bool:
-        return bool((self.strict if strict else self.reach)[a, b])
+        return bool(int((self.strict if strict else self.reach)[a, b >> 6]) >> (b & 63) & 1)
+
+    def _column(self, matrix: np.ndarray, a: int) -> np.ndarray:
+        return ((matrix[:, a >> 6] >> np.uint64(a & 63)) & np.uint64(1)).astype(bool)
 
     def add(self, a: int, b: int, strict: bool) -> None:
-        if self.reach[a, b] and (not strict or self.strict[a, b]):
+        if self.implies(a, b, strict):
             return
-        before = self.reach[:, a]
-        strictly_before = self.strict[:, a]
-        follows, strictly_follows = self.reach[b], self.strict[b]
+        before = self._column(self.reach, a)
+        strictly_before = self._column(self.strict, a)
+        follows, strictly_follows = self.reach[b].copy(), self.strict[b].copy()
         self.strict[before] |= strictly_follows
         self.strict[before if strict else strictly_before] |= follows
         self.reach[before] |= follows
 
 
-# Beyond this many events the orderings are not kept closed (two n-by-n boolean matrices).
+# Beyond this many events the orderings are not kept closed (two n-by-n bit matrices).
 _CLOSURE_UP_TO = 6000
 
 
@@ -169,7 +172,7 @@ class Candidate:
         """Whether ``t_a <= t_b`` (``strict``: ``t_a + INSTANT <= t_b``) holds already."""
         closure = self._closure
         if closure is not None and self._closed == len(self.added):
-            return bool((closure.strict if strict else closure.reach)[a, b])
+            return closure.implies(a, b, strict)
         closure = self.closure()
         if closure is not None:
             return closure.implies(a, b, strict)
@@ -246,10 +249,11 @@ class Candidate:
 
     # -------------------------------------------------------- threats
 
-    def threats(self, links: tuple[Link, ...]) -> list[Threat]:
-        """Every write that could break one of ``links``; a threat between links that are
-        neighbours in the current schedule first, so that ordering each link after its
-        predecessor resolves the threats between links further apart through the closure."""
+    def threats(self, links: tuple[Link, ...], unlinked: bool = False) -> list[Threat]:
+        """Every write that could break one of ``links`` (``unlinked``: only writes that produce
+        none of them); a threat between links that are neighbours in the current schedule
+        first, so that ordering each link after its predecessor resolves the threats between
+        links further apart through the closure."""
         found: list[Threat] = []
         potential = self.stn.schedule()
         order = sorted(range(len(links)), key=lambda i: (potential[links[i].begin], i))
@@ -260,11 +264,11 @@ class Candidate:
             produces[key] = min(produces.get(key, rank[i]), rank[i])
         for index, link in enumerate(links):
             for write in self.writers.get(link.fluent, ()):
-                if write.episode.id == link.producer and write.event == link.producer_event:
+                key = (write.episode.id, write.event)
+                if key == (link.producer, link.producer_event) or unlinked and key in produces:
                     continue
                 if link.broken_by(write.value):
-                    found.append(Threat(link, write, rank[index], produces.get(
-                        (write.episode.id, write.event), math.inf)))
+                    found.append(Threat(link, write, rank[index], produces.get(key, math.inf)))
         found.sort(key=lambda t: abs(t.rank - t.writer_rank))
         return found
 
@@ -326,9 +330,23 @@ class Candidate:
         tasks = []
         instant = self.instant
         implied = self.implied
+        # A write that produces a link of one value is kept strictly apart from every other
+        # write of another value by the link's threats (but for its consumer's own writes).
+        kept_apart: dict[tuple[int, int], set[int]] = {}
+        for link in self.links:
+            if link.producer is not None and link.forbidden is None:
+                kept_apart.setdefault((link.producer, link.producer_event), set()).add(
+                    link.consumer.id)
+
+        def apart(a: Write, b: Write) -> bool:
+            consumers = kept_apart.get((a.episode.id, a.event))
+            return consumers is not None and b.episode.id not in consumers
+
         for fluent, writes in self.writers.items():
             for a, b in itertools.combinations(writes, 2):
                 if a.episode.id == b.episode.id or same_value(a.value, b.value):
+                    continue
+                if apart(a, b) or apart(b, a):
                     continue
                 if implied(a.event, b.event, True) or implied(b.event, a.event, True):
                     continue
@@ -365,12 +383,12 @@ class Candidate:
                 raise Failure(FailureKind.SEARCH, task=task, cycles=tuple(cycles),
                               involved=(task,))
         self._static = self.precedence()
-        self.search(self.force(tasks))
+        self.search(*self.force(tasks))
 
-    def force(self, tasks: list[Task]) -> list[Task]:
+    def force(self, tasks: list[Task]) -> tuple[list[Task], list[Threat]]:
         """Take every support that is the only one, and every threat ordering that is the only
-        way left, at once (one consistency check, not one repair each); the tasks that remain.
-        """
+        way left, at once (one consistency check, not one repair each); the tasks that remain,
+        and the threats to the links taken that are still to be decided."""
         remaining = []
         for task in tasks:
             if len(task.options) == 1:
@@ -379,6 +397,7 @@ class Candidate:
             else:
                 remaining.append(task)
         after, strictly = self._static
+        pending: list[Threat] = []
         for threat in self.threats(tuple(self.links)):
             link, write = threat.link, threat.write
             own = write.episode.id == link.consumer.id
@@ -387,8 +406,11 @@ class Candidate:
                 strictly[write.event] >> link.producer_event & 1
             possible = link.producer is not None and \
                 not after[link.producer_event] >> write.event & 1
-            if later or earlier or possible or own and write.event == link.finish:
-                continue  # resolved already, or it could still go before the producer
+            if later or earlier or own and write.event == link.finish:
+                continue  # resolved already
+            if possible:
+                pending.append(threat)  # it could still go before the producer: a decision
+                continue
             self.added.append(next(o for (o,) in self.threat_task(threat).options
                                    if o.start == link.finish))
         for o in self.added:
@@ -396,7 +418,7 @@ class Candidate:
         cycle = self.stn.negative_cycle()
         if cycle is not None:
             raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
-        return remaining
+        return remaining, pending
 
     def apply(self, orderings: tuple[Ordering, ...]) -> list[Hashable] | None:
         for o in orderings:
@@ -419,13 +441,13 @@ class Candidate:
         if self._closed > added:
             self._closure = None  # it holds orderings that are gone
 
-    def search(self, tasks: list[Task]) -> None:
-        """Chronological backtracking over an agenda in three phases: a support for every
-        requirement, each followed by the threats between its links and the links before it;
-        then every other threat to the links chosen (neighbours in the current schedule first,
-        so that a few orderings resolve the rest through the closure); then writes that could
-        still coincide."""
-        agenda: list[Task | Threat] = []
+    def search(self, tasks: list[Task], pending: list[Threat]) -> None:
+        """Chronological backtracking over an agenda: the ``pending`` threats to the supports
+        taken at once, then a support for every other requirement, each followed by the threats
+        between its links and the links before it; then the threats of writes that produce no
+        link (neighbours in the current schedule first, so that a few orderings resolve the
+        rest through the closure); then writes that could still coincide."""
+        agenda: list[Task | Threat] = list(pending)
         # A trail entry: where the agenda stood (position, requirements taken, length), the
         # marks of the STN, added and links, and the option taken.
         trail: list[tuple[tuple[int, int, int], tuple, int]] = []
@@ -443,7 +465,8 @@ class Candidate:
                     return
                 else:
                     phases.append(len(agenda))
-                    agenda.extend(self.threats(tuple(self.links)) if len(phases) == 1
+                    agenda.extend(self.threats(tuple(self.links), unlinked=True)
+                                  if len(phases) == 1
                                   else self.mutex_tasks())
                     continue
             task = agenda[position]
