@@ -10,6 +10,8 @@ import math
 from fractions import Fraction
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from engine.domain import DomainError, build_domain
 from engine.planner import INSTANT, plan
@@ -323,3 +325,36 @@ def test_a_branch_that_is_not_controllable_is_pruned_like_any_conflict():
     assert result.status is PlanStatus.OK and result.qsp.reward == 1
     assert [sorted(k.choices) for k in result.learned] == [[(0, 0)]]
     assert result.qsp.dynamically_controllable is True
+
+
+# ------------------------------------------------------------------ random sketches
+
+
+@st.composite
+def shared_sketches(draw, depth=0):
+    kind = draw(st.sampled_from(["call", "call", "seq", "par", "choose", "deadline"]
+                                if depth < 3 else ["call"]))
+    if kind == "call":
+        return draw(st.sampled_from(["(use a)", "(look a)", "(paint a :blue)", "(paint a :red)",
+                                     "(paint a :green)", "(need-one-at-start a)",
+                                     "(set-two-at-start a)", "(wait 1)"]))
+    if kind == "deadline":
+        return (f"(with-temporal-constraint (simple-temporal :upper-bound "
+                f"{draw(st.integers(1, 12))}) {draw(shared_sketches(depth + 1))})")
+    parts = draw(st.lists(shared_sketches(depth + 1), min_size=1, max_size=3))
+    if kind == "choose":
+        rewards = draw(st.lists(st.integers(-3, 3), min_size=len(parts), max_size=len(parts)))
+        return "(choose " + " ".join(f"(with-choice :reward {r} {p})"
+                                     for r, p in zip(rewards, parts)) + ")"
+    slack = draw(st.sampled_from(["t", "t", "nil"]))
+    return f"({'sequence' if kind == 'seq' else 'parallel'} (:slack {slack}) {' '.join(parts)})"
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(shared_sketches())
+def test_every_plan_of_random_sketches_over_shared_attributes_is_valid(body):
+    # run() checks every plan with the validator; a failure must come with its conflict.
+    result = run(f"(define-control-program main (a) {body})", max_attempts=20_000,
+                 relax_attempts=2_000)
+    if result.status is not PlanStatus.OK:
+        assert result.conflict is not None
