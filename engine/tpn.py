@@ -17,7 +17,8 @@ from fractions import Fraction
 from grammar import ast
 
 from engine.domain import Domain, DomainError, DomainIssue
-from engine.values import Symbol, Value, format_value, literal_value, same_value, type_accepts
+from engine.values import (Seconds, Symbol, Value, exact_seconds, format_value, literal_value,
+                           same_value, type_accepts)
 
 __all__ = [
     "ConstraintKind",
@@ -33,32 +34,11 @@ __all__ = [
     "Alternative",
     "Choice",
     "TPN",
-    "exact_seconds",
     "expand",
 ]
 
 # A guard is the set of (choice id, alternative index) an element needs; empty: always there.
 _ALWAYS: frozenset[tuple[int, int]] = frozenset()
-
-Seconds = Fraction | float
-"""An exact bound in seconds; an open upper bound is ``math.inf`` (the only float)."""
-
-
-def exact_seconds(value: int | float) -> Fraction:
-    """The exact decimal a bound was written as: ``1.1`` is 11/10, not the float nearest it.
-
-    A float parsed from the text is the nearest binary number to the decimal written; its
-    shortest repr is that decimal again, so the exact value is recovered from the repr.
-
-    >>> exact_seconds(1.1) + exact_seconds(2.2) == exact_seconds(3.3)
-    True
-    >>> exact_seconds(2 ** 53 + 1) > 2 ** 53
-    True
-    """
-    if isinstance(value, int):
-        return Fraction(value)
-    return Fraction(repr(float(value)))
-
 
 class ConstraintKind(enum.Enum):
     """Where a temporal constraint comes from; the value is what JSON prints."""

@@ -1,4 +1,4 @@
-"""Values of RMPL attributes and literals: symbols, equality, text, and slot types.
+"""Values of RMPL attributes and literals: symbols, equality, text, slot types, exact seconds.
 
 Owns what a value is and whether a slot's type accepts it; knows no domain, no program, no plan.
 """
@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import TYPE_CHECKING
 
 from grammar import ast
@@ -14,8 +15,8 @@ from grammar import ast
 if TYPE_CHECKING:  # the domain's records, named in annotations only (domain imports values)
     from engine.domain import ClassInfo, ObjectInfo
 
-__all__ = ["Symbol", "Value", "same_value", "format_value", "literal_value", "type_accepts",
-           "type_text", "BUILTIN_TYPES"]
+__all__ = ["Symbol", "Value", "Seconds", "exact_seconds", "same_value", "format_value",
+           "literal_value", "type_accepts", "type_text", "BUILTIN_TYPES"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,3 +130,23 @@ def type_text(slot_type: ast.SlotType | None) -> str:
     if isinstance(slot_type, ast.MemberType):
         return "(member " + " ".join(format_value(literal_value(v)) for v in slot_type.values) + ")"
     return slot_type.name
+
+
+Seconds = Fraction | float
+"""An exact bound in seconds; an open upper bound is ``math.inf`` (the only float)."""
+
+
+def exact_seconds(value: int | float) -> Fraction:
+    """The exact decimal a bound was written as: ``1.1`` is 11/10, not the float nearest it.
+
+    A float parsed from the text is the nearest binary number to the decimal written; its
+    shortest repr is that decimal again, so the exact value is recovered from the repr.
+
+    >>> exact_seconds(1.1) + exact_seconds(2.2) == exact_seconds(3.3)
+    True
+    >>> exact_seconds(2 ** 53 + 1) > 2 ** 53
+    True
+    """
+    if isinstance(value, int):
+        return Fraction(value)
+    return Fraction(repr(float(value)))
