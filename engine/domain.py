@@ -7,145 +7,31 @@ source span and a hint. It does not expand programs into networks (engine.tpn) a
 from __future__ import annotations
 
 import difflib
+import math
+import sys
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from grammar import ast
 from grammar.errors import GroundplanError
 
+from engine.values import (BUILTIN_TYPES, Value, format_value, literal_value, type_accepts,
+                           type_text)
+
 __all__ = [
-    "Symbol",
-    "Value",
-    "Problem",
+    "DomainIssue",
     "DomainError",
     "SlotInfo",
     "ClassInfo",
     "ObjectInfo",
     "Domain",
     "build_domain",
-    "literal_value",
-    "same_value",
-    "type_accepts",
-    "format_value",
 ]
 
 
 @dataclass(frozen=True, slots=True)
-class Symbol:
-    """A symbolic value: an object name, a quoted symbol or a keyword (kept with its colon)."""
-
-    name: str
-
-    def __str__(self) -> str:
-        return self.name
-
-
-Value = int | float | bool | str | Symbol
-
-
-def same_value(a: Value, b: Value) -> bool:
-    """Equality of RMPL values: booleans only equal booleans, numbers compare numerically.
-
-    >>> same_value(1, True), same_value(2, 2.0), same_value(Symbol(":tidy"), Symbol(":tidy"))
-    (False, True, True)
-    """
-    if isinstance(a, bool) or isinstance(b, bool):
-        return isinstance(a, bool) and isinstance(b, bool) and a == b
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-        return a == b
-    return type(a) is type(b) and a == b
-
-
-def format_value(value: Value) -> str:
-    """A value as RMPL writes it.
-
-    >>> format_value(True), format_value(Symbol("plant-1")), format_value("hi")
-    ('t', 'plant-1', '"hi"')
-    """
-    if isinstance(value, bool):
-        return "t" if value else "nil"
-    if isinstance(value, str):
-        return f'"{value}"'
-    return str(value)
-
-
-def literal_value(expression: ast.Expression) -> Value | None:
-    """The value of an expression that needs no state (None for an accessor call).
-
-    >>> literal_value(ast.Keyword("tidy")), literal_value(ast.Boolean(False))
-    (Symbol(name=':tidy'), False)
-    """
-    if isinstance(expression, ast.Boolean):
-        return expression.value
-    if isinstance(expression, (ast.Integer, ast.Float, ast.String)):
-        return expression.value
-    if isinstance(expression, ast.Keyword):
-        return Symbol(":" + expression.name)
-    if isinstance(expression, (ast.Quoted, ast.Uninterned, ast.Variable)):
-        return Symbol(expression.name)
-    return None
-
-
-_INTEGER_TYPES = {"integer", "fixnum", "bignum"}
-_NUMBER_TYPES = {"float", "real", "number", "double-float", "single-float", "rational"}
-_BOOLEAN_TYPES = {"boolean"}
-_STRING_TYPES = {"string"}
-_SYMBOL_TYPES = {"symbol", "keyword"}
-_ANY_TYPES = {"t"}
-_BUILTIN_TYPES = (_INTEGER_TYPES | _NUMBER_TYPES | _BOOLEAN_TYPES | _STRING_TYPES | _SYMBOL_TYPES
-                  | _ANY_TYPES)
-
-
-def type_accepts(slot_type: ast.SlotType | None, value: Value,
-                 objects: Mapping[str, ObjectInfo] | None = None,
-                 classes: Mapping[str, ClassInfo] | None = None) -> bool:
-    """Whether ``value`` is of the slot's ``:type`` (a missing type accepts everything).
-
-    A class name as type accepts the names of objects of that class or of a subclass.
-
-    >>> type_accepts(ast.SymbolType("integer"), 8070450532247991688)
-    True
-    >>> type_accepts(ast.SymbolType("integer"), True)
-    False
-    >>> type_accepts(ast.MemberType((ast.Keyword("tidy"),)), Symbol(":scattered"))
-    False
-    """
-    if slot_type is None:
-        return True
-    if isinstance(slot_type, ast.MemberType):
-        return any(same_value(value, literal_value(v)) for v in slot_type.values
-                   if literal_value(v) is not None)
-    name = slot_type.name.lower()
-    if name in _ANY_TYPES:
-        return True
-    if name in _INTEGER_TYPES:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if name in _NUMBER_TYPES:
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if name in _BOOLEAN_TYPES:
-        return isinstance(value, bool)
-    if name in _STRING_TYPES:
-        return isinstance(value, str)
-    if name in _SYMBOL_TYPES:
-        return isinstance(value, Symbol)
-    if classes is not None and name in classes:
-        if not isinstance(value, Symbol) or objects is None or value.name not in objects:
-            return False
-        return classes[objects[value.name].class_name].is_a(name, classes)
-    return True
-
-
-def _type_text(slot_type: ast.SlotType | None) -> str:
-    if slot_type is None:
-        return "t"
-    if isinstance(slot_type, ast.MemberType):
-        return "(member " + " ".join(format_value(literal_value(v)) for v in slot_type.values) + ")"
-    return slot_type.name
-
-
-@dataclass(frozen=True, slots=True)
-class Problem:
-    """One thing wrong with the domain: where, what, and how to fix it."""
+class DomainIssue:
+    """One thing wrong with the domain (an error message): where, what, and how to fix it."""
 
     span: ast.Span
     message: str
@@ -160,13 +46,13 @@ class Problem:
 class DomainError(GroundplanError, ValueError):
     """RMPL that parses but that a planner cannot use; lists every problem found, in file order.
 
-    >>> print(DomainError([Problem(ast.Span("d.rmpl", 3, 5, 3, 9), "unknown class 'plnt'",
+    >>> print(DomainError([DomainIssue(ast.Span("d.rmpl", 3, 5, 3, 9), "unknown class 'plnt'",
     ...                            "did you mean 'plant'?")]))
     d.rmpl:3:5: error: unknown class 'plnt'
       hint: did you mean 'plant'?
     """
 
-    def __init__(self, problems: Iterable[Problem]) -> None:
+    def __init__(self, problems: Iterable[DomainIssue]) -> None:
         self.problems = tuple(problems)
         super().__init__("\n".join(str(p) for p in self.problems))
 
@@ -196,7 +82,7 @@ class SlotInfo:
 
     @property
     def type_text(self) -> str:
-        return _type_text(self.type)
+        return type_text(self.type)
 
 
 @dataclass(frozen=True, slots=True)
@@ -265,10 +151,10 @@ class Domain:
 
 class _Checker:
     def __init__(self) -> None:
-        self.problems: list[Problem] = []
+        self.problems: list[DomainIssue] = []
 
     def add(self, span: ast.Span, message: str, hint: str = "") -> None:
-        self.problems.append(Problem(span, message, hint))
+        self.problems.append(DomainIssue(span, message, hint))
 
 
 def _build_classes(defs: Sequence[ast.DefClass], check: _Checker) -> dict[str, ClassInfo]:
@@ -314,7 +200,7 @@ def _build_classes(defs: Sequence[ast.DefClass], check: _Checker) -> dict[str, C
                               "give each slot its own accessor")
                 accessors[slot.accessor] = slot.name
             if isinstance(slot.type, ast.SymbolType) and slot.type.name.lower() not in \
-                    _BUILTIN_TYPES and slot.type.name not in by_name:
+                    BUILTIN_TYPES and slot.type.name not in by_name:
                 check.add(slot.type.span if slot.type.span is not ast.NO_SPAN else slot.span,
                           f"unknown type '{slot.type.name}' for slot '{slot.name}'",
                           "use integer, float, boolean, string, symbol, (member ...) or a class")
@@ -326,7 +212,7 @@ def _build_classes(defs: Sequence[ast.DefClass], check: _Checker) -> dict[str, C
                               "write a literal value")
                 elif not type_accepts(slot.type, initform):
                     check.add(slot.initform.span, f"initform {format_value(initform)} of slot "
-                              f"'{slot.name}' is not of type {_type_text(slot.type)}",
+                              f"'{slot.name}' is not of type {type_text(slot.type)}",
                               "change the initform or the :type")
             slots[slot.name] = SlotInfo(slot.name, name, slot.accessor, slot.initarg, slot.type,
                                         initform, slot.span)
@@ -483,8 +369,30 @@ def _is_member_value(name: str, domain: Domain) -> bool:
     return False
 
 
+def _check_number(value: int | float | None, span: ast.Span, what: str,
+                  check: _Checker) -> bool:
+    """A bound or reward must be a finite number that a float can hold: 1e400 (read as
+    infinity), an integer written out past 1.8e308, ``inf`` or ``nan`` are bad input."""
+    if value is None:
+        return True
+    if isinstance(value, float) and not math.isfinite(value) or \
+            isinstance(value, int) and abs(value) > sys.float_info.max:
+        text = f"an integer of {len(str(abs(value)))} digits" if isinstance(value, int) else \
+            str(value)
+        check.add(span, f"{what} is {text}, not a finite number",
+                  f"write a number of magnitude below {sys.float_info.max:.3g}")
+        return False
+    return True
+
+
 def _check_duration(duration: ast.Duration, what: str, check: _Checker) -> None:
     lower, upper = duration.lower, duration.upper
+    finite = [_check_number(value, duration.span, f"{name} of {what}", check)
+              for name, value in (("the lower bound", lower), ("the upper bound", upper),
+                                  ("the min observation delay", duration.min_observation_delay),
+                                  ("the max observation delay", duration.max_observation_delay))]
+    if not all(finite):
+        return
     if lower is not None and lower < 0:
         check.add(duration.span, f"{what} has a negative lower bound {lower}",
                   "durations are at least 0")
@@ -496,55 +404,65 @@ def _check_duration(duration: ast.Duration, what: str, check: _Checker) -> None:
                   "a contingent duration needs a finite :upper-bound")
 
 
-def _check_body(body: ast.Body, program: ast.ControlProgram, domain: Domain,
+def _check_body(root: ast.Body, program: ast.ControlProgram, domain: Domain,
                 check: _Checker) -> None:
-    if isinstance(body, ast.Call):
-        callee = domain.programs.get(body.program)
-        if callee is None:
-            check.add(body.span, f"unknown control program '{body.program}'",
-                      _did_you_mean(body.program, domain.programs, "control program"))
-        elif len(callee.parameters) != len(body.arguments):
-            check.add(body.span, f"'{body.program}' takes {len(callee.parameters)} argument"
-                      f"{'s' if len(callee.parameters) != 1 else ''} "
-                      f"({' '.join(callee.parameters)}), given {len(body.arguments)}",
-                      f"write ({body.program} {' '.join(callee.parameters)})")
-        for argument in body.arguments:
-            _check_expression(argument, program, domain, check)
-    elif isinstance(body, ast.Sequence):
-        for step in body.steps:
-            _check_body(step, program, domain, check)
-    elif isinstance(body, ast.Parallel):
-        for branch in body.branches:
-            _check_body(branch, program, domain, check)
-    elif isinstance(body, ast.Choose):
-        for alternative in body.alternatives:
-            if alternative.guard is not None:
-                _check_condition(alternative.guard, program, domain, check, effect=False)
-            _check_body(alternative.body, program, domain, check)
-    elif isinstance(body, ast.WithTemporalConstraint):
-        if body.lower is not None and body.upper is not None and body.lower > body.upper:
-            check.add(body.span, f"temporal constraint has lower bound {body.lower} above upper "
-                      f"bound {body.upper}", "swap or correct the bounds")
-        if body.lower is not None and body.lower < 0:
-            check.add(body.span, f"temporal constraint has a negative lower bound {body.lower}",
-                      "the end of a form cannot precede its start")
-        _check_body(body.body, program, domain, check)
-    elif isinstance(body, ast.Delay):
-        _check_duration(body.duration, "delay", check)
+    # An explicit stack, not recursion: sketches may nest hundreds of forms deep.
+    pending = [root]
+    while pending:
+        body = pending.pop()
+        if isinstance(body, ast.Call):
+            callee = domain.programs.get(body.program)
+            if callee is None:
+                check.add(body.span, f"unknown control program '{body.program}'",
+                          _did_you_mean(body.program, domain.programs, "control program"))
+            elif len(callee.parameters) != len(body.arguments):
+                check.add(body.span, f"'{body.program}' takes {len(callee.parameters)} argument"
+                          f"{'s' if len(callee.parameters) != 1 else ''} "
+                          f"({' '.join(callee.parameters)}), given {len(body.arguments)}",
+                          f"write ({body.program} {' '.join(callee.parameters)})")
+            for argument in body.arguments:
+                _check_expression(argument, program, domain, check)
+        elif isinstance(body, ast.Sequence):
+            pending.extend(reversed(body.steps))
+        elif isinstance(body, ast.Parallel):
+            pending.extend(reversed(body.branches))
+        elif isinstance(body, ast.Choose):
+            for alternative in body.alternatives:
+                _check_number(alternative.reward, alternative.span, "the reward", check)
+                if alternative.guard is not None:
+                    _check_condition(alternative.guard, program, domain, check, effect=False)
+            pending.extend(reversed([alternative.body for alternative in body.alternatives]))
+        elif isinstance(body, ast.WithTemporalConstraint):
+            lower, upper = body.lower, body.upper
+            finite = [_check_number(value, body.span, f"the {name} bound of the temporal "
+                                    "constraint", check)
+                      for name, value in (("lower", lower), ("upper", upper))]
+            if all(finite) and lower is not None and upper is not None and lower > upper:
+                check.add(body.span, f"temporal constraint has lower bound {lower} above upper "
+                          f"bound {upper}", "swap or correct the bounds")
+            if finite[0] and lower is not None and lower < 0:
+                check.add(body.span, f"temporal constraint has a negative lower bound {lower}",
+                          "the end of a form cannot precede its start")
+            pending.append(body.body)
+        elif isinstance(body, ast.Delay):
+            _check_duration(body.duration, "delay", check)
 
 
-def _calls(body: ast.Body) -> list[ast.Call]:
-    if isinstance(body, ast.Call):
-        return [body]
-    if isinstance(body, ast.Sequence):
-        return [c for step in body.steps for c in _calls(step)]
-    if isinstance(body, ast.Parallel):
-        return [c for branch in body.branches for c in _calls(branch)]
-    if isinstance(body, ast.Choose):
-        return [c for alternative in body.alternatives for c in _calls(alternative.body)]
-    if isinstance(body, ast.WithTemporalConstraint):
-        return _calls(body.body)
-    return []
+def _calls(root: ast.Body) -> list[ast.Call]:
+    calls, pending = [], [root]
+    while pending:
+        body = pending.pop()
+        if isinstance(body, ast.Call):
+            calls.append(body)
+        elif isinstance(body, ast.Sequence):
+            pending.extend(reversed(body.steps))
+        elif isinstance(body, ast.Parallel):
+            pending.extend(reversed(body.branches))
+        elif isinstance(body, ast.Choose):
+            pending.extend(reversed([alternative.body for alternative in body.alternatives]))
+        elif isinstance(body, ast.WithTemporalConstraint):
+            pending.append(body.body)
+    return calls
 
 
 def _check_recursion(programs: Mapping[str, ast.ControlProgram], check: _Checker) -> None:

@@ -28,7 +28,8 @@ import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 
 from engine import stn as stnlib
-from engine.domain import Domain, Value
+from engine.domain import Domain
+from engine.values import Value
 from engine.dsg import SceneGraph, symbol
 from engine.executive_model import ExecutiveModel
 from engine.files import write_atomic
@@ -142,7 +143,7 @@ def plan_view(qsp: QSP, vehicle: Vehicle) -> PlanView:
     ``rmpl_vars``, e.g. ``robot1.location``); its destination is the place id it writes.
     """
     index = {e.id: i for i, e in enumerate(qsp.events)}
-    events = tuple(PlanEvent(i, e.id, e.name, float(e.earliest), float(e.latest))
+    events = tuple(PlanEvent(i, e.label, e.name, float(e.earliest), float(e.latest))
                    for i, e in enumerate(qsp.events))
     location = tuple(vehicle.rmpl_vars[0].split(".", 1)) if vehicle.rmpl_vars else ()
     activities = []
@@ -154,7 +155,7 @@ def plan_view(qsp: QSP, vehicle: Vehicle) -> PlanView:
                     target[2], int) and not isinstance(target[2], bool):
                 destination = target[2]
         text = f"({ep.activity} {' '.join(_format_arg(a) for a in ep.args)})"
-        activities.append(PlanActivity(ep.id, ep.activity, text, index[ep.start], index[ep.end],
+        activities.append(PlanActivity(ep.label, ep.activity, text, index[ep.start], index[ep.end],
                                        float(ep.lb), float(ep.ub), bool(ep.contingent),
                                        tuple(ep.effects), destination))
     constraints = tuple(PlanConstraint(index[c.source_event], index[c.target_event], float(c.lb),

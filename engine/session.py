@@ -34,7 +34,8 @@ if TYPE_CHECKING:
     from engine.query import Answer, Description, SceneIndex
 
 __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
-           "MissionRun", "symbol", "ExecutionError", "ExecutionStatus", "StepReport", "Execution"]
+           "MissionRun", "symbol", "ExecutionError", "ExecutionStatus", "StepReport", "Execution",
+           "ConstraintKind"]
 
 # The engine's modules are imported on first use, here and only here (``_engine``): the scene,
 # geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
@@ -42,7 +43,7 @@ __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "To
 _REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "TourOrder": "ground",
                "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp",
                "ExecutionStatus": "executive", "StepReport": "executive",
-               "Execution": "executive"}
+               "Execution": "executive", "ConstraintKind": "tpn"}
 
 
 def _engine(name: str) -> ModuleType:

@@ -1,0 +1,528 @@
+"""Support and threats for one choice assignment: causal links, threat orderings, exact time.
+
+Owns the search that links every requirement of a candidate to a producer and orders every
+threat (the semantics of docs/rmpl.md, "What a plan means"), with the closure of the orderings
+made; the values it passes around are engine.labels'. Explanations are engine.explain's; the choice
+search and relaxations are engine.planner's and engine.relax's. It never prints.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Hashable
+
+import numpy as np
+
+from grammar import ast
+
+from engine import stn as stnlib
+from engine.labels import (BoundLabel, Failure, FailureKind, GaveUp, Label, Link, Ordering,
+                           Side, Task, Threat, Timebase, Write)
+from engine.tpn import TPN, Const, Constraint, ConstraintKind, Episode, Fluent, Requirement
+from engine.values import format_value, same_value
+
+__all__ = ["Candidate"]
+
+
+def _rows(bitsets: list[int], n: int) -> np.ndarray:
+    """Python-int bitsets as the rows of a matrix of 64-bit words (bit b of row a: word b >> 6,
+    bit b & 63)."""
+    words = (n + 63) // 64
+    data = b"".join(bits.to_bytes(8 * words, "little") for bits in bitsets)
+    return np.frombuffer(data, dtype="<u8").reshape(n, words).astype(np.uint64)
+
+
+class _Closure:
+    """Which events are ordered, kept closed as orderings are added: bit ``b`` of row ``a`` of
+    ``reach`` says ``t_a <= t_b`` in every schedule, of ``strict`` that ``t_b >= t_a + INSTANT``.
+
+    Adding ``a -> b`` joins what follows ``b`` to every event that precedes ``a`` (one row
+    operation over the ancestors of ``a``, 64 events a word), so a threat that earlier orderings
+    already resolve costs one lookup.
+    """
+
+    def __init__(self, after: list[int], strictly: list[int]) -> None:
+        n = len(after)
+        self.reach = _rows(after, n)
+        self.strict = _rows(strictly, n)
+
+    def implies(self, a: int, b: int, strict: bool) -> bool:
+        return bool(int((self.strict if strict else self.reach)[a, b >> 6]) >> (b & 63) & 1)
+
+    def _column(self, matrix: np.ndarray, a: int) -> np.ndarray:
+        return ((matrix[:, a >> 6] >> np.uint64(a & 63)) & np.uint64(1)).astype(bool)
+
+    def add(self, a: int, b: int, strict: bool) -> None:
+        if self.implies(a, b, strict):
+            return
+        before = self._column(self.reach, a)
+        strictly_before = self._column(self.strict, a)
+        follows, strictly_follows = self.reach[b].copy(), self.strict[b].copy()
+        self.strict[before] |= strictly_follows
+        self.strict[before if strict else strictly_before] |= follows
+        self.reach[before] |= follows
+
+
+# Beyond this many events the orderings are not kept closed (two n-by-n bit matrices).
+_CLOSURE_UP_TO = 6000
+
+
+class Candidate:
+    """One complete choice assignment being planned, in integer ticks."""
+
+    def __init__(self, tpn: TPN, assignment: frozenset[tuple[int, int]], timebase: Timebase,
+                 max_attempts: int) -> None:
+        self.tpn = tpn
+        self.assignment = assignment
+        self.timebase = timebase
+        self.instant = timebase.instant
+        self.episodes = [e for e in tpn.episodes if e.guard <= assignment]
+        self.constraints = [c for c in tpn.constraints if c.guard <= assignment]
+        self.active_events = sorted({c.start for c in self.constraints}
+                                    | {c.end for c in self.constraints} | {tpn.start, tpn.end})
+        self.added: list[Ordering] = []
+        self.links: list[Link] = []
+        self.max_attempts = max_attempts
+        self.attempts = 0
+        self.writers: dict[Fluent, list[Write]] = {}
+        for episode in self.episodes:
+            for effect in episode.effects:
+                event = episode.start if effect.when is ast.When.AT_START else episode.end
+                self.writers.setdefault(effect.fluent, []).append(
+                    Write(episode, event, effect.value))
+        self.stn = stnlib.STN(len(tpn.events))
+        for c in self.constraints:
+            self.add_constraint(self.stn, c)
+        self._texts: dict[int, str] = {}
+        self._closure: _Closure | None = None
+        self._closed = 0  # how many of ``added`` the closure holds
+        self._producer_write = {(w.episode.id, w.event, fluent): w
+                                for fluent, writes in self.writers.items() for w in writes}
+
+    def add_constraint(self, stn: stnlib.STN, c: Constraint, lb: Fraction | None = None,
+                       ub: Fraction | float | None = None) -> None:
+        """``c`` (or ``c`` with other bounds) as two labelled STN edges in ticks."""
+        ticks = self.timebase.ticks
+        stn.add(c.end, c.start, ticks(c.ub if ub is None else ub), BoundLabel(c.id, Side.UPPER))
+        stn.add(c.start, c.end, -ticks(c.lb if lb is None else lb), BoundLabel(c.id, Side.LOWER))
+
+    def text(self, episode: Episode) -> str:
+        """``episode.text``, formatted once: threat texts repeat it quadratically often."""
+        text = self._texts.get(episode.id)
+        if text is None:
+            text = self._texts[episode.id] = episode.text
+        return text
+
+    # -------------------------------------------------------- precedence
+
+    def precedence(self, orderings: list[Ordering] = ()) -> tuple[list[int], list[int]]:
+        """Bitsets from the program (and ``orderings``): bit b of ``after[a]`` says ``t_a <= t_b``
+        always; of ``strictly[a]``, ``t_b >= t_a + INSTANT`` (through an edge at least that long).
+        """
+        n = len(self.tpn.events)
+        ticks = self.timebase.ticks
+        successors: list[list[tuple[int, bool]]] = [[] for _ in range(n)]
+        for c in self.constraints:
+            lb, ub = ticks(c.lb), ticks(c.ub)
+            if lb >= 0:
+                successors[c.start].append((c.end, lb >= self.instant))
+            if ub <= 0:
+                successors[c.end].append((c.start, -ub >= self.instant))
+        for o in orderings:
+            successors[o.start].append((o.end, o.gap >= self.instant))
+        after = [0] * n
+        strictly = [0] * n
+        state = [0] * n
+        for root in range(n):
+            if state[root]:
+                continue
+            stack = [(root, iter(successors[root]))]
+            state[root] = 1
+            while stack:
+                node, children = stack[-1]
+                child = next(children, None)
+                if child is None:
+                    stack.pop()
+                    bits, strict = 1 << node, 0
+                    for s, long in successors[node]:
+                        bits |= after[s]
+                        strict |= after[s] if long else strictly[s]
+                    after[node], strictly[node] = bits, strict
+                    state[node] = 2
+                elif state[child[0]] == 0:
+                    state[child[0]] = 1
+                    stack.append((child[0], iter(successors[child[0]])))
+                # state 1: a zero-length cycle (rigid [0, 0]); its members share bits later.
+        return after, strictly
+
+    def closure(self) -> _Closure | None:
+        """The closure of the program and every ordering added so far (None when too large)."""
+        if len(self.tpn.events) > _CLOSURE_UP_TO:
+            return None
+        if self._closure is None:
+            self._closure = _Closure(*self.precedence(self.added))
+            self._closed = len(self.added)
+        for o in self.added[self._closed:]:
+            self._closure.add(o.start, o.end, o.gap >= self.instant)
+        self._closed = len(self.added)
+        return self._closure
+
+    def implied(self, a: int, b: int, strict: bool) -> bool:
+        """Whether ``t_a <= t_b`` (``strict``: ``t_a + INSTANT <= t_b``) holds already."""
+        closure = self._closure
+        if closure is not None and self._closed == len(self.added):
+            return closure.implies(a, b, strict)
+        closure = self.closure()
+        if closure is not None:
+            return closure.implies(a, b, strict)
+        after, strictly = self._static
+        return bool(((strictly if strict else after)[a] >> b) & 1)
+
+    # -------------------------------------------------------- requirements
+
+    def resolve(self, term) -> Fluent | Const | None:
+        """A fluent nobody writes is its initial value (None: it has none)."""
+        if isinstance(term, Fluent) and term not in self.writers:
+            value = self.tpn.initial.get(term)
+            return None if value is None else Const(value)
+        return term
+
+    def support_task(self, episode: Episode, requirement: Requirement, begin: int, finish: int,
+                     left: Fluent | Const, right: Fluent | Const) -> Task:
+        """Every way to support ``requirement``: one producer per fluent it reads."""
+        def producers(fluent: Fluent) -> list[tuple[int | None, int, Value]]:
+            found = [(w.episode.id, w.event, w.value) for w in self.writers.get(fluent, ())]
+            # The nearest earlier activity is the likeliest producer: try it first.
+            found.sort(key=lambda p: (p[0] > episode.id, abs(p[0] - episode.id)))
+            if fluent in self.tpn.initial:
+                found.append((None, self.tpn.start, self.tpn.initial[fluent]))
+            return found
+
+        text = f"{self.text(episode)} requires {requirement}"
+        fluent_side = left if isinstance(left, Fluent) else right
+        task = Task(text, requirement.span, fluent_side, (episode,))
+        if isinstance(left, Fluent) and isinstance(right, Fluent):
+            pairs = [((left, p), (right, q))
+                     for p, q in itertools.product(producers(left), producers(right))
+                     if same_value(p[2], q[2]) == requirement.positive]
+            supports = [(pair, None) for pair in pairs]
+        else:
+            const = right if isinstance(left, Fluent) else left
+            supports = [(((fluent_side, p),), None if requirement.positive else const.value)
+                        for p in producers(fluent_side)
+                        if same_value(p[2], const.value) == requirement.positive]
+        for support, forbidden in supports:
+            orderings, links = [], []
+            for fluent, (producer, event, value) in support:
+                own = producer == episode.id
+                if own and event == begin:
+                    break  # an activity's own write at an instant is not there for its check
+                # Added even when the program already implies it: the QSP lists every link.
+                orderings.append(Ordering(event, begin, self.instant if own else 0,
+                                          ConstraintKind.CAUSAL_LINK, f"causal link for {text}",
+                                          requirement.span))
+                links.append(Link(fluent, producer, event, value, episode, begin, finish,
+                                  requirement, forbidden))
+            else:
+                task.options.append(tuple(orderings))
+                task.links.append(tuple(links))
+        return task
+
+    def requirements(self) -> list[Task]:
+        """The support tasks; a requirement that can never hold fails the candidate at once."""
+        tasks = []
+        for episode in self.episodes:
+            for requirement in episode.requirements:
+                begin = episode.end if requirement.when is ast.When.AT_END else episode.start
+                finish = episode.start if requirement.when is ast.When.AT_START else episode.end
+                left, right = self.resolve(requirement.left), self.resolve(requirement.right)
+                if left is None or right is None:
+                    raise Failure(FailureKind.NO_VALUE, episode=episode, requirement=requirement)
+                if isinstance(left, Const) and isinstance(right, Const):
+                    if same_value(left.value, right.value) != requirement.positive:
+                        raise Failure(FailureKind.NEVER_HOLDS, episode=episode,
+                                      requirement=requirement)
+                    continue
+                tasks.append(self.support_task(episode, requirement, begin, finish, left, right))
+        return tasks
+
+    # -------------------------------------------------------- threats
+
+    def threats(self, links: tuple[Link, ...], unlinked: bool = False) -> list[Threat]:
+        """Every write that could break one of ``links`` (``unlinked``: only writes that produce
+        none of them); a threat between links that are neighbours in the current schedule
+        first, so that ordering each link after its predecessor resolves the threats between
+        links further apart through the closure."""
+        found: list[Threat] = []
+        potential = self.stn.schedule()
+        order = sorted(range(len(links)), key=lambda i: (potential[links[i].begin], i))
+        rank = {i: r for r, i in enumerate(order)}
+        produces: dict[tuple[int | None, int], int] = {}
+        for i, link in enumerate(links):
+            key = (link.producer, link.producer_event)
+            produces[key] = min(produces.get(key, rank[i]), rank[i])
+        for index, link in enumerate(links):
+            for write in self.writers.get(link.fluent, ()):
+                key = (write.episode.id, write.event)
+                if key == (link.producer, link.producer_event) or unlinked and key in produces:
+                    continue
+                if link.broken_by(write.value):
+                    found.append(Threat(link, write, rank[index], produces.get(key, math.inf)))
+        found.sort(key=lambda t: abs(t.rank - t.writer_rank))
+        return found
+
+    def link_threats(self, new: tuple[Link, ...]) -> list[Threat]:
+        """The threats between ``new`` links and the links made before them: each link's
+        producer against the other's check, once both links exist (nearest in the current
+        schedule first, each preferring the order the schedule has)."""
+        potential = self.stn.schedule()
+        found: list[Threat] = []
+        for link in new:
+            for other in self.links:
+                if other is link or other.fluent != link.fluent:
+                    continue
+                for checked, writing in ((link, other), (other, link)):
+                    if writing.producer is None or (writing.producer == checked.producer and
+                                                    writing.producer_event ==
+                                                    checked.producer_event):
+                        continue
+                    if not checked.broken_by(writing.value):
+                        continue
+                    write = self._producer_write[(writing.producer, writing.producer_event,
+                                                  writing.fluent)]
+                    found.append(Threat(checked, write, potential[checked.begin],
+                                        potential[writing.begin]))
+        found.sort(key=lambda t: abs(t.rank - t.writer_rank))
+        return found
+
+    def resolved(self, threat: Threat) -> bool:
+        """Whether the orderings so far put the write after the check or before the producer."""
+        link, write = threat.link, threat.write
+        if write.episode.id == link.consumer.id:
+            # An own write at the last instant of its check is not seen there.
+            if write.event == link.finish or self.implied(link.finish, write.event, False):
+                return True
+        elif self.implied(link.finish, write.event, True):
+            return True
+        return link.producer is not None and \
+            self.implied(write.event, link.producer_event, True)
+
+    def threat_task(self, threat: Threat) -> Task:
+        """The decision of a threat: promote the write after the check, or demote it before the
+        producer (first the way that keeps the schedule's order of the links)."""
+        link, write = threat.link, threat.write
+        own = write.episode.id == link.consumer.id
+        text = (f"{self.text(write.episode)} sets {link.fluent} = {format_value(write.value)} "
+                f"while {self.text(link.consumer)} relies on {format_value(link.value)}")
+        span = link.requirement.span
+        options = [(Ordering(link.finish, write.event, 0 if own else self.instant,
+                             ConstraintKind.THREAT, text, span),)]
+        if link.producer is not None:
+            demotion = (Ordering(write.event, link.producer_event, self.instant,
+                                 ConstraintKind.THREAT, text, span),)
+            options.insert(0 if threat.writer_rank < threat.rank else 1, demotion)
+        return Task(text, span, link.fluent, (write.episode, link.consumer), options,
+                    preferred=threat.writer_rank != math.inf)
+
+    def mutex_tasks(self) -> list[Task]:
+        """Writes of different values to one attribute that could still share an instant."""
+        tasks = []
+        instant = self.instant
+        implied = self.implied
+        # A write that produces a link of one value is kept strictly apart from every other
+        # write of another value by the link's threats (but for its consumer's own writes).
+        kept_apart: dict[tuple[int, int], set[int]] = {}
+        for link in self.links:
+            if link.producer is not None and link.forbidden is None:
+                kept_apart.setdefault((link.producer, link.producer_event), set()).add(
+                    link.consumer.id)
+
+        def apart(a: Write, b: Write) -> bool:
+            consumers = kept_apart.get((a.episode.id, a.event))
+            return consumers is not None and b.episode.id not in consumers
+
+        for fluent, writes in self.writers.items():
+            for a, b in itertools.combinations(writes, 2):
+                if a.episode.id == b.episode.id or same_value(a.value, b.value):
+                    continue
+                if apart(a, b) or apart(b, a):
+                    continue
+                if implied(a.event, b.event, True) or implied(b.event, a.event, True):
+                    continue
+                text = (f"{self.text(a.episode)} and {self.text(b.episode)} set {fluent} to "
+                        f"{format_value(a.value)} and {format_value(b.value)}")
+                span = a.episode.span
+                tasks.append(Task(text, span, fluent, (a.episode, b.episode), [
+                    (Ordering(a.event, b.event, instant, ConstraintKind.THREAT, text, span),),
+                    (Ordering(b.event, a.event, instant, ConstraintKind.THREAT, text, span),)]))
+        return tasks
+
+    # -------------------------------------------------------- the search
+
+    def check_network(self) -> None:
+        """Raise Failure when the candidate's own network is inconsistent."""
+        cycle = self.stn.negative_cycle()
+        if cycle is not None:
+            raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
+
+    def support(self, tasks: list[Task]) -> None:
+        """Link every requirement of ``tasks`` and order every threat, or raise Failure."""
+        # A requirement none of whose supports fits the candidate's own network fails whatever
+        # else is decided: found before any search, it names only what it involves.
+        for task in tasks:
+            cycles = []
+            for option in task.options:
+                mark = (self.stn.mark(), len(self.added), len(self.links))
+                cycle = self.apply(option)
+                self._undo(mark)
+                if cycle is None:
+                    break
+                cycles.append(tuple(cycle))
+            else:
+                raise Failure(FailureKind.SEARCH, task=task, cycles=tuple(cycles),
+                              involved=(task,))
+        self._static = self.precedence()
+        self.search(*self.force(tasks))
+
+    def force(self, tasks: list[Task]) -> tuple[list[Task], list[Threat]]:
+        """Take every support that is the only one, and every threat ordering that is the only
+        way left, at once (one consistency check, not one repair each); the tasks that remain,
+        and the threats to the links taken that are still to be decided."""
+        remaining = []
+        for task in tasks:
+            if len(task.options) == 1:
+                self.added.extend(task.options[0])
+                self.links.extend(task.links[0])
+            else:
+                remaining.append(task)
+        after, strictly = self._static
+        pending: list[Threat] = []
+        for threat in self.threats(tuple(self.links)):
+            link, write = threat.link, threat.write
+            own = write.episode.id == link.consumer.id
+            later = (after if own else strictly)[link.finish] >> write.event & 1
+            earlier = link.producer is not None and \
+                strictly[write.event] >> link.producer_event & 1
+            possible = link.producer is not None and \
+                not after[link.producer_event] >> write.event & 1
+            if later or earlier or own and write.event == link.finish:
+                continue  # resolved already
+            if possible:
+                pending.append(threat)  # it could still go before the producer: a decision
+                continue
+            self.added.append(next(o for (o,) in self.threat_task(threat).options
+                                   if o.start == link.finish))
+        for o in self.added:
+            self.stn.add(o.start, o.end, -o.gap, o)
+        cycle = self.stn.negative_cycle()
+        if cycle is not None:
+            raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
+        return remaining, pending
+
+    def apply(self, orderings: tuple[Ordering, ...]) -> list[Hashable] | None:
+        for o in orderings:
+            self.added.append(o)
+            # end - start >= gap, i.e. start - end <= -gap.
+            cycle = self.stn.try_add(o.start, o.end, -o.gap, o)
+            if cycle is not None:
+                return cycle
+        return None
+
+    def _meets(self, option: tuple[Ordering, ...]) -> bool:
+        meets = self.stn.schedule_meets
+        return all(meets(o.start, o.end, -o.gap) for o in option)
+
+    def _undo(self, mark) -> None:
+        stn_mark, added, links = mark
+        self.stn.undo(stn_mark)
+        del self.added[added:]
+        del self.links[links:]
+        if self._closed > added:
+            self._closure = None  # it holds orderings that are gone
+
+    def search(self, tasks: list[Task], pending: list[Threat]) -> None:
+        """Chronological backtracking over an agenda: the ``pending`` threats to the supports
+        taken at once, then a support for every other requirement, each followed by the threats
+        between its links and the links before it; then the threats of writes that produce no
+        link (neighbours in the current schedule first, so that a few orderings resolve the
+        rest through the closure); then writes that could still coincide."""
+        agenda: list[Task | Threat] = list(pending)
+        # A trail entry: where the agenda stood (position, requirements taken, length), the
+        # marks of the STN, added and links, and the option taken.
+        trail: list[tuple[tuple[int, int, int], tuple, int]] = []
+        position = requirement = option = 0
+        phases: list[int] = []  # where the agenda's threat and write-apart tasks begin
+        deepest: tuple[int, tuple, Task] | None = None
+        tried: list[tuple[Label, ...]] = []
+        while True:
+            base = (position, requirement, len(agenda))
+            if position == len(agenda):
+                if requirement < len(tasks):
+                    agenda.append(tasks[requirement])
+                    requirement += 1
+                elif len(phases) == 2:
+                    return
+                else:
+                    phases.append(len(agenda))
+                    agenda.extend(self.threats(tuple(self.links), unlinked=True)
+                                  if len(phases) == 1
+                                  else self.mutex_tasks())
+                    continue
+            task = agenda[position]
+            if isinstance(task, Threat):
+                if option == 0 and self.resolved(task):
+                    trail.append((base, (self.stn.mark(), len(self.added), len(self.links)), 2))
+                    position += 1
+                    continue
+                task = agenda[position] = self.threat_task(task)
+            if option == 0 and not task.links and any(
+                    all(self.implied(o.start, o.end, o.gap >= self.instant) for o in choice)
+                    for choice in task.options):
+                # Orderings made since the task was raised resolve it already.
+                trail.append((base, (self.stn.mark(), len(self.added), len(self.links)),
+                              len(task.options)))
+                position += 1
+                continue
+            if option == 0:
+                tried = []
+                if len(task.options) == 2 and not task.links and not task.preferred and \
+                        self._meets(task.options[1]) and not self._meets(task.options[0]):
+                    # Try first the ordering the current schedule already meets: it costs
+                    # nothing, where the other would move events (and may fail after a long
+                    # repair).
+                    task.options.reverse()
+            placed = False
+            while option < len(task.options):
+                self.attempts += 1
+                if self.attempts > self.max_attempts:
+                    raise GaveUp(self.attempts, f"{self.max_attempts} orderings tried for one "
+                                 "choice assignment (max_attempts)")
+                mark = (self.stn.mark(), len(self.added), len(self.links))
+                cycle = self.apply(task.options[option])
+                if cycle is None:
+                    trail.append((base, mark, option))
+                    if task.links:
+                        self.links.extend(task.links[option])
+                        agenda.extend(self.link_threats(task.links[option]))
+                    position += 1
+                    option = 0
+                    placed = True
+                    break
+                tried.append(tuple(cycle))
+                self._undo(mark)
+                option += 1
+            if placed:
+                continue
+            if deepest is None or len(trail) >= deepest[0]:
+                deepest = (len(trail), tuple(tried), task)
+            if not trail:
+                raise Failure(FailureKind.SEARCH, task=deepest[2], cycles=deepest[1],
+                              involved=tuple(agenda))
+            (position, requirement, size), mark, last = trail.pop()
+            self._undo(mark)
+            del agenda[size:]
+            while phases and size <= phases[-1]:
+                phases.pop()
+            option = last + 1
+            tried = []  # the task backed into: its earlier options failed deeper, not here
