@@ -100,8 +100,9 @@ def _build_parser() -> argparse.ArgumentParser:
                          help="stop after the plan or after the executive model (default)")
     mission.add_argument("--order", choices=["shortest", "as-found"], default="shortest",
                          help="the order of the targets in main (default: the shortest tour)")
-    mission.add_argument("--delta", type=_metres, default=0.5, metavar="M",
-                         help="how far interest regions reach beyond a target, in metres")
+    mission.add_argument("--delta", type=_metres, default=1.0, metavar="M",
+                         help="how far interest regions reach beyond a target, in metres "
+                              "(default 1.0; more than 0)")
     mission.add_argument("--json", action="store_true", help="print one JSON document")
     mission.set_defaults(handler=_mission)
     return parser
@@ -112,8 +113,8 @@ def _metres(text: str) -> float:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number of metres") from None
-    if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text} must be a finite number of metres, 0 or more")
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text} must be a finite number of metres, more than 0")
     return value
 
 

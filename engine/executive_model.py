@@ -1,44 +1,376 @@
-"""Algorithm 3 of the thesis: the executive's model of a mission.
+"""Algorithm 3 of the thesis: the executive's model of a mission, and the space a vehicle drives in.
 
-Owns the ExecutiveModel (vehicles, obstacles, interest regions, start, map bounds), its assembly
-from engine.geometry's pieces, and its two renderings: the YAML file the executive reads
-(docs/formats.md) and the map picture (thesis figure 4.4). It plans nothing; files are written
-atomically.
+Owns the ConfigurationSpace of each vehicle (its obstacles dilated by its radius, the free space
+inside the building, its connected parts, shortest free paths and their lower bounds), the
+ExecutiveModel (vehicles, obstacles, interest regions, start, map bounds) and its two renderings:
+the YAML file the executive reads (docs/formats.md) and the map picture (thesis figure 4.4). It
+plans nothing; files are written atomically.
 """
 
 from __future__ import annotations
 
 import functools
 import io
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import scipy.sparse
+import shapely
+import shapely.ops
 import yaml
-from shapely.geometry import Polygon
+from scipy.sparse.csgraph import dijkstra
+from shapely.geometry import MultiPolygon, Point, Polygon
 
 from engine.dsg import Layer, SceneGraph, symbol
 from engine.files import write_atomic
-from engine.geometry import (fill_narrow_holes, interest_region, obstacle_polygons,
+from engine.geometry import (fill_narrow_holes, floor_height, interest_region, obstacle_polygons,
                              obstacles_from_boxes, project_triangles, relevant_faces,
-                             standing_room)
-from engine.ground import PlannerProblem
-from engine.query import SceneIndex
+                             simplify_outward)
 from engine.vehicles import Vehicle, vehicles_to_data
-from engine.verify import VerifiedMission
 
-__all__ = ["InterestRegion", "ExecutiveModel", "build_model", "model_to_data", "write_model",
-           "write_map"]
+if TYPE_CHECKING:
+    from engine.ground import PlannerProblem
+    from engine.query import SceneIndex
+    from engine.verify import VerifiedMission
+
+__all__ = ["ConfigurationSpace", "configuration_space", "InterestRegion", "ExecutiveModel",
+           "build_model", "model_to_data", "write_model", "write_map"]
+
+# How much of each circular arc of a dilation the exact free space keeps: 8 segments a quarter
+# (the polygon lies within 2.2 mm of the exact disc buffer for a 0.45 m robot).
+_QUAD_SEGMENTS = 8
+
+
+def _polygons(geometry) -> tuple[Polygon, ...]:
+    parts = [g for g in getattr(geometry, "geoms", [geometry])
+             if isinstance(g, Polygon) and not g.is_empty and g.area > 1e-9]
+    return tuple(sorted(parts, key=lambda p: -p.area))
+
+
+def _side(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Twice the signed area of (o, a, b): > 0 when b is left of the ray o -> a."""
+    return (a - o)[..., 0] * (b - o)[..., 1] - (a - o)[..., 1] * (b - o)[..., 0]
+
+
+@dataclass(frozen=True)
+class _VisibilityGraph:
+    """Reflex corners of a free space and the straight free segments between them."""
+
+    corners: np.ndarray          # V x 2
+    before: np.ndarray           # V x 2: each corner's neighbour before it on its ring
+    after: np.ndarray            # V x 2: ... and after it
+    edges: np.ndarray            # E x 2 x 2: the outline segments of the free space
+    tree: shapely.STRtree        # over ``edges``
+    graph: scipy.sparse.csr_matrix
+
+
+def _blocked(segments: np.ndarray, edges: np.ndarray, tree: shapely.STRtree) -> np.ndarray:
+    """Which segments (S x 2 x 2) properly cross an outline edge (touching does not count)."""
+    blocked = np.zeros(len(segments), dtype=bool)
+    if not len(segments):
+        return blocked
+    lines, outline = tree.query(shapely.linestrings(segments), predicate="intersects")
+    a, b = segments[lines, 0], segments[lines, 1]
+    c, d = edges[outline, 0], edges[outline, 1]
+    eps = 1e-10
+    proper = ((_side(a, b, c) * _side(a, b, d) < -eps)
+              & (_side(c, d, a) * _side(c, d, b) < -eps))
+    blocked[lines[proper]] = True
+    return blocked
+
+
+def _visibility_graph(free) -> _VisibilityGraph:
+    corners, before, after, edges = [], [], [], []
+    for part in _polygons(free):
+        part = shapely.geometry.polygon.orient(part, 1.0)   # free space on the left of each ring
+        for ring in (part.exterior, *part.interiors):
+            ring_xy = np.asarray(ring.coords)[:-1]
+            previous, following = np.roll(ring_xy, 1, axis=0), np.roll(ring_xy, -1, axis=0)
+            # A right turn with free space on the left is a corner that paths bend around.
+            reflex = _side(previous, ring_xy, following) < -1e-12
+            corners.append(ring_xy[reflex])
+            before.append(previous[reflex])
+            after.append(following[reflex])
+            edges.append(np.stack([ring_xy, following], axis=1))
+    corners_a = np.vstack(corners) if corners else np.zeros((0, 2))
+    before_a = np.vstack(before) if before else np.zeros((0, 2))
+    after_a = np.vstack(after) if after else np.zeros((0, 2))
+    edges_a = np.vstack(edges) if edges else np.zeros((0, 2, 2))
+    tree = shapely.STRtree(shapely.linestrings(edges_a))
+    i, j = np.triu_indices(len(corners_a), 1)
+    # A shortest path only leaves a corner along a line that keeps the corner's two outline
+    # neighbours on one side (a bitangent); the rest cannot be on one and are not tested.
+    keep = ((_side(corners_a[i], corners_a[j], before_a[i])
+             * _side(corners_a[i], corners_a[j], after_a[i]) >= -1e-12)
+            & (_side(corners_a[j], corners_a[i], before_a[j])
+               * _side(corners_a[j], corners_a[i], after_a[j]) >= -1e-12))
+    i, j = i[keep], j[keep]
+    visible = ~_blocked(np.stack([corners_a[i], corners_a[j]], axis=1), edges_a, tree)
+    i, j = i[visible], j[visible]
+    weights = np.linalg.norm(corners_a[i] - corners_a[j], axis=1) + 1e-12
+    size = len(corners_a)
+    graph = scipy.sparse.csr_matrix((np.concatenate([weights, weights]),
+                                     (np.concatenate([i, j]), np.concatenate([j, i]))),
+                                    shape=(size, size))
+    return _VisibilityGraph(corners_a, before_a, after_a, edges_a, tree, graph)
+
+
+@dataclass(frozen=True)
+class ConfigurationSpace:
+    """Where one vehicle's centre may be: the building minus its obstacles dilated by its radius.
+
+    Attributes
+    ----------
+    vehicle
+        The vehicle it is for.
+    obstacles
+        The merged, undilated obstacle outlines (simplified outward, never smaller).
+    dilated
+        The obstacles grown by the vehicle's radius (a shapely buffer, arcs as 8 chords a
+        quarter circle).
+    free
+        The building's footprint minus ``dilated``: a (Multi)Polygon.
+    components
+        The connected parts of ``free``, largest first.
+    footprint
+        The building's outline the free space is cut from.
+    bounds
+        ``footprint``'s (x_min, y_min, x_max, y_max).
+    floor
+        The floor's z, and ``floor_source`` where it came from.
+
+    Shortest paths (``distances``, ``shortest_path``) run through a visibility graph of the
+    reflex corners of a slightly larger free space, the footprint minus the obstacles dilated
+    with one chord per quarter circle (that dilation lies inside the exact one): its lengths
+    are therefore never longer than any path a vehicle of this radius can drive, so they are
+    true lower bounds, and exact up to the chords (a few millimetres a corner).
+    """
+
+    vehicle: Vehicle
+    obstacles: tuple[Polygon, ...]
+    dilated: Polygon | MultiPolygon
+    free: Polygon | MultiPolygon
+    components: tuple[Polygon, ...]
+    footprint: Polygon
+    floor: float
+    floor_source: str
+    relaxed_free: Polygon | MultiPolygon = field(repr=False)
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        return tuple(float(b) for b in self.footprint.bounds)
+
+    @functools.cached_property
+    def _graph(self) -> _VisibilityGraph:
+        return _visibility_graph(self.relaxed_free)
+
+    def component_of(self, point) -> int | None:
+        """The index in ``components`` of the part holding ``point`` (x, y), or None."""
+        where = Point(float(point[0]), float(point[1]))
+        for index, part in enumerate(self.components):
+            if part.covers(where):
+                return index
+        return None
+
+    def nearest_free(self, point) -> tuple[float, float]:
+        """The point of the free space nearest ``point``."""
+        where = Point(float(point[0]), float(point[1]))
+        if self.free.is_empty:
+            return float(point[0]), float(point[1])
+        nearest = shapely.ops.nearest_points(self.free, where)[0]
+        return float(nearest.x), float(nearest.y)
+
+    def distances(self, points) -> tuple[np.ndarray, list[list[np.ndarray | None]]]:
+        """Shortest free-path lengths between every pair of ``points`` (K x 2), and the paths.
+
+        Returns a K x K array of metres (inf where no path joins them) and ``paths[i][j]``, the
+        polyline (N x 2) of each finite one. Points outside the free space join the corners they
+        see all the same: the length is then a lower bound only.
+        """
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        visibility = self._graph
+        corners, size, count = visibility.corners, len(visibility.corners), len(points)
+        pi, ci = np.meshgrid(np.arange(count), np.arange(size), indexing="ij")
+        pi, ci = pi.ravel(), ci.ravel()
+        # From a free point, a corner is worth joining only along a tangent of it.
+        tangent = (_side(corners[ci], points[pi], visibility.before[ci])
+                   * _side(corners[ci], points[pi], visibility.after[ci]) >= -1e-12)
+        pi, ci = pi[tangent], ci[tangent]
+        a, b = np.triu_indices(count, 1)
+        segments = np.concatenate([np.stack([points[pi], corners[ci]], axis=1),
+                                   np.stack([points[a], points[b]], axis=1)])
+        visible = ~_blocked(segments, visibility.edges, visibility.tree)
+        to_corner, direct = visible[:len(pi)], visible[len(pi):]
+        rows = np.concatenate([pi[to_corner] + size, a[direct] + size])
+        cols = np.concatenate([ci[to_corner], b[direct] + size])
+        lengths = np.linalg.norm(segments[:, 0] - segments[:, 1], axis=1)[visible] + 1e-12
+        extra = scipy.sparse.csr_matrix((np.concatenate([lengths, lengths]),
+                                         (np.concatenate([rows, cols]),
+                                          np.concatenate([cols, rows]))),
+                                        shape=(size + count,) * 2)
+        graph = scipy.sparse.block_diag([visibility.graph, scipy.sparse.csr_matrix(
+            (count, count))], format="csr") + extra
+        found, previous = dijkstra(graph, directed=False, indices=np.arange(size, size + count),
+                                   return_predecessors=True)
+        table = found[:, size:]
+        nodes = np.vstack([corners, points])
+        paths: list[list[np.ndarray | None]] = []
+        for i in range(count):
+            row: list[np.ndarray | None] = []
+            for j in range(count):
+                if not np.isfinite(table[i, j]):
+                    row.append(None)
+                    continue
+                chain, node = [size + j], size + j
+                while node != size + i:
+                    node = previous[i, node]
+                    chain.append(node)
+                row.append(nodes[chain[::-1]])
+            paths.append(row)
+        return table, paths
+
+    def shortest_path(self, a, b) -> tuple[float, np.ndarray | None]:
+        """The shortest free path from ``a`` to ``b``: its length (a true lower bound on any
+        drivable path, inf when none) and its polyline."""
+        table, paths = self.distances([a, b])
+        return float(table[0, 1]), paths[0][1]
+
+    def narrowest_gap(self, a, b) -> float:
+        """The widest vehicle (diameter, m) whose free space still joins ``a`` and ``b``.
+
+        Found by bisection on the radius, to a centimetre; 0 when even a point cannot pass.
+        """
+        undilated = shapely.union_all(np.array(self.obstacles, dtype=object)) if self.obstacles \
+            else Polygon()
+        low, high = 0.0, self.vehicle.radius
+        pa, pb = Point(*map(float, a[:2])), Point(*map(float, b[:2]))
+
+        def joined(radius: float) -> bool:
+            free = self.footprint.difference(undilated.buffer(radius, quad_segs=2)) if radius \
+                else self.footprint.difference(undilated)
+            return any(p.covers(pa) and p.covers(pb) for p in _polygons(free))
+
+        if not joined(low):
+            return 0.0
+        while high - low > 0.005:
+            middle = (low + high) / 2
+            low, high = (middle, high) if joined(middle) else (low, middle)
+        return 2 * low
+
+    def standing_area(self, region: Polygon, target: Polygon) -> Polygon | MultiPolygon:
+        """The free part of ``region`` from which the vehicle faces ``target`` (its footprint).
+
+        A free piece of the region counts when the straight line from its point nearest the
+        target to the target crosses no obstacle but the target's own: a piece behind a wall,
+        in the next room or outside, does not.
+        """
+        pieces = _polygons(region.intersection(self.free))
+        others = [o for o in self.obstacles if not o.intersects(target)
+                  and o.distance(region) <= 1e-9]
+        walls = shapely.union_all(np.array(others, dtype=object)) if others else None
+        kept = []
+        for piece in pieces:
+            near_piece, near_target = shapely.ops.nearest_points(piece, target)
+            reach = shapely.LineString([near_piece, near_target])
+            if walls is None or not reach.crosses(walls) and not reach.within(walls):
+                kept.append(piece)
+        return shapely.union_all(np.array(kept, dtype=object)) if kept else Polygon()
+
+
+def _footprint(scene: SceneGraph, obstacles: tuple[Polygon, ...]) -> Polygon:
+    """The building's outline: its box, else the rooms' boxes, else around places and obstacles."""
+    buildings = [n for n in scene.layer(Layer.BUILDINGS) if n.box is not None]
+    if buildings:
+        return shapely.union_all([shapely.box(n.box.min[0], n.box.min[1], n.box.max[0],
+                                              n.box.max[1]) for n in buildings]).envelope
+    points = [n.position[:2] for n in scene.layer(Layer.PLACES)]
+    points += [xy for o in obstacles for xy in np.asarray(o.exterior.coords)]
+    if not points:
+        return Polygon()
+    xy = np.asarray(points, dtype=float)
+    margin = 1.0
+    return shapely.box(*(xy.min(axis=0) - margin), *(xy.max(axis=0) + margin))
+
+
+@functools.lru_cache(maxsize=4)
+def _obstacles(scene: SceneGraph, height: float, radius: float
+               ) -> tuple[tuple[Polygon, ...], str, int, int, str, float, str]:
+    """A scene's obstacles for an agent of this size: kept, since every mission needs the same.
+
+    Returns the polygons, their source, the mesh's face count, the faces kept, a warning, and
+    the floor's height with where it came from.
+    """
+    mesh = scene.mesh
+    boxed = [n for n in scene.layer(Layer.OBJECTS) if n.box is not None]
+    bottoms = np.array([n.box.min[2] for n in boxed], dtype=float)
+    if mesh is not None and len(mesh.faces):
+        floor, floor_source = floor_height(mesh.vertices, bottoms)
+        kept = relevant_faces(mesh.vertices, mesh.faces, height, floor=floor)
+        obstacles = simplify_outward(fill_narrow_holes(obstacle_polygons(
+            project_triangles(mesh.vertices, mesh.faces[kept])), radius))
+        return obstacles, "mesh", len(mesh.faces), len(kept), "", floor, floor_source
+    floor, floor_source = floor_height(None, bottoms)
+    low = np.array([n.box.min for n in boxed], dtype=float).reshape(-1, 3)
+    high = np.array([n.box.max for n in boxed], dtype=float).reshape(-1, 3)
+    return (obstacles_from_boxes(low, high, height, floor=floor), "bounding boxes", 0, 0,
+            f"the scene graph has no mesh: obstacles are the bounding boxes of its {len(boxed)} "
+            f"objects, so walls are missing", floor, floor_source)
+
+
+def configuration_space(scene: SceneGraph, vehicle: Vehicle) -> ConfigurationSpace:
+    """The configuration space of ``vehicle`` in ``scene`` (kept: every mission needs it)."""
+    return _space(scene, vehicle.radius, vehicle.height, _VehicleKey(vehicle))
+
+
+@dataclass(frozen=True)
+class _VehicleKey:
+    """A vehicle as a cache key: its arrays compared by value."""
+
+    vehicle: Vehicle = field(compare=False)
+
+    def __hash__(self) -> int:
+        return hash(self.vehicle.name)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _VehicleKey) and vehicles_to_data(
+            (self.vehicle,)) == vehicles_to_data((other.vehicle,))
+
+
+@functools.lru_cache(maxsize=8)
+def _space(scene: SceneGraph, radius: float, height: float, key: _VehicleKey
+           ) -> ConfigurationSpace:
+    vehicle = key.vehicle
+    obstacles, *_, floor, floor_source = _obstacles(scene, vehicle.height, vehicle.radius)
+    footprint = _footprint(scene, obstacles)
+    array = np.array(obstacles, dtype=object)
+    if len(array):
+        dilated = shapely.union_all(shapely.buffer(array, vehicle.radius,
+                                                   quad_segs=_QUAD_SEGMENTS))
+        relaxed = shapely.union_all(shapely.buffer(array, vehicle.radius, quad_segs=1))
+    else:
+        dilated = relaxed = Polygon()
+    free = footprint.difference(dilated)
+    return ConfigurationSpace(vehicle, obstacles, dilated, free, _polygons(free), footprint,
+                              floor, floor_source, footprint.difference(relaxed))
 
 
 @dataclass(frozen=True)
 class InterestRegion:
-    """Where the agent may stand to act on one target: its box grown by delta, in 2D."""
+    """Where the agent may stand to act on one target.
+
+    ``box`` is the target's bounding box grown by delta, in 2D; ``polygon`` the part of it the
+    vehicle's centre may occupy and reach from the start facing the target (empty when there is
+    none); ``standing_area`` its area in square metres.
+    """
 
     name: str
     object_id: int
-    polygon: Polygon
+    polygon: Polygon | MultiPolygon
     standing_area: float
+    box: Polygon
 
 
 @dataclass(frozen=True)
@@ -46,7 +378,8 @@ class ExecutiveModel:
     """Everything the executive needs about the world for one mission.
 
     ``obstacle_source`` says where the obstacles came from ("mesh" or "bounding boxes");
-    ``warnings`` what the model could not do well (no mesh, a region with no room to stand).
+    ``configuration_spaces`` each vehicle's (by name); ``warnings`` what the model could not do
+    well (no mesh, a region with no room to stand).
     """
 
     vehicles: tuple[Vehicle, ...]
@@ -58,74 +391,74 @@ class ExecutiveModel:
     mesh_faces: int
     filtered_faces: int
     delta: float
+    configuration_spaces: dict[str, ConfigurationSpace]
+    problem: PlannerProblem
     warnings: tuple[str, ...] = ()
 
 
-@functools.lru_cache(maxsize=4)
-def _obstacles(scene: SceneGraph, height: float, radius: float
-               ) -> tuple[tuple[Polygon, ...], str, int, int, str]:
-    """A scene's obstacles for an agent of this size: kept, since every mission needs the same.
+def target_box(scene: SceneGraph, node_id: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """A target's box corners, and whether it had a box (else its position stands for both)."""
+    node = scene.nodes[node_id]
+    if node.box is not None:
+        return np.array(node.box.min, dtype=float), np.array(node.box.max, dtype=float), True
+    position = np.array(node.position, dtype=float)
+    return position, position, False
 
-    Returns the polygons, their source, the mesh's face count, the faces kept, and a warning.
-    """
-    mesh = scene.mesh
-    if mesh is not None and len(mesh.faces):
-        kept = relevant_faces(mesh.vertices, mesh.faces, height)
-        obstacles = fill_narrow_holes(obstacle_polygons(
-            project_triangles(mesh.vertices, mesh.faces[kept])), radius)
-        return obstacles, "mesh", len(mesh.faces), len(kept), ""
-    boxed = [n for n in scene.layer(Layer.OBJECTS) if n.box is not None]
-    low = np.array([n.box.min for n in boxed], dtype=float).reshape(-1, 3)
-    high = np.array([n.box.max for n in boxed], dtype=float).reshape(-1, 3)
-    return (obstacles_from_boxes(low, high, height), "bounding boxes", 0, 0,
-            f"the scene graph has no mesh: obstacles are the bounding boxes of its {len(boxed)} "
-            f"objects, so walls are missing")
+
+def region_of(space: ConfigurationSpace, scene: SceneGraph, name: str, node_id: int,
+              delta: float, start_component: int | None) -> InterestRegion:
+    """A target's interest region for the vehicle of ``space``, reachable from the start."""
+    low, high, _ = target_box(scene, node_id)
+    region_box = interest_region(low, high, delta)
+    footprint = shapely.box(low[0], low[1], high[0], high[1])
+    if footprint.area == 0:
+        footprint = Point(float(low[0]), float(low[1])).buffer(1e-3)
+    standing = space.standing_area(region_box, footprint)
+    if start_component is not None and not standing.is_empty:
+        standing = standing.intersection(space.components[start_component])
+        standing = shapely.union_all(np.array(_polygons(standing), dtype=object)) \
+            if _polygons(standing) else Polygon()
+    return InterestRegion(name, node_id, standing, float(standing.area), region_box)
 
 
 def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Vehicle, ...],
-                     problem: PlannerProblem, *, delta: float = 0.5) -> ExecutiveModel:
+                problem: PlannerProblem, *, delta: float = 1.0) -> ExecutiveModel:
     """Algorithm 3 and the interest regions: the executive's model of the mission.
 
-    Obstacles are the mesh faces with a vertex between 5 cm and the agent's height, projected to
-    the floor and merged; a scene graph without a mesh falls back to the objects' bounding boxes
-    and says so in the warnings. Each target's interest region is its bounding box grown by
-    ``delta``; a region left with no room for the agent to stand in is warned about.
+    Obstacles are the mesh faces with a vertex between 5 cm and the agent's height above the
+    floor, projected to the floor and merged; a scene graph without a mesh falls back to the
+    objects' bounding boxes and says so in the warnings. Each target's interest region is its
+    bounding box grown by ``delta``, cut to where the agent can stand facing it.
     """
     scene, targets = index.scene, problem.targets
     agent = vehicles[0]
-    obstacles, source, faces, filtered, note = _obstacles(scene, agent.height, agent.radius)
+    _, source, faces, filtered, note, _, _ = _obstacles(scene, agent.height, agent.radius)
+    spaces = {v.name: configuration_space(scene, v) for v in vehicles}
+    space = spaces[agent.name]
     warnings: list[str] = [note] if note else []
-
+    start_component = space.component_of(problem.start)
     regions = []
     for target in targets:
-        node = scene.nodes[target.id]
-        if node.box is not None:
-            low, high = np.array(node.box.min), np.array(node.box.max)
-        else:
-            low = high = np.array(node.position)
+        if not target_box(scene, target.id)[2]:
             warnings.append(f"{target.name} has no bounding box: its region is drawn around "
                             f"its position")
-        polygon = interest_region(low, high, delta)
-        blocked = tuple(o.buffer(agent.radius) for o in obstacles
-                        if o.distance(polygon) <= agent.radius)
-        area = standing_room(polygon, blocked)
-        if area < 1e-3:
+        region = region_of(space, scene, target.name, target.id, delta, start_component)
+        if region.standing_area < 1e-3:
             warnings.append(f"the interest region of {target.name} ({symbol(target.id)}) leaves "
                             f"no free space for a {agent.radius} m robot to stand in; "
                             f"try a larger delta than {delta} m")
-        regions.append(InterestRegion(target.name, target.id, polygon, area))
+        regions.append(region)
 
     start = problem.start
-    points = [np.array(start)] + [np.array(o.bounds).reshape(2, 2) for o in obstacles] + [
-        np.array(r.polygon.bounds).reshape(2, 2) for r in regions]
+    points = [np.array(start)] + [np.array(o.bounds).reshape(2, 2) for o in space.obstacles] + [
+        np.array(r.box.bounds).reshape(2, 2) for r in regions]
     stacked = np.vstack([np.atleast_2d(p) for p in points])
     margin = 1.0
     bounds = (float(stacked[:, 0].min() - margin), float(stacked[:, 1].min() - margin),
               float(stacked[:, 0].max() + margin), float(stacked[:, 1].max() + margin))
-    return ExecutiveModel(vehicles, obstacles, source, tuple(regions),
+    return ExecutiveModel(vehicles, space.obstacles, source, tuple(regions),
                           (float(start[0]), float(start[1])), bounds, faces, filtered, delta,
-                          tuple(warnings))
-
+                          spaces, problem, tuple(warnings))
 
 
 def _ring(coordinates) -> list[list[float]]:
@@ -136,8 +469,10 @@ def model_to_data(model: ExecutiveModel) -> dict:
     """The model as plain data in the layout of ``executive-model.yaml``."""
     data = vehicles_to_data(model.vehicles)
     data.update({
-        "start": {v.name: [round(model.start[0], 3), round(model.start[1], 3)]
-                  for v in model.vehicles},
+        "start": {v.name: [round(x, 3), round(y, 3)]
+                  for v in model.vehicles
+                  for x, y in [v.start if v.start is not None and v is not model.vehicles[0]
+                               else model.start]},
         "map_bounds": [round(b, 3) for b in model.bounds],
         "obstacle_source": model.obstacle_source,
         "obstacles": [{"exterior": _ring(o.exterior.coords),
@@ -145,7 +480,8 @@ def model_to_data(model: ExecutiveModel) -> dict:
                           else {})}
                       for o in model.obstacles],
         "interest_regions": [{"name": r.name, "object": symbol(r.object_id),
-                              "object_id": r.object_id, "polygon": _ring(r.polygon.exterior.coords),
+                              "object_id": r.object_id, "polygon": _ring(r.box.exterior.coords),
+                              "standing": [_ring(p.exterior.coords) for p in _polygons(r.polygon)],
                               "standing_area": round(r.standing_area, 3)}
                              for r in model.interest_regions],
         "interest_region_delta": model.delta,

@@ -19,6 +19,8 @@ __all__ = [
     "obstacle_polygons",
     "obstacles_from_boxes",
     "fill_narrow_holes",
+    "simplify_outward",
+    "floor_height",
     "interest_region",
     "standing_room",
 ]
@@ -37,7 +39,7 @@ def _check_mesh(vertices: np.ndarray, faces: np.ndarray) -> None:
 
 
 def relevant_faces(vertices: np.ndarray, faces: np.ndarray, height: float,
-                   z_offset: float = Z_OFFSET) -> np.ndarray:
+                   z_offset: float = Z_OFFSET, floor: float = 0.0) -> np.ndarray:
     """Indices of the faces with at least one vertex at a height the agent could touch.
 
     Parameters
@@ -49,13 +51,15 @@ def relevant_faces(vertices: np.ndarray, faces: np.ndarray, height: float,
     height
         The agent's height H: vertices above it cannot touch the agent.
     z_offset
-        Vertices below it are floor the agent drives over.
+        Vertices below it (above the floor) are floor the agent drives over.
+    floor
+        The floor's height: both bounds are measured from it, not from z = 0.
 
     Returns
     -------
     numpy.ndarray
         Sorted indices into ``faces`` of the faces kept: those with a vertex z in
-        [z_offset, height].
+        [floor + z_offset, floor + height].
 
     Examples
     --------
@@ -68,7 +72,7 @@ def relevant_faces(vertices: np.ndarray, faces: np.ndarray, height: float,
     _check_mesh(vertices, faces)
     if height < z_offset:
         raise ValueError(f"the agent height {height} m is below the floor offset {z_offset} m")
-    z = vertices[:, 2]
+    z = vertices[:, 2] - floor
     vertex_in_band = (z >= z_offset) & (z <= height)
     return np.flatnonzero(vertex_in_band[faces].any(axis=1))
 
@@ -192,23 +196,70 @@ def fill_narrow_holes(obstacles: tuple[Polygon, ...], radius: float) -> tuple[Po
     return tuple(filled)
 
 
+def floor_height(vertices: np.ndarray | None, box_bottoms: np.ndarray) -> tuple[float, str]:
+    """The floor's z and where it came from: the mesh, else the objects' bounding boxes.
+
+    A mapped floor is the lowest dense layer of the mesh: the 2nd percentile of its vertex
+    heights (a few stray vertices below it do not count). Without a mesh, the 2nd percentile of
+    the objects' box bottoms: objects stand on the floor. (Places are not used: a mapper puts
+    them at its own height above the floor, which the file does not say.)
+
+    >>> floor_height(None, np.array([-0.8, -0.78, -0.2, 0.5]))[0] < -0.77
+    True
+    """
+    if vertices is not None and len(vertices):
+        return float(np.percentile(np.asarray(vertices)[:, 2], 2)), "the mesh"
+    if len(box_bottoms):
+        return float(np.percentile(box_bottoms, 2)), "the objects' bounding boxes"
+    return 0.0, "nothing (no mesh, no boxes): z = 0"
+
+
 def obstacles_from_boxes(box_min: np.ndarray, box_max: np.ndarray, height: float,
-                         z_offset: float = Z_OFFSET) -> tuple[Polygon, ...]:
+                         z_offset: float = Z_OFFSET, floor: float = 0.0) -> tuple[Polygon, ...]:
     """Obstacles for a scene graph without a mesh: the footprints of boxes the agent could touch.
 
-    A box counts when its vertical extent meets [z_offset, height]. ``box_min`` and ``box_max``
-    are K x 3 arrays of opposite corners.
+    A box counts when its vertical extent meets [floor + z_offset, floor + height]. ``box_min``
+    and ``box_max`` are K x 3 arrays of opposite corners.
     """
     box_min = np.atleast_2d(np.asarray(box_min, dtype=float))
     box_max = np.atleast_2d(np.asarray(box_max, dtype=float))
     if box_min.shape != box_max.shape or box_min.shape[1:] != (3,):
         raise ValueError(f"boxes must be two K x 3 arrays, not {box_min.shape} and {box_max.shape}")
-    touches = (box_max[:, 2] >= z_offset) & (box_min[:, 2] <= height)
+    touches = (box_max[:, 2] >= floor + z_offset) & (box_min[:, 2] <= floor + height)
     footprints = shapely.box(box_min[touches, 0], box_min[touches, 1],
                              box_max[touches, 0], box_max[touches, 1])
     if not len(footprints):
         return ()
     return _parts(shapely.union_all(footprints))
+
+
+def simplify_outward(obstacles: tuple[Polygon, ...], tolerance: float = 0.01
+                     ) -> tuple[Polygon, ...]:
+    """Obstacle outlines with fewer, longer edges, never smaller than the obstacles they replace.
+
+    Each outline is simplified (Douglas-Peucker within ``tolerance``, keeping its topology), then
+    grown by the farthest any original point now sticks out of it, so that it contains the
+    original; an outline the two steps cannot make contain the original is kept as it was.
+
+    >>> steps = Polygon([(0, 0), (1, 0), (1, 0.005), (1.005, 0.005), (1.005, 1), (0, 1)])
+    >>> (simple,) = simplify_outward((steps,))
+    >>> simple.contains(steps), len(simple.exterior.coords) < len(steps.exterior.coords)
+    (True, True)
+    """
+    if not obstacles:
+        return ()
+    original = np.array(obstacles, dtype=object)
+    simple = shapely.simplify(original, tolerance, preserve_topology=True)
+    result = []
+    for before, after in zip(original, simple):
+        outside = before.difference(after)
+        if not outside.is_empty:
+            corners = shapely.points(shapely.get_coordinates(outside))
+            grow = float(shapely.distance(after, corners).max())
+            after = after.buffer(grow + 1e-9, join_style="mitre", mitre_limit=2.0)
+        result.append(after if isinstance(after, Polygon) and after.contains(before)
+                      else before)
+    return tuple(result)
 
 
 def interest_region(box_min: np.ndarray, box_max: np.ndarray, delta: float) -> Polygon:

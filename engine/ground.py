@@ -7,14 +7,15 @@ generated files. It does not plan, builds no executive model and writes no files
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import re
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse
-from scipy.sparse.csgraph import dijkstra
+import shapely
+import shapely.ops
 
 from grammar import ast
 from grammar.errors import GroundplanError
@@ -22,6 +23,7 @@ from grammar.symbols import is_name
 
 from engine.domain import Domain
 from engine.dsg import Layer, SceneGraph, symbol
+from engine.executive_model import ConfigurationSpace, configuration_space, region_of
 from engine.query import CLASS_SYNONYMS, SceneIndex, plural, singular
 from engine.vehicles import Vehicle
 from engine.verify import NoTargetsError, VerifiedMission, _equalities, mission_error
@@ -31,6 +33,7 @@ __all__ = [
     "TourOrder",
     "Target",
     "PlannerProblem",
+    "Unreachable",
     "ground_mission",
     "generated_comments",
 ]
@@ -57,15 +60,29 @@ class Target:
     place: int
     room: int | None
     position: tuple[float, float, float]
+    stand: tuple[float, float] = (math.nan, math.nan)
+
+
+@dataclass(frozen=True, slots=True)
+class Unreachable:
+    """A target the vehicle cannot stand beside from its start, and why (in words)."""
+
+    name: str
+    object_id: int
+    room: int | None
+    cause: str
 
 
 @dataclass(frozen=True, slots=True)
 class PlannerProblem:
     """Algorithm 2's output: the activity planner's situated knowledge and sketch, as AST.
 
-    ``legs`` are the places-graph distances (metres) of each call's move, in ``main``'s order;
-    ``move_lower_bounds`` the least seconds each call takes: its move at the vehicle's top
-    speed and the rest of the action at its lower bounds.
+    ``legs`` are the shortest free-path lengths (metres, through the vehicle's configuration
+    space, true lower bounds) of each call's move, in ``main``'s order, and ``paths`` their
+    polylines; ``move_seconds`` each move's lower bound (the leg at the vehicle's top speed);
+    ``move_lower_bounds`` the least seconds each call takes (its move and the rest of the
+    action at its lower bounds). ``unreachable`` lists the targets the vehicle cannot stand by
+    from its start: a mission with any is infeasible before planning.
     """
 
     initial_state: ast.InitialState
@@ -80,6 +97,10 @@ class PlannerProblem:
     start: tuple[float, float]
     start_source: str
     warnings: tuple[str, ...] = ()
+    move_seconds: tuple[float, ...] = ()
+    paths: tuple[np.ndarray | None, ...] = ()
+    unreachable: tuple[Unreachable, ...] = ()
+    delta: float = 1.0
 
     @property
     def tour_length(self) -> float:
@@ -104,21 +125,6 @@ def _rmpl_name(text: str, taken: set[str]) -> str:
         name = f"{base}-{n}"
     taken.add(name)
     return name
-
-
-def _places_graph(scene: SceneGraph) -> tuple[list[int], scipy.sparse.csr_matrix]:
-    places = [node.id for node in scene.layer(Layer.PLACES)]
-    index = {p: i for i, p in enumerate(places)}
-    xy = np.array([scene.nodes[p].position[:2] for p in places], dtype=float).reshape(-1, 2)
-    rows, cols = [], []
-    for a, b in scene.adjacency.edges:
-        if a in index and b in index:
-            rows.append(index[a])
-            cols.append(index[b])
-    rows_a, cols_a = np.array(rows, dtype=int), np.array(cols, dtype=int)
-    weights = np.linalg.norm(xy[rows_a] - xy[cols_a], axis=1) + 1e-9
-    graph = scipy.sparse.csr_matrix((weights, (rows_a, cols_a)), shape=(len(places),) * 2)
-    return places, graph
 
 
 def _nearest_place(scene: SceneGraph, places: list[int], xy: np.ndarray) -> int:
@@ -187,14 +193,18 @@ def _no_targets(verified: VerifiedMission, index: SceneIndex, room_type: str | N
 
 
 def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain, vehicle: Vehicle,
-                   *, order: TourOrder = TourOrder.SHORTEST) -> PlannerProblem:
+                   *, order: TourOrder = TourOrder.SHORTEST,
+                   space: ConfigurationSpace | None = None, delta: float = 1.0) -> PlannerProblem:
     """Algorithm 2: find the targets, map them to places, and write the initial state and main.
 
     ``main`` is the action once per target, in a ``(sequence (:slack t) ...)`` under the
-    mission's bounds; each call is wrapped in a with-temporal-constraint whose lower bound is
-    its move's distance over the places graph divided by the vehicle's top speed (plus what the
-    rest of the action needs at least), so that a deadline no robot can meet fails in the
-    planner, in seconds.
+    mission's bounds, written out as the action's own steps (its program's body with the
+    arguments put in), each move wrapped in a with-temporal-constraint whose lower bound is the
+    shortest free path for the vehicle (``space``, its configuration space) divided by its top
+    speed, so that a deadline no robot can meet fails in the planner, naming the legs. A
+    target's place is one inside its interest region (its box grown by ``delta``, where the
+    vehicle can stand facing it); a target with no such region reachable from the start is
+    listed in ``unreachable`` with the cause.
 
     Raises
     ------
@@ -202,7 +212,7 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
         No object of the class in rooms of the type: says which rooms of that type exist and
         where objects of that class are instead.
     GroundingError
-        No start for the vehicle, no places, or a target the places graph cannot reach.
+        No start for the vehicle, a start inside an obstacle or off the map, or no places.
     """
     command, scene = verified.command, index.scene
     room_type = None
@@ -234,10 +244,21 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
     else:
         raise GroundingError(f"vehicle {vehicle.name} has no start: the scene graph has no agent "
                              f"layer, so give it start: [x, y] in the vehicles file")
-    places, graph = _places_graph(scene)
+    places = [node.id for node in scene.layer(Layer.PLACES)]
     if not places:
         raise GroundingError("the scene graph has no places: targets cannot be mapped to "
                              "locations the planner can use")
+    space = space if space is not None else configuration_space(scene, vehicle)
+    start = (float(start[0]), float(start[1]))
+    start_component = space.component_of(start)
+    if start_component is None:
+        x, y = space.nearest_free(start)
+        inside = space.footprint.covers(shapely.Point(start))
+        raise GroundingError(
+            f"{vehicle.name}'s start ({start[0]:g}, {start[1]:g}), from {start_source}, is "
+            + ("inside an obstacle (for its radius of {:g} m)".format(vehicle.radius) if inside
+               else "off the map") + f"; the nearest free point is ({x:.2f}, {y:.2f}): move the start there in the "
+            f"vehicles file")
     start_place = _nearest_place(scene, places, np.asarray(start, dtype=float))
     warnings = []
     gap = float(np.linalg.norm(np.asarray(scene.nodes[start_place].position[:2])
@@ -247,41 +268,93 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
                         f"from the nearest place {symbol(start_place)}: is it for this scene?")
 
     taken = {vehicle.name}
-    targets, skipped = [], []
+    targets, skipped, unreachable, stands = [], [], [], []
+    gaps: dict[int, float] = {}
     for node in found:
-        place = scene.place_of(node)
-        if place is None:
-            skipped.append(f"{scene.nodes[node].name} ({symbol(node)}) hangs from no place")
+        name = _rmpl_name(scene.nodes[node].name, taken)
+        region = region_of(space, scene, name, node, delta, start_component)
+        room = index.room_of.get(node)
+        if region.polygon.is_empty:
+            unreachable.append(Unreachable(name, node, room, _why_unreachable(
+                space, scene, node, name, room, delta, start, gaps)))
             continue
-        targets.append(Target(node, _rmpl_name(scene.nodes[node].name, taken),
-                              scene.nodes[node].name, place, index.room_of.get(node),
-                              scene.nodes[node].position))
-    if not targets:
-        raise mission_error(NoTargetsError, command, command.target,
-                    f"no {verified.target_class} found is attached to a place",
-                    "; ".join(skipped))
-
-    position = {p: i for i, p in enumerate(places)}
-    stops = [start_place, *(t.place for t in targets)]
-    from_stops = dijkstra(graph, directed=False, indices=[position[s] for s in stops])
-    distances = from_stops[:, [position[s] for s in stops]]
-    unreachable = [targets[i - 1] for i in range(1, len(stops)) if not np.isfinite(distances[0, i])]
-    if unreachable:
-        names = ", ".join(f"{t.name} at {symbol(t.place)}" for t in unreachable)
-        raise GroundingError(f"{names} cannot be reached from the start {symbol(start_place)} "
-                             f"over the places graph")
-    sequence = _tour(distances) if order is TourOrder.SHORTEST else list(range(len(stops)))
+        place, stand, note = _standing_place(scene, places, node, region.polygon)
+        warnings += [note] if note else []
+        targets.append(Target(node, name, scene.nodes[node].name, place, room,
+                              scene.nodes[node].position, stand))
+        stands.append(stand)
+    distances, paths = space.distances([start, *stands])
+    sequence = _tour(distances) if order is TourOrder.SHORTEST else list(range(len(stands) + 1))
     ordered = [targets[i - 1] for i in sequence[1:]]
-    legs = tuple(float(distances[a, b]) for a, b in zip(sequence, sequence[1:]))
+    legs = tuple(Leg(float(distances[a, b]), paths[a][b]) for a, b in zip(sequence, sequence[1:]))
     speed = vehicle.top_speed
-    lower_bounds = tuple(math.ceil(_shortest_call(domain, verified.program, leg / speed) * 100)
-                         / 100 for leg in legs)
+    # Rounded down to the hundredth, so that a bound stays below what any robot can do.
+    move_seconds = tuple(math.floor(leg.length / speed * 100) / 100 for leg in legs)
+    lower_bounds = tuple(math.floor(_shortest_call(domain, verified.program, move) * 100) / 100
+                         for move in move_seconds)
 
-    initial_state = _initial_state(verified, domain, vehicle, start_place, ordered)
-    main = _main(verified, vehicle.name, ordered, lower_bounds)
+    initial_state = _initial_state(verified, domain, vehicle, start_place,
+                                   ordered + [_placeholder(u, scene) for u in unreachable])
+    main = _main(verified, domain, vehicle.name, ordered, move_seconds)
     return PlannerProblem(initial_state, main, vehicle.name, start_place, tuple(ordered), order,
-                          legs, lower_bounds, tuple(skipped), (float(start[0]), float(start[1])),
-                          start_source, tuple(warnings))
+                          tuple(leg.length for leg in legs), lower_bounds, tuple(skipped), start,
+                          start_source, tuple(warnings), move_seconds,
+                          tuple(leg.path for leg in legs), tuple(unreachable), delta)
+
+
+@dataclass(frozen=True)
+class Leg:
+    length: float
+    path: np.ndarray | None
+
+
+def _placeholder(unreachable: Unreachable, scene: SceneGraph) -> Target:
+    place = scene.place_of(unreachable.object_id)
+    return Target(unreachable.object_id, unreachable.name, scene.nodes[unreachable.object_id].name,
+                  place if place is not None else 0, unreachable.room,
+                  scene.nodes[unreachable.object_id].position, (math.nan, math.nan))
+
+
+def _standing_place(scene: SceneGraph, places: list[int], node: int, standing
+                    ) -> tuple[int, tuple[float, float], str]:
+    """The place the planner uses for a target, a point to stand at, and a note if no place is
+    inside where the vehicle can stand (then the nearest place, and its nearest standing point)."""
+    own = scene.place_of(node)
+    xy = np.array([scene.nodes[p].position[:2] for p in places], dtype=float)
+    inside = np.asarray(shapely.covers(standing, shapely.points(xy)))
+    if own is not None and inside[places.index(own)]:
+        return own, tuple(map(float, scene.nodes[own].position[:2])), ""
+    target = np.asarray(scene.nodes[node].position[:2], dtype=float)
+    if inside.any():
+        candidates = np.flatnonzero(inside)
+        best = candidates[np.argmin(np.linalg.norm(xy[candidates] - target, axis=1))]
+        return places[best], (float(xy[best, 0]), float(xy[best, 1])), ""
+    nearest = own if own is not None else places[int(np.argmin(
+        np.linalg.norm(xy - target, axis=1)))]
+    point = shapely.ops.nearest_points(standing, shapely.Point(scene.nodes[nearest].position[:2]))[0]
+    return nearest, (float(point.x), float(point.y)), (
+        f"no place of the scene graph lies where the robot can stand to reach "
+        f"{scene.nodes[node].name} ({symbol(node)}): the plan uses {symbol(nearest)}, the legs "
+        f"a free point beside it ({point.x:.2f}, {point.y:.2f})")
+
+
+def _why_unreachable(space: ConfigurationSpace, scene: SceneGraph, node: int, name: str,
+                     room: int | None, delta: float, start: tuple[float, float],
+                     gaps: dict[int, float]) -> str:
+    """Why the vehicle cannot stand by a target: no room around it, or no way there."""
+    vehicle = space.vehicle
+    width = 2 * vehicle.radius
+    anywhere = region_of(space, scene, name, node, delta, None)
+    where = scene.nodes[room].name if room is not None else "the scene"
+    if anywhere.polygon.is_empty:
+        return (f"no free space within {delta:g} m of it for {vehicle.name}, "
+                f"{width:.2f} m across; try a larger --delta")
+    point = anywhere.polygon.representative_point()
+    component = space.component_of((point.x, point.y))
+    if component not in gaps:
+        gaps[component] = space.narrowest_gap(start, (point.x, point.y))
+    return (f"the way from the start into {where} is {gaps[component]:.2f} m wide at its "
+            f"narrowest; {vehicle.name} needs {width:.2f} m")
 
 
 def _moves(program: ast.ControlProgram) -> bool:
@@ -343,14 +416,53 @@ def _initial_state(verified: VerifiedMission, domain: Domain, vehicle: Vehicle, 
     return ast.InitialState("start-state", (), tuple(objects))
 
 
-def _main(verified: VerifiedMission, agent: str, targets: list[Target],
-          lower_bounds: tuple[float, ...]) -> ast.ControlProgram:
+def _substitute(expression: ast.Expression, names: dict[str, ast.Expression]) -> ast.Expression:
+    if isinstance(expression, ast.Variable) and expression.name in names:
+        return names[expression.name]
+    if isinstance(expression, ast.Application):
+        return dataclasses.replace(expression, arguments=tuple(
+            _substitute(a, names) for a in expression.arguments))
+    return expression
+
+
+def _steps(body: ast.Body, names: dict[str, ast.Expression], domain: Domain,
+           move: list[float]) -> ast.Body:
+    """``body`` with its parameters replaced by ``names`` and calls of composites written out;
+    the first move in it is bounded below by ``move``'s one value (then emptied)."""
+    if isinstance(body, ast.Call):
+        arguments = tuple(_substitute(a, names) for a in body.arguments)
+        callee = domain.programs.get(body.program)
+        if callee is not None and not isinstance(callee.body, ast.Primitive):
+            return _steps(callee.body, dict(zip(callee.parameters, arguments)), domain, move)
+        call = dataclasses.replace(body, arguments=arguments)
+        if callee is not None and _moves(callee) and move:
+            lower = move.pop()
+            return ast.WithTemporalConstraint(call, lower=lower) if lower > 0 else call
+        return call
+    if isinstance(body, ast.Sequence):
+        return dataclasses.replace(body, steps=tuple(_steps(b, names, domain, move)
+                                                     for b in body.steps))
+    if isinstance(body, ast.Parallel):
+        return dataclasses.replace(body, branches=tuple(_steps(b, names, domain, move)
+                                                        for b in body.branches))
+    if isinstance(body, ast.Choose):
+        return dataclasses.replace(body, alternatives=tuple(
+            dataclasses.replace(a, body=_steps(a.body, names, domain, list(move)))
+            for a in body.alternatives))
+    if isinstance(body, ast.WithTemporalConstraint):
+        return dataclasses.replace(body, body=_steps(body.body, names, domain, move))
+    return body
+
+
+def _main(verified: VerifiedMission, domain: Domain, agent: str, targets: list[Target],
+          move_seconds: tuple[float, ...]) -> ast.ControlProgram:
+    """The mission's main: the action's steps once per target, each move with its lower bound."""
     steps: list[ast.Body] = []
-    for target, lower in zip(targets, lower_bounds):
+    program = verified.program
+    for target, seconds in zip(targets, move_seconds):
         arguments = [ast.Variable(agent), ast.Variable(agent)]
         arguments[verified.target_parameter] = ast.Variable(target.name)
-        call = ast.Call(verified.program.name, tuple(arguments))
-        steps.append(ast.WithTemporalConstraint(call, lower=lower) if lower > 0 else call)
+        steps.append(_steps(ast.Call(program.name, tuple(arguments)), {}, domain, [seconds]))
     command = verified.command
     bounds = ast.WithTemporalConstraint(ast.Sequence(tuple(steps), slack=True),
                                         lower=_whole(command.lower), upper=_whole(command.upper))
@@ -367,7 +479,7 @@ def generated_comments(problem: PlannerProblem, vehicle: Vehicle) -> tuple[str, 
     They say where each target is, which order ``main`` takes them in and how long the tour is,
     and where each call's lower bound comes from.
     """
-    how = ("the shortest tour found (nearest neighbour, then 2-opt) over the places graph"
+    how = ("the shortest tour found (nearest neighbour, then 2-opt) over the free space"
            if problem.order is TourOrder.SHORTEST else "the order the scene graph lists them in")
     state = [f"Generated by groundplan: {len(problem.targets)} targets and the agent "
              f"{problem.agent}, who starts at {symbol(problem.start_place)} (the place nearest "
@@ -380,8 +492,9 @@ def generated_comments(problem: PlannerProblem, vehicle: Vehicle) -> tuple[str, 
     state += [f"  skipped: {reason}" for reason in problem.skipped]
     main = [f"Generated by groundplan: main takes the targets in {how}, "
             f"{problem.tour_length:.1f} m in all.",
-            f"A call's lower bound is its move's distance at {vehicle.name}'s top speed, "
-            f"{vehicle.top_speed:.2f} m/s, plus the least time the rest of the call takes:"]
-    for target, leg, lower in zip(problem.targets, problem.legs, problem.move_lower_bounds):
-        main.append(f"  {target.name}: {leg:.1f} m, at least {lower:g} s")
+            f"Each move's lower bound is the shortest free path for {vehicle.name} "
+            f"({2 * vehicle.radius:.2f} m across) at its top speed, {vehicle.top_speed:.2f} m/s:"]
+    for target, leg, move in zip(problem.targets, problem.legs, problem.move_seconds):
+        main.append(f"  to {target.name}: {leg:.2f} m, at least {move:g} s")
+    main += [f"  unreachable: {u.name}: {u.cause}" for u in problem.unreachable]
     return tuple("".join(f";;; {line}\n" for line in lines) for lines in (state, main))

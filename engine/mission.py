@@ -22,7 +22,8 @@ from grammar.parse import parse_file
 
 from engine.domain import build_domain
 from engine.dsg import symbol
-from engine.executive_model import ExecutiveModel, build_model, write_map, write_model
+from engine.executive_model import (ExecutiveModel, build_model, configuration_space, write_map,
+                                    write_model)
 from engine.files import refuse_inputs, write_atomic
 from engine.ground import PlannerProblem, TourOrder, generated_comments, ground_mission
 from engine.planner import plan
@@ -60,7 +61,7 @@ class MissionSetup:
     out: Path
     inputs: tuple[Path, ...] = ()
     order: TourOrder = TourOrder.SHORTEST
-    delta: float = 0.5
+    delta: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,8 @@ class MissionRun:
 
     @property
     def feasible(self) -> bool:
-        return self.plan is not None and self.plan.status is PlanStatus.OK
+        return (not self.problem.unreachable and self.plan is not None
+                and self.plan.status is PlanStatus.OK)
 
     @property
     def least_duration(self) -> float:
@@ -99,7 +101,12 @@ class MissionRun:
         document = {
             "status": "ok" if self.feasible else "infeasible",
             "targets": [{"id": symbol(t.id), "name": t.name, "place": symbol(t.place),
-                         "place_id": t.place} for t in problem.targets],
+                         "place_id": t.place, "leg_m": round(leg, 3), "move_s": move}
+                        for t, leg, move in zip(problem.targets, problem.legs,
+                                                problem.move_seconds)],
+            "unreachable": [{"id": symbol(u.object_id), "name": u.name,
+                             "room": symbol(u.room) if u.room is not None else None,
+                             "cause": u.cause} for u in problem.unreachable],
             "files": {name: str(path) for name, path in self.files.items()},
             "tour_length_m": round(problem.tour_length, 3),
             "mesh_faces": model.mesh_faces if model else None,
@@ -117,7 +124,9 @@ def _begin(setup: MissionSetup) -> MissionRun:
     """Algorithms 1 and 2, and the generated RMPL written to the run folder."""
     prior = build_domain(list(setup.domain))
     verified = verify(setup.command, prior)
-    problem = ground_mission(verified, setup.scene, prior, setup.vehicles[0], order=setup.order)
+    problem = ground_mission(verified, setup.scene, prior, setup.vehicles[0], order=setup.order,
+                             space=configuration_space(setup.scene.scene, setup.vehicles[0]),
+                             delta=setup.delta)
     refuse_inputs([setup.out / name for name in OUTPUT_FILES], setup.inputs)
     files: dict[str, Path] = {}
     state_comment, main_comment = generated_comments(problem, setup.vehicles[0])
@@ -171,6 +180,9 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
         An output that would replace one of ``setup.inputs``.
     """
     run = _begin(setup)
+    if run.problem.unreachable:
+        # Infeasible before planning; the model still shows where the targets are.
+        return _model(setup, run) if until is Stage.MODEL else run
     for stage, step in STAGES:
         run = step(setup, run)
         if stage is until or not run.feasible:

@@ -227,7 +227,7 @@ class Session:
     def mission(self, text: str, *, world: str | Path | None = None,
                 domain: str | Path | None = None, vehicles: str | Path | None = None,
                 out: str | Path | None = None, until: Stage | None = None,
-                order: TourOrder | None = None, delta: float = 0.5) -> MissionRun:
+                order: TourOrder | None = None, delta: float = 1.0) -> MissionRun:
         """Run a mission through the stages of ``engine.mission`` up to ``until``.
 
         The domain is ``domain`` when given, else the session's (``load_domain``, ``define``),

@@ -202,7 +202,10 @@ def _room_outline(plan: FloorPlan, name: str):
 
 
 def _door_segment(plan: FloorPlan, door: DoorPlan, where: str = "door") -> LineString:
-    """The opening of a door: a piece of the wall the two rooms share, centred at ``at``."""
+    """The hole a door cuts in the wall the two rooms share, centred at ``at``.
+
+    ``width`` is the door's clear opening: the hole is wider by a frame on each side.
+    """
     shared = _room_outline(plan, door.rooms[0]).intersection(_room_outline(plan, door.rooms[1]))
     lines = [g for g in getattr(shared, "geoms", [shared]) if isinstance(g, LineString)
              and g.length > 0]
@@ -212,11 +215,12 @@ def _door_segment(plan: FloorPlan, door: DoorPlan, where: str = "door") -> LineS
         (x0, y0), (x1, y1) = piece.coords[0], piece.coords[-1]
         horizontal = abs(y1 - y0) < 1e-9
         lo, hi = sorted((x0, x1) if horizontal else (y0, y1))
-        if lo <= door.at - door.width / 2 + 1e-9 and door.at + door.width / 2 <= hi + 1e-9:
-            a, b = door.at - door.width / 2, door.at + door.width / 2
+        half = door.width / 2 + plan.frame
+        if lo <= door.at - half + 1e-9 and door.at + half <= hi + 1e-9:
+            a, b = door.at - half, door.at + half
             return LineString([(a, y0), (b, y0)] if horizontal else [(x0, a), (x0, b)])
     raise WorldError(f"{where}: {door.rooms[0]} and {door.rooms[1]} share no wall where a door "
-                     f"{door.width} m wide fits at {door.at}")
+                     f"{door.width} m wide (and its frames) fits at {door.at}")
 
 
 def _grid(origin, u, v, nu: int, nv: int) -> tuple[np.ndarray, np.ndarray]:
@@ -359,11 +363,36 @@ def _places(plan: FloorPlan, items_by_room: dict[str, list[ItemPlan]]):
     return points, edges
 
 
+def _standing_spot(plan: FloorPlan, item: ItemPlan, neighbours: list[ItemPlan]
+                   ) -> np.ndarray | None:
+    """Where a robot stands to reach ``item``: the middle of the side of its footprint with the
+    most room, ``place_clearance`` + 0.25 m out, keeping ``place_clearance`` from the walls and
+    the other furniture; None when no side has that room."""
+    (cx, cy), (w, d, _) = item.center, item.size
+    out = plan.place_clearance + 0.25
+    x0, y0, x1, y1 = next(r.rect for r in plan.rooms if r.name == item.room)
+    keep = plan.place_clearance + plan.wall_thickness / 2
+    best, room = None, -1.0
+    for spot in ((cx, cy - d / 2 - out), (cx, cy + d / 2 + out), (cx - w / 2 - out, cy),
+                 (cx + w / 2 + out, cy)):
+        walls = min(spot[0] - x0, x1 - spot[0], spot[1] - y0, y1 - spot[1]) - keep
+        others = min((rectangle(o.center[0] - o.size[0] / 2, o.center[1] - o.size[1] / 2,
+                                o.center[0] + o.size[0] / 2, o.center[1] + o.size[1] / 2)
+                      .distance(shapely.Point(spot)) - plan.place_clearance
+                      for o in neighbours if o is not item and o.z < plan.wall_height),
+                     default=math.inf)
+        margin = min(walls, others)
+        if margin >= 0 and margin > room:
+            best, room = np.array(spot, dtype=float), margin
+    return best
+
+
 def build(plan: FloorPlan) -> SceneGraph:
     """Turn a floor plan into a SceneGraph, as a mapper would have produced it.
 
     Ids: objects ``O(0)...`` in plan order, places ``p(0)...`` room by room on a grid, then one
-    in each doorway (it belongs to the door's first room), rooms
+    in each doorway (it belongs to the door's first room), then one beside each piece of
+    furniture that has room for a robot (the place the object hangs from), rooms
     ``R(0)...`` in plan order, the building ``B(0)``. Labelspaces name the object classes and the
     room types, numbered in alphabetical order.
     """
@@ -400,6 +429,17 @@ def build(plan: FloorPlan) -> SceneGraph:
             grid_edges.append((int(nearest), len(points)))
         points.append((door.rooms[0], float(middle[0]), float(middle[1])))
         adjacency.add_edge(room_ids[door.rooms[0]], room_ids[door.rooms[1]], weight=1.0)
+    item_places: dict[int, int] = {}
+    for k, item in enumerate(plan.items):   # a place to stand at beside each piece of furniture
+        spot = _standing_spot(plan, item, items_by_room[item.room])
+        if spot is None:
+            continue
+        mine = np.nonzero(grid_rooms == item.room)[0]
+        if len(mine):
+            nearest = mine[np.argmin(np.linalg.norm(grid_xy[mine] - spot, axis=1))]
+            grid_edges.append((int(nearest), len(points)))
+        item_places[k] = len(points)
+        points.append((item.room, float(round(spot[0], 6)), float(round(spot[1], 6))))
     place_ids = [make_symbol("p", k) for k in range(len(points))]
     xy = np.array([(x, y) for _, x, y in points])
     for pid, (room_name, x, y) in zip(place_ids, points):
@@ -416,6 +456,9 @@ def build(plan: FloorPlan) -> SceneGraph:
         box = Box((cx - w / 2, cy - d / 2, item.z), (cx + w / 2, cy + d / 2, item.z + h))
         nodes[oid] = Node(oid, Layer.OBJECTS, 0, f"{item.cls}-{counters[item.cls]}",
                           classes[item.cls], item.cls, box.center, box)
+        if k in item_places:
+            containment.add_edge(place_ids[item_places[k]], oid)
+            continue
         mine = np.nonzero(grid_rooms == item.room)[0]
         if len(mine) == 0:
             raise WorldError(f"{plan.name}: {item.room} has no free space left for a place")
