@@ -438,15 +438,17 @@ def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Ve
     warnings: list[str] = [note] if note else []
     start_component = space.component_of(problem.start)
     regions = []
-    for target in targets:
-        if not target_box(scene, target.id)[2]:
-            warnings.append(f"{target.name} has no bounding box: its region is drawn around "
+    named = [(t.name, t.id) for t in targets] + [(u.name, u.object_id)
+                                                 for u in problem.unreachable]
+    for name, node_id in named:
+        if not target_box(scene, node_id)[2]:
+            warnings.append(f"{name} has no bounding box: its region is drawn around "
                             f"its position")
-        region = region_of(space, scene, target.name, target.id, delta, start_component)
+        region = region_of(space, scene, name, node_id, delta, start_component)
         if region.standing_area < 1e-3:
-            warnings.append(f"the interest region of {target.name} ({symbol(target.id)}) leaves "
-                            f"no free space for a {agent.radius} m robot to stand in; "
-                            f"try a larger delta than {delta} m")
+            warnings.append(f"the interest region of {name} ({symbol(node_id)}) leaves "
+                            f"no free space reachable from the start for {agent.name} "
+                            f"({2 * agent.radius:.2f} m across) to stand in")
         regions.append(region)
 
     start = problem.start

@@ -365,16 +365,19 @@ def _places(plan: FloorPlan, items_by_room: dict[str, list[ItemPlan]]):
 
 def _standing_spot(plan: FloorPlan, item: ItemPlan, neighbours: list[ItemPlan]
                    ) -> np.ndarray | None:
-    """Where a robot stands to reach ``item``: the middle of the side of its footprint with the
-    most room, ``place_clearance`` + 0.25 m out, keeping ``place_clearance`` from the walls and
+    """Where a robot stands to reach ``item``: beside the side of its footprint with the most
+    room, ``place_clearance`` + 0.25 m out, keeping ``place_clearance`` from the walls and
     the other furniture; None when no side has that room."""
     (cx, cy), (w, d, _) = item.center, item.size
     out = plan.place_clearance + 0.25
     x0, y0, x1, y1 = next(r.rect for r in plan.rooms if r.name == item.room)
     keep = plan.place_clearance + plan.wall_thickness / 2
     best, room = None, -1.0
-    for spot in ((cx, cy - d / 2 - out), (cx, cy + d / 2 + out), (cx - w / 2 - out, cy),
-                 (cx + w / 2 + out, cy)):
+    # A side's spot slides along it, within the footprint's extent, to keep off a near wall.
+    along_x = float(np.clip(cx, max(x0 + keep, cx - w / 2), min(x1 - keep, cx + w / 2)))
+    along_y = float(np.clip(cy, max(y0 + keep, cy - d / 2), min(y1 - keep, cy + d / 2)))
+    for spot in ((along_x, cy - d / 2 - out), (along_x, cy + d / 2 + out),
+                 (cx - w / 2 - out, along_y), (cx + w / 2 + out, along_y)):
         walls = min(spot[0] - x0, x1 - spot[0], spot[1] - y0, y1 - spot[1]) - keep
         others = min((rectangle(o.center[0] - o.size[0] / 2, o.center[1] - o.size[1] / 2,
                                 o.center[0] + o.size[0] / 2, o.center[1] + o.size[1] / 2)

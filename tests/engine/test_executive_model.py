@@ -35,12 +35,12 @@ def index(coarse_office_index) -> SceneIndex:
 def test_interest_regions_contain_their_objects_and_obstacles_come_from_the_mesh(index):
     verified = verify(mission(), DOMAIN)
     problem = ground_mission(verified, index, DOMAIN, ROBOT)
-    model = build_model(verified, index, (ROBOT,), problem, delta=0.5)
+    model = build_model(verified, index, (ROBOT,), problem, delta=1.0)
     assert model.obstacle_source == "mesh" and model.obstacles
     assert 0 < model.filtered_faces < model.mesh_faces == len(index.scene.mesh.faces)
     for region, target in zip(model.interest_regions, problem.targets):
         box = index.scene.nodes[target.id].box
-        assert region.polygon.contains(shapely.box(box.min[0], box.min[1], box.max[0], box.max[1]))
+        assert region.box.contains(shapely.box(box.min[0], box.min[1], box.max[0], box.max[1]))
         assert region.object_id == target.id and region.standing_area > 0
     x0, y0, x1, y1 = model.bounds
     assert x0 < 0 and y0 < 0 and x1 > 40 and y1 > 30
@@ -62,5 +62,9 @@ def test_without_a_mesh_obstacles_come_from_boxes_with_a_warning(index):
 def test_a_region_with_no_room_to_stand_is_warned_about(index):
     verified = verify(mission(), DOMAIN)
     problem = ground_mission(verified, index, DOMAIN, ROBOT)
-    model = build_model(verified, index, (ROBOT,), problem, delta=0.05)
+    problem = ground_mission(verified, index, DOMAIN, ROBOT, delta=0.1)
+    assert not problem.targets and len(problem.unreachable) == 6
+    assert all("no free space within 0.1 m" in u.cause for u in problem.unreachable)
+    model = build_model(verified, index, (ROBOT,), problem, delta=0.1)
+    assert len(model.interest_regions) == 6
     assert any("no free space" in w for w in model.warnings)

@@ -68,12 +68,17 @@ def test_the_generated_rmpl_parses_and_plans(index):
     assert "shortest tour" in main_comment and f"{problem.tour_length:.1f} m" in main_comment
 
 
-def test_each_call_is_bounded_below_by_its_move_at_top_speed_and_its_water(index):
+def test_each_move_is_bounded_below_by_its_free_path_at_top_speed(index):
     problem = ground_mission(verify(mission(), DOMAIN), index, DOMAIN, ROBOT)
-    steps = problem.main.body.body.steps
-    for step, leg, lower in zip(steps, problem.legs, problem.move_lower_bounds):
-        assert step.lower == lower == pytest.approx(leg / ROBOT.top_speed + 2, abs=0.011)
-        assert step.body.program == "move-and-water"
+    calls = problem.main.body.body.steps
+    assert len(calls) == len(problem.targets)
+    for call, target, leg, move in zip(calls, problem.targets, problem.legs,
+                                       problem.move_seconds):
+        bounded, water = call.steps
+        assert bounded.lower == move == pytest.approx(leg / ROBOT.top_speed, abs=0.011)
+        assert move <= leg / ROBOT.top_speed   # rounded down: still a lower bound
+        assert bounded.body.program == "move" and water.program == "water"
+        assert water.arguments[1].name == target.name
     assert (problem.main.body.lower, problem.main.body.upper) == (0, 3600)
 
 

@@ -103,16 +103,38 @@ def test_places_form_one_connected_free_space(office, plan):
         assert any(office.nodes[c].layer is Layer.PLACES for c in office.children(item_room.id))
 
 
-def test_objects_hang_from_the_nearest_place_of_their_room(office):
+def test_objects_hang_from_a_place_beside_them_or_the_nearest_of_their_room(office):
+    clearance = builder.read_floor_plan(worlds.floor_plan_path("office")).place_clearance
     for obj in office.layer(Layer.OBJECTS):
         place = office.place_of(obj.id)
         assert place is not None
         room = office.parent(place)
+        assert office.room_of(obj.id) == room
+        here = np.asarray(office.nodes[place].position[:2])
+        footprint = shapely.box(obj.box.min[0], obj.box.min[1], obj.box.max[0], obj.box.max[1])
+        gap = footprint.distance(shapely.Point(here))
+        if gap == pytest.approx(clearance + 0.25, abs=1e-4):
+            continue   # its standing place
         mine = [c for c in office.children(room) if office.nodes[c].layer is Layer.PLACES]
         gaps = [np.hypot(*np.subtract(office.nodes[p].position[:2], obj.position[:2]))
                 for p in mine]
-        assert np.isclose(min(gaps), np.hypot(*np.subtract(office.nodes[place].position[:2],
-                                                          obj.position[:2])))
+        assert np.isclose(min(gaps), np.hypot(*np.subtract(here, obj.position[:2])))
+
+
+def test_every_plant_and_trashcan_hangs_from_a_place_within_reach_clear_of_furniture(office):
+    clearance = builder.read_floor_plan(worlds.floor_plan_path("office")).place_clearance
+    for obj in office.layer(Layer.OBJECTS):
+        if obj.label_name not in ("plant", "trashcan"):
+            continue
+        here = shapely.Point(office.nodes[office.place_of(obj.id)].position[:2])
+        footprint = shapely.box(obj.box.min[0], obj.box.min[1], obj.box.max[0], obj.box.max[1])
+        # Within the default interest-region delta of 1 m, clear of every piece of furniture.
+        assert clearance - 1e-4 <= footprint.distance(here) <= 1.0
+        for other in office.layer(Layer.OBJECTS):
+            if other.box.min[2] < 1.0:
+                box = shapely.box(other.box.min[0], other.box.min[1], other.box.max[0],
+                                  other.box.max[1])
+                assert box.distance(here) >= clearance - 1e-6
 
 
 def test_build_is_deterministic(plan):
@@ -161,7 +183,7 @@ def test_unknown_world_suggests_a_name():
 @pytest.mark.parametrize("edit, message", [
     (lambda t: t.replace("rect: [0.0, 0.0, 8.0, 7.0]", "rect: [0.0, 0.0, 8.0]"),
      r"rooms\[0\]\.rect: expected a list of 4 numbers"),
-    (lambda t: t.replace("at: 4.0, width: 0.9}", "at: 9.0, width: 0.9}", 1),
+    (lambda t: t.replace("at: 4.0, width: 1.0}", "at: 9.0, width: 1.0}", 1),
      r"doors\[0\]: office-1 and hallway-south share no wall"),
     (lambda t: t.replace("{rooms: [office-1, hallway-south]", "{rooms: [office-1, hallway]"),
      r"doors\[0\]: no room named 'hallway'"),
