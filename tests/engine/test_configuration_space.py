@@ -1,0 +1,200 @@
+"""The configuration space: free space, reachability, standing areas and lower bounds, each checked
+against an independent shapely or grid computation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.sparse
+import shapely
+from scipy.sparse.csgraph import dijkstra
+
+from grammar.command import parse_mission
+from grammar.parse import parse_file
+from engine import worlds
+from engine.domain import build_domain
+from engine.dsg import Box, Layer, Mesh
+from engine.executive_model import build_model, configuration_space
+from engine.geometry import (fill_narrow_holes, obstacle_polygons, project_triangles,
+                             relevant_faces)
+from engine.ground import GroundingError, ground_mission
+from engine.query import SceneIndex
+from engine.verify import verify
+from engine.vehicles import load_vehicles
+
+DOMAIN = build_domain([parse_file(worlds.domain_path())])
+(ROBOT,) = load_vehicles(worlds.vehicles_path())
+START = ROBOT.start
+
+
+def mission(target="plant", room="hallway", action="move-and-water"):
+    return verify(parse_mission(f'["robot", "{action}", "{target}", "{room}", (0,3600)]'),
+                  DOMAIN)
+
+
+def robot(radius: float):
+    return dataclasses.replace(ROBOT, radius=radius)
+
+
+@pytest.fixture(scope="module")
+def index(coarse_office_index) -> SceneIndex:
+    return coarse_office_index
+
+
+@pytest.fixture(scope="module")
+def space(index):
+    return configuration_space(index.scene, ROBOT)
+
+
+def _independent_free(space, radius):
+    """The building minus every obstacle grown by ``radius`` (shapely's default round buffer)."""
+    grown = shapely.union_all([o.buffer(radius) for o in space.obstacles])
+    return space.footprint.difference(grown)
+
+
+def test_free_space_is_the_building_minus_the_obstacles_grown_by_the_radius(space):
+    expected = _independent_free(space, ROBOT.radius)
+    assert space.free.symmetric_difference(expected).area < 1e-3 * expected.area
+    pieces = [g for g in getattr(expected, "geoms", [expected]) if g.area > 1e-6]
+    assert len(space.components) == len(pieces)
+    assert space.bounds == (0.0, 0.0, 40.0, 30.0)
+    assert space.component_of(START) == 0   # the lobby joins the hallways: the largest part
+
+
+def test_every_room_is_reachable_through_its_door_for_the_shipped_robot(index, space):
+    home = space.components[space.component_of(START)]
+    for room in index.scene.layer(Layer.ROOMS):
+        rect = shapely.box(room.box.min[0], room.box.min[1], room.box.max[0], room.box.max[1])
+        assert home.intersection(rect).area > 1.0, room.name
+
+
+def test_all_ten_office_paintings_have_somewhere_to_stand(index):
+    problem = ground_mission(mission("painting", "office", "move-and-inspect"), index, DOMAIN,
+                             ROBOT)
+    assert len(problem.targets) == 10 and not problem.unreachable
+
+
+def test_a_robot_wider_than_the_doors_cannot_reach_the_offices_and_says_why(index):
+    wide = robot(0.55)
+    problem = ground_mission(mission("painting", "office", "move-and-inspect"), index, DOMAIN,
+                             wide)
+    assert not problem.targets and len(problem.unreachable) == 10
+    free = _independent_free(configuration_space(index.scene, wide), 0.55)
+    home = next(g for g in getattr(free, "geoms", [free]) if g.covers(shapely.Point(START)))
+    for lost in problem.unreachable:
+        room = index.scene.nodes[lost.room]
+        rect = shapely.box(room.box.min[0], room.box.min[1], room.box.max[0], room.box.max[1])
+        assert home.intersection(rect.buffer(-0.2)).area == 0   # cut off, independently
+        assert f"into {room.name}" in lost.cause and "robot1 needs 1.10 m" in lost.cause
+        width = float(lost.cause.split(" m wide")[0].rsplit(" ", 1)[1])
+        assert 0.9 < width < 1.1   # the 1.0 m clear opening, less the frames' strips
+
+
+def test_standing_areas_are_free_inside_the_box_and_on_the_targets_side(index):
+    small = robot(0.1)   # thin enough to fit through walls' pieces of the box if it could
+    verified = mission()
+    problem = ground_mission(verified, index, DOMAIN, small)
+    model = build_model(verified, index, (small,), problem, delta=1.0)
+    space = model.configuration_spaces[small.name]
+    grown = shapely.union_all([o.buffer(0.1 * 0.99) for o in space.obstacles])
+    for region, target in zip(model.interest_regions, problem.targets):
+        room = index.scene.nodes[target.room]
+        rect = shapely.box(room.box.min[0], room.box.min[1], room.box.max[0], room.box.max[1])
+        assert region.standing_area > 0
+        assert region.polygon.difference(region.box).area < 1e-9
+        assert region.polygon.intersection(grown).area < 1e-6
+        assert region.polygon.difference(rect).area < 1e-6, target.name   # not next door
+        stand = shapely.Point(index.scene.nodes[target.place].position[:2])
+        assert region.polygon.buffer(1e-6).covers(stand), target.name   # the plan's place
+
+
+def test_free_path_lengths_are_lower_bounds_and_tight_against_a_fine_grid(space):
+    step = 0.1
+    safe = _independent_free(space, ROBOT.radius).buffer(-step)   # segments of a cell stay free
+    x0, y0, x1, y1 = space.bounds
+    xs, ys = np.arange(x0 + step / 2, x1, step), np.arange(y0 + step / 2, y1, step)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    shapely.prepare(safe)
+    free = shapely.contains_xy(safe, gx, gy)
+    ids = -np.ones(free.shape, dtype=int)
+    ids[free] = np.arange(free.sum())
+    rows, cols, weights = [], [], []
+    fi, fj = np.nonzero(free)
+    for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        ti, tj = fi + di, fj + dj
+        inside = (ti < free.shape[0]) & (tj >= 0) & (tj < free.shape[1])
+        ok = np.zeros_like(inside)
+        ok[inside] = free[ti[inside], tj[inside]]
+        rows.append(ids[fi[ok], fj[ok]])
+        cols.append(ids[ti[ok], tj[ok]])
+        weights.append(np.full(ok.sum(), step * np.hypot(di, dj)))
+    graph = scipy.sparse.csr_matrix((np.concatenate(weights),
+                                     (np.concatenate(rows), np.concatenate(cols))),
+                                    shape=(free.sum(),) * 2)
+    cells = np.stack([gx[free], gy[free]], axis=1)
+    rng = np.random.default_rng(7)
+    picks = rng.choice(len(cells), size=12, replace=False)
+    grid = dijkstra(graph, directed=False, indices=picks)[:, picks]
+    table, paths = space.distances(cells[picks])
+    for i in range(len(picks)):
+        for j in range(len(picks)):
+            straight = np.linalg.norm(cells[picks[i]] - cells[picks[j]])
+            assert table[i, j] >= straight - 1e-9
+            if np.isfinite(grid[i, j]):
+                assert table[i, j] <= grid[i, j] + 1e-9   # never longer than a drivable path
+                assert grid[i, j] <= 1.09 * table[i, j] + 0.5   # and not far below one
+                path = paths[i][j]
+                assert np.allclose(path[0], cells[picks[i]]) and np.allclose(path[-1],
+                                                                             cells[picks[j]])
+                assert np.linalg.norm(np.diff(path, axis=0), axis=1).sum() == \
+                    pytest.approx(table[i, j], abs=1e-6)
+
+
+def test_a_start_inside_an_obstacle_names_the_nearest_free_point(index):
+    stuck = dataclasses.replace(ROBOT, start=(8.0, 3.0))   # in the wall between two offices
+    with pytest.raises(GroundingError, match=r"inside an obstacle.*nearest free point is \("):
+        ground_mission(mission(), index, DOMAIN, stuck)
+    away = dataclasses.replace(ROBOT, start=(60.0, 3.0))
+    with pytest.raises(GroundingError, match=r"off the map"):
+        ground_mission(mission(), index, DOMAIN, away)
+
+
+def test_the_obstacle_filter_is_measured_from_the_floor(index):
+    scene = index.scene
+    lowered = dataclasses.replace(
+        scene, mesh=Mesh(scene.mesh.vertices - np.array([0, 0, 1.5]), scene.mesh.faces,
+                         scene.mesh.colors),
+        nodes={k: dataclasses.replace(n, box=Box(tuple(np.subtract(n.box.min, (0, 0, 1.5))),
+                                                 tuple(np.subtract(n.box.max, (0, 0, 1.5)))))
+               if n.box is not None else n for k, n in scene.nodes.items()})
+    here, there = configuration_space(scene, ROBOT), configuration_space(lowered, ROBOT)
+    assert there.floor == pytest.approx(here.floor - 1.5)
+    assert there.free.symmetric_difference(here.free).area < 1e-6
+    bare = dataclasses.replace(lowered, mesh=None)
+    boxes = configuration_space(bare, ROBOT)
+    standing = [n for n in bare.layer(Layer.OBJECTS) if n.box.min[2] - boxes.floor < 1.0]
+    covered = shapely.union_all(boxes.obstacles)
+    for node in standing:
+        assert covered.contains(shapely.Point(node.position[:2])), node.name
+
+
+def _edges(polygons) -> np.ndarray:
+    lengths = [np.linalg.norm(np.diff(np.asarray(ring.coords), axis=0), axis=1)
+               for p in polygons for ring in (p.exterior, *p.interiors)]
+    return np.concatenate(lengths)
+
+
+def test_obstacle_outlines_are_simplified_without_shrinking(space, index):
+    mesh = index.scene.mesh
+    kept = relevant_faces(mesh.vertices, mesh.faces, ROBOT.height, floor=space.floor)
+    raw = fill_narrow_holes(obstacle_polygons(project_triangles(mesh.vertices,
+                                                                mesh.faces[kept])), ROBOT.radius)
+    before, after = _edges(raw), _edges(space.obstacles)
+    assert (before < 0.02).sum() > 0.3 * len(before)   # stair steps and round pots
+    assert (after < 0.02).sum() < 0.05 * len(after) and len(after) < len(before)
+    assert len(raw) == len(space.obstacles)
+    for outline, simple in zip(raw, space.obstacles):
+        assert simple.buffer(1e-7).contains(outline)
+        assert shapely.hausdorff_distance(simple, outline, densify=0.05) < 0.03
