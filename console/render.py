@@ -168,11 +168,12 @@ def mission_run(run: MissionRun) -> str:
     text += (f"targets: {len(problem.targets)}, in the {problem.order.value} order, "
              f"{problem.tour_length:.1f} m from the start "
              f"{session.symbol(problem.start_place)}\n")
-    rows = [("name", "object", "place", "room", "leg", "at least")]
-    for target, leg, lower in zip(problem.targets, problem.legs, problem.move_lower_bounds):
+    rows = [("name", "object", "place", "room", "leg", "drive at least", "call at least")]
+    for target, leg, move, lower in zip(problem.targets, problem.legs, problem.move_seconds,
+                                        problem.move_lower_bounds):
         room = "-" if target.room is None else session.symbol(target.room)
         rows.append((target.name, session.symbol(target.id), session.symbol(target.place), room,
-                     f"{leg:.1f} m", f"{lower:g} s"))
+                     f"{leg:.1f} m", f"{move:g} s", f"{lower:g} s"))
     text += table(rows)
     text += "".join(f"skipped: {reason}\n" for reason in problem.skipped)
     text += "".join(f"warning: {warning}\n" for warning in problem.warnings)
@@ -189,18 +190,33 @@ def mission_run(run: MissionRun) -> str:
                          f"[{seconds(start.earliest)}, {seconds(start.latest)}]",
                          f"[{seconds(stop.earliest)}, {seconds(stop.latest)}]"))
         text += table(rows)
+    elif problem.unreachable:
+        text += (f"infeasible: {len(problem.unreachable)} of "
+                 f"{len(problem.unreachable) + len(problem.targets)} targets cannot be reached "
+                 f"by {run.vehicles[0].name}; nothing was planned\n")
+        text += "".join(f"  {u.name} ({session.symbol(u.object_id)}): {u.cause}\n"
+                        for u in problem.unreachable)
     elif result is not None:
-        text += "plan: infeasible\n"
         if run.beyond_deadline:
             speed = run.vehicles[0].top_speed
-            text += (f"the tour is {problem.tour_length:.1f} m, "
-                     f"{problem.tour_length / speed:.1f} s of driving at {speed:.2f} m/s; with "
-                     f"the rest of each call the mission needs at least "
-                     f"{run.least_duration:g} s and allows {seconds(run.command.upper)} s\n")
-        if result.conflict is not None:
-            text += result.conflict.explanation + "\n"
-            if result.conflict.relaxation is not None:
-                text += f"smallest single relaxation: {result.conflict.relaxation.text}\n"
+            least, allowed = run.least_duration, run.command.upper
+            text += (f"plan: infeasible: the mission needs at least {least:.2f} s and allows "
+                     f"{seconds(allowed)} s (short by {least - allowed:.2f} s)\n")
+            text += (f"  driving {problem.tour_length:.1f} m at {speed:.2f} m/s takes at least "
+                     f"{sum(problem.move_seconds):.2f} s over {len(problem.legs)} legs; the rest "
+                     f"of each call {least - sum(problem.move_seconds):.2f} s\n")
+            rows = [("leg", "free path", "at least")]
+            stops = ["start", *(t.name for t in problem.targets)]
+            for here, there, leg, move in zip(stops, stops[1:], problem.legs,
+                                              problem.move_seconds):
+                rows.append((f"{here} -> {there}", f"{leg:.2f} m", f"{move:g} s"))
+            text += table(rows, indent="    ")
+        else:
+            text += "plan: infeasible\n"
+            if result.conflict is not None:
+                text += result.conflict.explanation + "\n"
+        if result.conflict is not None and result.conflict.relaxation is not None:
+            text += f"smallest single relaxation: {result.conflict.relaxation.text}\n"
     if model is not None:
         text += (f"model: {len(model.obstacles)} obstacles from the {model.obstacle_source}"
                  + (f" ({model.filtered_faces:,} of {model.mesh_faces:,} faces kept)"

@@ -393,6 +393,7 @@ class ExecutiveModel:
     delta: float
     configuration_spaces: dict[str, ConfigurationSpace]
     problem: PlannerProblem
+    rooms: tuple[tuple[str, Polygon], ...] = ()
     warnings: tuple[str, ...] = ()
 
 
@@ -419,6 +420,22 @@ def region_of(space: ConfigurationSpace, scene: SceneGraph, name: str, node_id: 
         standing = shapely.union_all(np.array(_polygons(standing), dtype=object)) \
             if _polygons(standing) else Polygon()
     return InterestRegion(name, node_id, standing, float(standing.area), region_box)
+
+
+def _room_outlines(scene: SceneGraph) -> tuple[tuple[str, Polygon], ...]:
+    """Each room's name and outline: its box, else the hull of its places grown by half a metre."""
+    outlines = []
+    for room in scene.layer(Layer.ROOMS):
+        if room.box is not None and room.box.max[0] > room.box.min[0]:
+            outlines.append((room.name, shapely.box(room.box.min[0], room.box.min[1],
+                                                    room.box.max[0], room.box.max[1])))
+            continue
+        places = [scene.nodes[c].position[:2] for c in scene.children(room.id)
+                  if scene.nodes[c].layer is Layer.PLACES]
+        if places:
+            hull = shapely.MultiPoint(places).convex_hull.buffer(0.5, quad_segs=2)
+            outlines.append((room.name, hull))
+    return tuple(outlines)
 
 
 def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Vehicle, ...],
@@ -452,15 +469,22 @@ def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Ve
         regions.append(region)
 
     start = problem.start
-    points = [np.array(start)] + [np.array(o.bounds).reshape(2, 2) for o in space.obstacles] + [
-        np.array(r.box.bounds).reshape(2, 2) for r in regions]
-    stacked = np.vstack([np.atleast_2d(p) for p in points])
-    margin = 1.0
+    rooms = _room_outlines(scene)
+    corners = [np.atleast_2d(start)]
+    corners += [np.array(g.bounds).reshape(2, 2) for g in (*space.obstacles,
+                                                          *(r.box for r in regions),
+                                                          *(o for _, o in rooms))
+                if not g.is_empty]
+    places = [n.position[:2] for n in scene.layer(Layer.PLACES)]
+    if places:
+        corners.append(np.asarray(places, dtype=float))
+    stacked = np.vstack(corners)
+    margin = 0.5
     bounds = (float(stacked[:, 0].min() - margin), float(stacked[:, 1].min() - margin),
               float(stacked[:, 0].max() + margin), float(stacked[:, 1].max() + margin))
     return ExecutiveModel(vehicles, space.obstacles, source, tuple(regions),
                           (float(start[0]), float(start[1])), bounds, faces, filtered, delta,
-                          spaces, problem, tuple(warnings))
+                          spaces, problem, rooms, tuple(warnings))
 
 
 def _ring(coordinates) -> list[list[float]]:
@@ -503,53 +527,138 @@ def write_model(model: ExecutiveModel, path: Path) -> Path:
     return write_atomic(path, text.encode())
 
 
+def _compound(polygons) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and path codes drawing many polygons (with holes) as one matplotlib path."""
+    from matplotlib.path import Path as PlotPath
+
+    vertices, codes = [], []
+    for polygon in polygons:
+        for ring in (polygon.exterior, *polygon.interiors):
+            xy = np.asarray(ring.coords)
+            if len(xy) < 3:
+                continue
+            vertices.append(xy)
+            codes.append(np.concatenate([[PlotPath.MOVETO], np.full(len(xy) - 2, PlotPath.LINETO),
+                                         [PlotPath.CLOSEPOLY]]))
+    if not vertices:
+        return np.zeros((0, 2)), np.zeros(0, dtype=np.uint8)
+    return np.concatenate(vertices), np.concatenate(codes).astype(np.uint8)
+
+
+class _Labels:
+    """Places text where it covers no label placed before (in data units), or not at all."""
+
+    def __init__(self, axes, char_width: float, height: float) -> None:
+        self.axes, self.char_width, self.height = axes, char_width, height
+        self.taken: list[tuple[float, float, float, float]] = []
+
+    def put(self, x: float, y: float, text: str, **style) -> bool:
+        width = self.char_width * len(text)
+        for dx, dy in ((0, 1.2), (0, -1.2), (1, 0), (-1, 0)):
+            cx, cy = x + dx * (width / 2 + 0.3), y + dy * self.height
+            box = (cx - width / 2, cy - self.height / 2, cx + width / 2, cy + self.height / 2)
+            if all(box[2] < t[0] or box[0] > t[2] or box[3] < t[1] or box[1] > t[3]
+                   for t in self.taken):
+                self.taken.append(box)
+                self.axes.text(cx, cy, text, ha="center", va="center", **style)
+                return True
+        return False
+
+
 def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
-    """Draw the model like the thesis' figure 4.4: obstacles black, interest regions green, the
-    start pink, axes in metres, a legend."""
+    """Draw the model like the thesis' figure 4.4, for a robotics user.
+
+    Obstacles black; where the vehicle fits but cannot get to from the start, grey; interest
+    regions as green outlines with the part to stand in filled; unreachable targets in red with
+    a cross; the tour as numbered legs along the free paths; room names; a scale bar; the start
+    pink. Labels that would cover one another are left out (a room's name first).
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     from matplotlib.figure import Figure
-    from matplotlib.patches import Patch
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, PathPatch
     from matplotlib.path import Path as PlotPath
-    from matplotlib.patches import PathPatch
 
-    def patch(polygon: Polygon, **style) -> PathPatch:
-        rings = [np.asarray(polygon.exterior.coords)] + [np.asarray(r.coords)
-                                                         for r in polygon.interiors]
-        vertices = np.concatenate(rings)
-        codes = np.concatenate([[PlotPath.MOVETO] + [PlotPath.LINETO] * (len(r) - 2)
-                                + [PlotPath.CLOSEPOLY] for r in rings])
-        return PathPatch(PlotPath(vertices, codes), **style)
-
+    problem = model.problem
+    space = model.configuration_spaces[model.vehicles[0].name]
     x0, y0, x1, y1 = model.bounds
-    width = 10.0
-    figure = Figure(figsize=(width, max(3.0, width * (y1 - y0) / max(x1 - x0, 1e-6)) + 0.8),
-                    dpi=120)
-    axes = figure.add_subplot()
-    for obstacle in model.obstacles:
-        axes.add_patch(patch(obstacle, facecolor="black", edgecolor="black", linewidth=0.3))
+    width = 11.5
+    aspect = (y1 - y0) / max(x1 - x0, 1e-6)
+    figure = Figure(figsize=(width, min(max(3.0, width * 0.7 * aspect), 14.0) + 0.8), dpi=110)
+    axes = figure.add_axes((0.05, 0.07, 0.7, 0.86))
+    home = space.component_of(model.start)
+    elsewhere = [c for i, c in enumerate(space.components) if i != home]
+    if elsewhere:
+        vertices, codes = _compound(elsewhere)
+        axes.add_patch(PathPatch(PlotPath(vertices, codes), facecolor="#d0d0d0",
+                                 edgecolor="none"))
+    vertices, codes = _compound(model.obstacles)
+    if len(vertices):
+        axes.add_patch(PathPatch(PlotPath(vertices, codes), facecolor="black",
+                                 edgecolor="black", linewidth=0.2))
+    labels = _Labels(axes, char_width=(x1 - x0) / 150, height=(y1 - y0) / 60)
+    for name, outline in model.rooms:
+        if outline.is_empty:
+            continue
+        if not model.obstacles or model.obstacle_source != "mesh":
+            axes.plot(*np.asarray(outline.exterior.coords).T, color="#8888cc", linewidth=0.6,
+                      linestyle="--")
+        cx, cy = outline.centroid.coords[0]
+        labels.put(cx, cy, name, fontsize=7, color="#4444aa", style="italic")
+    unreachable = {u.object_id for u in problem.unreachable}
     for region in model.interest_regions:
-        axes.add_patch(patch(region.polygon, facecolor="#2ca02c", edgecolor="#1a6e1a",
-                             alpha=0.55, linewidth=0.8))
-        cx, cy = region.polygon.centroid.coords[0]
-        axes.annotate(region.name, (cx, cy), xytext=(0, 9), textcoords="offset points",
-                      ha="center", fontsize=7, color="#1a6e1a")
+        lost = region.object_id in unreachable
+        colour = "#d62728" if lost else "#1a6e1a"
+        axes.plot(*np.asarray(region.box.exterior.coords).T, color=colour, linewidth=0.7,
+                  linestyle=":" if lost else "-")
+        standing = _polygons(region.polygon)
+        if standing:
+            vertices, codes = _compound(standing)
+            axes.add_patch(PathPatch(PlotPath(vertices, codes), facecolor="#2ca02c", alpha=0.6,
+                                     edgecolor="none"))
+        cx, cy = region.box.centroid.coords[0]
+        if lost:
+            axes.plot(cx, cy, marker="x", markersize=9, color=colour, markeredgewidth=2)
+        labels.put(cx, cy, region.name + (" (unreachable)" if lost else ""), fontsize=6.5,
+                   color=colour)
+    for number, leg in enumerate(problem.paths, start=1):
+        if leg is None:
+            continue
+        axes.plot(leg[:, 0], leg[:, 1], color="#1f77b4", linewidth=1.2, alpha=0.85)
+        middle = leg[len(leg) // 2] if len(leg) > 2 else leg.mean(axis=0)
+        axes.annotate(str(number), middle, fontsize=7, color="white", ha="center",
+                      va="center", bbox={"boxstyle": "circle,pad=0.2", "facecolor": "#1f77b4",
+                                         "edgecolor": "none"})
     axes.plot(*model.start, marker="o", markersize=9, color="#ff69b4", markeredgecolor="black",
               linestyle="none")
+    rough = max((x1 - x0) / 8, 1e-3)
+    bar = max(n * 10 ** math.floor(math.log10(rough)) for n in (1, 2, 5)
+              if n * 10 ** math.floor(math.log10(rough)) <= rough)
+    bx, by = x0 + (x1 - x0) * 0.03, y0 + (y1 - y0) * 0.03
+    axes.plot([bx, bx + bar], [by, by], color="black", linewidth=3, solid_capstyle="butt")
+    axes.text(bx + bar / 2, by + (y1 - y0) * 0.012, f"{bar:g} m", ha="center", va="bottom",
+              fontsize=7)
     axes.set_xlim(x0, x1)
     axes.set_ylim(y0, y1)
-    axes.set_aspect("equal")
+    axes.set_aspect("equal", adjustable="box")
     axes.set_xlabel("x (m)")
     axes.set_ylabel("y (m)")
     axes.set_title(title or f"{len(model.obstacles)} obstacles from the {model.obstacle_source}, "
-                            f"{len(model.interest_regions)} interest regions", fontsize=10)
-    axes.legend(handles=[Patch(facecolor="black", label="obstacles"),
-                         Patch(facecolor="#2ca02c", alpha=0.55, label="interest regions"),
-                         axes.lines[-1]],
-                labels=["obstacles", "interest regions", "start"], loc="upper left",
-                bbox_to_anchor=(1.01, 1.0), fontsize=8)
-    figure.tight_layout()
+                            f"{len(model.interest_regions)} interest regions", fontsize=9)
+    handles = [Patch(facecolor="black", label="obstacles"),
+               Patch(facecolor="#d0d0d0", label="free, not reachable from the start"),
+               Patch(facecolor="none", edgecolor="#1a6e1a", label=f"interest region (δ = "
+                                                                   f"{model.delta:g} m)"),
+               Patch(facecolor="#2ca02c", alpha=0.6, label="where the robot can stand"),
+               Line2D([], [], color="#d62728", marker="x", linestyle=":",
+                      label="unreachable target"),
+               Line2D([], [], color="#1f77b4", label="tour, legs numbered in order"),
+               Line2D([], [], color="#ff69b4", marker="o", markeredgecolor="black",
+                      linestyle="none", label=f"start of {model.vehicles[0].name}")]
+    figure.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.76, 0.93), fontsize=7,
+                  frameon=False)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png")
     return write_atomic(path, buffer.getvalue())

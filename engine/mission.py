@@ -116,7 +116,13 @@ class MissionRun:
             "warnings": list(problem.warnings) + (list(model.warnings) if model else []),
         }
         if self.plan is not None and self.plan.conflict is not None:
-            document["conflict"] = self.plan.to_json().get("conflict")
+            planned = self.plan.to_json()
+            document["conflict"] = planned.get("conflict")
+            document["relaxation"] = planned.get("relaxation")
+            document["explanation"] = self.plan.conflict.explanation
+        if not self.feasible and self.plan is not None:
+            document["least_duration_s"] = self.least_duration
+            document["allowed_s"] = self.command.upper
         return document
 
 

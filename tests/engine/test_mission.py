@@ -1,0 +1,58 @@
+"""The mission pipeline: move windows from geometry, the deadline boundary, unreachable targets."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from grammar.command import parse_mission
+from grammar.parse import parse_file
+from engine import worlds
+from engine.mission import MissionSetup, Stage, run_mission
+from engine.vehicles import load_vehicles
+
+DOMAIN = (parse_file(worlds.domain_path()),)
+(ROBOT,) = load_vehicles(worlds.vehicles_path())
+
+
+def run(index, tmp_path, upper: float = 3600, vehicle=ROBOT, until=Stage.PLAN, **options):
+    command = parse_mission(f'["robot", "move-and-water", "plant", "hallway", (0,{upper})]')
+    return run_mission(MissionSetup(command, DOMAIN, index, (vehicle,), tmp_path, **options),
+                       until)
+
+
+def test_every_move_lasts_at_least_its_leg_and_never_overlaps_a_watering(coarse_office_index,
+                                                                           tmp_path):
+    mission = run(coarse_office_index, tmp_path)
+    assert mission.feasible
+    qsp, problem = mission.plan.qsp, mission.problem
+    at = {e.id: e.earliest for e in qsp.events}
+    moves = [e for e in qsp.episodes if e.activity == "move"]
+    assert len(moves) == len(problem.legs) == 6
+    ordered = sorted(qsp.episodes, key=lambda e: at[e.start])
+    for before, after in zip(ordered, ordered[1:]):
+        assert at[after.start] >= at[before.end] - 1e-9
+    for move, leg in zip(sorted(moves, key=lambda e: at[e.start]), problem.legs):
+        assert at[move.end] - at[move.start] >= leg / ROBOT.top_speed - 0.01
+    assert max(at.values()) == pytest.approx(sum(problem.move_seconds) + 6 * 2, abs=1e-6)
+
+
+def test_the_deadline_boundary_is_what_the_robot_needs(coarse_office_index, tmp_path):
+    least = run(coarse_office_index, tmp_path).least_duration
+    assert run(coarse_office_index, tmp_path, upper=round(least + 0.01, 2)).feasible
+    late = run(coarse_office_index, tmp_path, upper=round(least - 0.5, 2))
+    assert not late.feasible and late.beyond_deadline
+    document = late.to_json()
+    assert document["status"] == "infeasible" and document["conflict"]
+    assert document["relaxation"]["text"] and document["least_duration_s"] == least
+
+
+def test_an_unreachable_target_makes_the_mission_infeasible_before_planning(
+        coarse_office_index, tmp_path):
+    wide = dataclasses.replace(ROBOT, radius=1.3)   # wider than the hallways
+    mission = run(coarse_office_index, tmp_path, vehicle=wide, until=Stage.MODEL)
+    assert not mission.feasible and mission.plan is None and mission.problem.unreachable
+    assert mission.model is not None and "map.png" in mission.files
+    document = mission.to_json()
+    assert document["status"] == "infeasible" and document["unreachable"][0]["cause"]
