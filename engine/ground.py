@@ -26,7 +26,7 @@ from engine.dsg import Layer, SceneGraph, symbol
 from engine.executive_model import ConfigurationSpace, configuration_space, region_of
 from engine.query import CLASS_SYNONYMS, SceneIndex, plural, singular
 from engine.vehicles import Vehicle
-from engine.verify import NoTargetsError, VerifiedMission, _equalities, mission_error
+from engine.verify import NoTargetsError, VerifiedMission, mission_error
 
 __all__ = [
     "GroundingError",
@@ -224,17 +224,19 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
                 break
         if room_type is None:
             known = sorted(index.rooms_by_type)
-            raise mission_error(NoTargetsError, command, command.room,
-                        f"the scene has no room of type {command.room.text}",
-                        "room types here: " + (", ".join(known) or "none"))
+            raise mission_error(
+                NoTargetsError, command, command.room,
+                f"the scene has no room of type {command.room.text}",
+                "room types here: " + (", ".join(known) or "none"))
         rooms = index.rooms_by_type[room_type]
     found = tuple(sorted({node for cls in _scene_classes(index, verified.target_class)
                           for node in index.objects(cls, rooms)}))
     if not found:
         where = f" in any {room_type}" if room_type else ""
-        raise mission_error(NoTargetsError, command, command.target,
-                    f"no {verified.target_class}{where} in this scene",
-                    _no_targets(verified, index, room_type))
+        raise mission_error(
+            NoTargetsError, command, command.target,
+            f"no {verified.target_class}{where} in this scene",
+            _no_targets(verified, index, room_type))
     if scene.agents:
         agent_node = min(scene.agents)
         x, y, _ = scene.agents[agent_node]
@@ -362,7 +364,7 @@ def _moves(program: ast.ControlProgram) -> bool:
     if not isinstance(program.body, ast.Primitive) or program.body.effect is None:
         return False
     return any(isinstance(side, ast.Application) and side.function == "location"
-               for equality in _equalities(program.body.effect)
+               for equality in ast.equalities(program.body.effect)
                for side in (equality.left, equality.right))
 
 

@@ -3,6 +3,7 @@ raises RMPLSyntaxError."""
 
 from __future__ import annotations
 
+from importlib.resources import files
 from pathlib import Path
 
 import pytest
@@ -14,10 +15,11 @@ from grammar.emit import emit
 from grammar.errors import RMPLSyntaxError
 from grammar.parse import parse
 
-from .strategies import programs
+from rmpl_strategies import programs
 
 ROOT = Path(__file__).parents[2]
-VALID_FILES = [ROOT / "engine/worlds/office/domain.rmpl",
+OFFICE_DOMAIN = Path(str(files("engine") / "worlds/office/domain.rmpl"))  # as installed
+VALID_FILES = [OFFICE_DOMAIN,
                *sorted((ROOT / "tests/fixtures/thesis/corrected").glob("*.rmpl"))]
 SETTINGS = settings(max_examples=300, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
