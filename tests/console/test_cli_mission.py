@@ -68,12 +68,19 @@ def test_an_impossible_deadline_exits_1_with_the_conflict_in_metres_and_seconds(
     command = THESIS.replace("(0,3600)", "(0,20)")
     code, out = run("mission", command, "--world", str(office_file), "--out", str(tmp_path))
     assert code == EXIT_INFEASIBLE
-    assert "plan: infeasible" in out and " m, " in out and "s of driving at 2.83 m/s" in out
+    lines = out.splitlines()
+    (headline,) = [line for line in lines if line.startswith("plan: infeasible")]
+    least = float(headline.split("needs at least ")[1].split(" s")[0])
+    assert headline == (f"plan: infeasible: the mission needs at least {least:.2f} s and allows "
+                        f"20 s (short by {least - 20:.2f} s)")
+    assert sum("needs at least" in line for line in lines) == 1   # the need, once
+    assert "at 2.83 m/s takes at least" in out and "start -> " in out   # then the legs
     assert f"{tmp_path / 'main.rmpl'}:" in out
     code, out = run("mission", command, "--world", str(office_file), "--out", str(tmp_path),
                     "--json")
     document = json.loads(out)
     assert code == EXIT_INFEASIBLE and document["status"] == "infeasible" and document["conflict"]
+    assert document["relaxation"]["text"] and document["least_duration_s"] == least
 
 
 def test_a_mission_the_domain_cannot_do_exits_2_with_the_reason(office_file, tmp_path, capsys):
@@ -85,9 +92,10 @@ def test_a_mission_the_domain_cannot_do_exits_2_with_the_reason(office_file, tmp
     assert not any(tmp_path.iterdir())
 
 
-def test_a_negative_delta_is_bad_input(capsys):
-    assert run("mission", THESIS, "--delta", "-1")[0] == EXIT_BAD_INPUT
-    assert "must be a finite number of metres" in capsys.readouterr().err
+@pytest.mark.parametrize("delta", ["-1", "0", "nan", "inf"])
+def test_a_delta_of_zero_or_less_is_bad_input(capsys, delta):
+    assert run("mission", THESIS, f"--delta={delta}")[0] == EXIT_BAD_INPUT
+    assert "must be a finite number of metres, more than 0" in capsys.readouterr().err
 
 
 def test_a_malformed_command_exits_2(capsys):

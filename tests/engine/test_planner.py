@@ -190,10 +190,11 @@ def test_initial_state_produces():
               "  (parallel (water robot-1 plant-1) (move robot-1 9)))", "m.rmpl")])))
     qsp = result.qsp
     assert [(link.producer, link.consumer) for link in qsp.causal_links] == [("initial", "ep0")]
-    # The move away threatens the initial location: it is promoted after the watering
-    # (events: e0 fork, e1 join, e2/e3 water, e4/e5 move).
-    (threat,) = [c for c in qsp.constraints if c.kind == "threat"]
-    assert (threat.source_event, threat.target_event, threat.lb) == ("e3", "e5", 0.0)
+    # The move away threatens the initial location twice, at its start (in transit) and at its
+    # end: it is promoted after the watering (events: e0 fork, e1 join, e2/e3 water, e4/e5 move).
+    threats = [c for c in qsp.constraints if c.kind == "threat"]
+    assert [(t.source_event, t.target_event, t.lb) for t in threats] == [
+        ("e3", "e4", 0.0), ("e3", "e5", 0.0)]
 
 
 def test_equality_between_two_attributes_both_changed_by_the_plan():

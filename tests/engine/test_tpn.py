@@ -38,8 +38,10 @@ def test_thesis_mission_expands_with_bound_arguments_and_spans():
     move, water = tpn.episodes[0], tpn.episodes[1]
     # (move robot (location plant)): the expression argument is read in the initial state.
     assert move.args == (Symbol("robot-1"), 8070450532247991688)
-    assert move.effects[0].fluent == Fluent("location", "robot-1")
-    assert move.effects[0].value == 8070450532247991688 and move.effects[0].when is ast.When.AT_END
+    # The robot is in transit (location 0) from the move's start, at its place at its end.
+    assert [(e.fluent, e.value, e.when) for e in move.effects] == [
+        (Fluent("location", "robot-1"), 0, ast.When.AT_START),
+        (Fluent("location", "robot-1"), 8070450532247991688, ast.When.AT_END)]
     assert (move.lb, move.ub, move.contingent) == (0.0, 3600.0, False)
     condition = water.conditions[0]
     assert condition.when is ast.When.OVER_ALL
