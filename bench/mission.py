@@ -1,13 +1,19 @@
-"""Bridge benchmarks: algorithm 3's face filter and obstacle merge on the office mesh, and the
-whole office mission to the executive model once the world is cached.
+"""Bridge benchmarks: algorithm 3's face filter and obstacle merge on the office mesh, the
+whole office mission to the executive model once the world is cached, in this process and as a
+new ``groundplan`` process (what an operator waits for).
 
-The face filter's baseline is the literal per-face loop of the thesis; the merge and the mission
-have no baseline (their targets are absolute: under 1 s and under 3 s).
+The face filter's baseline is the literal per-face loop of the thesis; the process row's is a
+Python interpreter that starts and exits (the floor of any command). The folders the missions
+write are removed when the benchmarks end.
 """
 
 from __future__ import annotations
 
+import atexit
 import functools
+import shutil
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -48,10 +54,33 @@ def obstacle_merge() -> Case:
     return Case(size=f"{len(triangles):,} faces", run=lambda: obstacle_polygons(triangles))
 
 
+def _folder() -> Path:
+    folder = Path(tempfile.mkdtemp(prefix="groundplan-bench-mission-"))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
+
+
 @register("mission-office-to-model", repeat=3)
 def office_mission() -> Case:
     _office()
-    folder = Path(tempfile.mkdtemp(prefix="groundplan-bench-mission-"))
+    folder = _folder()
     # A fresh Session each run: parsing, verification, grounding, planning, the model, the files.
     return Case(size="6 plants, 666k faces (world cached)",
                 run=lambda: Session().mission(_MISSION, out=folder))
+
+
+@register("mission-process-to-model", repeat=5)
+def office_mission_process() -> Case:
+    """``groundplan mission ... --until model`` as a new process, the world and its
+    configuration space cached (one run first fills the caches)."""
+    folder = _folder()
+    command = [sys.executable, "-m", "console.cli", "mission", _MISSION, "--until", "model",
+               "--out", str(folder)]
+
+    def mission() -> None:
+        subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+
+    mission()
+    return Case(size="6 plants, a new process (world cached)", run=mission,
+                baseline_name="python -c pass",
+                baseline=lambda: subprocess.run([sys.executable, "-c", "pass"], check=True))

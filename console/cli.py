@@ -23,7 +23,8 @@ from engine.session import Session
 from grammar import ast
 from grammar.errors import GroundplanError
 
-__all__ = ["main", "EXIT_OK", "EXIT_INFEASIBLE", "EXIT_BAD_INPUT", "EXIT_INTERNAL"]
+__all__ = ["main", "error_document", "UsageError", "EXIT_OK", "EXIT_INFEASIBLE",
+           "EXIT_BAD_INPUT", "EXIT_INTERNAL"]
 
 EXIT_OK = 0
 EXIT_INFEASIBLE = 1
@@ -31,13 +32,20 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
 
 
+class UsageError(GroundplanError):
+    """A command line that does not say what to do (exit 2, like any bad input)."""
+
+    def __init__(self, message: str, hint: str = "") -> None:
+        self.message, self.hint = message, hint
+        super().__init__(message + (f"\n{hint}" if hint else ""))
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error exits with our bad-input code and a hint to --help."""
+    """argparse, but a usage error is a UsageError: exit 2, and under --json a JSON error."""
 
     def error(self, message: str):
         self.print_usage(sys.stderr)
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n"
-                                  f"try '{self.prog} --help'\n")
+        raise UsageError(f"{self.prog}: error: {message}", f"try '{self.prog} --help'")
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -150,8 +158,7 @@ def _bench(args: argparse.Namespace, session: Session, out: TextIO) -> int:
     try:
         results = harness.run(args.names, repeat=args.repeat)
     except KeyError as error:
-        print(f"groundplan bench: {error.args[0]}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise UsageError(f"groundplan bench: {error.args[0]}") from None
     if args.json:
         _write_json([r.to_json() for r in results], out)
     else:
@@ -181,15 +188,13 @@ def _world(args: argparse.Namespace, session: Session, out: TextIO) -> int:
     target = args.target
     if target[:1] == ["export"]:
         if len(target) != 3 or args.json:
-            print("groundplan world: usage: groundplan world export NAME FILE", file=sys.stderr)
-            return EXIT_BAD_INPUT
+            raise UsageError("groundplan world: usage: groundplan world export NAME FILE")
         path = session.export_world(target[1], target[2])
         out.write(f"wrote {path}\n")
         return EXIT_OK
     if len(target) > 1:
-        print("groundplan world: give one world name or file (or: world export NAME FILE)",
-              file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise UsageError("groundplan world: give one world name or file (or: world export NAME "
+                         "FILE)")
     name = target[0] if target else "office"
     described = session.describe_world(name)
     if args.json:
@@ -209,6 +214,9 @@ def _query(args: argparse.Namespace, session: Session, out: TextIO) -> int:
 
 
 def _mission(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+    if args.out is not None and not args.out.strip():
+        raise UsageError("groundplan mission: --out is empty text",
+                         "name a folder, or leave --out out for a new one under ./runs/")
     run = session.mission(args.command, world=args.world, domain=args.domain,
                           vehicles=args.vehicles, out=args.out, until=engine.Stage(args.until),
                           order=engine.TourOrder(args.order), delta=args.delta)
@@ -219,40 +227,73 @@ def _mission(args: argparse.Namespace, session: Session, out: TextIO) -> int:
     return EXIT_OK if run.feasible else EXIT_INFEASIBLE
 
 
-def _internal_error(error: BaseException) -> int:
+def _internal_error(error: BaseException) -> tuple[str, str]:
+    """Save the traceback to a file; the one line to print, and the file."""
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     fd, path = tempfile.mkstemp(prefix=f"groundplan-crash-{stamp}-", suffix=".txt")
     with os.fdopen(fd, "w") as handle:
         traceback.print_exception(error, file=handle)
-    print(f"groundplan: internal error: {type(error).__name__}: {error} "
-          f"(traceback written to {path})", file=sys.stderr)
-    return EXIT_INTERNAL
+    return (f"groundplan: internal error: {type(error).__name__}: {error} "
+            f"(traceback written to {path})", path)
+
+
+def error_document(error: BaseException, kind: str | None = None) -> dict:
+    """``{"error": {kind, message, file, line, column, hint}}`` for an error (docs/formats.md).
+
+    The fields come from the error where it carries them (RMPL syntax errors their file, line
+    and column; command errors their column in the command; files their path), else null.
+    """
+    message = getattr(error, "message", None)
+    if not isinstance(message, str) or not message:
+        message = (error.strerror if isinstance(error, OSError) and error.strerror
+                   else str(error))
+    file = getattr(error, "file", None) or getattr(error, "filename", None)
+    line, column = getattr(error, "line", None), getattr(error, "column", None)
+    if isinstance(getattr(error, "text", None), str) and isinstance(column, int) and not file:
+        file, line = "<command>", 1   # a command error's column is in the command's one line
+    hint = getattr(error, "hint", None)
+    return {"error": {"kind": kind or type(error).__name__, "message": message,
+                      "file": os.fspath(file) if file else None,
+                      "line": line if isinstance(line, int) else None,
+                      "column": column if isinstance(column, int) else None,
+                      "hint": hint or None}}
 
 
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
-    """Run one command; returns the exit code (the console script exits with it)."""
+    """Run one command; returns the exit code (the console script exits with it).
+
+    Every error is a message on stderr and an exit code; with ``--json`` it is also one JSON
+    object on stdout (``error_document``), so that stdout is never empty.
+    """
     out = out or sys.stdout
+    argv = list(sys.argv[1:] if argv is None else argv)
+    as_json = "--json" in argv
+
+    def fail(error: BaseException, code: int, text: str, kind: str | None = None) -> int:
+        print(text, file=sys.stderr)
+        if as_json:
+            _write_json(error_document(error, kind), out)
+        return code
+
     try:
         args = _build_parser().parse_args(argv)
-    except SystemExit as exit_:
-        return int(exit_.code or 0)
-    try:
         return args.handler(args, Session(), out)
+    except SystemExit as exit_:   # --help, --version: argparse has printed what was asked
+        return int(exit_.code or 0)
     except GroundplanError as error:
-        print(error, file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return fail(error, EXIT_BAD_INPUT, str(error))
     except BrokenPipeError:
         # The reader (`| head`) has what it wanted; Python would complain again at exit.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
     except OSError as error:
-        print(f"groundplan: {error.strerror or error}: {error.filename or ''}".rstrip(": "),
-              file=sys.stderr)
-        return EXIT_BAD_INPUT
+        text = f"groundplan: {error.strerror or error}: {error.filename or ''}".rstrip(": ")
+        return fail(error, EXIT_BAD_INPUT, text)
     except KeyboardInterrupt:
         return 130
     except Exception as error:  # the boundary: any bug becomes exit 3 with its traceback saved
-        return _internal_error(error)
+        text, path = _internal_error(error)
+        return fail(error, EXIT_INTERNAL, text, kind="internal")
 
 
 if __name__ == "__main__":

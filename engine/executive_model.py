@@ -9,9 +9,12 @@ plans nothing; files are written atomically.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import hashlib
 import io
 import math
+import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -141,6 +144,9 @@ class ConfigurationSpace:
         ``footprint``'s (x_min, y_min, x_max, y_max).
     floor
         The floor's z, and ``floor_source`` where it came from.
+    obstacle_source, mesh_faces, kept_faces, note
+        Where the obstacles came from ("mesh" or "bounding boxes"), the mesh's faces and those
+        the obstacle filter kept, and what the obstacles lack (a warning, or "").
 
     Shortest paths (``distances``, ``shortest_path``) run through a visibility graph of the
     reflex corners of a slightly larger free space, the footprint minus the obstacles dilated
@@ -158,6 +164,10 @@ class ConfigurationSpace:
     floor: float
     floor_source: str
     relaxed_free: Polygon | MultiPolygon = field(repr=False)
+    obstacle_source: str = "mesh"
+    mesh_faces: int = 0
+    kept_faces: int = 0
+    note: str = ""
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
@@ -343,18 +353,63 @@ class _VehicleKey:
 def _space(scene: SceneGraph, radius: float, height: float, key: _VehicleKey
            ) -> ConfigurationSpace:
     vehicle = key.vehicle
-    obstacles, *_, floor, floor_source = _obstacles(scene, vehicle.height, vehicle.radius)
+    cache = _cache_file(scene, radius, height)
+    if cache is not None and cache.is_file():
+        try:
+            stored = pickle.loads(cache.read_bytes())
+            space = ConfigurationSpace(vehicle, *stored["space"])
+            corners, before, after, edges, graph = stored["graph"]
+            space.__dict__["_graph"] = _VisibilityGraph(
+                corners, before, after, edges, shapely.STRtree(shapely.linestrings(edges)), graph)
+            return space
+        except (OSError, pickle.UnpicklingError, KeyError, TypeError, ValueError, EOFError):
+            cache.unlink(missing_ok=True)   # a damaged entry is rebuilt below
+    obstacles, source, faces, kept, note, floor, floor_source = _obstacles(scene, height, radius)
     footprint = _footprint(scene, obstacles)
     array = np.array(obstacles, dtype=object)
     if len(array):
-        dilated = shapely.union_all(shapely.buffer(array, vehicle.radius,
-                                                   quad_segs=_QUAD_SEGMENTS))
-        relaxed = shapely.union_all(shapely.buffer(array, vehicle.radius, quad_segs=1))
+        dilated = shapely.union_all(shapely.buffer(array, radius, quad_segs=_QUAD_SEGMENTS))
+        relaxed = shapely.union_all(shapely.buffer(array, radius, quad_segs=1))
     else:
         dilated = relaxed = Polygon()
     free = footprint.difference(dilated)
-    return ConfigurationSpace(vehicle, obstacles, dilated, free, _polygons(free), footprint,
-                              floor, floor_source, footprint.difference(relaxed))
+    space = ConfigurationSpace(vehicle, obstacles, dilated, free, _polygons(free), footprint,
+                               floor, floor_source, footprint.difference(relaxed), source, faces,
+                               kept, note)
+    if cache is not None:
+        graph = space._graph
+        fields = (obstacles, dilated, free, space.components, footprint, floor, floor_source,
+                  space.relaxed_free, source, faces, kept, note)
+        with contextlib.suppress(OSError):
+            write_atomic(cache, pickle.dumps({"space": fields, "graph": (
+                graph.corners, graph.before, graph.after, graph.edges, graph.graph)}))
+    return space
+
+
+# The code a cached configuration space depends on: a change to it makes the entry stale.
+_CODE = (Path(__file__), Path(__file__).with_name("geometry.py"))
+
+
+def _cache_file(scene: SceneGraph, radius: float, height: float) -> Path | None:
+    """Where the configuration space of a scene read from a file is kept between processes.
+
+    Keyed by the file (path, size, time), a fingerprint of the scene as it is in memory (so an
+    edited copy of a loaded scene is not mistaken for it), the vehicle's size and this code.
+    """
+    if scene.source is None or not Path(scene.source).is_file():
+        return None
+    from engine import worlds
+
+    stat = Path(scene.source).stat()
+    digest = hashlib.sha256(f"{Path(scene.source).resolve()}|{stat.st_size}|{stat.st_mtime_ns}|"
+                            f"{radius!r}|{height!r}|{len(scene.nodes)}".encode())
+    if scene.mesh is not None:
+        digest.update(np.ascontiguousarray(scene.mesh.vertices.sum(axis=0)).tobytes())
+        digest.update(str(scene.mesh.faces.shape).encode())
+    digest.update(repr(sorted((n.id, n.box) for n in scene.layer(Layer.OBJECTS))).encode())
+    for path in _CODE:
+        digest.update(path.read_bytes())
+    return worlds.cache_dir() / "spaces" / f"{digest.hexdigest()[:20]}.pickle"
 
 
 @dataclass(frozen=True)
@@ -449,10 +504,10 @@ def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Ve
     """
     scene, targets = index.scene, problem.targets
     agent = vehicles[0]
-    _, source, faces, filtered, note, _, _ = _obstacles(scene, agent.height, agent.radius)
     spaces = {v.name: configuration_space(scene, v) for v in vehicles}
     space = spaces[agent.name]
-    warnings: list[str] = [note] if note else []
+    source, faces, filtered = space.obstacle_source, space.mesh_faces, space.kept_faces
+    warnings: list[str] = [space.note] if space.note else []
     start_component = space.component_of(problem.start)
     regions = []
     named = [(t.name, t.id) for t in targets] + [(u.name, u.object_id)

@@ -15,7 +15,12 @@ from pathlib import Path
 
 from grammar.errors import GroundplanError
 
-__all__ = ["OverwriteError", "atomic_output", "write_atomic", "refuse_inputs", "new_run_folder"]
+__all__ = ["OverwriteError", "atomic_output", "write_atomic", "refuse_inputs", "new_run_folder",
+           "check_run_folder", "remove_stale"]
+
+# The installed packages: no run folder may be inside one.
+_PACKAGES = tuple(Path(__file__).resolve().parent.parent / name
+                  for name in ("engine", "grammar", "console", "bench"))
 
 
 class OverwriteError(GroundplanError, ValueError):
@@ -71,3 +76,28 @@ def new_run_folder(parent: Path, name: str) -> Path:
         n += 1
         folder = base.with_name(f"{base.name}-{n}")
     return folder
+
+
+def check_run_folder(folder: Path | str) -> Path:
+    """``folder`` as a run folder, or OverwriteError: not empty text, not inside groundplan."""
+    if not str(folder).strip():
+        raise OverwriteError("the output folder is empty text: name a folder, or leave --out "
+                             "out for a new one under ./runs/")
+    resolved = Path(folder).resolve()
+    for package in _PACKAGES:
+        if resolved == package or package in resolved.parents:
+            raise OverwriteError(f"{folder}: refusing to write a run inside the installed "
+                                 f"package {package}; choose another output folder")
+    return Path(folder)
+
+
+def remove_stale(folder: Path, names: Iterable[str], written: Iterable[str]) -> tuple[str, ...]:
+    """Remove the files of ``names`` in ``folder`` that this run did not write (a run folder
+    holds one run's files); returns the names removed."""
+    kept = set(written)
+    removed = []
+    for name in names:
+        if name not in kept and (Path(folder) / name).is_file():
+            os.unlink(Path(folder) / name)
+            removed.append(name)
+    return tuple(removed)

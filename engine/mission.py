@@ -24,7 +24,7 @@ from engine.domain import build_domain
 from engine.dsg import symbol
 from engine.executive_model import (ExecutiveModel, build_model, configuration_space, write_map,
                                     write_model)
-from engine.files import refuse_inputs, write_atomic
+from engine.files import check_run_folder, refuse_inputs, remove_stale, write_atomic
 from engine.ground import PlannerProblem, TourOrder, generated_comments, ground_mission
 from engine.planner import plan
 from engine.qsp import PlanResult, PlanStatus
@@ -133,6 +133,7 @@ def _begin(setup: MissionSetup) -> MissionRun:
     problem = ground_mission(verified, setup.scene, prior, setup.vehicles[0], order=setup.order,
                              space=configuration_space(setup.scene.scene, setup.vehicles[0]),
                              delta=setup.delta)
+    check_run_folder(setup.out)
     refuse_inputs([setup.out / name for name in OUTPUT_FILES], setup.inputs)
     files: dict[str, Path] = {}
     state_comment, main_comment = generated_comments(problem, setup.vehicles[0])
@@ -183,14 +184,18 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
     engine.ground.GroundingError
         A scene or fleet that cannot ground the mission (no start, no places, no path).
     engine.files.OverwriteError
-        An output that would replace one of ``setup.inputs``.
+        An output that would replace one of ``setup.inputs``, or a folder that is empty text
+        or inside the installed package. Files of an earlier run in the folder that this run
+        does not write are removed, so that the folder holds one run.
     """
     run = _begin(setup)
     if run.problem.unreachable:
         # Infeasible before planning; the model still shows where the targets are.
-        return _model(setup, run) if until is Stage.MODEL else run
-    for stage, step in STAGES:
-        run = step(setup, run)
-        if stage is until or not run.feasible:
-            break
+        run = _model(setup, run) if until is Stage.MODEL else run
+    else:
+        for stage, step in STAGES:
+            run = step(setup, run)
+            if stage is until or not run.feasible:
+                break
+    remove_stale(setup.out, OUTPUT_FILES, run.files)
     return run

@@ -16,11 +16,18 @@ import yaml
 
 from grammar.errors import GroundplanError
 
+from engine.geometry import Z_OFFSET
+
 __all__ = ["Vehicle", "VehiclesError", "load_vehicles", "vehicles_to_data"]
 
 
 class VehiclesError(GroundplanError, ValueError):
-    """A vehicles file that cannot be used, naming the file, the vehicle and the key."""
+    """A vehicles file that cannot be used, naming the file, the vehicle and the key.
+
+    ``file`` is the vehicles file's path ("" when unknown).
+    """
+
+    file: str = ""
 
 
 @dataclass(frozen=True)
@@ -60,12 +67,18 @@ class Vehicle:
 
 
 def _bounds(value: Any, where: str) -> np.ndarray:
-    array = np.asarray(value, dtype=float) if isinstance(value, list) else None
+    try:
+        array = np.asarray(value, dtype=float) if isinstance(value, list) else None
+    except (TypeError, ValueError):
+        array = None
     if array is None or array.shape != (2, 2) or not np.isfinite(array).all():
         raise VehiclesError(f"{where} must be two [lower, upper] pairs, one per axis, "
                             f"not {value!r}")
-    if (array[:, 0] > array[:, 1]).any():
-        raise VehiclesError(f"{where} has a lower bound above its upper bound: {value!r}")
+    if (array[:, 0] >= array[:, 1]).any():
+        raise VehiclesError(f"{where} needs each lower bound below its upper bound, not "
+                            f"{value!r}")
+    if not (np.abs(array).max(axis=1) > 0).all():
+        raise VehiclesError(f"{where} lets the vehicle move on no axis: {value!r}")
     return array
 
 
@@ -75,6 +88,14 @@ def _positive(value: Any, where: str) -> float:
     return float(value)
 
 
+def _height(value: Any, where: str) -> float:
+    height = _positive(value, where)
+    if height < Z_OFFSET:
+        raise VehiclesError(f"{where} is {height:g} m: below the obstacle filter's floor offset "
+                            f"of {Z_OFFSET:g} m, nothing could be an obstacle to it")
+    return height
+
+
 def load_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
     """Read a vehicles file.
 
@@ -82,11 +103,20 @@ def load_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
     ------
     VehiclesError
         When the file is not YAML, has no ``vehicles:`` mapping, or a vehicle lacks a key or has
-        a value of the wrong shape; the message names the file, the vehicle and the key.
+        a value of the wrong shape or range (velocity bounds that allow no motion, a height under
+        the obstacle filter's offset, a radius not above 0); the message names the file, the
+        vehicle and the key, and ``file`` holds the path.
     OSError
         When the file cannot be read.
     """
-    path = Path(path)
+    try:
+        return _read(Path(path))
+    except VehiclesError as error:
+        error.file = str(path)
+        raise
+
+
+def _read(path: Path) -> tuple[Vehicle, ...]:
     try:
         document = yaml.safe_load(path.read_text())
     except yaml.YAMLError as error:
@@ -117,7 +147,7 @@ def load_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
             accel_bounds=_bounds(entry["accel_bounds"], f"{where}: accel_bounds"),
             velocity_bounds=_bounds(entry["velocity_bounds"], f"{where}: velocity_bounds"),
             radius=_positive(entry["bounding_box"], f"{where}: bounding_box"),
-            height=_positive(entry["height"], f"{where}: height"),
+            height=_height(entry["height"], f"{where}: height"),
             rmpl_vars=rmpl_vars,
             start=start,
         ))

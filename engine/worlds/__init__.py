@@ -6,9 +6,11 @@ a spark-dsg file by path. Building is engine/worlds/builder.py's; reading files 
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import hashlib
 import os
+import time
 from pathlib import Path
 
 from engine import dsg
@@ -83,6 +85,10 @@ def _unknown_world(name: str) -> SceneGraphError:
                            f"{', '.join(world_names())}){hint}")
 
 
+# Seconds after which another build's cache entry is removed.
+_STALE_AFTER = 24 * 3600.0
+
+
 def load_world(name: str) -> SceneGraph:
     """A built-in world, from the cache when its entry is current, else built and cached.
 
@@ -103,9 +109,12 @@ def load_world(name: str) -> SceneGraph:
 
     scene = builder.build(builder.read_floor_plan(floor_plan_path(name)))
     dsg.write_spark(dsg.to_spark(scene), path)
+    # Other builds (other versions of groundplan sharing the cache) keep their entries for a
+    # day after their last build: removing them at once made two installs rebuild in turn.
     for stale in path.parent.glob(f"{name}-*.sparkdsg"):
-        if stale != path:
-            stale.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            if stale != path and time.time() - stale.stat().st_mtime > _STALE_AFTER:
+                stale.unlink()
     return dsg.load_scene_graph(path)
 
 

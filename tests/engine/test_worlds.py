@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import time
 from collections import Counter
 
 import networkx as nx
@@ -157,7 +159,12 @@ def test_cache_is_reused_and_rebuilt_when_the_plan_changes(office, cache, tmp_pa
     assert worlds.cache_path("office") != entry
     rebuilt = worlds.load_world("office")
     assert len(rebuilt.mesh.faces) < len(office.mesh.faces)
-    assert not entry.exists()   # the stale entry is removed
+    assert entry.exists()   # another install may still use it: kept for a day
+    old = time.time() - 2 * 24 * 3600
+    os.utime(entry, (old, old))
+    worlds.cache_path("office").unlink()
+    worlds.load_world("office")
+    assert not entry.exists()   # a day after its last build, the stale entry is removed
 
 
 def test_default_cache_location(monkeypatch, tmp_path):
