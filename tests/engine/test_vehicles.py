@@ -41,7 +41,15 @@ def test_a_vehicles_file_round_trips_through_its_data(tmp_path):
     ("vehicles: {r: {accel_bounds: [[-1, 1]], velocity_bounds: [[-1, 1], [-1, 1]], "
      "bounding_box: 1, height: 1}}", "accel_bounds must be two [lower, upper] pairs"),
     ("vehicles: {r: {accel_bounds: [[1, -1], [-1, 1]], velocity_bounds: [[-1, 1], [-1, 1]], "
-     "bounding_box: 1, height: 1}}", "lower bound above its upper bound"),
+     "bounding_box: 1, height: 1}}", "each lower bound below its upper bound"),
+    ("vehicles: {r: {accel_bounds: [[-1, 1], [-1, 1]], velocity_bounds: [[0, 0], [0, 0]], "
+     "bounding_box: 1, height: 1}}", "velocity_bounds needs each lower bound below"),
+    ("vehicles: {r: {accel_bounds: [[-1, 1], [-1, 1]], velocity_bounds: [[2, -2], [-2, 2]], "
+     "bounding_box: 1, height: 1}}", "velocity_bounds needs each lower bound below"),
+    ("vehicles: {r: {accel_bounds: [[-1, 1], [-1, 1]], velocity_bounds: [[-1, 1], [-1, 1]], "
+     "bounding_box: 1, height: 0.01}}", "height is 0.01 m: below the obstacle filter"),
+    ("vehicles: {r: {accel_bounds: [[-1, 1], [-1, 1]], velocity_bounds: [['a', 1], [-1, 1]], "
+     "bounding_box: 1, height: 1}}", "velocity_bounds must be two [lower, upper] pairs"),
     ("vehicles: {r: {accel_bounds: [[-1, 1], [-1, 1]], velocity_bounds: [[-1, 1], [-1, 1]], "
      "bounding_box: -1, height: 1}}", "bounding_box must be a positive number"),
 ])

@@ -1,0 +1,141 @@
+"""Bad input is bad input: exit 2 with a message, and under --json one JSON error object."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+from pathlib import Path
+
+import pytest
+import yaml
+
+from console.cli import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, main
+from engine import worlds
+
+THESIS = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+KEYS = {"kind", "message", "file", "line", "column", "hint"}
+
+
+def run(*argv: str) -> tuple[int, str]:
+    out = io.StringIO()
+    return main(list(argv), out=out), out.getvalue()
+
+
+def error_of(out: str) -> dict:
+    document = json.loads(out)
+    assert set(document) == {"error"} and set(document["error"]) == KEYS
+    return document["error"]
+
+
+def test_a_syntax_error_under_json_carries_its_place(tmp_path):
+    bad = tmp_path / "bad.rmpl"
+    bad.write_text("(defclas robot () ())\n")
+    code, out = run("parse", str(bad), "--json")
+    error = error_of(out)
+    assert code == EXIT_BAD_INPUT
+    assert (error["file"], error["line"], error["column"]) == (str(bad), 1, 2)
+    assert error["kind"] == "RMPLSyntaxError" and "defclass" in error["hint"]
+
+
+@pytest.mark.parametrize("argv, kind", [
+    (("mission", THESIS.replace('"plant"', '"trashcan"')), "ActionNotApplicableError"),
+    (("mission", THESIS, "--delta", "0"), "UsageError"),
+    (("mission", THESIS, "--out", ""), "UsageError"),
+    (("query", "plnts in hallways?"), "UnknownWordError"),
+    (("world", "nowhere"), "SceneGraphError"),
+    (("plan", "/no/such/file.rmpl"), "FileNotFoundError"),
+    (("network", "/no/such/file.xml"), "FileNotFoundError"),
+    (("bench", "no-such-bench"), "UsageError"),
+    (("world", "a", "b"), "UsageError"),
+])
+def test_every_subcommand_prints_one_json_error_and_exits_2(argv, kind, capsys, coarse_office_file):
+    argv = tuple(str(coarse_office_file) if a == "OFFICE" else a for a in argv)
+    code, out = run(*argv, "--json")
+    assert code == EXIT_BAD_INPUT and out.strip()
+    error = error_of(out)
+    assert error["kind"] == kind and error["message"]
+    assert capsys.readouterr().err   # the message on stderr too
+
+
+def test_a_command_error_points_at_its_column():
+    code, out = run("mission", THESIS.replace('"plant"', '"trashcan"'), "--json")
+    error = error_of(out)
+    assert (error["file"], error["line"]) == ("<command>", 1)
+    assert THESIS.replace('"plant"', '"trashcan"')[error["column"] - 1:].startswith("\"trashcan\"")
+
+
+def test_an_internal_error_under_json_is_a_json_error_with_exit_3(monkeypatch, capsys):
+    from engine import session
+
+    monkeypatch.setattr(session.Session, "describe_world",
+                        lambda self, world=None: 1 / 0)
+    code, out = run("world", "--json")
+    assert code == EXIT_INTERNAL and error_of(out)["kind"] == "internal"
+    assert "traceback written to" in capsys.readouterr().err
+
+
+def _vehicles(tmp_path: Path, **changes) -> Path:
+    data = yaml.safe_load(worlds.vehicles_path().read_text())
+    data["vehicles"]["robot1"].update(changes)
+    path = tmp_path / "vehicles.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize("changes, complaint", [
+    ({"velocity_bounds": [[0, 0], [0, 0]]}, "velocity_bounds needs each lower bound below"),
+    ({"velocity_bounds": [[2, -2], [2, -2]]}, "velocity_bounds needs each lower bound below"),
+    ({"height": 0.01}, "below the obstacle filter's floor offset"),
+    ({"bounding_box": -0.45}, "bounding_box must be a positive number"),
+    ({"start": [8.0, 3.0]}, "inside an obstacle"),
+    ({"start": [90.0, 3.0]}, "off the map"),
+])
+def test_a_bad_vehicles_file_is_bad_input_not_a_crash(tmp_path, coarse_office_file, changes,
+                                                      complaint, capsys):
+    path = _vehicles(tmp_path, **changes)
+    code, out = run("mission", THESIS, "--world", str(coarse_office_file), "--vehicles",
+                    str(path), "--out", str(tmp_path / "run"), "--json")
+    assert code == EXIT_BAD_INPUT
+    error = error_of(out)
+    assert complaint in error["message"]
+    if "start" not in changes:
+        assert error["file"] == str(path)
+
+
+def test_each_vehicle_keeps_its_own_start(tmp_path, coarse_office_file):
+    data = yaml.safe_load(worlds.vehicles_path().read_text())
+    data["vehicles"]["robot2"] = dict(data["vehicles"]["robot1"], name="robot2",
+                                      start=[38.5, 15.0], rmpl_vars="robot2.location")
+    path = tmp_path / "vehicles.yaml"
+    path.write_text(yaml.safe_dump(data))
+    code, _ = run("mission", THESIS, "--world", str(coarse_office_file), "--vehicles",
+                  str(path), "--out", str(tmp_path / "run"))
+    assert code == EXIT_OK
+    model = yaml.safe_load((tmp_path / "run" / "executive-model.yaml").read_text())
+    assert model["start"] == {"robot1": [2.5, 15.0], "robot2": [38.5, 15.0]}
+
+
+def test_an_output_folder_inside_the_package_is_refused(tmp_path, coarse_office_file):
+    inside = Path(worlds.__file__).parent / "run-here"
+    code, out = run("mission", THESIS, "--world", str(coarse_office_file), "--out", str(inside),
+                    "--json")
+    assert code == EXIT_BAD_INPUT and not inside.exists()
+    assert "inside the installed package" in error_of(out)["message"]
+
+
+def test_a_reused_folder_holds_only_the_last_runs_files_with_the_users_umask(
+        tmp_path, coarse_office_file):
+    folder = tmp_path / "run"
+    assert run("mission", THESIS, "--world", str(coarse_office_file), "--out", str(folder))[0] \
+        == EXIT_OK
+    assert (folder / "map.png").exists()
+    before = os.umask(0o022)
+    try:
+        code, _ = run("mission", THESIS, "--world", str(coarse_office_file), "--out",
+                      str(folder), "--until", "plan")
+    finally:
+        os.umask(before)
+    assert code == EXIT_OK
+    assert {p.name for p in folder.iterdir()} == {"initial-state.rmpl", "main.rmpl", "qsp.json"}
+    assert all(p.stat().st_mode & 0o777 == 0o644 for p in folder.iterdir())
