@@ -84,9 +84,12 @@ def _build_parser() -> argparse.ArgumentParser:
 
     world = commands.add_parser(
         "world", help="what a scene graph holds; 'world export NAME FILE' writes spark-dsg",
-        usage="groundplan world [NAME|FILE] [--json]\n       groundplan world export NAME FILE")
+        usage="groundplan world [NAME|FILE | --world NAME|FILE] [--json]\n"
+              "       groundplan world export NAME FILE")
     world.add_argument("target", nargs="*", metavar="NAME|FILE",
                        help="a built-in world (default office) or a spark-dsg file")
+    world.add_argument("--world", dest="world_option", metavar="NAME|FILE",
+                       help="the same as NAME|FILE, as query and mission take it")
     world.add_argument("--json", action="store_true", help="print one JSON document")
     world.set_defaults(handler=_world)
 
@@ -192,6 +195,8 @@ def _world(args: argparse.Namespace, session: Session, out: TextIO) -> int:
         path = session.export_world(target[1], target[2])
         out.write(f"wrote {path}\n")
         return EXIT_OK
+    if args.world_option is not None:
+        target = [*target, args.world_option]
     if len(target) > 1:
         raise UsageError("groundplan world: give one world name or file (or: world export NAME "
                          "FILE)")

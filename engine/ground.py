@@ -24,7 +24,7 @@ from grammar.symbols import is_name
 from engine.domain import Domain
 from engine.dsg import Layer, SceneGraph, symbol
 from engine.executive_model import ConfigurationSpace, configuration_space, region_of
-from engine.query import CLASS_SYNONYMS, SceneIndex, plural, singular
+from engine.query import SceneIndex, plural
 from engine.vehicles import Vehicle
 from engine.verify import NoTargetsError, VerifiedMission, mission_error
 
@@ -165,7 +165,7 @@ def _slot_initarg(domain: Domain, cls: str, accessor: str) -> str | None:
 def _scene_classes(index: SceneIndex, domain_class: str) -> tuple[str, ...]:
     """The scene's class names that stand for a domain class: itself, a synonym, a plural."""
     return tuple(sorted(cls for cls in index.by_class
-                        if domain_class in (cls, CLASS_SYNONYMS.get(cls), *singular(cls))))
+                        if domain_class in (cls, index.lexicon.canonical(cls))))
 
 
 def _no_targets(verified: VerifiedMission, index: SceneIndex, room_type: str | None) -> str:
@@ -218,10 +218,8 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
     room_type = None
     rooms: tuple[int, ...] | None = None
     if command.room is not None:
-        for form in (command.room.text, *singular(command.room.text)):
-            if form in index.rooms_by_type:
-                room_type = form
-                break
+        named = index.lexicon.canonical(command.room.text, known=index.rooms_by_type)
+        room_type = named if named in index.rooms_by_type else None
         if room_type is None:
             known = sorted(index.rooms_by_type)
             raise mission_error(
@@ -462,8 +460,10 @@ def _main(verified: VerifiedMission, domain: Domain, agent: str, targets: list[T
     steps: list[ast.Body] = []
     program = verified.program
     for target, seconds in zip(targets, move_seconds):
-        arguments = [ast.Variable(agent), ast.Variable(agent)]
-        arguments[verified.target_parameter] = ast.Variable(target.name)
+        arguments: list[ast.Expression] = [ast.Variable(agent), ast.Variable(agent)]
+        arguments[verified.target_parameter] = (
+            ast.Application("location", (ast.Variable(target.name),)) if verified.by_location
+            else ast.Variable(target.name))
         steps.append(_steps(ast.Call(program.name, tuple(arguments)), {}, domain, [seconds]))
     command = verified.command
     bounds = ast.WithTemporalConstraint(ast.Sequence(tuple(steps), slack=True),

@@ -129,7 +129,7 @@ class MissionRun:
 def _begin(setup: MissionSetup) -> MissionRun:
     """Algorithms 1 and 2, and the generated RMPL written to the run folder."""
     prior = build_domain(list(setup.domain))
-    verified = verify(setup.command, prior)
+    verified = verify(setup.command, prior, setup.scene.lexicon)
     problem = ground_mission(verified, setup.scene, prior, setup.vehicles[0], order=setup.order,
                              space=configuration_space(setup.scene.scene, setup.vehicles[0]),
                              delta=setup.delta)

@@ -12,8 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from engine.geometry import floor_height
 from engine.dsg import Layer, Limitation, SceneGraph, SceneGraphError, parse_symbol, symbol
+from engine import worlds
 from engine.rooms import Classification, Classifier, classify_rooms
+from grammar.words import Lexicon, plural, singular
 from grammar.command import (CommandError, ContainsQuery, ContentsQuery, CountQuery, NearQuery,
                              ObjectsQuery, Query, Ref, RoomsWithQuery, WhereQuery, Words,
                              keyword_slip, parse_query)
@@ -21,61 +24,22 @@ from grammar.command import (CommandError, ContainsQuery, ContentsQuery, CountQu
 __all__ = ["UnknownWordError", "Found", "RoomRow", "Answer", "SceneIndex", "answer", "ask",
            "Description", "describe", "singular", "plural"]
 
-CLASS_SYNONYMS: Mapping[str, str] = {
-    "trash can": "trashcan", "trash": "trashcan", "bin": "trashcan", "garbage can": "trashcan",
-    "wastebasket": "trashcan", "sofa": "couch", "refrigerator": "fridge", "picture": "painting",
-    "potted plant": "plant", "houseplant": "plant", "bookcase": "bookshelf", "wc": "toilet",
-    "basin": "sink", "seat": "chair"}
-ROOM_SYNONYMS: Mapping[str, str] = {
-    "corridor": "hallway", "hall": "hallway", "hallways": "hallway", "restroom": "bathroom",
-    "washroom": "bathroom", "toilets": "bathroom", "meeting room": "conference room",
-    "conference": "conference room", "reception": "lobby", "entrance": "lobby",
-    "break room": "kitchen", "pantry": "kitchen"}
 _KIND = {Layer.PLACES: "place", Layer.ROOMS: "room", Layer.BUILDINGS: "building"}
 ANY_CLASS = frozenset({"object", "objects", "thing", "things", "item", "items", "anything",
                        "everything"})
 
 
+# How much of a long question or word a message quotes.
+_QUOTED = 80
+
+
+def _quote(word: str) -> str:
+    """A word for a message; a long one is not repeated (the source line below shows it)."""
+    return f"'{word}'" if len(word) <= _QUOTED else f"named by the {len(word):,} characters below"
+
+
 class UnknownWordError(CommandError):
     """A word of a question that names nothing in this scene, with a did-you-mean."""
-
-
-def singular(word: str) -> tuple[str, ...]:
-    """The forms a (possibly plural) word may stand for, most likely first.
-
-    >>> singular("hallways")
-    ('hallways', 'hallway')
-    >>> "bookshelf" in singular("bookshelves")
-    True
-    """
-    head, _, last = word.rpartition(" ")
-    forms = [last]
-    if last.endswith("ies"):
-        forms.append(last[:-3] + "y")
-    if last.endswith("ves"):
-        forms += [last[:-3] + "f", last[:-3] + "fe"]
-    if last.endswith("es"):
-        forms.append(last[:-2])
-    if last.endswith("s") and not last.endswith("ss"):
-        forms.append(last[:-1])
-    return tuple(dict.fromkeys(f"{head} {f}" if head else f for f in forms))
-
-
-def plural(word: str, n: int = 2) -> str:
-    """The word for ``n`` of a thing.
-
-    >>> plural("couch"), plural("bookshelf"), plural("plant", 1)
-    ('couches', 'bookshelves', 'plant')
-    """
-    if n == 1:
-        return word
-    if word.endswith(("s", "sh", "ch", "x")):
-        return word + "es"
-    if word.endswith("f"):
-        return word[:-1] + "ves"
-    if word.endswith("y") and word[-2:-1] not in "aeiou":
-        return word[:-1] + "ies"
-    return word + "s"
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,8 +98,11 @@ class SceneIndex:
     Build it once per scene (it classifies every room); each question then costs a few lookups.
     """
 
-    def __init__(self, scene: SceneGraph, classifier: Classifier | None = None) -> None:
+    def __init__(self, scene: SceneGraph, classifier: Classifier | None = None,
+                 lexicon: Lexicon | None = None) -> None:
         self.scene = scene
+        # One vocabulary for questions, missions and messages: the scene's labels.yaml.
+        self.lexicon: Lexicon = lexicon if lexicon is not None else worlds.lexicon(scene)
         self.classification: dict[int, Classification] = classify_rooms(scene, classifier)
         objects = scene.layer(Layer.OBJECTS)
         self.object_ids = np.array([o.id for o in objects], dtype=np.uint64)
@@ -156,19 +123,25 @@ class SceneIndex:
     # -- resolving the words of a question -------------------------------------------------
 
     def _unknown(self, query: Query, words: Words, what: str, choices) -> UnknownWordError:
-        close = difflib.get_close_matches(words.text, sorted(set(choices)), n=3, cutoff=0.6)
-        hint = f"did you mean {' or '.join(close)}?" if close else keyword_slip(words.text)
-        return UnknownWordError(f"no {what} '{words.text}' in this scene", query.source,
-                                words.column, words.end_column - words.column, hint=hint)
+        close = difflib.get_close_matches(words.text[:_QUOTED], sorted(set(choices)), n=3,
+                                          cutoff=0.6)
+        hint = f"did you mean {' or '.join(close)}?" if close else keyword_slip(
+            words.text[:_QUOTED])
+        width = words.end_column - words.column
+        source = query.source
+        if len(source) > _QUOTED:   # quoted once, and only its start: the caret shows the rest
+            source = source[:_QUOTED] + f"... ({len(query.source):,} characters)"
+            width = max(1, min(width, _QUOTED - words.column + 1))
+        return UnknownWordError(f"no {what} {_quote(words.text)} in this scene", source,
+                                min(words.column, _QUOTED), width, hint=hint)
 
     def resolve_class(self, query: Query, words: Words | None) -> str | None:
         """The scene's class a word names (None: any class)."""
         if words is None or words.text in ANY_CLASS:
             return None
-        for form in singular(words.text):
-            for name in (form, CLASS_SYNONYMS.get(form)):
-                if name in self.by_class:
-                    return name
+        name = self.lexicon.canonical(words.text, known=self.by_class)
+        if name in self.by_class:
+            return name
         vocabulary = list(self.by_class) + [plural(c) for c in self.by_class]
         raise self._unknown(query, words, "class", vocabulary)
 
@@ -186,11 +159,10 @@ class SceneIndex:
                 raise UnknownWordError(f"{where.text} is not a room", query.source, where.column,
                                        where.end_column - where.column)
             return (node,), self.room_words(node)
-        for form in singular(where.text):
-            for name in (form, ROOM_SYNONYMS.get(form)):
-                if name in self.rooms_by_type:
-                    rooms = self.rooms_by_type[name]
-                    return rooms, f"the {plural(name, len(rooms))}"
+        name = self.lexicon.canonical(where.text, known=self.rooms_by_type)
+        if name in self.rooms_by_type:
+            rooms = self.rooms_by_type[name]
+            return rooms, f"the {plural(self.lexicon.noun(name), len(rooms))}"
         if where.text in self.room_by_name:
             room = self.room_by_name[where.text]
             return (room,), self.room_words(room)
@@ -221,9 +193,8 @@ class SceneIndex:
             return self._ref(query, target)
         if target.text in self.by_name:
             return self.by_name[target.text]
-        cls = next((name for form in singular(target.text)
-                    for name in (form, CLASS_SYNONYMS.get(form)) if name in self.by_class), None)
-        if cls is not None:
+        cls = self.lexicon.canonical(target.text, known=self.by_class)
+        if cls in self.by_class:
             members = self.by_class[cls]
             if len(members) == 1:
                 return members[0]
@@ -305,7 +276,14 @@ def answer(index: SceneIndex, query: Query) -> Answer:
         node = index.resolve_target(query, query.target)
         f = index.found(node)
         who = f.name if f.name == f.symbol else f"{f.name} ({f.symbol})"
-        where = f"in {index.room_words(f.room)}" if f.room is not None else "in no room"
+        parent = scene.parent(node)
+        if f.room is not None:
+            where = f"in {index.room_words(f.room)}"
+        elif parent is not None:   # a room is in its building, a place in its room
+            where = f"in {scene.nodes[parent].name} ({symbol(parent)})" if \
+                scene.nodes[parent].name != symbol(parent) else f"in {symbol(parent)}"
+        else:
+            where = "in no room"
         place = f", at place {symbol(f.place)}" if f.place is not None else ""
         x, y, z = f.position
         return Answer(query, f"{who} is {where}{place}, position ({x:.2f}, {y:.2f}, {z:.2f}).",
@@ -384,20 +362,30 @@ class Description:
     def to_json(self) -> dict:
         """The ``world --json`` document (docs/formats.md)."""
         return {"mesh_faces": self.mesh_faces, "layers": dict(self.layers),
-                "rooms": [{"id": r.symbol, "type": r.type} for r in self.rooms],
+                "rooms": [{"id": r.symbol, "name": r.name, "type": r.type} for r in self.rooms],
                 "objects_by_class": dict(self.objects_by_class),
                 "limitations": [{"missing": lim.missing,
                                  "removes": [c.name.lower() for c in lim.removes]}
-                                for lim in self.limitations]}
+                                for lim in self.limitations],
+                "notes": list(self.notes)}
 
 
 def describe(index: SceneIndex) -> Description:
     """Summarise an indexed scene (``groundplan world``)."""
     scene = index.scene
+    bottoms = np.array([n.box.min[2] for n in scene.layer(Layer.OBJECTS) if n.box is not None],
+                       dtype=float)
+    floor, source = floor_height(None if scene.mesh is None else scene.mesh.vertices, bottoms)
+    labels = worlds.labels_path(scene)
+    notes = (*scene.notes,
+             f"the floor is at z = {floor:.2f} m (from {source}); obstacles are what stands "
+             f"between 0.05 m above it and a vehicle's height",
+             f"words for classes and room types: {labels}" if labels is not None
+             else "words for classes and room types: the defaults (no labels.yaml beside it)")
     return Description(
         mesh_faces=0 if scene.mesh is None else int(len(scene.mesh.faces)),
         layers={layer.name.lower(): scene.count(layer) for layer in Layer},
         rooms=tuple(index.room_row(r) for r in sorted(index.classification)),
         objects_by_class={c: len(ids) for c, ids in sorted(index.by_class.items())},
         limitations=scene.limitations,
-        notes=scene.notes)
+        notes=notes)

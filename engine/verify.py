@@ -12,10 +12,9 @@ from dataclasses import dataclass
 
 from grammar import ast
 from grammar.command import CommandError, MissionCommand, Words
-from grammar.words import article, suggest
+from grammar.words import DEFAULT, Lexicon, article, singular, suggest
 
 from engine.domain import ClassInfo, Domain
-from engine.query import singular
 
 __all__ = [
     "MissionError",
@@ -186,7 +185,11 @@ def parameter_types(domain: Domain, program: ast.ControlProgram) -> tuple[Parame
 
 @dataclass(frozen=True, slots=True)
 class VerifiedMission:
-    """A mission the domain can carry out: which program, and which parameter is which."""
+    """A mission the domain can carry out: which program, and which parameter is which.
+
+    ``by_location`` says the target parameter takes the target's location (a move action
+    proper), not the target itself.
+    """
 
     command: MissionCommand
     program: ast.ControlProgram
@@ -195,13 +198,17 @@ class VerifiedMission:
     agent_parameter: int
     target_parameter: int
     typing: tuple[ParameterType, ...]
+    by_location: bool = False
 
 
-def _resolve_class(domain: Domain, words: Words) -> str | None:
-    for form in (words.text, *singular(words.text)):
-        name = form.replace(" ", "-")
-        if name in domain.classes:
-            return name
+def _resolve_class(domain: Domain, words: Words, lexicon: Lexicon) -> str | None:
+    """The domain class the words name: the lexicon's class, or the words hyphenated."""
+    name = lexicon.canonical(words.text, known=domain.classes)
+    if name in domain.classes:
+        return name
+    for form in singular(words.text):
+        if form.replace(" ", "-") in domain.classes:
+            return form.replace(" ", "-")
     return None
 
 
@@ -216,8 +223,30 @@ def _a(noun: str) -> str:
     return f"{article(noun)} {noun}"
 
 
-def verify(command: MissionCommand, domain: Domain) -> VerifiedMission:
+def _destination(program: ast.ControlProgram, agent_parameter: int) -> int | None:
+    """For a move action proper, the parameter it takes the agent to: a primitive whose effect
+    sets ``(location AGENT)`` to another of its parameters. None for any other program."""
+    if not isinstance(program.body, ast.Primitive) or program.body.effect is None:
+        return None
+    agent = ast.Variable(program.parameters[agent_parameter])
+    for equality in ast.equalities(program.body.effect):
+        for this, other in ((equality.left, equality.right), (equality.right, equality.left)):
+            if (isinstance(this, ast.Application) and this.function == "location"
+                    and this.arguments == (agent,) and isinstance(other, ast.Variable)
+                    and other.name in program.parameters and other != agent):
+                return program.parameters.index(other.name)
+    return None
+
+
+def verify(command: MissionCommand, domain: Domain, lexicon: Lexicon = DEFAULT
+           ) -> VerifiedMission:
     """Algorithm 1: check a mission against the domain, on the parsed Domain, not on text.
+
+    Class words are read through ``lexicon`` (the scene's words: "trash" is a trashcan). As in
+    the thesis, the object test is skipped for a move action proper (``move (robot
+    destination)``, whose effect puts the agent at its destination): the target is then a place
+    to go, taken from each object's location; a program that merely has "move" in its name is
+    tested like any other.
 
     Raises
     ------
@@ -236,13 +265,13 @@ def verify(command: MissionCommand, domain: Domain) -> VerifiedMission:
             UnknownActionError, command, command.action,
             f"the action {action} is not defined in the domain",
             suggest(action, domain.programs, shown="{}", what="control program", listed=10))
-    agent_class = _resolve_class(domain, command.agent)
+    agent_class = _resolve_class(domain, command.agent, lexicon)
     if agent_class is None:
         raise mission_error(
             UnknownAgentTypeError, command, command.agent,
             f"the agent type {command.agent.text} does not exist in the domain",
             suggest(command.agent.text, domain.classes, shown="{}", what="class", listed=10))
-    target_class = _resolve_class(domain, command.target)
+    target_class = _resolve_class(domain, command.target, lexicon)
     if target_class is None:
         raise mission_error(
             UnknownObjectTypeError, command, command.target,
@@ -264,6 +293,11 @@ def verify(command: MissionCommand, domain: Domain) -> VerifiedMission:
             if agent_parameter != target_parameter:
                 return VerifiedMission(command, program, agent_class, target_class,
                                        agent_parameter, target_parameter, typing)
+    for agent_parameter in agent_slots:
+        destination = _destination(program, agent_parameter)
+        if destination is not None and target_info.slot_for_accessor("location") is not None:
+            return VerifiedMission(command, program, agent_class, target_class,
+                                   agent_parameter, destination, typing, by_location=True)
 
     def takes(t: ParameterType) -> str:
         return " or ".join(_a(c) for c in t.classes) or "a value, not an object"

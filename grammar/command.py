@@ -19,7 +19,7 @@ from grammar.words import did_you_mean
 
 __all__ = [
     "CommandError", "CommandSyntaxError", "Words", "Ref", "Query", "ObjectsQuery",
-    "ContainsQuery", "WhereQuery", "ContentsQuery", "RoomsWithQuery", "CountQuery", "NearQuery",
+    "ContainsQuery", "WhereQuery", "ContentsQuery", "RoomsWithQuery", "CountQuery", "NearQuery", "NEAR_DISTANCE",
     "parse_query", "keywords", "keyword_slip", "MissionCommand", "parse_mission",
 ]
 
@@ -136,6 +136,10 @@ class CountQuery(Query):
     room: Words | Ref | None
 
 
+NEAR_DISTANCE = 2.0
+"""Metres: what "near" means in a question with no distance ("objects near plant-1")."""
+
+
 @dataclass(frozen=True, slots=True)
 class NearQuery(Query):
     """Objects (of a class, or any) within a distance in metres of an object or a place."""
@@ -228,9 +232,10 @@ class _ToQuery(Transformer):
         return CountQuery(self.source, cls, room)
 
     def near(self, *items):
-        cls = items[0] if isinstance(items[0], Words) else None
-        distance, target = items[-2], items[-1]
-        return NearQuery(self.source, cls, float(distance), target)
+        cls = items[0] if len(items) >= 2 and isinstance(items[0], Words) else None
+        target = items[-1]
+        given = len(items) >= 2 and not isinstance(items[-2], Words)
+        return NearQuery(self.source, cls, float(items[-2]) if given else NEAR_DISTANCE, target)
 
 
 _TOKEN_NAMES = {"WORD": "a word", "REF": "a node id such as O(12)", "NUMBER": "a number",

@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import contextlib
 import difflib
+import functools
 import hashlib
 import os
 import time
 from pathlib import Path
+
+from grammar.words import DEFAULT, Lexicon
 
 from engine import dsg
 from engine.dsg import SceneGraph, SceneGraphError
@@ -87,6 +90,40 @@ def _unknown_world(name: str) -> SceneGraphError:
 
 # Seconds after which another build's cache entry is removed.
 _STALE_AFTER = 24 * 3600.0
+
+
+def labels_path(scene: SceneGraph) -> Path | None:
+    """The ``labels.yaml`` of a scene: its built-in world's, or the one beside its file."""
+    if scene.source is None:
+        return None
+    source = Path(scene.source)
+    for name in world_names():
+        if source.parent == cache_dir() and source.name.startswith(f"{name}-"):
+            path = WORLDS / name / "labels.yaml"
+            return path if path.is_file() else None
+    beside = source.with_name("labels.yaml")
+    return beside if beside.is_file() else None
+
+
+def lexicon(scene: SceneGraph) -> Lexicon:
+    """The words for a scene: grammar's defaults, the engine's room words, the scene's labels.
+
+    Raises
+    ------
+    grammar.words.LexiconError
+        For a labels file that cannot be read (naming file:line).
+    """
+    words = _base_lexicon()
+    path = labels_path(scene)
+    if path is not None:
+        words = words.merged(Lexicon.from_yaml(path.read_text(encoding="utf-8"), str(path)))
+    return words
+
+
+@functools.cache
+def _base_lexicon() -> Lexicon:
+    path = WORLDS / "labels.yaml"
+    return DEFAULT.merged(Lexicon.from_yaml(path.read_text(encoding="utf-8"), str(path)))
 
 
 def load_world(name: str) -> SceneGraph:

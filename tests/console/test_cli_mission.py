@@ -111,3 +111,19 @@ def test_an_input_is_never_overwritten(office_file, tmp_path, capsys):
                   "--out", str(tmp_path))
     assert code == EXIT_BAD_INPUT and domain.read_text() == before
     assert "refusing to overwrite an input" in capsys.readouterr().err
+
+
+def test_missions_and_queries_share_one_vocabulary(office_file, tmp_path):
+    code, out = run("query", "trash in the corridor?", "--world", str(office_file))
+    assert code == EXIT_OK and out.startswith("2 trash")
+    code, out = run("mission", '["robot", "move-and-empty", "trash", "corridor", (0,3600)]',
+                    "--world", str(office_file), "--out", str(tmp_path), "--until", "plan")
+    assert code == EXIT_OK and "targets: 2" in out and "plan: ok" in out
+
+
+def test_a_move_mission_drives_to_each_target(office_file, tmp_path):
+    code, out = run("mission", '["robot", "move", "plant", "hallway", (0,3600)]', "--world",
+                    str(office_file), "--out", str(tmp_path), "--until", "plan")
+    assert code == EXIT_OK and "verified: move (robot destination)" in out
+    main = (tmp_path / "main.rmpl").read_text()
+    assert main.count("(move robot1 (location plant-") == 6

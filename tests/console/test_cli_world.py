@@ -48,10 +48,14 @@ def test_world_json():
     code, out = run("world", "office", "--json")
     assert code == EXIT_OK
     document = json.loads(out)
-    assert set(document) == {"mesh_faces", "layers", "rooms", "objects_by_class", "limitations"}
+    assert set(document) == {"mesh_faces", "layers", "rooms", "objects_by_class", "limitations",
+                             "notes"}
     assert set(document["layers"]) == {"objects", "places", "rooms", "buildings"}
     assert document["layers"]["rooms"] == 18
-    assert document["rooms"][7] == {"id": "R(7)", "type": "conference room"}
+    assert document["rooms"][7] == {"id": "R(7)", "name": "conference-room",
+                                    "type": "conference room"}
+    assert any("the floor is at z = 0.00 m (from the mesh)" in n for n in document["notes"])
+    assert any(n.endswith("office/labels.yaml") for n in document["notes"])
     assert document["objects_by_class"]["plant"] == 12
     assert document["limitations"] == []
 
@@ -142,3 +146,7 @@ def test_query_bad_words(capsys, text, message):
     assert code == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert message in err and "^" in err
+
+
+def test_world_takes_world_like_query_and_mission():
+    assert run("world", "--world", "office", "--json") == run("world", "office", "--json")

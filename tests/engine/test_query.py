@@ -231,3 +231,26 @@ def test_a_scene_without_rooms_says_so(corpus, tmp_path):
     with pytest.raises(UnknownWordError, match="no rooms: no queries by room"):
         ask(index, "label-5 in kitchens")
     assert ask(index, "how many label-5").value == 3
+
+
+def test_where_is_a_room_answers_with_its_building(index):
+    assert ask(index, "where is R(5)?").sentence.startswith(
+        "hallway-south (R(5)) is in office (B(0))")
+
+
+def test_objects_near_an_object_are_those_within_the_default_distance(index):
+    from grammar.command import NEAR_DISTANCE
+
+    near = ask(index, "objects near plant-7?")
+    explicit = ask(index, f"objects within {NEAR_DISTANCE} m of plant-7?")
+    assert near.objects == explicit.objects
+
+
+def test_a_long_unknown_word_is_quoted_once_and_cut(index):
+    from engine.query import _QUOTED
+
+    with pytest.raises(UnknownWordError) as caught:
+        ask(index, "x" * 10_000)
+    text = str(caught.value)
+    assert text.count("x" * _QUOTED) == 1 and "x" * (_QUOTED + 1) not in text
+    assert len(text) < 400

@@ -44,8 +44,6 @@ def index(coarse_office_index) -> SceneIndex:
      "a plant cannot carry out move-and-water: its agent parameter robot takes a robot", 2),
     (mission(target="trashcan"), ActionNotApplicableError,
      "a trashcan cannot be watered: move-and-water takes a plant", 29),
-    (mission(action="move"), ActionNotApplicableError,
-     "a plant cannot be moved: move takes a value, not an object", 11 + len('move", "')),
 ])
 def test_every_verification_failure_is_its_own_error(command, error, message, column):
     with pytest.raises(error) as caught:
@@ -106,3 +104,20 @@ def test_accessors_reached_through_calls_decide_the_target():
 
 
 # ---------------------------------------------------------------- algorithm 2
+
+
+def test_a_move_action_proper_skips_the_object_test_as_in_algorithm_1():
+    verified = verify(mission(action="move"), DOMAIN)
+    assert verified.by_location and verified.program.name == "move"
+    assert verified.program.parameters[verified.target_parameter] == "destination"
+    # Only a program that puts the agent somewhere: a name with "move" in it is not enough.
+    fake = build_domain([DOMAIN_PROGRAM, parse(
+        "(define-control-program move-nothing (robot thing) (declare (primitive) "
+        "(effect (at :end (= (watered thing) t)))))", "fake.rmpl")])
+    with pytest.raises(ActionNotApplicableError, match="a trashcan cannot be"):
+        verify(mission(action="move-nothing", target="trashcan"), fake)
+
+
+def test_the_scenes_words_name_domain_classes(index):
+    verified = verify(mission(action="move-and-empty", target="trash"), DOMAIN, index.lexicon)
+    assert verified.target_class == "trashcan"
