@@ -478,10 +478,16 @@ def region_of(space: ConfigurationSpace, scene: SceneGraph, name: str, node_id: 
 
 
 def _room_outlines(scene: SceneGraph) -> tuple[tuple[str, Polygon], ...]:
-    """Each room's name and outline: its box, else the hull of its places grown by half a metre."""
+    """Each room's name and outline: its box, else the hull of its places grown by half a metre.
+
+    A box that does not hold the room's own position is a placeholder (Hydra writes 10 cm boxes
+    at the origin), not an outline.
+    """
     outlines = []
     for room in scene.layer(Layer.ROOMS):
-        if room.box is not None and room.box.max[0] > room.box.min[0]:
+        box = room.box
+        if box is not None and shapely.box(box.min[0], box.min[1], box.max[0], box.max[1]).covers(
+                Point(room.position[:2])):
             outlines.append((room.name, shapely.box(room.box.min[0], room.box.min[1],
                                                     room.box.max[0], room.box.max[1])))
             continue

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import shapely
 
 from engine.dsg import SceneGraphError
 from engine.session import Session
@@ -13,17 +14,56 @@ from engine.verify import NoTargetsError
 B45 = "omniplanner_b45_clip_final_connected_rooms_and_labelspace.json"
 
 
+def _b45_vehicles(corpus: Path, folder: Path) -> Path:
+    """The office's robot, starting at b45's first place (the file has no agent layer)."""
+    import yaml
+
+    from engine import worlds
+    from engine.dsg import Layer, load_scene_graph
+
+    scene = load_scene_graph(corpus / "dsg" / B45)
+    first = min(scene.layer(Layer.PLACES), key=lambda n: n.id)
+    data = yaml.safe_load(worlds.vehicles_path().read_text())
+    data["vehicles"]["robot1"]["start"] = [round(v, 3) for v in first.position[:2]]
+    path = folder / "vehicles.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
 def test_b45_trash_in_hallways_runs_to_a_model_built_from_boxes(corpus: Path, tmp_path):
+    vehicles = _b45_vehicles(corpus, tmp_path)
     run = Session().mission('["robot", "move-and-empty", "trashcan", "hallway", (0,3600)]',
-                            world=corpus / "dsg" / B45, out=tmp_path)
-    # The file says "trash"; the domain's class is trashcan: the synonym joins them.
-    assert sorted(t.scene_name for t in run.problem.targets) == [
-        "trash-1", "trash-2", "trash-3", "trash-4"]
-    assert run.plan.qsp is not None
+                            world=corpus / "dsg" / B45, vehicles=vehicles, out=tmp_path / "run")
+    # The file says "trash"; the domain's class is trashcan: the synonym joins them. trash-4
+    # stands below z = 0: the obstacle filter is measured from b45's floor, not from zero.
+    names = sorted(t.scene_name for t in run.problem.targets) + sorted(
+        index_name for index_name in (u.name for u in run.problem.unreachable))
+    assert names == ["trash-1", "trash-2", "trash-3", "trash-4"]
     assert run.model.obstacle_source == "bounding boxes"
     assert any("no mesh" in w for w in run.model.warnings)
-    assert any("is it for this scene" in w for w in run.problem.warnings)
-    assert (tmp_path / "map.png").exists()
+    space = run.model.configuration_spaces["robot1"]
+    assert space.floor < -0.5 and "bounding boxes" in space.floor_source
+    scene = run.model.problem and Session().scene(corpus / "dsg" / B45).scene
+    from engine.dsg import Layer
+
+    objects = [n for n in scene.layer(Layer.OBJECTS) if n.box is not None]
+    as_floor = [n.name for n in objects if n.box.max[2] - space.floor < 0.05]
+    assert as_floor == []   # measured from z = 0, 16 were: a bicycle, a seat, trash-4 ...
+    covered = shapely.union_all(space.obstacles)
+    for name in ("bicycle-1", "trash-4"):
+        node = next(n for n in objects if n.name == name)
+        assert covered.contains(shapely.Point(node.position[:2])), name
+    assert len(run.model.rooms) == 5   # outlines from the places: the file has no walls
+    assert (tmp_path / "run" / "map.png").exists()
+
+
+def test_b45_with_the_office_start_is_an_error_naming_the_nearest_free_point(corpus: Path,
+                                                                             tmp_path):
+    from engine.ground import GroundingError
+
+    with pytest.raises(GroundingError, match=r"start \(2\.5, 15\).*off the map.*nearest free"):
+        Session().mission('["robot", "move-and-empty", "trashcan", "hallway", (0,3600)]',
+                          world=corpus / "dsg" / B45, out=tmp_path)
 
 
 @pytest.mark.parametrize("name", ["hydra_gnn_x8F5xyUWy9e_0_gt_partial_dsg_1447.json",
