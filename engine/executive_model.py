@@ -613,6 +613,11 @@ class _Labels:
         self.axes, self.char_width, self.height = axes, char_width, height
         self.taken: list[tuple[float, float, float, float]] = []
 
+    def claim(self, x: float, y: float, chars: int) -> None:
+        """Keep the room of a marker ``chars`` characters wide at (x, y) free of labels."""
+        half = self.char_width * chars / 2
+        self.taken.append((x - half, y - self.height / 2, x + half, y + self.height / 2))
+
     def put(self, x: float, y: float, text: str, **style) -> bool:
         width = self.char_width * len(text)
         for dx, dy in ((0, 1.2), (0, -1.2), (1, 0), (-1, 0)):
@@ -669,6 +674,16 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
         cx, cy = outline.centroid.coords[0]
         labels.put(cx, cy, name, fontsize=7, color="#4444aa", style="italic")
     unreachable = {u.object_id for u in problem.unreachable}
+    # Each leg ends at its target with its number: the numbers claim their room first.
+    for number, leg in enumerate(problem.paths, start=1):
+        if leg is None:
+            continue
+        axes.plot(leg[:, 0], leg[:, 1], color="#1f77b4", linewidth=1.2, alpha=0.85)
+        x, y = leg[-1]
+        axes.annotate(str(number), (x, y), fontsize=6.5, color="white", ha="center",
+                      va="center", bbox={"boxstyle": "circle,pad=0.2", "facecolor": "#1f77b4",
+                                         "edgecolor": "none"})
+        labels.claim(x, y, 2)
     for region in model.interest_regions:
         lost = region.object_id in unreachable
         colour = "#d62728" if lost else "#1a6e1a"
@@ -684,14 +699,12 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
             axes.plot(cx, cy, marker="x", markersize=9, color=colour, markeredgewidth=2)
         labels.put(cx, cy, region.name + (" (unreachable)" if lost else ""), fontsize=6.5,
                    color=colour)
-    for number, leg in enumerate(problem.paths, start=1):
-        if leg is None:
-            continue
-        axes.plot(leg[:, 0], leg[:, 1], color="#1f77b4", linewidth=1.2, alpha=0.85)
-        middle = leg[len(leg) // 2] if len(leg) > 2 else leg.mean(axis=0)
-        axes.annotate(str(number), middle, fontsize=7, color="white", ha="center",
-                      va="center", bbox={"boxstyle": "circle,pad=0.2", "facecolor": "#1f77b4",
-                                         "edgecolor": "none"})
+    order = [f"{n}  {t.name}" for n, t in enumerate(problem.targets, start=1)]
+    order += [f"x  {u.name}: unreachable" for u in problem.unreachable]
+    if order:
+        shown = order[:24] + ([f"... and {len(order) - 24} more"] if len(order) > 24 else [])
+        figure.text(0.775, 0.52, "tour\n" + "\n".join(shown), fontsize=7, va="top",
+                    family="monospace")
     axes.plot(*model.start, marker="o", markersize=9, color="#ff69b4", markeredgecolor="black",
               linestyle="none")
     rough = max((x1 - x0) / 8, 1e-3)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 import pytest
 
 from grammar.command import parse_mission
@@ -56,3 +58,20 @@ def test_an_unreachable_target_makes_the_mission_infeasible_before_planning(
     assert mission.model is not None and "map.png" in mission.files
     document = mission.to_json()
     assert document["status"] == "infeasible" and document["unreachable"][0]["cause"]
+
+
+def test_the_map_leaves_no_quarter_of_the_plan_blank(coarse_office_index, tmp_path):
+    from matplotlib.image import imread
+
+    mission = run(coarse_office_index, tmp_path, until=Stage.MODEL)
+    pixels = imread(mission.files["map.png"])[..., :3]
+    height, width = pixels.shape[:2]
+    plan = pixels[:, : int(width * 0.75)]   # the legend and the tour list take the right
+    inked = (plan < 0.9).any(axis=2)
+    h, w = inked.shape
+    for quarter in (inked[: h // 2, : w // 2], inked[: h // 2, w // 2:],
+                    inked[h // 2:, : w // 2], inked[h // 2:, w // 2:]):
+        assert quarter.mean() > 0.02
+    # The tour is drawn in its blue along each leg's free path.
+    blue = (np.abs(pixels - np.array([0x1f, 0x77, 0xb4]) / 255).max(axis=2) < 0.08)
+    assert blue.sum() > 500
