@@ -35,6 +35,7 @@ __all__ = [
     "PlannerProblem",
     "Unreachable",
     "ground_mission",
+    "move_bounds",
     "generated_comments",
 ]
 
@@ -475,6 +476,19 @@ def _whole(value: float) -> int | float:
     return int(value) if float(value).is_integer() else value
 
 
+def move_bounds(problem: PlannerProblem, vehicle: Vehicle) -> dict[int, tuple[float, str]]:
+    """Each move's least duration and why, by the place it goes to (a tour visits each once).
+
+    The bounds the generated main writes on its moves, in the form a TPN expansion's episode
+    bounds take them (a move episode's destination is its last argument).
+    """
+    stops = ["the start", *(t.name for t in problem.targets)]
+    return {target.place: (move, f"{leg:.2f} m of free path from {here} to {target.name} at "
+                                 f"{vehicle.top_speed:.2f} m/s")
+            for target, here, leg, move in zip(problem.targets, stops, problem.legs,
+                                               problem.move_seconds)}
+
+
 def generated_comments(problem: PlannerProblem, vehicle: Vehicle) -> tuple[str, str]:
     """The comments that head the generated ``initial-state.rmpl`` and ``main.rmpl``.
 
@@ -496,7 +510,7 @@ def generated_comments(problem: PlannerProblem, vehicle: Vehicle) -> tuple[str, 
             f"{problem.tour_length:.1f} m in all.",
             f"Each move's lower bound is the shortest free path for {vehicle.name} "
             f"({2 * vehicle.radius:.2f} m across) at its top speed, {vehicle.top_speed:.2f} m/s:"]
-    for target, leg, move in zip(problem.targets, problem.legs, problem.move_seconds):
-        main.append(f"  to {target.name}: {leg:.2f} m, at least {move:g} s")
+    for lower, reason in move_bounds(problem, vehicle).values():
+        main.append(f"  {reason}: at least {lower:g} s")
     main += [f"  unreachable: {u.name}: {u.cause}" for u in problem.unreachable]
     return tuple("".join(f";;; {line}\n" for line in lines) for lines in (state, main))
