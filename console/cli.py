@@ -106,7 +106,8 @@ def _build_parser() -> argparse.ArgumentParser:
     mission.add_argument("--domain", metavar="FILE", help="the RMPL domain (default: the office's)")
     mission.add_argument("--vehicles", metavar="FILE",
                          help="the vehicles file (default: the office's)")
-    mission.add_argument("--out", metavar="DIR", help="where to write (default: a new ./runs/ folder)")
+    mission.add_argument("--out", metavar="DIR",
+                         help="where to write (default: a new ./runs/ folder)")
     mission.add_argument("--until", choices=["plan", "model"], default="model",
                          help="stop after the plan or after the executive model (default)")
     mission.add_argument("--order", choices=["shortest", "as-found"], default="shortest",

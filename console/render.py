@@ -175,7 +175,6 @@ def mission_run(run: MissionRun) -> str:
         rows.append((target.name, session.symbol(target.id), session.symbol(target.place), room,
                      f"{leg:.1f} m", f"{move:g} s", f"{lower:g} s"))
     text += table(rows)
-    text += "".join(f"skipped: {reason}\n" for reason in problem.skipped)
     text += "".join(f"warning: {warning}\n" for warning in problem.warnings)
     if run.feasible:
         qsp = result.qsp

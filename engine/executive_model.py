@@ -274,13 +274,14 @@ class ConfigurationSpace:
         """The free part of ``region`` from which the vehicle faces ``target`` (its footprint).
 
         A free piece of the region counts when the straight line from its point nearest the
-        target to the target crosses no obstacle but the target's own: a piece behind a wall,
-        in the next room or outside, does not.
+        target to the target crosses no obstacle beyond the target's box (grown by 2 cm): a
+        piece behind a wall, in the next room or outside, does not.
         """
         pieces = _polygons(region.intersection(self.free))
-        others = [o for o in self.obstacles if not o.intersects(target)
-                  and o.distance(region) <= 1e-9]
-        walls = shapely.union_all(np.array(others, dtype=object)) if others else None
+        nearby = [o for o in self.obstacles if o.distance(region) <= 1e-9]
+        # The target's own outline is no wall; a wall it stands against still is.
+        walls = (shapely.union_all(np.array(nearby, dtype=object)).difference(
+            target.buffer(0.02, join_style="mitre")) if nearby else None)
         kept = []
         for piece in pieces:
             near_piece, near_target = shapely.ops.nearest_points(piece, target)

@@ -22,7 +22,6 @@ __all__ = [
     "simplify_outward",
     "floor_height",
     "interest_region",
-    "standing_room",
 ]
 
 Z_OFFSET = 0.05
@@ -272,13 +271,3 @@ def interest_region(box_min: np.ndarray, box_max: np.ndarray, delta: float) -> P
         raise ValueError(f"the dilation delta must not be negative, not {delta}")
     (x0, y0), (x1, y1) = np.asarray(box_min, float)[:2], np.asarray(box_max, float)[:2]
     return box(x0 - delta, y0 - delta, x1 + delta, y1 + delta)
-
-
-def standing_room(region: Polygon, obstacles: tuple[Polygon, ...]) -> float:
-    """The area of ``region`` not covered by obstacles, in square metres."""
-    if not obstacles:
-        return region.area
-    nearby = [o for o in obstacles if o.intersects(region)]
-    if not nearby:
-        return region.area
-    return region.difference(shapely.union_all(nearby)).area

@@ -122,7 +122,8 @@ def _read(path: Path) -> tuple[Vehicle, ...]:
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         place = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
-        raise VehiclesError(f"{place}: not valid YAML: {getattr(error, 'problem', error)}") from None
+        problem = getattr(error, "problem", error)
+        raise VehiclesError(f"{place}: not valid YAML: {problem}") from None
     if not isinstance(document, dict) or not isinstance(document.get("vehicles"), dict):
         raise VehiclesError(f"{path}: expected a 'vehicles:' mapping of vehicle names")
     vehicles = []

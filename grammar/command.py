@@ -19,8 +19,8 @@ from grammar.words import did_you_mean
 
 __all__ = [
     "CommandError", "CommandSyntaxError", "Words", "Ref", "Query", "ObjectsQuery",
-    "ContainsQuery", "WhereQuery", "ContentsQuery", "RoomsWithQuery", "CountQuery", "NearQuery", "NEAR_DISTANCE",
-    "parse_query", "keywords", "keyword_slip", "MissionCommand", "parse_mission",
+    "ContainsQuery", "WhereQuery", "ContentsQuery", "RoomsWithQuery", "CountQuery", "NearQuery",
+    "NEAR_DISTANCE", "parse_query", "keywords", "keyword_slip", "MissionCommand", "parse_mission",
 ]
 
 

@@ -52,7 +52,7 @@ class DoorPlan:
 
 @dataclass(frozen=True, slots=True)
 class ItemPlan:
-    """One piece of furniture: class, room, footprint centre (absolute), size, lift off the floor."""
+    """One piece of furniture: class, room, footprint centre (absolute), size, lift off floor."""
 
     cls: str
     room: str

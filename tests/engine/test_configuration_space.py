@@ -92,13 +92,19 @@ def test_a_robot_wider_than_the_doors_cannot_reach_the_offices_and_says_why(inde
         assert 0.9 < width < 1.1   # the 1.0 m clear opening, less the frames' strips
 
 
-def test_standing_areas_are_free_inside_the_box_and_on_the_targets_side(index):
-    small = robot(0.1)   # thin enough to fit through walls' pieces of the box if it could
-    verified = mission()
+@pytest.mark.parametrize("target, action, radius", [
+    ("plant", "move-and-water", 0.1),   # thin enough to reach pieces of the box beyond walls
+    ("plant", "move-and-water", 0.45),
+    ("trashcan", "move-and-empty", 0.45),
+])
+def test_standing_areas_are_free_inside_the_box_and_on_the_targets_side(index, target, action,
+                                                                        radius):
+    small = robot(radius)
+    verified = mission(target, "hallway", action)
     problem = ground_mission(verified, index, DOMAIN, small)
     model = build_model(verified, index, (small,), problem, delta=1.0)
     space = model.configuration_spaces[small.name]
-    grown = shapely.union_all([o.buffer(0.1 * 0.99) for o in space.obstacles])
+    grown = shapely.union_all([o.buffer(radius * 0.99) for o in space.obstacles])
     for region, target in zip(model.interest_regions, problem.targets):
         room = index.scene.nodes[target.room]
         rect = shapely.box(room.box.min[0], room.box.min[1], room.box.max[0], room.box.max[1])

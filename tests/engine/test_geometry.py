@@ -17,7 +17,6 @@ from engine.geometry import (
     project_triangles,
     relevant_faces,
     relevant_faces_by_loop,
-    standing_room,
 )
 
 
@@ -118,10 +117,3 @@ def test_an_interest_region_contains_its_object_with_the_margin():
     assert region.bounds == pytest.approx((0.5, 1.5, 1.9, 2.8))
     with pytest.raises(ValueError, match="must not be negative"):
         interest_region(low, high, -1)
-
-
-def test_standing_room_is_what_obstacles_leave_of_a_region():
-    region = shapely.box(0, 0, 2, 2)
-    assert standing_room(region, ()) == 4
-    assert standing_room(region, (shapely.box(1, 0, 3, 2),)) == pytest.approx(2)
-    assert standing_room(region, (shapely.box(-1, -1, 3, 3),)) == 0
