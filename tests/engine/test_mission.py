@@ -75,3 +75,21 @@ def test_the_map_leaves_no_quarter_of_the_plan_blank(coarse_office_index, tmp_pa
     # The tour is drawn in its blue along each leg's free path.
     blue = (np.abs(pixels - np.array([0x1f, 0x77, 0xb4]) / 255).max(axis=2) < 0.08)
     assert blue.sum() > 500
+
+
+def test_doors_narrower_than_the_robot_make_the_mission_infeasible_naming_the_room(tmp_path):
+    from engine.query import SceneIndex
+    from engine.worlds import builder
+
+    plan = builder.read_floor_plan(worlds.floor_plan_path("office"))
+    narrow = dataclasses.replace(plan.coarser(floor_cell=1.0, wall_cell=1.0), doors=tuple(
+        dataclasses.replace(d, width=0.78) if d.width == 1.0 else d for d in plan.doors))
+    index = SceneIndex(builder.build(narrow))
+    command = parse_mission('["robot", "move-and-water", "plant", "office", (0,3600)]')
+    mission = run_mission(MissionSetup(command, DOMAIN, index, (ROBOT,), tmp_path), Stage.PLAN)
+    assert not mission.feasible and mission.plan is None
+    causes = {index.scene.nodes[u.room].name: u.cause for u in mission.problem.unreachable}
+    assert set(causes) == {"office-3", "office-8"}
+    for room, cause in causes.items():
+        assert cause.startswith(f"the way from the start into {room} is 0.7")
+        assert cause.endswith("wide at its narrowest; robot1 needs 0.90 m")
