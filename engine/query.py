@@ -1,7 +1,8 @@
 """Semantic queries over a SceneGraph: objects of a class in rooms of a type, containment, where-is.
 
-Owns resolving the words of a question against the scene (plurals, synonyms, did-you-mean) and
-the typed answers. It reads the scene graph and the room classification; it never prints.
+Owns resolving the words of a question against the scene (through the scene's Lexicon, the one
+vocabulary missions use too: plurals, synonyms, did-you-mean) and the typed answers. It reads
+the scene graph and the room classification; it never prints.
 """
 
 from __future__ import annotations

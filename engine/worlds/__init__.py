@@ -1,7 +1,8 @@
 """The built-in worlds: floor plans shipped as package data, built once and cached on disk.
 
-Owns world names, the cache (where it is, when an entry is stale) and opening a world by name or
-a spark-dsg file by path. Building is engine/worlds/builder.py's; reading files is engine/dsg.py's.
+Owns world names, the cache (where it is, when an entry is stale), opening a world by name or a
+spark-dsg file by path, and a scene's words (its labels.yaml, as a grammar.words.Lexicon).
+Building is engine/worlds/builder.py's; reading files is engine/dsg.py's.
 """
 
 from __future__ import annotations
