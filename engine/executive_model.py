@@ -85,6 +85,10 @@ def _blocked(segments: np.ndarray, edges: np.ndarray, tree: shapely.STRtree) -> 
     return blocked
 
 
+# Corners whose pairs are tested at once.
+_BLOCK = 256
+
+
 def _visibility_graph(free) -> _VisibilityGraph:
     corners, before, after, edges = [], [], [], []
     for part in _polygons(free):
@@ -103,18 +107,25 @@ def _visibility_graph(free) -> _VisibilityGraph:
     after_a = np.vstack(after) if after else np.zeros((0, 2))
     edges_a = np.vstack(edges) if edges else np.zeros((0, 2, 2))
     tree = shapely.STRtree(shapely.linestrings(edges_a))
-    i, j = np.triu_indices(len(corners_a), 1)
-    # A shortest path only leaves a corner along a line that keeps the corner's two outline
-    # neighbours on one side (a bitangent); the rest cannot be on one and are not tested.
-    keep = ((_side(corners_a[i], corners_a[j], before_a[i])
-             * _side(corners_a[i], corners_a[j], after_a[i]) >= -1e-12)
-            & (_side(corners_a[j], corners_a[i], before_a[j])
-               * _side(corners_a[j], corners_a[i], after_a[j]) >= -1e-12))
-    i, j = i[keep], j[keep]
-    visible = ~_blocked(np.stack([corners_a[i], corners_a[j]], axis=1), edges_a, tree)
-    i, j = i[visible], j[visible]
-    weights = np.linalg.norm(corners_a[i] - corners_a[j], axis=1) + 1e-12
     size = len(corners_a)
+    found_i, found_j = [], []
+    for first in range(0, size, _BLOCK):   # rows in blocks: memory stays linear in the corners
+        i, j = np.nonzero(np.arange(first, min(first + _BLOCK, size))[:, None]
+                          < np.arange(size)[None, :])
+        i += first
+        # A shortest path only leaves a corner along a line that keeps the corner's two outline
+        # neighbours on one side (a bitangent); the rest cannot be on one and are not tested.
+        keep = ((_side(corners_a[i], corners_a[j], before_a[i])
+                 * _side(corners_a[i], corners_a[j], after_a[i]) >= -1e-12)
+                & (_side(corners_a[j], corners_a[i], before_a[j])
+                   * _side(corners_a[j], corners_a[i], after_a[j]) >= -1e-12))
+        i, j = i[keep], j[keep]
+        visible = ~_blocked(np.stack([corners_a[i], corners_a[j]], axis=1), edges_a, tree)
+        found_i.append(i[visible])
+        found_j.append(j[visible])
+    i = np.concatenate(found_i) if found_i else np.zeros(0, dtype=int)
+    j = np.concatenate(found_j) if found_j else np.zeros(0, dtype=int)
+    weights = np.linalg.norm(corners_a[i] - corners_a[j], axis=1) + 1e-12
     graph = scipy.sparse.csr_matrix((np.concatenate([weights, weights]),
                                      (np.concatenate([i, j]), np.concatenate([j, i]))),
                                     shape=(size, size))
