@@ -204,11 +204,10 @@ def mission_run(run: MissionRun) -> str:
             text += (f"  driving {problem.tour_length:.1f} m at {speed:.2f} m/s takes at least "
                      f"{sum(problem.move_seconds):.2f} s over {len(problem.legs)} legs; the rest "
                      f"of each call {least - sum(problem.move_seconds):.2f} s\n")
-            rows = [("leg", "free path", "at least")]
-            stops = ["start", *(t.name for t in problem.targets)]
-            for here, there, leg, move in zip(stops, stops[1:], problem.legs,
-                                              problem.move_seconds):
-                rows.append((f"{here} -> {there}", f"{leg:.2f} m", f"{move:g} s"))
+            rows = [("leg", "free path", "at least", "bound at")]
+            for leg in run.legs:
+                rows.append((f"{leg['from']} -> {leg['to']}", f"{leg['free_path_m']:.2f} m",
+                             f"{leg['at_least_s']:g} s", leg["source"] or "-"))
             text += table(rows, indent="    ")
         else:
             text += "plan: infeasible\n"

@@ -79,6 +79,19 @@ class MissionRun:
     vehicles: tuple[Vehicle, ...]
     out: Path
     files: dict[str, Path] = field(default_factory=dict)
+    leg_sources: tuple[str, ...] = ()
+
+    @property
+    def legs(self) -> tuple[dict, ...]:
+        """Each move of the tour: from, to, free-path metres, least seconds, where its bound is
+        written (``main.rmpl:LINE`` once the plan stage has read the file)."""
+        problem = self.problem
+        stops = ["start", *(t.name for t in problem.targets)]
+        sources = self.leg_sources or (None,) * len(problem.legs)
+        return tuple({"from": here, "to": there, "free_path_m": round(leg, 3),
+                      "at_least_s": move, "source": source}
+                     for here, there, leg, move, source in zip(stops, stops[1:], problem.legs,
+                                                               problem.move_seconds, sources))
 
     @property
     def feasible(self) -> bool:
@@ -123,6 +136,7 @@ class MissionRun:
         if not self.feasible and self.plan is not None:
             document["least_duration_s"] = self.least_duration
             document["allowed_s"] = self.command.upper
+            document["legs"] = list(self.legs)
         return document
 
 
@@ -152,7 +166,16 @@ def _plan(setup: MissionSetup, run: MissionRun) -> MissionRun:
     files = dict(run.files)
     files["qsp.json"] = write_atomic(setup.out / "qsp.json",
                                      (json.dumps(result.to_json(), indent=2) + "\n").encode())
-    return dataclasses.replace(run, plan=result, files=files)
+    return dataclasses.replace(run, plan=result, files=files,
+                               leg_sources=_move_bound_sources(generated[1]))
+
+
+def _move_bound_sources(main: ast.Program) -> tuple[str, ...]:
+    """Where each move's lower bound is written in main.rmpl (file:line), in the tour's order."""
+    (program,) = [p for p in main.control_programs if p.name == "main"]
+    return tuple(f"{body.span.file}:{body.span.line}" for body in ast.bodies(program.body)
+                 if isinstance(body, ast.WithTemporalConstraint) and isinstance(body.body, ast.Call)
+                 and body.lower is not None and body.upper is None)
 
 
 def _model(setup: MissionSetup, run: MissionRun) -> MissionRun:

@@ -81,6 +81,11 @@ def test_an_impossible_deadline_exits_1_with_the_conflict_in_metres_and_seconds(
     document = json.loads(out)
     assert code == EXIT_INFEASIBLE and document["status"] == "infeasible" and document["conflict"]
     assert document["relaxation"]["text"] and document["least_duration_s"] == least
+    # The legs name the lines of main.rmpl that bound each move: the conflict's own items.
+    sources = {item["source"]: item["bound"] for item in document["conflict"]}
+    assert len(document["legs"]) == 6
+    for leg in document["legs"]:
+        assert sources[leg["source"]] == f">= {leg['at_least_s']:g}"
 
 
 def test_a_mission_the_domain_cannot_do_exits_2_with_the_reason(office_file, tmp_path, capsys):
