@@ -165,8 +165,12 @@ def mission_run(run: MissionRun) -> str:
     program = verified.program
     text = (f"verified: {program.name} ({' '.join(program.parameters)}) for "
             f"{verified.agent_class} and {verified.target_class}\n")
-    text += (f"targets: {len(problem.targets)}, in the {problem.order.value} order, "
-             f"{problem.tour_length:.1f} m from the start "
+    if problem.unreachable:
+        text += (f"targets: {len(problem.targets)} of "
+                 f"{len(problem.targets) + len(problem.unreachable)} reachable")
+    else:
+        text += f"targets: {len(problem.targets)}"
+    text += (f", in the {problem.order.value} order, {problem.tour_length:.1f} m from the start "
              f"{session.symbol(problem.start_place)}\n")
     rows = [("name", "object", "place", "room", "leg", "drive at least", "call at least")]
     for target, leg, move, lower in zip(problem.targets, problem.legs, problem.move_seconds,
@@ -174,7 +178,7 @@ def mission_run(run: MissionRun) -> str:
         room = "-" if target.room is None else session.symbol(target.room)
         rows.append((target.name, session.symbol(target.id), session.symbol(target.place), room,
                      f"{leg:.1f} m", f"{move:g} s", f"{lower:g} s"))
-    text += table(rows)
+    text += table(rows) if problem.targets else ""
     text += "".join(f"warning: {warning}\n" for warning in problem.warnings)
     if run.feasible:
         qsp = result.qsp

@@ -528,6 +528,7 @@ def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Ve
     warnings: list[str] = [space.note] if space.note else []
     start_component = space.component_of(problem.start)
     regions = []
+    lost = {u.object_id for u in problem.unreachable}
     named = [(t.name, t.id) for t in targets] + [(u.name, u.object_id)
                                                  for u in problem.unreachable]
     for name, node_id in named:
@@ -535,7 +536,7 @@ def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Ve
             warnings.append(f"{name} has no bounding box: its region is drawn around "
                             f"its position")
         region = region_of(space, scene, name, node_id, delta, start_component)
-        if region.standing_area < 1e-3:
+        if region.standing_area < 1e-3 and node_id not in lost:   # those say why already
             warnings.append(f"the interest region of {name} ({symbol(node_id)}) leaves "
                             f"no free space reachable from the start for {agent.name} "
                             f"({2 * agent.radius:.2f} m across) to stand in")
