@@ -59,12 +59,12 @@ def test_without_a_mesh_obstacles_come_from_boxes_with_a_warning(index):
     assert any("no mesh" in w and "walls are missing" in w for w in model.warnings)
 
 
-def test_a_region_with_no_room_to_stand_is_warned_about(index):
+def test_a_region_with_no_room_to_stand_makes_its_target_unreachable(index):
     verified = verify(mission(), DOMAIN)
-    problem = ground_mission(verified, index, DOMAIN, ROBOT)
     problem = ground_mission(verified, index, DOMAIN, ROBOT, delta=0.1)
     assert not problem.targets and len(problem.unreachable) == 6
     assert all("no free space within 0.1 m" in u.cause for u in problem.unreachable)
     model = build_model(verified, index, (ROBOT,), problem, delta=0.1)
     assert len(model.interest_regions) == 6
-    assert any("no free space" in w for w in model.warnings)
+    assert all(r.standing_area == 0 for r in model.interest_regions)
+    assert not any("no free space" in w for w in model.warnings)   # said once, as the cause
