@@ -139,3 +139,13 @@ def test_a_reused_folder_holds_only_the_last_runs_files_with_the_users_umask(
     assert code == EXIT_OK
     assert {p.name for p in folder.iterdir()} == {"initial-state.rmpl", "main.rmpl", "qsp.json"}
     assert all(p.stat().st_mode & 0o777 == 0o644 for p in folder.iterdir())
+
+
+def test_a_map_the_robot_cannot_drive_is_infeasible_not_success(tmp_path, coarse_office_file):
+    path = _vehicles(tmp_path, bounding_box=0.55)   # 1.1 m across, the doors are 1.0 m
+    code, out = run("mission", '["robot", "move-and-inspect", "painting", "office", (0,3600)]',
+                    "--world", str(coarse_office_file), "--vehicles", str(path), "--out",
+                    str(tmp_path / "run"))
+    assert code == 1
+    assert "infeasible: 10 of 10 targets cannot be reached by robot1" in out
+    assert "robot1 needs 1.10 m" in out and not (tmp_path / "run" / "qsp.json").exists()
