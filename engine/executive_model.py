@@ -395,7 +395,18 @@ def _space(scene: SceneGraph, radius: float, height: float, key: _VehicleKey
         with contextlib.suppress(OSError):
             write_atomic(cache, pickle.dumps({"space": fields, "graph": (
                 graph.corners, graph.before, graph.after, graph.edges, graph.graph)}))
+            _prune(cache.parent)
     return space
+
+
+# How many configuration spaces the disk cache keeps (the most recently written).
+_KEPT_SPACES = 16
+
+
+def _prune(folder: Path) -> None:
+    entries = sorted(folder.glob("*.pickle"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for stale in entries[_KEPT_SPACES:]:
+        stale.unlink(missing_ok=True)
 
 
 # The code a cached configuration space depends on: a change to it makes the entry stale.
