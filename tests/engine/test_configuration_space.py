@@ -204,3 +204,24 @@ def test_obstacle_outlines_are_simplified_without_shrinking(space, index):
     for outline, simple in zip(raw, space.obstacles):
         assert simple.buffer(1e-7).contains(outline)
         assert shapely.hausdorff_distance(simple, outline, densify=0.05) < 0.03
+
+
+def test_a_scene_files_configuration_space_is_kept_on_disk_and_read_back(coarse_office_file,
+                                                                          tmp_path, monkeypatch):
+    from engine import executive_model
+    from engine.dsg import load_scene_graph
+
+    monkeypatch.setenv("GROUNDPLAN_CACHE", str(tmp_path))
+    scene = load_scene_graph(coarse_office_file)
+    executive_model._space.cache_clear()
+    built = configuration_space(scene, ROBOT)
+    (entry,) = (tmp_path / "spaces").glob("*.pickle")
+    executive_model._space.cache_clear()
+    read = configuration_space(scene, ROBOT)
+    assert read is not built and read.free.equals(built.free)
+    assert read.distances([START, (20.0, 8.2)])[0][0, 1] == pytest.approx(
+        built.distances([START, (20.0, 8.2)])[0][0, 1])
+    entry.write_bytes(b"damaged")
+    executive_model._space.cache_clear()
+    assert configuration_space(scene, ROBOT).free.equals(built.free)   # rebuilt
+    executive_model._space.cache_clear()
