@@ -149,3 +149,30 @@ def test_a_map_the_robot_cannot_drive_is_infeasible_not_success(tmp_path, coarse
     assert code == 1
     assert "infeasible: 10 of 10 targets cannot be reached by robot1" in out
     assert "robot1 needs 1.10 m" in out and not (tmp_path / "run" / "qsp.json").exists()
+
+
+def test_a_labels_file_beside_a_scene_file_adds_its_words(tmp_path, coarse_office_file):
+    import shutil
+
+    world = tmp_path / "office.sparkdsg"
+    shutil.copy(coarse_office_file, world)
+    assert run("query", "greenery in hallways?", "--world", str(world))[0] == EXIT_BAD_INPUT
+    (tmp_path / "labels.yaml").write_text("synonyms:\n  greenery: plant\n")
+    code, out = run("query", "greenery in hallways?", "--world", str(world))
+    assert code == EXIT_OK and out.startswith("6 plants")
+    code, out = run("mission", '["robot", "move-and-water", "greenery", "hallway", (0,3600)]',
+                    "--world", str(world), "--out", str(tmp_path / "run"), "--until", "plan")
+    assert code == EXIT_OK and "targets: 6" in out
+
+
+def test_a_broken_labels_file_is_bad_input_naming_its_line(tmp_path, coarse_office_file):
+    import shutil
+
+    world = tmp_path / "office.sparkdsg"
+    shutil.copy(coarse_office_file, world)
+    (tmp_path / "labels.yaml").write_text("synonyms:\n  greenery: plant\nsynonym:\n  x: y\n")
+    code, out = run("query", "plants?", "--world", str(world), "--json")
+    assert code == EXIT_BAD_INPUT
+    error = error_of(out)
+    assert error["kind"] == "LexiconError" and "labels.yaml:3: unknown key 'synonym'" in \
+        error["message"]
