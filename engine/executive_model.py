@@ -159,11 +159,14 @@ class ConfigurationSpace:
         Where the obstacles came from ("mesh" or "bounding boxes"), the mesh's faces and those
         the obstacle filter kept, and what the obstacles lack (a warning, or "").
 
+    relaxed_free
+        A slightly larger free space: the footprint minus the obstacles dilated with one chord
+        per quarter circle (that dilation lies inside the exact one).
+
     Shortest paths (``distances``, ``shortest_path``) run through a visibility graph of the
-    reflex corners of a slightly larger free space, the footprint minus the obstacles dilated
-    with one chord per quarter circle (that dilation lies inside the exact one): its lengths
-    are therefore never longer than any path a vehicle of this radius can drive, so they are
-    true lower bounds, and exact up to the chords (a few millimetres a corner).
+    reflex corners of ``relaxed_free``: their lengths are therefore never longer than any path
+    a vehicle of this radius can drive, so they are true lower bounds; a path may cut a corner
+    by at most the chord's depth (0.29 of the radius), a few centimetres of length a corner.
     """
 
     vehicle: Vehicle
