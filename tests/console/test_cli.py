@@ -118,3 +118,17 @@ def test_the_console_script_is_installed_and_runs():
         pytest.skip(f"no console script beside {sys.executable}: groundplan is not installed here")
     result = subprocess.run([str(script), "parse", str(DOMAIN)], capture_output=True, text=True)
     assert result.returncode == 0 and result.stdout.startswith("domain.rmpl: 5 classes")
+
+
+@pytest.mark.slow
+def test_bench_removes_the_run_folders_it_makes(tmp_path):
+    import os
+
+    env = dict(os.environ, TMPDIR=str(tmp_path))
+    command = [sys.executable, "-m", "console.cli", "bench", "mission-office-to-model",
+               "--repeat", "1", "--json"]
+    result = subprocess.run(command, capture_output=True, text=True, env=env, cwd=ROOT,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)[0]["name"] == "mission-office-to-model"
+    assert not list(tmp_path.glob("groundplan-bench-mission-*"))
