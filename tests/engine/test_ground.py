@@ -62,7 +62,8 @@ def test_the_generated_rmpl_parses_and_plans(index):
     state_comment, main_comment = generated_comments(problem, ROBOT)
     state = parse(state_comment + emit(Program((problem.initial_state,))), "initial-state.rmpl")
     main = parse(main_comment + emit(Program((problem.main,))), "main.rmpl")
-    assert state.initial_states[0] == problem.initial_state and main.control_programs[0] == problem.main
+    assert state.initial_states[0] == problem.initial_state
+    assert main.control_programs[0] == problem.main
     result = plan(expand(build_domain([DOMAIN_PROGRAM, state, main])))
     assert result.status is PlanStatus.OK
     assert "shortest tour" in main_comment and f"{problem.tour_length:.1f} m" in main_comment
