@@ -581,6 +581,7 @@ def _ring(coordinates) -> list[list[float]]:
 
 def model_to_data(model: ExecutiveModel) -> dict:
     """The model as plain data in the layout of ``executive-model.yaml``."""
+    stands = {t.id: [round(t.stand[0], 3), round(t.stand[1], 3)] for t in model.problem.targets}
     data = vehicles_to_data(model.vehicles)
     data.update({
         "start": {v.name: [round(x, 3), round(y, 3)]
@@ -596,6 +597,7 @@ def model_to_data(model: ExecutiveModel) -> dict:
         "interest_regions": [{"name": r.name, "object": symbol(r.object_id),
                               "object_id": r.object_id, "polygon": _ring(r.box.exterior.coords),
                               "standing": [_ring(p.exterior.coords) for p in _polygons(r.polygon)],
+                              "stand": stands.get(r.object_id),
                               "standing_area": round(r.standing_area, 3)}
                              for r in model.interest_regions],
         "interest_region_delta": model.delta,
