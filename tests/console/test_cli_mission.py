@@ -42,8 +42,8 @@ def test_the_thesis_mission_writes_every_file(office_file, tmp_path):
                                                  "bounding_box", "name", "rmpl_vars"}
     assert len(model["interest_regions"]) == 6 and model["obstacles"]
     for region in model["interest_regions"]:   # each leg ends where the robot can stand
-        assert shapely.Polygon(region["standing"][0]).buffer(1e-3).covers(
-            shapely.Point(region["stand"]))
+        assert any(shapely.Polygon(ring).buffer(1e-3).covers(shapely.Point(region["stand"]))
+                   for ring in region["standing"])
     assert model["start"] == {"robot1": [2.5, 15.0]}
     assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
