@@ -22,6 +22,8 @@ from grammar.parse import parse_file
 
 from engine.domain import build_domain
 from engine.dsg import symbol
+from engine.executive import (Execution, ExecutionStatus, Executive, StepReport, start_execution,
+                              write_execution)
 from engine.executive_model import (ExecutiveModel, build_model, configuration_space, write_map,
                                     write_model)
 from engine.files import check_run_folder, refuse_inputs, remove_stale, write_atomic
@@ -29,22 +31,26 @@ from engine.ground import PlannerProblem, TourOrder, generated_comments, ground_
 from engine.planner import plan
 from engine.qsp import PlanResult, PlanStatus
 from engine.query import SceneIndex
+from engine.simulation import Disturbance
 from engine.tpn import expand
 from engine.vehicles import Vehicle
 from engine.verify import VerifiedMission, verify
 
-__all__ = ["Stage", "MissionSetup", "MissionRun", "STAGES", "OUTPUT_FILES", "run_mission"]
+__all__ = ["Stage", "MissionSetup", "MissionRun", "STAGES", "OUTPUT_FILES", "run_mission",
+           "prepare_execution"]
 
 
 class Stage(enum.Enum):
-    """How far a mission goes: to the plan, or on to the executive's model."""
+    """How far a mission goes: to the plan, on to the executive's model, or through execution."""
 
     PLAN = "plan"
     MODEL = "model"
+    EXECUTION = "execution"
 
 
 # Every file a run may write, in the order the stages write them.
-OUTPUT_FILES = ("initial-state.rmpl", "main.rmpl", "qsp.json", "executive-model.yaml", "map.png")
+OUTPUT_FILES = ("initial-state.rmpl", "main.rmpl", "qsp.json", "executive-model.yaml", "map.png",
+                "execution.json", "executed.csv")
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,9 @@ class MissionSetup:
     inputs: tuple[Path, ...] = ()
     order: TourOrder = TourOrder.SHORTEST
     delta: float = 1.0
+    seed: int = 0
+    disturbances: tuple[Disturbance, ...] = ()
+    on_step: Callable[[StepReport], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -80,6 +89,7 @@ class MissionRun:
     out: Path
     files: dict[str, Path] = field(default_factory=dict)
     leg_sources: tuple[str, ...] = ()
+    execution: Execution | None = None
 
     @property
     def legs(self) -> tuple[dict, ...]:
@@ -137,6 +147,9 @@ class MissionRun:
             document["least_duration_s"] = self.least_duration
             document["allowed_s"] = self.command.upper
             document["legs"] = list(self.legs)
+        if self.execution is not None:
+            document["execution"] = {key: value for key, value in self.execution.to_json().items()
+                                     if key in ("status", "reason", "duration")}
         return document
 
 
@@ -186,10 +199,40 @@ def _model(setup: MissionSetup, run: MissionRun) -> MissionRun:
     return dataclasses.replace(run, model=model, files=files)
 
 
+# ------------------------------------------------------------ execution (engine.executive)
+
+
+def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
+    """An executive for a run's plan and model, from the initial state its files hold.
+
+    Raises
+    ------
+    engine.simulation.DisturbanceError
+        For a ``block`` that names no door of the scene.
+    """
+    generated = [parse_file(run.files[name]) for name in ("initial-state.rmpl", "main.rmpl")]
+    domain = build_domain([*setup.domain, *generated])
+    return start_execution(run.plan.qsp, run.model, setup.scene.scene, domain, seed=setup.seed,
+                           disturbances=setup.disturbances)
+
+
+def _execute(setup: MissionSetup, run: MissionRun) -> MissionRun:
+    executive = prepare_execution(setup, run)
+    while executive.status is ExecutionStatus.RUNNING:
+        report = executive.step()
+        if setup.on_step is not None:
+            setup.on_step(report)
+    execution = executive.execution()
+    files = dict(run.files)
+    files.update(write_execution(execution, setup.out))
+    return dataclasses.replace(run, execution=execution, files=files)
+
+
 # The stages after grounding, in order; a stage runs only when the one before succeeded.
 STAGES: tuple[tuple[Stage, Callable[[MissionSetup, MissionRun], MissionRun]], ...] = (
     (Stage.PLAN, _plan),
     (Stage.MODEL, _model),
+    (Stage.EXECUTION, _execute),
 )
 
 
@@ -214,7 +257,7 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
     run = _begin(setup)
     if run.problem.unreachable:
         # Infeasible before planning; the model still shows where the targets are.
-        run = _model(setup, run) if until is Stage.MODEL else run
+        run = _model(setup, run) if until is not Stage.PLAN else run
     else:
         for stage, step in STAGES:
             run = step(setup, run)
