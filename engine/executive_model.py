@@ -459,8 +459,9 @@ class ExecutiveModel:
     """Everything the executive needs about the world for one mission.
 
     ``obstacle_source`` says where the obstacles came from ("mesh" or "bounding boxes");
-    ``configuration_spaces`` each vehicle's (by name); ``warnings`` what the model could not do
-    well (no mesh, a region with no room to stand).
+    ``configuration_spaces`` each vehicle's (by name); ``problem`` the grounded mission it was
+    built for (its tour and legs), None for a model made by hand; ``rooms`` each room's name and
+    outline; ``warnings`` what the model could not do well (no mesh).
     """
 
     vehicles: tuple[Vehicle, ...]
@@ -472,8 +473,8 @@ class ExecutiveModel:
     mesh_faces: int
     filtered_faces: int
     delta: float
-    configuration_spaces: dict[str, ConfigurationSpace]
-    problem: PlannerProblem
+    configuration_spaces: dict[str, ConfigurationSpace] = field(default_factory=dict)
+    problem: PlannerProblem | None = None
     rooms: tuple[tuple[str, Polygon], ...] = ()
     warnings: tuple[str, ...] = ()
 
@@ -581,7 +582,8 @@ def _ring(coordinates) -> list[list[float]]:
 
 def model_to_data(model: ExecutiveModel) -> dict:
     """The model as plain data in the layout of ``executive-model.yaml``."""
-    stands = {t.id: [round(t.stand[0], 3), round(t.stand[1], 3)] for t in model.problem.targets}
+    targets = model.problem.targets if model.problem is not None else ()
+    stands = {t.id: [round(t.stand[0], 3), round(t.stand[1], 3)] for t in targets}
     data = vehicles_to_data(model.vehicles)
     data.update({
         "start": {v.name: [round(x, 3), round(y, 3)]
@@ -677,14 +679,17 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
     from matplotlib.path import Path as PlotPath
 
     problem = model.problem
-    space = model.configuration_spaces[model.vehicles[0].name]
+    paths = problem.paths if problem is not None else ()
+    targets = problem.targets if problem is not None else ()
+    lost_targets = problem.unreachable if problem is not None else ()
+    space = model.configuration_spaces.get(model.vehicles[0].name)
     x0, y0, x1, y1 = model.bounds
     width = 11.5
     aspect = (y1 - y0) / max(x1 - x0, 1e-6)
     figure = Figure(figsize=(width, min(max(3.0, width * 0.7 * aspect), 14.0) + 0.8), dpi=110)
     axes = figure.add_axes((0.05, 0.07, 0.7, 0.86))
-    home = space.component_of(model.start)
-    elsewhere = [c for i, c in enumerate(space.components) if i != home]
+    home = space.component_of(model.start) if space is not None else None
+    elsewhere = [c for i, c in enumerate(space.components) if i != home] if space else []
     if elsewhere:
         vertices, codes = _compound(elsewhere)
         axes.add_patch(PathPatch(PlotPath(vertices, codes), facecolor="#d0d0d0",
@@ -702,9 +707,9 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
                       linestyle="--")
         cx, cy = outline.centroid.coords[0]
         labels.put(cx, cy, name, fontsize=7, color="#4444aa", style="italic")
-    unreachable = {u.object_id for u in problem.unreachable}
+    unreachable = {u.object_id for u in lost_targets}
     # Each leg ends at its target with its number: the numbers claim their room first.
-    for number, leg in enumerate(problem.paths, start=1):
+    for number, leg in enumerate(paths, start=1):
         if leg is None:
             continue
         axes.plot(leg[:, 0], leg[:, 1], color="#1f77b4", linewidth=1.2, alpha=0.85)
@@ -728,8 +733,8 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
             axes.plot(cx, cy, marker="x", markersize=9, color=colour, markeredgewidth=2)
         labels.put(cx, cy, region.name + (" (unreachable)" if lost else ""), fontsize=6.5,
                    color=colour)
-    order = [f"{n}  {t.name}" for n, t in enumerate(problem.targets, start=1)]
-    order += [f"x  {u.name}: unreachable" for u in problem.unreachable]
+    order = [f"{n}  {t.name}" for n, t in enumerate(targets, start=1)]
+    order += [f"x  {u.name}: unreachable" for u in lost_targets]
     if order:
         shown = order[:24] + ([f"... and {len(order) - 24} more"] if len(order) > 24 else [])
         figure.text(0.775, 0.52, "tour\n" + "\n".join(shown), fontsize=7, va="top",

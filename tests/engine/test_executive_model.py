@@ -68,3 +68,13 @@ def test_a_region_with_no_room_to_stand_makes_its_target_unreachable(index):
     assert len(model.interest_regions) == 6
     assert all(r.standing_area == 0 for r in model.interest_regions)
     assert not any("no free space" in w for w in model.warnings)   # said once, as the cause
+
+
+def test_a_model_made_by_hand_is_written_and_drawn(tmp_path):
+    from engine.executive_model import ExecutiveModel, model_to_data, write_map
+
+    wall = shapely.box(-1, -0.1, 1, 0.1)
+    model = ExecutiveModel((ROBOT,), (wall,), "bounding boxes", (), (0.0, -2.0),
+                           (-5.0, -5.0, 5.0, 5.0), 0, 0, 0.5)
+    assert model_to_data(model)["obstacles"][0]["exterior"]
+    assert write_map(model, tmp_path / "map.png").read_bytes()[:4] == b"\x89PNG"
