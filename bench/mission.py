@@ -1,10 +1,10 @@
 """Bridge benchmarks: algorithm 3's face filter and obstacle merge on the office mesh, the
-whole office mission to the executive model once the world is cached, in this process and as a
-new ``groundplan`` process (what an operator waits for).
+whole office mission to the executive model once the world is cached (as a new process:
+bench/startup.py's ``process-mission-model``).
 
-The face filter's baseline is the literal per-face loop of the thesis; the process row's is a
-Python interpreter that starts and exits (the floor of any command). The folders the missions
-write are removed when the benchmarks end.
+The face filter's baseline is the literal per-face loop of the thesis; the merge and the mission
+have no baseline (their targets are absolute). The folders the missions write are removed when
+the benchmarks end.
 """
 
 from __future__ import annotations
@@ -12,8 +12,6 @@ from __future__ import annotations
 import atexit
 import functools
 import shutil
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -22,6 +20,7 @@ from engine import worlds
 from engine.dsg import SceneGraph
 from engine.geometry import (obstacle_polygons, project_triangles, relevant_faces,
                              relevant_faces_by_loop)
+from engine.mission import Stage
 from engine.session import Session
 from engine.vehicles import load_vehicles
 
@@ -66,21 +65,5 @@ def office_mission() -> Case:
     folder = _folder()
     # A fresh Session each run: parsing, verification, grounding, planning, the model, the files.
     return Case(size="6 plants, 666k faces (world cached)",
-                run=lambda: Session().mission(_MISSION, out=folder))
+                run=lambda: Session().mission(_MISSION, out=folder, until=Stage.MODEL))
 
-
-@register("mission-process-to-model", repeat=5)
-def office_mission_process() -> Case:
-    """``groundplan mission ... --until model`` as a new process, the world and its
-    configuration space cached (one run first fills the caches)."""
-    folder = _folder()
-    command = [sys.executable, "-m", "console.cli", "mission", _MISSION, "--until", "model",
-               "--out", str(folder)]
-
-    def mission() -> None:
-        subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
-
-    mission()
-    return Case(size="6 plants, a new process (world cached)", run=mission,
-                baseline_name="python -c pass",
-                baseline=lambda: subprocess.run([sys.executable, "-c", "pass"], check=True))

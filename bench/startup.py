@@ -48,3 +48,13 @@ def mission_plan_process() -> Case:
     atexit.register(shutil.rmtree, out, ignore_errors=True)
     return _case("groundplan mission ... --until plan", "mission", _MISSION, "--until", "plan",
                  "--out", out)
+
+
+@register("process-mission-model", repeat=5)
+def mission_model_process() -> Case:
+    out = tempfile.mkdtemp(prefix="groundplan-bench-")
+    atexit.register(shutil.rmtree, out, ignore_errors=True)
+    case = _case("groundplan mission ... --until model", "mission", _MISSION, "--until", "model",
+                 "--out", out)
+    case.run()   # the world and its configuration space into the cache, as after the first use
+    return case
