@@ -14,6 +14,7 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from grammar import ast
 from grammar.command import MissionCommand
@@ -22,8 +23,6 @@ from grammar.parse import parse_file
 
 from engine.domain import build_domain
 from engine.dsg import symbol
-from engine.executive import (Execution, ExecutionStatus, Executive, StepReport, start_execution,
-                              write_execution)
 from engine.executive_model import (ExecutiveModel, build_model, configuration_space, write_map,
                                     write_model)
 from engine.files import check_run_folder, refuse_inputs, remove_stale, write_atomic
@@ -31,10 +30,13 @@ from engine.ground import PlannerProblem, TourOrder, generated_comments, ground_
 from engine.planner import plan
 from engine.qsp import PlanResult, PlanStatus
 from engine.query import SceneIndex
-from engine.simulation import Disturbance
 from engine.tpn import expand
 from engine.vehicles import Vehicle
 from engine.verify import VerifiedMission, verify
+
+if TYPE_CHECKING:
+    from engine.executive import Execution, Executive, StepReport
+    from engine.simulation import Disturbance
 
 __all__ = ["Stage", "MissionSetup", "MissionRun", "STAGES", "OUTPUT_FILES", "run_mission",
            "prepare_execution"]
@@ -210,6 +212,10 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
     engine.simulation.DisturbanceError
         For a ``block`` that names no door of the scene.
     """
+    # The execution stack (the MPC's cvxpy) is imported only by a run that executes: half a
+    # second that a mission stopping at the plan or the model does not pay.
+    from engine.executive import start_execution
+
     generated = [parse_file(run.files[name]) for name in ("initial-state.rmpl", "main.rmpl")]
     domain = build_domain([*setup.domain, *generated])
     return start_execution(run.plan.qsp, run.model, setup.scene.scene, domain, seed=setup.seed,
@@ -217,6 +223,8 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
 
 
 def _execute(setup: MissionSetup, run: MissionRun) -> MissionRun:
+    from engine.executive import ExecutionStatus, write_execution
+
     executive = prepare_execution(setup, run)
     while executive.status is ExecutionStatus.RUNNING:
         report = executive.step()
