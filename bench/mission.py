@@ -1,13 +1,17 @@
-"""Bridge benchmarks: algorithm 3's face filter and obstacle merge on the office mesh, and the
-whole office mission to the executive model once the world is cached.
+"""Bridge benchmarks: algorithm 3's face filter and obstacle merge on the office mesh, the
+whole office mission to the executive model once the world is cached (as a new process:
+bench/startup.py's ``process-mission-model``).
 
 The face filter's baseline is the literal per-face loop of the thesis; the merge and the mission
-have no baseline (their targets are absolute: under 1 s and under 3 s).
+have no baseline (their targets are absolute). The folders the missions write are removed when
+the benchmarks end.
 """
 
 from __future__ import annotations
 
+import atexit
 import functools
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -16,6 +20,7 @@ from engine import worlds
 from engine.dsg import SceneGraph
 from engine.geometry import (obstacle_polygons, project_triangles, relevant_faces,
                              relevant_faces_by_loop)
+from engine.mission import Stage
 from engine.session import Session
 from engine.vehicles import load_vehicles
 
@@ -48,10 +53,17 @@ def obstacle_merge() -> Case:
     return Case(size=f"{len(triangles):,} faces", run=lambda: obstacle_polygons(triangles))
 
 
+def _folder() -> Path:
+    folder = Path(tempfile.mkdtemp(prefix="groundplan-bench-mission-"))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
+
+
 @register("mission-office-to-model", repeat=3)
 def office_mission() -> Case:
     _office()
-    folder = Path(tempfile.mkdtemp(prefix="groundplan-bench-mission-"))
+    folder = _folder()
     # A fresh Session each run: parsing, verification, grounding, planning, the model, the files.
     return Case(size="6 plants, 666k faces (world cached)",
-                run=lambda: Session().mission(_MISSION, out=folder))
+                run=lambda: Session().mission(_MISSION, out=folder, until=Stage.MODEL))
+

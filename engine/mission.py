@@ -14,6 +14,7 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from grammar import ast
 from grammar.command import MissionCommand
@@ -22,18 +23,20 @@ from grammar.parse import parse_file
 
 from engine.domain import build_domain
 from engine.dsg import symbol
-from engine.executive import (Execution, ExecutionStatus, Executive, StepReport, start_execution,
-                              write_execution)
-from engine.executive_model import ExecutiveModel, build_model, write_map, write_model
-from engine.files import refuse_inputs, write_atomic
+from engine.executive_model import (ExecutiveModel, build_model, configuration_space, write_map,
+                                    write_model)
+from engine.files import check_run_folder, refuse_inputs, remove_stale, write_atomic
 from engine.ground import PlannerProblem, TourOrder, generated_comments, ground_mission
 from engine.planner import plan
 from engine.qsp import PlanResult, PlanStatus
 from engine.query import SceneIndex
-from engine.simulation import Disturbance
 from engine.tpn import expand
 from engine.vehicles import Vehicle
 from engine.verify import VerifiedMission, verify
+
+if TYPE_CHECKING:
+    from engine.executive import Execution, Executive, StepReport
+    from engine.simulation import Disturbance
 
 __all__ = ["Stage", "MissionSetup", "MissionRun", "STAGES", "OUTPUT_FILES", "run_mission",
            "prepare_execution"]
@@ -66,7 +69,7 @@ class MissionSetup:
     out: Path
     inputs: tuple[Path, ...] = ()
     order: TourOrder = TourOrder.SHORTEST
-    delta: float = 0.5
+    delta: float = 1.0
     seed: int = 0
     disturbances: tuple[Disturbance, ...] = ()
     on_step: Callable[[StepReport], None] | None = None
@@ -87,11 +90,25 @@ class MissionRun:
     vehicles: tuple[Vehicle, ...]
     out: Path
     files: dict[str, Path] = field(default_factory=dict)
+    leg_sources: tuple[str, ...] = ()
     execution: Execution | None = None
 
     @property
+    def legs(self) -> tuple[dict, ...]:
+        """Each move of the tour: from, to, free-path metres, least seconds, where its bound is
+        written (``main.rmpl:LINE`` once the plan stage has read the file)."""
+        problem = self.problem
+        stops = ["start", *(t.name for t in problem.targets)]
+        sources = self.leg_sources or (None,) * len(problem.legs)
+        return tuple({"from": here, "to": there, "free_path_m": round(leg, 3),
+                      "at_least_s": move, "source": source}
+                     for here, there, leg, move, source in zip(stops, stops[1:], problem.legs,
+                                                               problem.move_seconds, sources))
+
+    @property
     def feasible(self) -> bool:
-        return self.plan is not None and self.plan.status is PlanStatus.OK
+        return (not self.problem.unreachable and self.plan is not None
+                and self.plan.status is PlanStatus.OK)
 
     @property
     def least_duration(self) -> float:
@@ -109,7 +126,12 @@ class MissionRun:
         document = {
             "status": "ok" if self.feasible else "infeasible",
             "targets": [{"id": symbol(t.id), "name": t.name, "place": symbol(t.place),
-                         "place_id": t.place} for t in problem.targets],
+                         "place_id": t.place, "leg_m": round(leg, 3), "move_s": move}
+                        for t, leg, move in zip(problem.targets, problem.legs,
+                                                problem.move_seconds)],
+            "unreachable": [{"id": symbol(u.object_id), "name": u.name,
+                             "room": symbol(u.room) if u.room is not None else None,
+                             "cause": u.cause} for u in problem.unreachable],
             "files": {name: str(path) for name, path in self.files.items()},
             "tour_length_m": round(problem.tour_length, 3),
             "mesh_faces": model.mesh_faces if model else None,
@@ -119,7 +141,14 @@ class MissionRun:
             "warnings": list(problem.warnings) + (list(model.warnings) if model else []),
         }
         if self.plan is not None and self.plan.conflict is not None:
-            document["conflict"] = self.plan.to_json().get("conflict")
+            planned = self.plan.to_json()
+            document["conflict"] = planned.get("conflict")
+            document["relaxation"] = planned.get("relaxation")
+            document["explanation"] = self.plan.conflict.explanation
+        if not self.feasible and self.plan is not None:
+            document["least_duration_s"] = self.least_duration
+            document["allowed_s"] = self.command.upper
+            document["legs"] = list(self.legs)
         if self.execution is not None:
             document["execution"] = {key: value for key, value in self.execution.to_json().items()
                                      if key in ("status", "reason", "duration")}
@@ -129,8 +158,11 @@ class MissionRun:
 def _begin(setup: MissionSetup) -> MissionRun:
     """Algorithms 1 and 2, and the generated RMPL written to the run folder."""
     prior = build_domain(list(setup.domain))
-    verified = verify(setup.command, prior)
-    problem = ground_mission(verified, setup.scene, prior, setup.vehicles[0], order=setup.order)
+    verified = verify(setup.command, prior, setup.scene.lexicon)
+    problem = ground_mission(verified, setup.scene, prior, setup.vehicles[0], order=setup.order,
+                             space=configuration_space(setup.scene.scene, setup.vehicles[0]),
+                             delta=setup.delta)
+    check_run_folder(setup.out)
     refuse_inputs([setup.out / name for name in OUTPUT_FILES], setup.inputs)
     files: dict[str, Path] = {}
     state_comment, main_comment = generated_comments(problem, setup.vehicles[0])
@@ -149,7 +181,16 @@ def _plan(setup: MissionSetup, run: MissionRun) -> MissionRun:
     files = dict(run.files)
     files["qsp.json"] = write_atomic(setup.out / "qsp.json",
                                      (json.dumps(result.to_json(), indent=2) + "\n").encode())
-    return dataclasses.replace(run, plan=result, files=files)
+    return dataclasses.replace(run, plan=result, files=files,
+                               leg_sources=_move_bound_sources(generated[1]))
+
+
+def _move_bound_sources(main: ast.Program) -> tuple[str, ...]:
+    """Where each move's lower bound is written in main.rmpl (file:line), in the tour's order."""
+    (program,) = [p for p in main.control_programs if p.name == "main"]
+    return tuple(f"{body.span.file}:{body.span.line}" for body in ast.bodies(program.body)
+                 if isinstance(body, ast.WithTemporalConstraint) and isinstance(body.body, ast.Call)
+                 and body.lower is not None and body.upper is None)
 
 
 def _model(setup: MissionSetup, run: MissionRun) -> MissionRun:
@@ -171,6 +212,10 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
     engine.simulation.DisturbanceError
         For a ``block`` that names no door of the scene.
     """
+    # The execution stack (the MPC's cvxpy) is imported only by a run that executes: half a
+    # second that a mission stopping at the plan or the model does not pay.
+    from engine.executive import start_execution
+
     generated = [parse_file(run.files[name]) for name in ("initial-state.rmpl", "main.rmpl")]
     domain = build_domain([*setup.domain, *generated])
     return start_execution(run.plan.qsp, run.model, setup.scene.scene, domain, seed=setup.seed,
@@ -178,6 +223,8 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
 
 
 def _execute(setup: MissionSetup, run: MissionRun) -> MissionRun:
+    from engine.executive import ExecutionStatus, write_execution
+
     executive = prepare_execution(setup, run)
     while executive.status is ExecutionStatus.RUNNING:
         report = executive.step()
@@ -211,11 +258,18 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
     engine.ground.GroundingError
         A scene or fleet that cannot ground the mission (no start, no places, no path).
     engine.files.OverwriteError
-        An output that would replace one of ``setup.inputs``.
+        An output that would replace one of ``setup.inputs``, or a folder that is empty text
+        or inside the installed package. Files of an earlier run in the folder that this run
+        does not write are removed, so that the folder holds one run.
     """
     run = _begin(setup)
-    for stage, step in STAGES:
-        run = step(setup, run)
-        if stage is until or not run.feasible:
-            break
+    if run.problem.unreachable:
+        # Infeasible before planning; the model still shows where the targets are.
+        run = _model(setup, run) if until is not Stage.PLAN else run
+    else:
+        for stage, step in STAGES:
+            run = step(setup, run)
+            if stage is until or not run.feasible:
+                break
+    remove_stale(setup.out, OUTPUT_FILES, run.files)
     return run

@@ -241,7 +241,7 @@ class Session:
     def mission(self, text: str, *, world: str | Path | None = None,
                 domain: str | Path | None = None, vehicles: str | Path | None = None,
                 out: str | Path | None = None, until: Stage | None = None,
-                order: TourOrder | None = None, delta: float = 0.5, seed: int = 0,
+                order: TourOrder | None = None, delta: float = 1.0, seed: int = 0,
                 disturbances: tuple[str | Disturbance, ...] = (),
                 on_step: Callable[[StepReport], None] | None = None) -> MissionRun:
         """Run a mission through the stages of ``engine.mission`` up to ``until``.

@@ -1,15 +1,21 @@
 """The built-in worlds: floor plans shipped as package data, built once and cached on disk.
 
-Owns world names, the cache (where it is, when an entry is stale) and opening a world by name or
-a spark-dsg file by path. Building is engine/worlds/builder.py's; reading files is engine/dsg.py's.
+Owns world names, the cache (where it is, when an entry is stale), opening a world by name or a
+spark-dsg file by path, and a scene's words (its labels.yaml, as a grammar.words.Lexicon).
+Building is engine/worlds/builder.py's; reading files is engine/dsg.py's.
 """
 
 from __future__ import annotations
 
+import contextlib
 import difflib
+import functools
 import hashlib
 import os
+import time
 from pathlib import Path
+
+from grammar.words import DEFAULT, Lexicon
 
 from engine import dsg
 from engine.dsg import SceneGraph, SceneGraphError
@@ -83,6 +89,44 @@ def _unknown_world(name: str) -> SceneGraphError:
                            f"{', '.join(world_names())}){hint}")
 
 
+# Seconds after which another build's cache entry is removed.
+_STALE_AFTER = 24 * 3600.0
+
+
+def labels_path(scene: SceneGraph) -> Path | None:
+    """The ``labels.yaml`` of a scene: its built-in world's, or the one beside its file."""
+    if scene.source is None:
+        return None
+    source = Path(scene.source)
+    for name in world_names():
+        if source.parent == cache_dir() and source.name.startswith(f"{name}-"):
+            path = WORLDS / name / "labels.yaml"
+            return path if path.is_file() else None
+    beside = source.with_name("labels.yaml")
+    return beside if beside.is_file() else None
+
+
+def lexicon(scene: SceneGraph) -> Lexicon:
+    """The words for a scene: grammar's defaults, the engine's room words, the scene's labels.
+
+    Raises
+    ------
+    grammar.words.LexiconError
+        For a labels file that cannot be read (naming file:line).
+    """
+    words = _base_lexicon()
+    path = labels_path(scene)
+    if path is not None:
+        words = words.merged(Lexicon.from_yaml(path.read_text(encoding="utf-8"), str(path)))
+    return words
+
+
+@functools.cache
+def _base_lexicon() -> Lexicon:
+    path = WORLDS / "labels.yaml"
+    return DEFAULT.merged(Lexicon.from_yaml(path.read_text(encoding="utf-8"), str(path)))
+
+
 def load_world(name: str) -> SceneGraph:
     """A built-in world, from the cache when its entry is current, else built and cached.
 
@@ -103,9 +147,12 @@ def load_world(name: str) -> SceneGraph:
 
     scene = builder.build(builder.read_floor_plan(floor_plan_path(name)))
     dsg.write_spark(dsg.to_spark(scene), path)
+    # Other builds (other versions of groundplan sharing the cache) keep their entries for a
+    # day after their last build: removing them at once made two installs rebuild in turn.
     for stale in path.parent.glob(f"{name}-*.sparkdsg"):
-        if stale != path:
-            stale.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            if stale != path and time.time() - stale.stat().st_mtime > _STALE_AFTER:
+                stale.unlink()
     return dsg.load_scene_graph(path)
 
 

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+import shapely
 import yaml
 
 from console.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, main
@@ -41,6 +42,9 @@ def test_the_thesis_mission_writes_every_file(office_file, tmp_path):
     assert set(model["vehicles"]["robot1"]) >= {"accel_bounds", "velocity_bounds",
                                                  "bounding_box", "name", "rmpl_vars"}
     assert len(model["interest_regions"]) == 6 and model["obstacles"]
+    for region in model["interest_regions"]:   # each leg ends where the robot can stand
+        assert any(shapely.Polygon(ring).buffer(1e-3).covers(shapely.Point(region["stand"]))
+                   for ring in region["standing"])
     assert model["start"] == {"robot1": [2.5, 15.0]}
     assert (tmp_path / "map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -89,12 +93,24 @@ def test_an_impossible_deadline_exits_1_with_the_conflict_in_metres_and_seconds(
     command = THESIS.replace("(0,3600)", "(0,20)")
     code, out = run("mission", command, "--world", str(office_file), "--out", str(tmp_path))
     assert code == EXIT_INFEASIBLE
-    assert "plan: infeasible" in out and " m, " in out and "s of driving at 2.83 m/s" in out
+    lines = out.splitlines()
+    (headline,) = [line for line in lines if line.startswith("plan: infeasible")]
+    least = float(headline.split("needs at least ")[1].split(" s")[0])
+    assert headline == (f"plan: infeasible: the mission needs at least {least:.2f} s and allows "
+                        f"20 s (short by {least - 20:.2f} s)")
+    assert sum("needs at least" in line for line in lines) == 1   # the need, once
+    assert "at 2.83 m/s takes at least" in out and "start -> " in out   # then the legs
     assert f"{tmp_path / 'main.rmpl'}:" in out
     code, out = run("mission", command, "--world", str(office_file), "--out", str(tmp_path),
                     "--json")
     document = json.loads(out)
     assert code == EXIT_INFEASIBLE and document["status"] == "infeasible" and document["conflict"]
+    assert document["relaxation"]["text"] and document["least_duration_s"] == least
+    # The legs name the lines of main.rmpl that bound each move: the conflict's own items.
+    sources = {item["source"]: item["bound"] for item in document["conflict"]}
+    assert len(document["legs"]) == 6
+    for leg in document["legs"]:
+        assert sources[leg["source"]] == f">= {leg['at_least_s']:g}"
 
 
 def test_a_mission_the_domain_cannot_do_exits_2_with_the_reason(office_file, tmp_path, capsys):
@@ -106,9 +122,10 @@ def test_a_mission_the_domain_cannot_do_exits_2_with_the_reason(office_file, tmp
     assert not any(tmp_path.iterdir())
 
 
-def test_a_negative_delta_is_bad_input(capsys):
-    assert run("mission", THESIS, "--delta", "-1")[0] == EXIT_BAD_INPUT
-    assert "must be a finite number of metres" in capsys.readouterr().err
+@pytest.mark.parametrize("delta", ["-1", "0", "nan", "inf"])
+def test_a_delta_of_zero_or_less_is_bad_input(capsys, delta):
+    assert run("mission", THESIS, f"--delta={delta}")[0] == EXIT_BAD_INPUT
+    assert "must be a finite number of metres, more than 0" in capsys.readouterr().err
 
 
 def test_a_malformed_command_exits_2(capsys):
@@ -124,3 +141,19 @@ def test_an_input_is_never_overwritten(office_file, tmp_path, capsys):
                   "--out", str(tmp_path))
     assert code == EXIT_BAD_INPUT and domain.read_text() == before
     assert "refusing to overwrite an input" in capsys.readouterr().err
+
+
+def test_missions_and_queries_share_one_vocabulary(office_file, tmp_path):
+    code, out = run("query", "trash in the corridor?", "--world", str(office_file))
+    assert code == EXIT_OK and out.startswith("2 trash")
+    code, out = run("mission", '["robot", "move-and-empty", "trash", "corridor", (0,3600)]',
+                    "--world", str(office_file), "--out", str(tmp_path), "--until", "plan")
+    assert code == EXIT_OK and "targets: 2" in out and "plan: ok" in out
+
+
+def test_a_move_mission_drives_to_each_target(office_file, tmp_path):
+    code, out = run("mission", '["robot", "move", "plant", "hallway", (0,3600)]', "--world",
+                    str(office_file), "--out", str(tmp_path), "--until", "plan")
+    assert code == EXIT_OK and "verified: move (robot destination)" in out
+    main = (tmp_path / "main.rmpl").read_text()
+    assert main.count("(move robot1 (location plant-") == 6

@@ -23,9 +23,10 @@ def run(*argv: str) -> tuple[int, str]:
 def test_plan_prints_a_table_of_events_windows_and_activities():
     code, text = run("plan", OFFICE, STATE, MAIN)
     assert code == EXIT_OK
-    # Moves may take 0 s: each later move is ordered strictly after the watering before it.
-    assert text.splitlines()[0] == "main: planned, 6 activities, 3 causal links, 2 threat orderings"
-    assert "e11    6.002     100     ends (water robot-1 plant-3)" in text
+    # A move takes the robot off its place at its start and puts it down at its end, two writes
+    # a strict instant (1 ms) apart; each move starts strictly after the watering before it.
+    assert text.splitlines()[0] == "main: planned, 6 activities, 3 causal links, 7 threat orderings"
+    assert "e11    6.005     100     ends (water robot-1 plant-3)" in text
 
 
 def test_plan_json_is_the_qsp(tmp_path):
@@ -64,14 +65,17 @@ def test_a_deadline_missed_only_once_serialised_leads_with_one_sentence(tmp_path
                          "at least 6.002 s of work in a 5 s window (from 0 s to 5 s after the "
                          "start; short by 1.002 s)"]
     assert lines[2].startswith("why: ")
+    # The resource bound counts the waters and the instants between them; re-planning also pays
+    # the first move's two writes an instant apart (the later moves may start while it is in
+    # transit: the in-transit value alone does not make one robot's moves exclusive).
     assert lines[-1] == f"smallest single relaxation: raise the upper bound of main ({tight}:2) " \
-        "from 5 to 6.002"
+        "from 5 to 6.003"
     code, text = run("plan", OFFICE, STATE, str(tight), "--json")
     data = json.loads(text)
     assert code == EXIT_INFEASIBLE and data["status"] == "infeasible"
     assert data["explanation"] == lines[1]
     assert all({"source", "bound", "text"} <= set(item) for item in data["conflict"])
-    assert data["relaxation"] == {"source": f"{tight}:2", "bound": "<= 5", "old": 5, "new": 6.002,
+    assert data["relaxation"] == {"source": f"{tight}:2", "bound": "<= 5", "old": 5, "new": 6.003,
                                   "text": lines[-1].split(": ", 1)[1]}
     assert data["details"][0] == lines[2][len("why: "):]
 

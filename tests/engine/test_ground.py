@@ -62,18 +62,24 @@ def test_the_generated_rmpl_parses_and_plans(index):
     state_comment, main_comment = generated_comments(problem, ROBOT)
     state = parse(state_comment + emit(Program((problem.initial_state,))), "initial-state.rmpl")
     main = parse(main_comment + emit(Program((problem.main,))), "main.rmpl")
-    assert state.initial_states[0] == problem.initial_state and main.control_programs[0] == problem.main
+    assert state.initial_states[0] == problem.initial_state
+    assert main.control_programs[0] == problem.main
     result = plan(expand(build_domain([DOMAIN_PROGRAM, state, main])))
     assert result.status is PlanStatus.OK
     assert "shortest tour" in main_comment and f"{problem.tour_length:.1f} m" in main_comment
 
 
-def test_each_call_is_bounded_below_by_its_move_at_top_speed_and_its_water(index):
+def test_each_move_is_bounded_below_by_its_free_path_at_top_speed(index):
     problem = ground_mission(verify(mission(), DOMAIN), index, DOMAIN, ROBOT)
-    steps = problem.main.body.body.steps
-    for step, leg, lower in zip(steps, problem.legs, problem.move_lower_bounds):
-        assert step.lower == lower == pytest.approx(leg / ROBOT.top_speed + 2, abs=0.011)
-        assert step.body.program == "move-and-water"
+    calls = problem.main.body.body.steps
+    assert len(calls) == len(problem.targets)
+    for call, target, leg, move in zip(calls, problem.targets, problem.legs,
+                                       problem.move_seconds):
+        bounded, water = call.steps
+        assert bounded.lower == move == pytest.approx(leg / ROBOT.top_speed, abs=0.011)
+        assert move <= leg / ROBOT.top_speed   # rounded down: still a lower bound
+        assert bounded.body.program == "move" and water.program == "water"
+        assert water.arguments[1].name == target.name
     assert (problem.main.body.lower, problem.main.body.upper) == (0, 3600)
 
 
@@ -109,7 +115,9 @@ def test_a_deadline_no_robot_can_meet_fails_in_the_planner_in_seconds(index):
     result = plan(expand(build_domain([DOMAIN_PROGRAM, problem.program])))
     assert result.status is PlanStatus.INFEASIBLE
     assert "main allows at most 20 s" in result.conflict.explanation
-    assert result.conflict.relaxation.text.endswith(f"to {sum(problem.move_lower_bounds):g}")
+    # Each leg's least time, and each later move strictly (1 ms) after the watering before it.
+    need = sum(problem.move_lower_bounds) + 0.001 * (len(problem.targets) - 1)
+    assert result.conflict.relaxation.text.endswith(f"to {need:.3f}")
 
 
 def test_no_target_says_which_rooms_exist_and_where_the_objects_are(index):

@@ -68,17 +68,19 @@ def test_thesis_mission_plans_with_the_right_windows():
     result = thesis()
     assert result.status is PlanStatus.OK
     qsp = result.qsp
-    # move [0, 3600], water [2, 5], slack between steps, main within [5, 100]. A move may take
-    # 0 s, so the next move's write could fall on the last instant of a watering: it is ordered
-    # strictly after it (INSTANT, 1 ms). The three waters need 6.002 s; events slip by 93.998 s.
-    assert windows(qsp) == [(0, 0), (0, 93.998), (0, 93.998), (2, 95.998), (2, 95.999),
-                            (2.001, 95.999), (2.001, 95.999), (4.001, 97.999), (4.001, 98),
-                            (4.002, 98), (4.002, 98), (6.002, 100)]
+    # move [0, 3600], water [2, 5], slack between steps, main within [5, 100]. A move writes the
+    # robot's location twice (in transit at its start, the place at its end), a strict instant
+    # (INSTANT, 1 ms) apart, and the next move starts strictly after the watering before it:
+    # 3 x 1 ms + 3 x 2 s + 2 x 1 ms = 6.005 s; events slip by 93.995 s.
+    assert windows(qsp) == [(0, 0), (0.001, 93.996), (0.001, 93.996), (2.001, 95.996),
+                            (2.002, 95.997), (2.003, 95.998), (2.003, 95.998), (4.003, 97.998),
+                            (4.004, 97.999), (4.005, 98), (4.005, 98), (6.005, 100)]
     assert [(link.producer_label, link.consumer) for link in qsp.causal_links] == [
         ("ep0", 1), ("ep2", 3), ("ep4", 5)]
     threats = [c for c in qsp.constraints if c.kind is ConstraintKind.THREAT]
     assert [(c.source_event, c.target_event, c.lb) for c in threats] == [
-        (3, 5, INSTANT), (7, 9, INSTANT)]
+        (3, 5, INSTANT), (7, 9, INSTANT), (3, 4, INSTANT), (7, 8, INSTANT), (0, 1, INSTANT),
+        (4, 5, INSTANT), (8, 9, INSTANT)]
     assert qsp.dispatchable is not None
 
 
@@ -95,11 +97,12 @@ def test_thesis_mission_with_a_deadline_too_short_explains_itself():
     assert sources["listing-3.5.rmpl:2"] == "<= 5"
     assert sources[f"{OFFICE}:{line_of(OFFICE, ':lower-bound 2 :upper-bound 5')}"] == ">= 2"
     relaxation = conflict.relaxation
-    # 6 s of watering and two moves ordered strictly after the waterings before them.
+    # 6 s of watering, three moves of two writes an instant apart, and two moves ordered
+    # strictly after the waterings before them.
     assert (relaxation.source, relaxation.old, relaxation.new) == (
-        "listing-3.5.rmpl:2", 5, Fraction("6.002"))
-    assert thesis(text.replace(":upper-bound 5", ":upper-bound 6.002")).status is PlanStatus.OK
-    assert thesis(text.replace(":upper-bound 5", ":upper-bound 6.001")).status is \
+        "listing-3.5.rmpl:2", 5, Fraction("6.005"))
+    assert thesis(text.replace(":upper-bound 5", ":upper-bound 6.005")).status is PlanStatus.OK
+    assert thesis(text.replace(":upper-bound 5", ":upper-bound 6.004")).status is \
         PlanStatus.INFEASIBLE
 
 
@@ -109,7 +112,9 @@ def test_minimum_duration_that_cannot_fit_is_relaxed_at_its_source():
     (sequence (delay (simple :lower-bound 100 :upper-bound 200)) (move-and-water robot-1 plant-1))))""")
     assert result.status is PlanStatus.INFEASIBLE
     assert "the delay needs at least 100 s" in result.conflict.explanation
-    assert result.conflict.relaxation.new == 102  # the deadline wins a tie with the delay (42 s each)
+    # 100 s of delay, a move of two writes an instant apart, 2 s of watering; the deadline wins a
+    # tie with the delay (42.001 s each).
+    assert result.conflict.relaxation.new == Fraction("102.001")
 
 
 def test_parallel_sketch_is_serialised_by_threat_orderings():
@@ -216,10 +221,12 @@ def test_initial_state_produces():
     qsp = result.qsp
     assert [(link.producer_label, link.consumer) for link in qsp.causal_links] == [
         ("initial", 0)]
-    # The move away threatens the initial location: it is promoted after the watering, strictly
-    # (events: e0 fork, e1 join, e2/e3 water, e4/e5 move).
-    (threat,) = [c for c in qsp.constraints if c.kind is ConstraintKind.THREAT]
-    assert (threat.source_event, threat.target_event, threat.lb) == (3, 5, INSTANT)
+    # The move away threatens the initial location twice, at its start (in transit) and at its
+    # end: it is promoted after the watering, strictly (events: e0 fork, e1 join, e2/e3 water,
+    # e4/e5 move).
+    threats = [c for c in qsp.constraints if c.kind is ConstraintKind.THREAT]
+    assert [(t.source_event, t.target_event, t.lb) for t in threats] == [
+        (3, 4, INSTANT), (3, 5, INSTANT)]
 
 
 def test_equality_between_two_attributes_both_changed_by_the_plan():
@@ -387,13 +394,16 @@ def test_a_deadline_that_serialised_activities_miss_is_relaxed_by_the_planner():
         "3 waters need (location robot-1) at 3 different values, one at a time: at least "
         "6.002 s of work in a 5 s window (from 0 s to 5 s after the start; short by 1.002 s)")
     relaxation = conflict.relaxation
+    # Re-planning finds 6.003 s: the first move's two writes and the two strict gaps. The later
+    # moves may start while the first is still in transit (the in-transit value alone does not
+    # make one robot's moves exclusive), so they cost no instant of their own.
     assert (relaxation.source, relaxation.bound, relaxation.old, relaxation.new) == (
-        "main.rmpl:2", "<= 5", 5, Fraction("6.002"))
-    assert relaxation.text == "raise the upper bound of main (main.rmpl:2) from 5 to 6.002"
+        "main.rmpl:2", "<= 5", 5, Fraction("6.003"))
+    assert relaxation.text == "raise the upper bound of main (main.rmpl:2) from 5 to 6.003"
     assert result.learned[0] is conflict
     # The smallest: at the relaxed bound the mission plans, a millisecond less it does not.
-    assert plan_text(TIGHT.format(deadline=6.002)).status is PlanStatus.OK
-    assert plan_text(TIGHT.format(deadline=6.001)).status is PlanStatus.INFEASIBLE
+    assert plan_text(TIGHT.format(deadline=6.003)).status is PlanStatus.OK
+    assert plan_text(TIGHT.format(deadline=6.002)).status is PlanStatus.INFEASIBLE
 
 
 def test_relaxation_search_has_a_budget():

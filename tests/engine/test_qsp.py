@@ -59,8 +59,9 @@ def test_infeasible_json_has_conflict_and_relaxation():
     data = json.loads(json.dumps(result.to_json()))
     assert data["status"] == "infeasible"
     assert {"source", "bound", "text"} <= set(data["conflict"][0])
-    # 6 s of watering, and each later move's write strictly after the watering before it.
-    assert data["relaxation"]["new"] == 6.002 and data["relaxation"]["source"] == "main.rmpl:2"
+    # 6 s of watering, each move's two writes an instant apart, and each later move strictly
+    # after the watering before it: 6.005 s.
+    assert data["relaxation"]["new"] == 6.005 and data["relaxation"]["source"] == "main.rmpl:2"
     assert "6 s" in data["explanation"]
 
 
