@@ -14,11 +14,14 @@ from typing import TYPE_CHECKING
 from engine import session
 
 if TYPE_CHECKING:
-    from engine.session import (Answer, Description, MissionRun, NetworkReport, PlanResult,
-                                ProgramSummary)
+    from console.commands import ConsoleState
+    from engine.session import (TPN, Answer, Description, Domain, ExecutiveModel, MissionRun,
+                                NetworkReport, PlanResult, ProgramSummary, VerifiedMission)
 
 __all__ = ["table", "seconds", "summary", "plan_result", "network_report", "description",
-           "answer", "mission_run", "bench_results"]
+           "answer", "mission_run", "bench_results", "command_list", "command_help", "defined",
+           "domain_summary", "fleet", "verified", "explanation", "tpn", "executive_model",
+           "safe_regions", "console_state", "step_report"]
 
 
 def table(rows: Sequence[Sequence[str]], indent: str = "  ") -> str:
@@ -227,3 +230,107 @@ def bench_results(results: Iterable) -> str:
             "-" if r.ratio is None else _ratio(r.ratio),
         ))
     return table(rows, indent="")
+
+
+# ---------------------------------------------------------------- the console's commands
+
+def command_list(commands: Iterable) -> str:
+    """``help``: every command with one line on what it does."""
+    return "commands (help COMMAND says more):\n" + table(
+        [(c.usage, c.summary) for c in commands])
+
+
+def command_help(info) -> str:
+    """``help COMMAND``: its usage, what it does and, when there is more to say, the details."""
+    text = f"{info.usage} — {info.summary}\n"
+    return text + (f"  {info.details}\n" if info.details else "")
+
+
+def defined(forms: Sequence, domain: Domain) -> str:
+    """What typed-in RMPL added to the domain, and the domain's size after it."""
+    kinds = {"ControlProgram": "control program", "ClassDef": "class"}
+    added = [f"{kinds.get(type(f).__name__, type(f).__name__.lower())} {f.name}"
+             + (f" ({' '.join(f.parameters)})" if hasattr(f, "parameters") else "")
+             for f in forms]
+    return (f"defined: {', '.join(added) or 'nothing with a name'}\n"
+            f"the domain now has {_count(len(domain.classes), 'class', 'classes')} and "
+            f"{_count(len(domain.programs), 'control program')}\n")
+
+
+def domain_summary(domain: Domain) -> str:
+    """A loaded domain: its classes and the actions a mission can name."""
+    actions = sorted(name for name, p in domain.programs.items() if not p.is_primitive)
+    return (f"domain: {_count(len(domain.classes), 'class', 'classes')} "
+            f"({', '.join(sorted(domain.classes))})\n"
+            f"actions: {', '.join(actions) or 'none'}\n")
+
+
+def fleet(vehicles: Sequence) -> str:
+    """A vehicles file: each vehicle's size and top speed."""
+    return "vehicles:\n" + table([(v.name, f"radius {v.radius:g} m", f"height {v.height:g} m",
+                                   f"top speed {v.top_speed:.2f} m/s") for v in vehicles])
+
+
+def verified(v: VerifiedMission) -> str:
+    """Algorithm 1's verdict: the program, and which parameter is the agent and the target."""
+    program = v.program
+    text = (f"verified: {program.name} ({' '.join(program.parameters)}) for "
+            f"{v.agent_class} and {v.target_class}\n")
+    return text + "".join(
+        f"  {t.parameter}: {', '.join(t.classes)} ({t.detail or t.rule.value})\n"
+        for t in v.typing)
+
+
+def explanation(conflict) -> str:
+    """``explain``: the last conflict in words, the constraints behind it, the relaxation."""
+    return _conflict(conflict, "why the plan fails: ")
+
+
+def tpn(network: TPN) -> str:
+    """A temporal plan network's size and its episodes in order."""
+    text = (f"{network.program}: {len(network.events)} events, {len(network.episodes)} "
+            f"episodes, {len(network.constraints)} constraints, {len(network.choices)} "
+            f"choices\n")
+    rows = [("episode", "from", "to", "duration (s)")]
+    for episode in network.episodes:
+        rows.append((f"({episode.activity} {_arguments(episode.args)})", f"e{episode.start}",
+                     f"e{episode.end}", f"[{seconds(episode.lb)}, {seconds(episode.ub)}]"))
+    return text + table(rows)
+
+
+def executive_model(model: ExecutiveModel) -> str:
+    """``show model``: the vehicles, obstacles, interest regions and bounds of the model."""
+    x0, y0, x1, y1 = model.bounds
+    text = (f"model: {len(model.obstacles)} obstacles from the {model.obstacle_source}, "
+            f"{len(model.interest_regions)} interest regions (delta {model.delta:g} m)\n"
+            f"start: ({model.start[0]:.2f}, {model.start[1]:.2f}); map "
+            f"[{x0:.1f}, {x1:.1f}] x [{y0:.1f}, {y1:.1f}] m\n")
+    text += table([("interest region", "object", "standing area")]
+                  + [(r.name, session.symbol(r.object_id), f"{r.standing_area:.2f} m2")
+                     for r in model.interest_regions])
+    return text + "".join(f"warning: {w}\n" for w in model.warnings)
+
+
+def safe_regions(regions: Sequence) -> str:
+    """``show regions``: each convex safe region's size."""
+    rows = [("region", "vertices", "area")]
+    for i, region in enumerate(regions):
+        polygon = getattr(region, "polygon", region)
+        rows.append((f"S{i}", str(len(polygon.exterior.coords) - 1), f"{polygon.area:.2f} m2"))
+    return f"{_count(len(regions), 'safe region')}\n" + table(rows)
+
+
+def console_state(state: ConsoleState) -> str:
+    """``show state``: the world, domain, vehicles, mission, plan and execution in use."""
+    return table([("world", state.world), ("domain", ", ".join(state.domain)),
+                  ("vehicles", state.vehicles), ("mission", state.mission or "none yet"),
+                  ("plan", state.plan or "none yet"), ("run folder", state.out or "-"),
+                  ("execution", state.execution or "not started")], indent="")
+
+
+def step_report(report) -> str:
+    """An execution step: the executive's report as its own lines."""
+    lines = getattr(report, "lines", None)
+    if callable(lines):
+        return "".join(f"{line}\n" for line in lines())
+    return str(report).rstrip("\n") + "\n"

@@ -17,19 +17,24 @@ from typing import TYPE_CHECKING
 from grammar import ast
 from grammar.command import parse_mission
 from grammar.emit import emit
+from grammar.errors import GroundplanError
 from grammar.parse import parse, parse_file
 
 if TYPE_CHECKING:
     from engine.domain import Domain
     from engine.dsg import symbol
+    from engine.executive_model import ExecutiveModel
     from engine.ground import TourOrder
     from engine.qsp import PlanResult, PlanStatus
     from engine.mission import MissionRun, Stage
     from engine.networks import NetworkReport
     from engine.query import Answer, Description, SceneIndex
+    from engine.tpn import TPN
+    from engine.vehicles import Vehicle
+    from engine.verify import VerifiedMission
 
 __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
-           "MissionRun", "symbol"]
+           "MissionRun", "symbol", "SessionStateError"]
 
 # The engine's modules are imported on first use, here and only here (``_engine``): the scene,
 # geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
@@ -261,3 +266,91 @@ class Session:
             order=order or mission.TourOrder.SHORTEST, delta=delta)
         self.last_run = mission.run_mission(setup, until or mission.Stage.MODEL)
         return self.last_run
+
+    # ------------------------------------------------------------ for the console's commands
+
+    def domain(self) -> Domain:
+        """The domain missions use now: the session's files and definitions, else the world's."""
+        return _engine("domain").build_domain(list(self._domain_programs()))
+
+    def verify(self, text: str) -> VerifiedMission:
+        """Algorithm 1 alone: check a mission command against the session's domain.
+
+        Raises
+        ------
+        grammar.command.CommandError
+            A malformed command, or one the domain cannot carry out.
+        """
+        return _engine("verify").verify(parse_mission(text), self.domain())
+
+    @staticmethod
+    def read_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
+        """Read a vehicles file (``engine.vehicles``), to check it before missions use it.
+
+        Raises
+        ------
+        engine.vehicles.VehiclesError
+            For a file that is not a usable vehicles file.
+        """
+        return _engine("vehicles").load_vehicles(path)
+
+    def mission_tpn(self) -> TPN:
+        """The temporal plan network of the last mission's ``main`` (``engine.tpn.TPN``).
+
+        Raises
+        ------
+        SessionStateError
+            When no mission has run yet.
+        """
+        run = self._last_run()
+        generated = self.parse_rmpl([run.files["initial-state.rmpl"], run.files["main.rmpl"]])
+        domain = _engine("domain").build_domain([*self._domain_programs(), *generated])
+        return _engine("tpn").expand(domain, "main")
+
+    def generated_rmpl(self) -> str:
+        """The initial state and ``main`` the last mission wrote, as the planner read them.
+
+        Raises
+        ------
+        SessionStateError
+            When no mission has run yet.
+        """
+        run = self._last_run()
+        return "".join(Path(run.files[name]).read_text(encoding="utf-8")
+                       for name in ("initial-state.rmpl", "main.rmpl"))
+
+    def export(self, folder: str | Path) -> tuple[Path, ...]:
+        """Copy the files of the last mission into ``folder`` (atomic writes).
+
+        Raises
+        ------
+        SessionStateError
+            When no mission has run yet.
+        engine.files.OverwriteError
+            When a copy would replace one of the mission's inputs or its own source.
+        """
+        run = self._last_run()
+        files = _engine("files")
+        folder = Path(folder)
+        targets = {name: folder / Path(path).name for name, path in run.files.items()}
+        files.refuse_inputs(targets.values(), [*run.files.values(), *self._input_files()])
+        return tuple(files.write_atomic(targets[name], Path(path).read_bytes())
+                     for name, path in run.files.items())
+
+    def reset(self) -> None:
+        """Forget the last mission and the RMPL typed in; loaded scenes stay (they are caches)."""
+        self.last_run = None
+        self.domain_programs = ()
+
+    def _last_run(self) -> MissionRun:
+        if self.last_run is None:
+            raise SessionStateError("no mission yet: give one first, such as "
+                                    '["robot", "move-and-water", "plant", "hallway", (0,3600)]')
+        return self.last_run
+
+    def _input_files(self) -> list[Path]:
+        return [Path(p.file) for p in self.domain_programs if Path(p.file).is_file()]
+
+
+class SessionStateError(GroundplanError, RuntimeError):
+    """A command that needs something the session does not have yet (a mission, a plan)."""

@@ -1,0 +1,235 @@
+"""The executive model drawn in braille cells, for the REPL's ``map`` and the TUI's map pane.
+
+Owns the picture: which dot of which 2 x 4 braille cell each obstacle, region, path, target and the
+vehicle lights, and which layer each cell shows (the TUI colours by layer). It reads the model's
+geometry as coordinates and computes nothing about the world; north is up, dots are square.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Layer", "MapScene", "MapPicture", "scene_of", "draw", "legend"]
+
+# Braille dot bits by (row, column) inside a cell (Unicode's numbering of the eight dots).
+_DOT_BITS = np.array([[0x01, 0x08], [0x02, 0x10], [0x04, 0x20], [0x40, 0x80]], dtype=np.uint8)
+_BRAILLE = 0x2800
+
+
+class Layer(enum.IntEnum):
+    """What a cell shows; a cell touched by several shows the highest."""
+
+    EMPTY = 0
+    OBSTACLE = 1
+    SAFE_REGION = 2
+    INTEREST = 3
+    PLANNED = 4
+    EXECUTED = 5
+    TARGET = 6
+    HIGHLIGHT = 7
+    VEHICLE = 8
+
+
+_MARKERS = {Layer.TARGET: "◆", Layer.HIGHLIGHT: "◎", Layer.VEHICLE: "●"}
+
+
+@dataclass(frozen=True)
+class MapScene:
+    """The geometry to draw, in metres: polygons as (N, 2) rings, paths as (N, 2) arrays."""
+
+    bounds: tuple[float, float, float, float]
+    obstacles: tuple[np.ndarray, ...] = ()
+    safe_regions: tuple[np.ndarray, ...] = ()
+    interest_regions: tuple[np.ndarray, ...] = ()
+    targets: tuple[tuple[float, float], ...] = ()
+    planned: np.ndarray | None = None
+    executed: np.ndarray | None = None
+    vehicle: tuple[float, float] | None = None
+    highlight: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class MapPicture:
+    """A drawn map: one string per row of cells and the Layer of every cell."""
+
+    rows: tuple[str, ...]
+    layers: np.ndarray            # (height, width) of Layer values
+    bounds: tuple[float, float, float, float]
+    metres_per_cell: float
+
+    def text(self) -> str:
+        return "".join(row.rstrip() + "\n" for row in self.rows)
+
+
+def _ring(polygon) -> np.ndarray:
+    return np.asarray(polygon.exterior.coords, dtype=float)[:, :2]
+
+
+def _path(value) -> np.ndarray | None:
+    if value is None:
+        return None
+    points = np.asarray(getattr(value, "positions", value), dtype=float)
+    return points[:, :2] if points.ndim == 2 and len(points) else None
+
+
+def scene_of(model, execution=None, highlight: tuple[float, float] | None = None) -> MapScene:
+    """The map of an executive model, with the trajectory and the vehicle when there are.
+
+    ``model`` is an ExecutiveModel; its ``safe_regions`` and ``trajectory`` are drawn when the
+    build has them. ``execution`` is the executive's last report: its ``executed`` path and
+    ``position`` place the vehicle, else the vehicle is at the model's start.
+    """
+    regions = getattr(model, "safe_regions", None) or ()
+    vehicle = getattr(execution, "position", None) if execution is not None else None
+    return MapScene(
+        bounds=tuple(float(v) for v in model.bounds),
+        obstacles=tuple(_ring(p) for p in model.obstacles),
+        safe_regions=tuple(_ring(getattr(r, "polygon", r)) for r in regions),
+        interest_regions=tuple(_ring(r.polygon) for r in model.interest_regions),
+        targets=tuple(tuple(np.asarray(r.polygon.centroid.coords[0], dtype=float)[:2])
+                      for r in model.interest_regions),
+        planned=_path(getattr(model, "trajectory", None)),
+        executed=_path(getattr(execution, "executed", None)),
+        vehicle=tuple(vehicle[:2]) if vehicle is not None else tuple(model.start),
+        highlight=highlight)
+
+
+class _Canvas:
+    """A dot grid over a window of the plane: rows are dots from the top, columns from the left."""
+
+    def __init__(self, bounds, width: int, height: int) -> None:
+        x0, y0, x1, y1 = bounds
+        self.width, self.height = width, height
+        self.dots_x, self.dots_y = 2 * width, 4 * height
+        self.step = max((x1 - x0) / self.dots_x, (y1 - y0) / self.dots_y, 1e-9)
+        # centre the window's content when the map's aspect differs from the pane's
+        self.x0 = (x0 + x1) / 2 - self.step * self.dots_x / 2
+        self.y1 = (y0 + y1) / 2 + self.step * self.dots_y / 2
+
+    def to_dots(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cols = np.floor((points[:, 0] - self.x0) / self.step).astype(int)
+        rows = np.floor((self.y1 - points[:, 1]) / self.step).astype(int)
+        return rows, cols
+
+    def empty(self) -> np.ndarray:
+        return np.zeros((self.dots_y, self.dots_x), dtype=bool)
+
+    def fill(self, mask: np.ndarray, ring: np.ndarray) -> None:
+        """Light the dots whose centres are inside a polygon (even-odd rule, vectorised)."""
+        rows, cols = self.to_dots(ring)
+        r0, r1 = max(rows.min(), 0), min(rows.max() + 1, self.dots_y)
+        c0, c1 = max(cols.min(), 0), min(cols.max() + 1, self.dots_x)
+        if r0 >= r1 or c0 >= c1:
+            return
+        xs = self.x0 + (np.arange(c0, c1) + 0.5) * self.step
+        ys = self.y1 - (np.arange(r0, r1) + 0.5) * self.step
+        px, py = np.meshgrid(xs, ys)
+        inside = np.zeros(px.shape, dtype=bool)
+        ax, ay = ring[:-1, 0], ring[:-1, 1]
+        bx, by = ring[1:, 0], ring[1:, 1]
+        for xa, ya, xb, yb in zip(ax, ay, bx, by):
+            if ya == yb:
+                continue
+            crosses = (ya > py) != (yb > py)
+            x_cross = xa + (py - ya) * (xb - xa) / (yb - ya)
+            inside ^= crosses & (px < x_cross)
+        mask[r0:r1, c0:c1] |= inside
+        self.line(mask, ring)   # a sliver thinner than a dot still shows
+
+    def line(self, mask: np.ndarray, points: np.ndarray) -> None:
+        """Light the dots along a polyline, sampled at half a dot."""
+        if len(points) < 2:
+            self.point(mask, points)
+            return
+        segments = np.diff(points, axis=0)
+        lengths = np.hypot(segments[:, 0], segments[:, 1])
+        samples = [points[:1]]
+        for start, segment, length in zip(points[:-1], segments, lengths):
+            n = max(int(np.ceil(2 * length / self.step)), 1)
+            samples.append(start + segment * (np.arange(1, n + 1) / n)[:, None])
+        self.point(mask, np.concatenate(samples))
+
+    def point(self, mask: np.ndarray, points: np.ndarray) -> None:
+        rows, cols = self.to_dots(np.asarray(points, dtype=float).reshape(-1, 2))
+        keep = (rows >= 0) & (rows < self.dots_y) & (cols >= 0) & (cols < self.dots_x)
+        mask[rows[keep], cols[keep]] = True
+
+    def cells(self, mask: np.ndarray) -> np.ndarray:
+        """Each cell's braille bits from its 4 x 2 dots."""
+        blocks = mask.reshape(self.height, 4, self.width, 2).transpose(0, 2, 1, 3)
+        return (blocks * _DOT_BITS).sum(axis=(2, 3)).astype(np.uint16)
+
+
+def _view(bounds, zoom: float, centre) -> tuple[float, float, float, float]:
+    x0, y0, x1, y1 = bounds
+    cx, cy = centre if centre is not None else ((x0 + x1) / 2, (y0 + y1) / 2)
+    half_w, half_h = (x1 - x0) / (2 * zoom), (y1 - y0) / (2 * zoom)
+    return cx - half_w, cy - half_h, cx + half_w, cy + half_h
+
+
+def draw(scene: MapScene, width: int, height: int, *, zoom: float = 1.0,
+         centre: tuple[float, float] | None = None) -> MapPicture:
+    """Draw a scene in ``width`` x ``height`` cells.
+
+    ``zoom`` > 1 shows less of the map, around ``centre`` (default the map's middle).
+
+    Examples
+    --------
+    >>> square = np.array([[0, 0], [2, 0], [2, 2], [0, 2], [0, 0]], dtype=float)
+    >>> picture = draw(MapScene((0, 0, 2, 2), obstacles=(square,)), 4, 2)
+    >>> print(picture.text(), end="")
+    ⣿⣿⣿⣿
+    ⣿⣿⣿⣿
+    """
+    width, height = max(int(width), 1), max(int(height), 1)
+    canvas = _Canvas(_view(scene.bounds, max(zoom, 1e-3), centre), width, height)
+    bits = np.zeros((height, width), dtype=np.uint16)
+    layers = np.zeros((height, width), dtype=np.uint8)
+
+    def paint(layer: Layer, mask: np.ndarray) -> None:
+        cell_bits = canvas.cells(mask)
+        bits[:] |= cell_bits
+        layers[cell_bits > 0] = np.maximum(layers[cell_bits > 0], layer)
+
+    for layer, rings, filled in ((Layer.OBSTACLE, scene.obstacles, True),
+                                 (Layer.SAFE_REGION, scene.safe_regions, False),
+                                 (Layer.INTEREST, scene.interest_regions, False)):
+        if rings:
+            mask = canvas.empty()
+            for ring in rings:
+                (canvas.fill if filled else canvas.line)(mask, ring)
+            paint(layer, mask)
+    for layer, path in ((Layer.PLANNED, scene.planned), (Layer.EXECUTED, scene.executed)):
+        if path is not None and len(path):
+            mask = canvas.empty()
+            canvas.line(mask, path)
+            paint(layer, mask)
+    chars = np.where(bits > 0, bits + _BRAILLE, ord(" ")).astype(np.uint32)
+    markers = [(Layer.TARGET, p) for p in scene.targets]
+    markers += [(layer, p) for layer, p in ((Layer.HIGHLIGHT, scene.highlight),
+                                            (Layer.VEHICLE, scene.vehicle)) if p is not None]
+    for layer, point in markers:
+        rows, cols = canvas.to_dots(np.asarray(point, dtype=float).reshape(1, 2))
+        row, col = int(rows[0]) // 4, int(cols[0]) // 2
+        if 0 <= row < height and 0 <= col < width:
+            chars[row, col] = ord(_MARKERS[layer])
+            layers[row, col] = layer
+    rows = tuple("".join(map(chr, row)) for row in chars)
+    x0 = canvas.x0
+    y1 = canvas.y1
+    view = (x0, y1 - canvas.step * canvas.dots_y, x0 + canvas.step * canvas.dots_x, y1)
+    return MapPicture(rows, layers, view, canvas.step * 2)
+
+
+def legend(picture: MapPicture) -> str:
+    """One line naming what the picture shows and its scale."""
+    shown = {Layer(v) for v in np.unique(picture.layers)} - {Layer.EMPTY}
+    names = [(Layer.OBSTACLE, "⣿ obstacles"), (Layer.SAFE_REGION, "⠉ safe regions"),
+             (Layer.INTEREST, "⠒ interest regions"), (Layer.PLANNED, "⠤ planned path"),
+             (Layer.EXECUTED, "⠶ executed path"), (Layer.TARGET, "◆ targets"),
+             (Layer.HIGHLIGHT, "◎ selected"), (Layer.VEHICLE, "● vehicle")]
+    parts = [text for layer, text in names if layer in shown]
+    return f"{', '.join(parts)}; one cell is {picture.metres_per_cell:.2g} m wide\n"
