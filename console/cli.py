@@ -43,8 +43,8 @@ class _Parser(argparse.ArgumentParser):
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="groundplan",
                      description="Semantically grounded planning and execution.")
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
-                                     parser_class=_Parser)
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    _add_console_commands(commands)
 
     parse = commands.add_parser("parse", help="parse RMPL files and summarise them")
     parse.add_argument("files", nargs="+", metavar="FILE")
@@ -105,6 +105,45 @@ def _build_parser() -> argparse.ArgumentParser:
     mission.add_argument("--json", action="store_true", help="print one JSON document")
     mission.set_defaults(handler=_mission)
     return parser
+
+
+# ---------------------------------------------------------------- the interactive faces
+# No command opens the TUI; `repl` and `replay` are the console's other faces (console/repl.py,
+# console/replay.py). Their modules are imported only when used: `groundplan parse` stays light.
+
+def _add_console_commands(commands) -> None:
+    repl = commands.add_parser("repl", help="the interactive console in the terminal (REPL)")
+    _world_option(repl)
+    repl.set_defaults(handler=_repl)
+    tui = commands.add_parser("tui", help="the full-screen console (what no command opens)")
+    _world_option(tui)
+    tui.set_defaults(handler=_tui)
+    replay = commands.add_parser("replay", help="run a .session transcript; --check compares")
+    replay.add_argument("file", metavar="FILE")
+    mode = replay.add_mutually_exclusive_group()
+    mode.add_argument("--check", action="store_true",
+                      help="exit 1 with a unified diff at the first output that differs")
+    mode.add_argument("--update", action="store_true",
+                      help="rewrite the file's expected output with what the commands print")
+    replay.set_defaults(handler=_replay)
+
+
+def _repl(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+    from console import repl
+
+    return repl.main(world=args.world)
+
+
+def _tui(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+    from console import tui
+
+    return tui.main(world=args.world)
+
+
+def _replay(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+    from console import replay
+
+    return replay.run_file(args.file, out, check=args.check, update=args.update)
 
 
 def _metres(text: str) -> float:
@@ -235,6 +274,8 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
         args = _build_parser().parse_args(argv)
     except SystemExit as exit_:
         return int(exit_.code or 0)
+    if args.command is None:   # `groundplan` alone opens the TUI on the built-in office
+        args = _build_parser().parse_args(["tui"])
     try:
         return args.handler(args, Session(), out)
     except GroundplanError as error:

@@ -255,7 +255,9 @@ class Console:
         try:
             return self._dispatch(command)
         except GroundplanError as error:
-            return Outcome(command, OutcomeKind.ERROR, _line(str(error)))
+            text = str(error)
+            said = "error" in text.split("\n", 1)[0]
+            return Outcome(command, OutcomeKind.ERROR, _line(text if said else f"error: {text}"))
         except OSError as error:
             where = f": {error.filename}" if error.filename else ""
             return Outcome(command, OutcomeKind.ERROR,
@@ -417,7 +419,7 @@ class Console:
         programs = self.session.domain_programs
         return ConsoleState(
             world=str(self.session.world),
-            domain=tuple(str(p.file) for p in programs) or ("the world's own",),
+            domain=tuple(os.path.basename(str(p.file)) for p in programs) or ("the world's own",),
             vehicles=str(self.state.vehicles) if self.state.vehicles else "the world's own",
             mission=run.command.source if run else None,
             plan=(None if self.state.last_plan is None

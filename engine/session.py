@@ -342,6 +342,11 @@ class Session:
         self.last_run = None
         self.domain_programs = ()
 
+    @staticmethod
+    def write_text(path: str | Path, text: str) -> Path:
+        """Write a text file atomically (``engine.files``), such as a rewritten transcript."""
+        return _engine("files").write_atomic(Path(path), text.encode("utf-8"))
+
     def _last_run(self) -> MissionRun:
         if self.last_run is None:
             raise SessionStateError("no mission yet: give one first, such as "
@@ -354,3 +359,4 @@ class Session:
 
 class SessionStateError(GroundplanError, RuntimeError):
     """A command that needs something the session does not have yet (a mission, a plan)."""
+
