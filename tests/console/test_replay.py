@@ -1,0 +1,117 @@
+"""Session transcripts: the format, the normalisation rules, --check and --update, and every
+session in sessions/ replayed against the real office (built once into the user cache).
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import pytest
+
+from console import cli, replay
+from console.replay import normalise, parse_transcript, read_transcript
+
+SESSIONS = Path(__file__).resolve().parents[2] / "sessions"
+
+
+@pytest.mark.parametrize("path", sorted(SESSIONS.glob("*.session")), ids=lambda p: p.stem)
+def test_every_session_replays_as_written(path):
+    transcript = read_transcript(path)
+    missing = transcript.missing()
+    if missing:
+        pytest.skip(f"{path.name} needs {', '.join(missing)} (the corpus of real files)")
+    run = replay.replay(transcript, stop_at_mismatch=True)
+    assert run.mismatch is None, run.diff()
+    assert len(run.results) == len(transcript.steps)
+
+
+def test_the_sessions_cover_what_the_issue_asks():
+    texts = {p.stem: p.read_text() for p in SESSIONS.glob("*.session")}
+    assert any('"plant", "hallway", (0,3600)]' in t for t in texts.values())
+    assert any('"trashcan"' in t and "cannot be watered" in t for t in texts.values())
+    assert any("> explain" in t and "smallest single relaxation" in t for t in texts.values())
+    assert any("> (define-control-program" in t and "> mission" in t for t in texts.values())
+    assert any("# requires: GROUNDPLAN_CORPUS" in t for t in texts.values())
+
+
+def test_format_prompts_continuations_comments_and_preamble():
+    text = ("A preamble line.\n# requires: GROUNDPLAN_CORPUS\n\n> help quit\nout 1\n\n"
+            "# between\n> (defclass a ()\n...   ())\nout 2\n> quit\n")
+    t = parse_transcript(text)
+    assert t.requires == ("GROUNDPLAN_CORPUS",)
+    assert [s.command for s in t.steps] == ["help quit", "(defclass a ()\n  ())", "quit"]
+    assert [s.expected for s in t.steps] == ["out 1\n", "out 2\n", ""]
+    assert [s.line for s in t.steps] == [4, 8, 11]
+    assert "A preamble line." in t.preamble
+
+
+@pytest.mark.parametrize("raw, clean", [
+    ("\x1b[31merror\x1b[0m  \n\n\n", "error\n"),
+    ("wrote /tmp/R/x: a\n", "wrote <runs>/x: a\n"),
+    ("took 12.5 ms, then 3 ms\n", "took <ms>, then <ms>\n"),
+    ("solved in 1.25 s\n", "solved in <s>\n"),
+    ("traceback written to /tmp/groundplan-crash-1-abc.txt)\n",
+     "traceback written to <crash-file>)\n"),
+])
+def test_normalisation_rules(raw, clean):
+    assert normalise(raw, {"/tmp/R": "<runs>"}) == clean
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "t.session"
+    path.write_text(text)
+    return path
+
+
+def test_check_passes_a_matching_transcript_and_prints_as_it_runs(tmp_path):
+    path = _write(tmp_path, "> help quit\nquit — leave the console (Ctrl-D too)\n")
+    out = io.StringIO()
+    assert cli.main(["replay", str(path), "--check"], out=out) == 0
+    assert out.getvalue() == "> help quit\nquit — leave the console (Ctrl-D too)\n"
+
+
+def test_check_fails_with_a_unified_diff_at_the_first_mismatch(tmp_path):
+    path = _write(tmp_path, "> help quit\nsomething else\n> help step\nnever compared\n")
+    out = io.StringIO()
+    assert cli.main(["replay", str(path), "--check"], out=out) == 1
+    text = out.getvalue()
+    assert f"{path}:1: > help quit" in text
+    assert "-something else\n" in text and "+quit — leave the console (Ctrl-D too)\n" in text
+    assert "> help step" not in text   # it stopped at the first mismatch
+
+
+def test_a_regex_line_matches_output_that_varies(tmp_path):
+    path = _write(tmp_path, "> help quit\n/quit — .* \\(Ctrl-D too\\)/\n")
+    assert cli.main(["replay", str(path), "--check"], out=io.StringIO()) == 0
+
+
+def test_update_rewrites_the_expected_output_and_keeps_comments(tmp_path):
+    path = _write(tmp_path, "Preamble.\n> help quit\nstale\n# keep me\n> help step\nstale\n")
+    assert cli.main(["replay", str(path), "--update"], out=io.StringIO()) == 0
+    text = path.read_text()
+    assert text == ("Preamble.\n> help quit\nquit — leave the console (Ctrl-D too)\n"
+                    "# keep me\n> help step\n"
+                    "step [N] — dispatch the next N events of the execution (default 1)\n")
+    assert cli.main(["replay", str(path), "--check"], out=io.StringIO()) == 0
+
+
+def test_a_transcript_that_needs_an_unset_variable_is_skipped_with_its_reason(tmp_path,
+                                                                              monkeypatch):
+    monkeypatch.delenv("GROUNDPLAN_NOWHERE", raising=False)
+    path = _write(tmp_path, "# requires: GROUNDPLAN_NOWHERE\n> help\nx\n")
+    out = io.StringIO()
+    assert cli.main(["replay", str(path), "--check"], out=out) == 0
+    assert "skipped: GROUNDPLAN_NOWHERE is unset" in out.getvalue()
+
+
+def test_relative_paths_are_read_from_the_transcript_folder(tmp_path):
+    (tmp_path / "script.txt").write_text("help quit\n")
+    path = _write(tmp_path, "> source script.txt\n> help quit\n"
+                            "quit — leave the console (Ctrl-D too)\n")
+    run = replay.replay(read_transcript(path))
+    assert run.results[0].actual == "> help quit\nquit — leave the console (Ctrl-D too)\n"
+
+
+def test_a_missing_file_is_bad_input(tmp_path, capsys):
+    assert cli.main(["replay", str(tmp_path / "none.session")]) == cli.EXIT_BAD_INPUT
