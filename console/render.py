@@ -248,7 +248,8 @@ def command_help(info) -> str:
 
 def defined(forms: Sequence, domain: Domain) -> str:
     """What typed-in RMPL added to the domain, and the domain's size after it."""
-    kinds = {"ControlProgram": "control program", "ClassDef": "class"}
+    kinds = {"ControlProgram": "control program", "DefClass": "class",
+             "InitialState": "initial state", "DefPackage": "package"}
     added = [f"{kinds.get(type(f).__name__, type(f).__name__.lower())} {f.name}"
              + (f" ({' '.join(f.parameters)})" if hasattr(f, "parameters") else "")
              for f in forms]

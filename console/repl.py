@@ -1,0 +1,239 @@
+"""The REPL (prompt_toolkit): one command per prompt, run by console.commands, its text printed.
+
+Owns the terminal side only: completion from the command words, the domain and the scene; the
+highlighting of commands, RMPL and node ids; input that continues while RMPL parentheses are open;
+the history file in the user's state folder; Ctrl-C to cancel a line (or a running command), Ctrl-D
+to leave. Piped input is read line by line the same way. No reasoning happens here.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+from collections.abc import Iterable
+from pathlib import Path
+from typing import TextIO
+
+from prompt_toolkit import PromptSession
+from prompt_toolkit.completion import CompleteEvent, Completer, Completion, PathCompleter
+from prompt_toolkit.document import Document
+from prompt_toolkit.filters import Condition
+from prompt_toolkit.formatted_text import FormattedText
+from prompt_toolkit.history import FileHistory, History
+from prompt_toolkit.key_binding import KeyBindings
+from prompt_toolkit.lexers import Lexer
+from prompt_toolkit.shortcuts import print_formatted_text
+from prompt_toolkit.styles import Style
+
+from console.commands import (LOAD_KINDS, SHOW_TOPICS, Console, OutcomeKind, Vocabulary,
+                              open_parentheses, split_commands)
+
+__all__ = ["history_path", "ConsoleCompleter", "ConsoleLexer", "make_prompt", "loop",
+           "run_piped", "main"]
+
+STYLE = Style.from_dict({
+    "command": "bold ansiblue", "keyword": "ansimagenta", "string": "ansigreen",
+    "number": "ansicyan", "node": "ansiyellow", "comment": "ansibrightblack",
+    "paren": "ansibrightblack", "error": "ansired", "infeasible": "ansiyellow",
+    "prompt": "bold",
+})
+
+_RMPL_WORDS = ("define-control-program", "defclass", "define-initial-state", "sequence",
+               "parallel", "choose", "with-temporal-constraint", "declare", "primitive",
+               "duration", "simple", "requires", "effect", "over", "at", "make-instance",
+               "in-package", "defpackage", "if", "unless", "when", "loop", "mission", "within",
+               "any")
+_TOKENS = re.compile(r"""
+    (?P<comment>;[^\n]*|\#[^\n]*)
+  | (?P<string>"[^"\n]*"?|'[^'\n]*'?)
+  | (?P<node>\b[A-Za-z]\(\d+\))
+  | (?P<number>(?<![\w-])[+-]?\d+(\.\d+)?\b)
+  | (?P<paren>[()\[\]])
+  | (?P<word>:?[A-Za-z][\w-]*)
+""", re.VERBOSE)
+
+
+def history_path() -> Path:
+    """``$XDG_STATE_HOME/groundplan/history``, else ``~/.local/state/groundplan/history``."""
+    base = os.environ.get("XDG_STATE_HOME") or Path.home() / ".local" / "state"
+    return Path(base) / "groundplan" / "history"
+
+
+class ConsoleLexer(Lexer):
+    """Colours command words, RMPL keywords, strings, numbers, node ids and comments."""
+
+    def __init__(self, commands: Iterable[str]) -> None:
+        self.commands = frozenset(commands)
+
+    def lex_document(self, document: Document):
+        lines = document.lines
+
+        def line(number: int):
+            text = lines[number]
+            fragments, at = [], 0
+            for match in _TOKENS.finditer(text):
+                if match.start() > at:
+                    fragments.append(("", text[at:match.start()]))
+                kind = match.lastgroup
+                word = match.group(0)
+                if kind == "word":
+                    first = number == 0 and not text[:match.start()].strip()
+                    kind = ("command" if first and word in self.commands
+                            else "keyword" if word.lstrip(":") in _RMPL_WORDS or
+                            word.startswith(":") else "")
+                fragments.append((f"class:{kind}" if kind else "", word))
+                at = match.end()
+            fragments.append(("", text[at:]))
+            return fragments
+
+        return line
+
+
+class ConsoleCompleter(Completer):
+    """Completes what fits where the cursor is: a command word, a topic, a path, a name.
+
+    The domain's classes and actions and the scene's room types, rooms, objects and ids come
+    from the console's vocabulary, read again after every command (``refresh``).
+    """
+
+    def __init__(self, console: Console) -> None:
+        self.console = console
+        self.paths = PathCompleter(expanduser=True)
+        self._vocabulary: Vocabulary | None = None
+
+    def refresh(self) -> None:
+        self._vocabulary = None
+
+    @property
+    def vocabulary(self) -> Vocabulary:
+        if self._vocabulary is None:
+            self._vocabulary = self.console.vocabulary()
+        return self._vocabulary
+
+    def _candidates(self, words: list[str]) -> Iterable[str]:
+        v = self.vocabulary
+        if not words:
+            return (*v.commands, "where", "which", "how", "what", "does", "is", "are",
+                    *v.classes)
+        first = words[0].lstrip("[").strip('",')
+        if first == "show" and len(words) == 1:
+            return SHOW_TOPICS
+        if first == "help" and len(words) == 1:
+            return v.commands
+        if first == "load" and len(words) == 1:
+            return LOAD_KINDS
+        if first in ("mission", "verify", "plan") or words[0].startswith("["):
+            return (*v.actions, *v.classes, *v.room_types, "any", "within")
+        return (*v.classes, *v.room_types, *v.rooms, *v.objects, *v.ids, "in", "within")
+
+    def get_completions(self, document: Document, complete_event: CompleteEvent):
+        text = document.text_before_cursor
+        if "\n" in text or text.lstrip().startswith("("):
+            return
+        words = text.split()
+        partial = "" if text.endswith(" ") or not words else words.pop()
+        first = words[0] if words else ""
+        if first in ("load", "source", "export") and (first != "load" or len(words) >= 2):
+            yield from self.paths.get_completions(Document(partial), complete_event)
+            return
+        quote = partial[:1] if partial[:1] in "\"'[" else ""
+        stem = partial.lstrip("[\"'").lower()
+        seen = set()
+        for word in self._candidates(words):
+            if word.lower().startswith(stem) and word not in seen:
+                seen.add(word)
+                yield Completion(word, start_position=-len(partial) + len(quote),
+                                 display=word)
+
+
+def _bindings() -> KeyBindings:
+    keys = KeyBindings()
+
+    @Condition
+    def inside_rmpl() -> bool:
+        from prompt_toolkit.application import get_app
+
+        text = get_app().current_buffer.text
+        return text.lstrip().startswith("(") and open_parentheses(text) > 0
+
+    @keys.add("enter", filter=inside_rmpl)
+    def _(event) -> None:
+        event.current_buffer.insert_text("\n")
+
+    @keys.add("enter", filter=~inside_rmpl)
+    def _(event) -> None:
+        event.current_buffer.validate_and_handle()
+
+    return keys
+
+
+def make_prompt(console: Console, *, history: History | None = None, input=None,
+                output=None) -> PromptSession:
+    """The prompt: completion, highlighting, multi-line RMPL, history (default: the file)."""
+    if history is None:
+        path = history_path()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        history = FileHistory(str(path))
+    return PromptSession(
+        message=FormattedText([("class:prompt", "groundplan> ")]), multiline=True,
+        prompt_continuation=lambda width, line, wrap: "." * (width - 1) + " ",
+        completer=ConsoleCompleter(console), complete_while_typing=False,
+        lexer=ConsoleLexer(c for c in console.vocabulary().commands), style=STYLE,
+        key_bindings=_bindings(), history=history, input=input, output=output,
+        enable_history_search=True)
+
+
+def _show(kind: OutcomeKind, text: str, output=None) -> None:
+    style = {OutcomeKind.ERROR: "class:error", OutcomeKind.INTERNAL: "class:error",
+             OutcomeKind.INFEASIBLE: "class:infeasible"}.get(kind, "")
+    print_formatted_text(FormattedText([(style, text)]), end="", style=STYLE, output=output)
+
+
+def loop(console: Console, prompt: PromptSession, output=None) -> int:
+    """Read, run and print until ``quit`` or Ctrl-D; Ctrl-C cancels the line or the command."""
+    completer = prompt.completer
+    while True:
+        try:
+            text = prompt.prompt()
+        except KeyboardInterrupt:
+            continue
+        except EOFError:
+            return 0
+        try:
+            outcome = console.run(text)
+        except KeyboardInterrupt:
+            _show(OutcomeKind.ERROR, "cancelled\n", output)
+            continue
+        if isinstance(completer, ConsoleCompleter):
+            completer.refresh()
+        if outcome.kind is OutcomeKind.QUIT:
+            return 0
+        _show(outcome.kind, outcome.text, output)
+
+
+def run_piped(console: Console, lines: Iterable[str], out: TextIO) -> int:
+    """Run commands read from a pipe; exit 0 unless a command failed (then 2, after the rest)."""
+    status = 0
+    for text in split_commands(list(lines)):
+        outcome = console.run(text)
+        if outcome.kind is OutcomeKind.QUIT:
+            break
+        out.write(outcome.text)
+        out.flush()
+        if outcome.kind in (OutcomeKind.ERROR, OutcomeKind.INTERNAL):
+            status = 2
+    return status
+
+
+def main(world: str = "office") -> int:
+    """``groundplan repl``: the prompt on a terminal, the same commands from a pipe."""
+    console = Console(world=world)
+    if not sys.stdin.isatty():
+        return run_piped(console, sys.stdin, sys.stdout)
+    print(f"groundplan console on {world}: 'help' lists the commands, Tab completes, "
+          "Ctrl-D leaves.")
+    loaded = console.run("world")   # the scene, loaded now, gives completion its names
+    if loaded.kind is not OutcomeKind.OK:
+        _show(loaded.kind, loaded.text)
+    return loop(console, make_prompt(console))
