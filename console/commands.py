@@ -28,7 +28,8 @@ from grammar.errors import GroundplanError
 from grammar.parse import parse
 
 __all__ = ["OutcomeKind", "Outcome", "CommandInfo", "COMMANDS", "SHOW_TOPICS", "LOAD_KINDS",
-           "Vocabulary", "ConsoleState", "Console", "open_parentheses", "split_commands"]
+           "Vocabulary", "ConsoleState", "OutlineObject", "OutlineRoom", "OutlineBuilding",
+           "SceneOutline", "Console", "open_parentheses", "split_commands"]
 
 
 class OutcomeKind(enum.Enum):
@@ -194,6 +195,45 @@ class ConsoleState:
     execution: str | None
 
 
+@dataclass(frozen=True)
+class OutlineObject:
+    """An object in the scene tree: its id, name, class and where it is on the map."""
+
+    id: int
+    symbol: str
+    name: str
+    cls: str
+    position: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class OutlineRoom:
+    """A room in the scene tree, with its type and the objects in it."""
+
+    id: int
+    symbol: str
+    name: str
+    type: str
+    objects: tuple[OutlineObject, ...]
+
+
+@dataclass(frozen=True)
+class OutlineBuilding:
+    """A building in the scene tree (``name`` is the scene's when it has no building node)."""
+
+    name: str
+    rooms: tuple[OutlineRoom, ...]
+
+
+@dataclass(frozen=True)
+class SceneOutline:
+    """The scene as the TUI's tree shows it: buildings, rooms, objects; and those in no room."""
+
+    world: str
+    buildings: tuple[OutlineBuilding, ...]
+    elsewhere: tuple[OutlineObject, ...]
+
+
 @dataclass
 class _State:
     """What the console remembers between commands, beyond the Session."""
@@ -309,6 +349,31 @@ class Console:
             objects=tuple(sorted(index.by_name)),
             ids=tuple(engine.symbol(int(i)) for i in index.object_ids)
             + tuple(engine.symbol(r) for r in sorted(index.classification)))
+
+    def scene_outline(self) -> SceneOutline:
+        """The current world as buildings -> rooms -> objects (loads the scene if needed)."""
+        index = self.session.scene()
+        scene = index.scene
+
+        def item(node: int) -> OutlineObject:
+            f = index.found(node)
+            return OutlineObject(node, engine.symbol(node), f.name, f.cls, f.position[:2])
+
+        by_building: dict[str, list[OutlineRoom]] = {}
+        placed: set[int] = set()
+        for room, classification in sorted(index.classification.items()):
+            objects = tuple(item(o) for o in scene.contents(room) if o in index.room_of)
+            placed.update(o.id for o in objects)
+            parent = scene.parent(room)
+            building = (scene.nodes[parent].name if parent is not None
+                        else os.path.basename(str(self.session.world)))
+            by_building.setdefault(building, []).append(OutlineRoom(
+                room, engine.symbol(room), scene.nodes[room].name, classification.type,
+                objects))
+        elsewhere = tuple(item(int(o)) for o in index.object_ids if int(o) not in placed)
+        return SceneOutline(str(self.session.world),
+                            tuple(OutlineBuilding(b, tuple(r)) for b, r in by_building.items()),
+                            elsewhere)
 
     # ------------------------------------------------------------ questions and RMPL
 

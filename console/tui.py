@@ -1,0 +1,373 @@
+"""The full-screen console (Textual): what `groundplan` opens.
+
+Owns the screen: the map pane (console.mapview's braille cells, coloured by layer; zoom and
+pan), the plan table, the scene tree, the log, the command line with completion, the footer's
+key bindings and the command palette. Every command runs through console.commands in a worker
+thread, one at a time, so the screen never waits for the engine; Escape cancels the wait (the
+engine finishes the step it is in, and its result is dropped). It decides nothing itself.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterable
+from pathlib import Path
+
+from rich.text import Text
+from textual import on, work
+from textual.app import App, ComposeResult, SystemCommand
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical
+from textual.message import Message
+from textual.reactive import reactive
+from textual.screen import Screen
+from textual.suggester import Suggester
+from textual.widget import Widget
+from textual.widgets import DataTable, Footer, Header, Input, LoadingIndicator, RichLog, Static
+from textual.widgets import Tree
+from textual.worker import get_current_worker
+
+from console import mapview
+from console.commands import COMMANDS, Console, Outcome, OutcomeKind, SceneOutline
+from console.repl import ConsoleCompleter
+from engine.session import symbol
+
+__all__ = ["GroundplanApp", "MapPane", "CommandSuggester", "main"]
+
+_LAYER_STYLES = {
+    mapview.Layer.OBSTACLE: "grey70", mapview.Layer.SAFE_REGION: "green",
+    mapview.Layer.INTEREST: "yellow", mapview.Layer.PLANNED: "cyan",
+    mapview.Layer.EXECUTED: "bold magenta", mapview.Layer.TARGET: "bold yellow",
+    mapview.Layer.HIGHLIGHT: "bold red", mapview.Layer.VEHICLE: "bold bright_white on blue",
+}
+MISSION_EXAMPLE = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+
+
+class MapPane(Widget, can_focus=True):
+    """The executive model in braille cells; + and - zoom, the arrow keys pan, 0 resets."""
+
+    BINDINGS = [
+        Binding("plus,equals_sign", "zoom(1.5)", "zoom in", show=False),
+        Binding("minus", "zoom(0.6667)", "zoom out", show=False),
+        Binding("left", "pan(-1, 0)", "pan", show=False),
+        Binding("right", "pan(1, 0)", "pan", show=False),
+        Binding("up", "pan(0, 1)", "pan", show=False),
+        Binding("down", "pan(0, -1)", "pan", show=False),
+        Binding("0", "reset_view", "whole map", show=False),
+    ]
+
+    scene: reactive[mapview.MapScene | None] = reactive(None)
+    zoom: reactive[float] = reactive(1.0)
+    centre: reactive[tuple[float, float] | None] = reactive(None)
+
+    def render(self) -> Text:
+        if self.scene is None:
+            return Text("no map yet: give a mission, such as\n" + MISSION_EXAMPLE,
+                        style="italic grey50")
+        width, height = self.content_size.width, self.content_size.height
+        picture = mapview.draw(self.scene, max(width, 1), max(height - 1, 1), zoom=self.zoom,
+                               centre=self.centre)
+        text = Text()
+        for row, layers in zip(picture.rows, picture.layers):
+            start = 0
+            for i in range(1, len(row) + 1):
+                if i == len(row) or layers[i] != layers[start]:
+                    text.append(row[start:i], style=_LAYER_STYLES.get(
+                        mapview.Layer(int(layers[start])), ""))
+                    start = i
+            text.append("\n")
+        text.append(mapview.legend(picture).rstrip("\n"), style="grey50")
+        return text
+
+    def action_zoom(self, factor: float) -> None:
+        self.zoom = min(max(self.zoom * factor, 1.0), 40.0)
+
+    def action_pan(self, dx: int, dy: int) -> None:
+        if self.scene is None:
+            return
+        x0, y0, x1, y1 = self.scene.bounds
+        cx, cy = self.centre or ((x0 + x1) / 2, (y0 + y1) / 2)
+        step = max(x1 - x0, y1 - y0) / (8 * self.zoom)
+        self.centre = (cx + dx * step, cy + dy * step)
+
+    def action_reset_view(self) -> None:
+        self.zoom, self.centre = 1.0, None
+
+
+class CommandSuggester(Suggester):
+    """The REPL's completion as Textual's inline suggestion (the right arrow accepts it)."""
+
+    def __init__(self, console: Console) -> None:
+        super().__init__(use_cache=False, case_sensitive=True)
+        self.completer = ConsoleCompleter(console)
+
+    async def get_suggestion(self, value: str) -> str | None:
+        from prompt_toolkit.completion import CompleteEvent
+        from prompt_toolkit.document import Document
+
+        if not value or value.endswith(" "):
+            return None
+        for completion in self.completer.get_completions(Document(value), CompleteEvent()):
+            return value[:len(value) + completion.start_position] + completion.text
+        return None
+
+
+class CommandDone(Message):
+    """A command's Outcome, posted from the worker thread."""
+
+    def __init__(self, outcome: Outcome) -> None:
+        super().__init__()
+        self.outcome = outcome
+
+
+class OutlineReady(Message):
+    """The scene tree's content, read in a worker after the world loaded."""
+
+    def __init__(self, outline: SceneOutline) -> None:
+        super().__init__()
+        self.outline = outline
+
+
+class GroundplanApp(App):
+    """The mission console: map, plan, scene tree, log and a command line.
+
+    Parameters
+    ----------
+    console
+        The command layer to drive (a new one on ``world`` when None).
+    world
+        The world to open.
+    load_world
+        Load the world when the screen opens (tests that script every step pass False).
+    """
+
+    CSS_PATH = "tui.tcss"
+    TITLE = "groundplan"
+    BINDINGS = [
+        Binding("f5", "command('step')", "step"),
+        Binding("f6", "command('run')", "run"),
+        Binding("f7", "command('pause')", "pause"),
+        Binding("f8", "command('plan')", "plan"),
+        Binding("f9", "mission", "mission"),
+        Binding("f2", "focus_map", "map"),
+        Binding("escape", "cancel", "cancel", show=False),
+        Binding("ctrl+l", "clear_log", "clear log", show=False),
+    ]
+
+    busy: reactive[str] = reactive("")
+
+    def __init__(self, console: Console | None = None, *, world: str | Path = "office",
+                 load_world: bool = True) -> None:
+        super().__init__()
+        self.commands = console or Console(world=world)
+        self.load_world = load_world
+        self._engine_lock = threading.Lock()   # the Session is used by one thread at a time
+        self.sub_title = str(Path(str(self.commands.session.world)).name)
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        with Horizontal(id="main"):
+            with Vertical(id="left"):
+                yield MapPane(id="map")
+                yield DataTable(id="plan", cursor_type="row", zebra_stripes=True)
+            with Vertical(id="right"):
+                yield Tree("scene", id="scene")
+                yield RichLog(id="log", wrap=False, markup=False, highlight=False)
+        with Horizontal(id="status"):
+            yield LoadingIndicator(id="spinner")
+            yield Static("", id="busy")
+        yield Input(placeholder="a question, a mission or a command (help lists them)",
+                    id="command", suggester=CommandSuggester(self.commands))
+        yield Footer()
+
+    def on_mount(self) -> None:
+        table = self.query_one("#plan", DataTable)
+        table.add_columns("event", "earliest", "latest", "activity", "status")
+        self.query_one("#map").border_title = "map"
+        table.border_title = "plan"
+        self.query_one("#scene").border_title = "scene"
+        self.query_one("#log").border_title = "log"
+        self.query_one("#command", Input).focus()
+        self.query_one("#status").display = False
+        if self.load_world:
+            self.run_command("world", echo=False)
+
+    # ------------------------------------------------------------ running commands
+
+    def run_command(self, text: str, *, echo: bool = True) -> None:
+        """Run one command in the worker; the log shows it, the panes follow its Outcome."""
+        if echo:
+            self.query_one("#log", RichLog).write(Text(f"> {text}", style="bold"))
+        self.busy = text
+        self._work(text)
+
+    @work(thread=True, exclusive=True, group="command")
+    def _work(self, text: str) -> None:
+        worker = get_current_worker()
+        with self._engine_lock:
+            if worker.is_cancelled:
+                return
+            outcome = self.commands.run(text)
+            outline = (self.commands.scene_outline()
+                       if outcome.ok and text.split(" ")[0] in ("world", "load", "reset")
+                       else None)
+        if not worker.is_cancelled:
+            self.post_message(CommandDone(outcome))
+            if outline is not None:
+                self.post_message(OutlineReady(outline))
+
+    def watch_busy(self, busy: str) -> None:
+        status = self.query_one("#status")
+        status.display = bool(busy)
+        self.query_one("#busy", Static).update(
+            f"running: {busy.splitlines()[0] if busy else ''}  (Escape cancels)")
+
+    def on_command_done(self, message: CommandDone) -> None:
+        self.busy = ""
+        outcome = message.outcome
+        log = self.query_one("#log", RichLog)
+        style = {OutcomeKind.ERROR: "red", OutcomeKind.INTERNAL: "bold red",
+                 OutcomeKind.INFEASIBLE: "yellow"}.get(outcome.kind, "")
+        if outcome.text:
+            log.write(Text(outcome.text.rstrip("\n"), style=style))
+        if outcome.kind is OutcomeKind.QUIT:
+            self.exit()
+            return
+        self._follow(outcome)
+
+    def _follow(self, outcome: Outcome) -> None:
+        """Update the panes from what the command did."""
+        run = self.commands.session.last_run
+        if run is not None and outcome.ok or outcome.kind is OutcomeKind.INFEASIBLE:
+            self._fill_plan(self.commands.state.last_plan, self.commands.state.execution)
+            try:
+                self.query_one(MapPane).scene = self.commands.map_scene()
+            except Exception:   # no model yet (a plan alone): the map keeps what it shows
+                pass
+        self.sub_title = (f"{Path(str(self.commands.session.world)).name}"
+                          + (f" — {run.command.source}" if run else ""))
+
+    def _fill_plan(self, result, execution) -> None:
+        table = self.query_one("#plan", DataTable)
+        table.clear()
+        qsp = getattr(result, "qsp", None)
+        if qsp is None:
+            if result is not None and result.conflict is not None:
+                table.add_row("-", "-", "-", Text("infeasible: " + result.conflict.explanation,
+                                                  style="yellow"), "infeasible")
+            return
+        starts: dict[str, list[str]] = {}
+        for episode in qsp.episodes:
+            args = " ".join(_argument(a) for a in episode.args)
+            starts.setdefault(episode.start, []).append(f"({episode.activity} {args}) starts")
+            starts.setdefault(episode.end, []).append(f"({episode.activity} {args}) ends")
+        done = _dispatched(execution)
+        for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest)):
+            status = done.get(event.id, "planned")
+            table.add_row(event.id, f"{event.earliest:g}", f"{event.latest:g}",
+                          "; ".join(starts.get(event.id, [])) or event.name,
+                          Text(status, style="green" if status != "planned" else "grey50"),
+                          key=event.id)
+
+    @on(OutlineReady)
+    def _fill_tree(self, message: OutlineReady) -> None:
+        tree = self.query_one("#scene", Tree)
+        tree.clear()
+        outline = message.outline
+        tree.root.set_label(Path(outline.world).name)
+        for building in outline.buildings:
+            branch = tree.root.add(f"{building.name} ({len(building.rooms)} rooms)",
+                                   expand=True)
+            for room in building.rooms:
+                node = branch.add(f"{room.name} · {room.type} · {room.symbol}")
+                for obj in room.objects:
+                    node.add_leaf(f"{obj.name} ({obj.cls}) {obj.symbol}", data=obj)
+        if outline.elsewhere:
+            node = tree.root.add(f"in no room ({len(outline.elsewhere)})")
+            for obj in outline.elsewhere:
+                node.add_leaf(f"{obj.name} ({obj.cls}) {obj.symbol}", data=obj)
+        tree.root.expand()
+
+    @on(Tree.NodeSelected, "#scene")
+    def _highlight(self, event: Tree.NodeSelected) -> None:
+        obj = event.node.data
+        if obj is None:
+            return
+        pane = self.query_one(MapPane)
+        if pane.scene is not None:
+            from dataclasses import replace
+
+            pane.scene = replace(pane.scene, highlight=obj.position)
+        self.query_one("#log", RichLog).write(
+            Text(f"selected {obj.name} ({obj.cls}, {obj.symbol}) at "
+                 f"({obj.position[0]:.2f}, {obj.position[1]:.2f})", style="grey70"))
+
+    @on(Input.Submitted, "#command")
+    def _submitted(self, event: Input.Submitted) -> None:
+        text = event.value.strip()
+        if not text:
+            return
+        event.input.value = ""
+        self.run_command(text)
+
+    # ------------------------------------------------------------ actions and palette
+
+    def action_command(self, text: str) -> None:
+        self.run_command(text)
+
+    def action_mission(self) -> None:
+        command = self.query_one("#command", Input)
+        command.value = MISSION_EXAMPLE
+        command.cursor_position = len(MISSION_EXAMPLE)
+        command.focus()
+
+    def action_focus_map(self) -> None:
+        self.query_one(MapPane).focus()
+
+    def action_clear_log(self) -> None:
+        self.query_one("#log", RichLog).clear()
+
+    def action_cancel(self) -> None:
+        if self.busy:
+            self.workers.cancel_group(self, "command")
+            self.query_one("#log", RichLog).write(
+                Text(f"cancelled: {self.busy.splitlines()[0]}", style="yellow"))
+            self.busy = ""
+        self.query_one("#command", Input).focus()
+
+    def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
+        yield from super().get_system_commands(screen)
+        for info in COMMANDS:
+            if not info.name.isalpha():
+                continue
+            takes_nothing = info.usage == info.name
+            yield SystemCommand(
+                info.usage, info.summary,
+                (lambda name=info.name: self.run_command(name)) if takes_nothing else
+                (lambda usage=info.usage: self._prefill(usage.split(" ")[0] + " ")))
+
+    def _prefill(self, text: str) -> None:
+        command = self.query_one("#command", Input)
+        command.value = text
+        command.cursor_position = len(text)
+        command.focus()
+
+
+def _argument(value) -> str:
+    """A plan argument as the operator reads it: a node id as its symbol, such as p(368)."""
+    value = getattr(value, "name", value)
+    if isinstance(value, int) and value >= 1 << 56:
+        return symbol(value)
+    return str(value)
+
+
+def _dispatched(execution) -> dict[str, str]:
+    """Each event's status from the executive's last report (none before execution)."""
+    statuses = getattr(execution, "event_status", None) or {}
+    return {str(k): str(getattr(v, "value", v)) for k, v in dict(statuses).items()}
+
+
+def main(world: str = "office") -> int:
+    """``groundplan`` (and ``groundplan tui``): the full-screen console on a world."""
+    GroundplanApp(world=world).run()
+    return 0

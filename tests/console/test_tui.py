@@ -1,0 +1,237 @@
+"""The TUI through Textual's Pilot (behaviour) and SVG snapshots (layout), on the coarse office.
+
+Snapshots use a fixed terminal size, the cursor not blinking, and a runs folder relative to the
+test's own folder, so that nothing in them varies between machines.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import pytest
+
+from console.commands import Console, Outcome, OutcomeKind
+from console.tui import GroundplanApp, MapPane
+from engine.session import Session
+
+MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+SIZE = (130, 42)
+
+
+def _console(coarse_office_file, coarse_office_index, runs: Path) -> Console:
+    session = Session(str(coarse_office_file))
+    session.scenes[str(coarse_office_file)] = coarse_office_index
+    return Console(session, runs=runs, base=runs.parent)
+
+
+@pytest.fixture()
+def app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch) -> GroundplanApp:
+    monkeypatch.chdir(tmp_path)
+    return GroundplanApp(_console(coarse_office_file, coarse_office_index, Path("runs")))
+
+
+async def _settle(pilot) -> None:
+    await pilot.pause()
+    await pilot.app.workers.wait_for_complete()
+    await pilot.pause()
+
+
+async def _type(pilot, text: str) -> None:
+    command = pilot.app.query_one("#command")
+    command.value = text
+    await pilot.press("enter")
+    await _settle(pilot)
+
+
+def _log(app) -> str:
+    return "\n".join(line.text for line in app.query_one("#log").lines)
+
+
+@pytest.mark.asyncio
+async def test_the_world_loads_into_the_scene_tree(app, coarse_office_index):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        tree = app.query_one("#scene")
+        leaves = [n for n in _walk(tree.root) if n.data is not None]
+        assert {n.data.id for n in leaves} == {int(i) for i in coarse_office_index.object_ids}
+        assert "objects by class" in _log(app)
+
+
+def _walk(node):
+    yield node
+    for child in node.children:
+        yield from _walk(child)
+
+
+@pytest.mark.asyncio
+async def test_a_query_fills_the_log(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, "plants in kitchen?")
+        log = _log(app)
+        assert "> plants in kitchen?" in log and "plant-10" in log
+
+
+@pytest.mark.asyncio
+async def test_a_bad_command_shows_an_error_and_the_app_lives_on(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, "frobnicate the thing")
+        assert "error: unexpected 'the'" in _log(app)
+        await _type(pilot, "help quit")
+        assert "quit — leave the console" in _log(app)
+        assert app.is_running
+
+
+@pytest.mark.asyncio
+async def test_a_mission_fills_the_plan_table_and_the_map(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, MISSION)
+        run = app.commands.session.last_run
+        table = app.query_one("#plan")
+        assert table.row_count == len(run.plan.qsp.events)
+        first = table.get_row_at(0)
+        assert first[0] == min(run.plan.qsp.events, key=lambda e: (e.earliest, e.latest)).id
+        pane = app.query_one(MapPane)
+        assert pane.scene is not None and pane.scene.vehicle == tuple(run.model.start)
+        assert len(pane.scene.interest_regions) == len(run.model.interest_regions)
+
+
+@pytest.mark.asyncio
+async def test_an_infeasible_mission_says_so_in_the_plan_table(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, '["robot", "move-and-water", "plant", "hallway", (0,10)]')
+        row = app.query_one("#plan").get_row_at(0)
+        assert str(row[-1]) == "infeasible"
+
+
+@pytest.mark.asyncio
+async def test_selecting_an_object_highlights_it_on_the_map(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, MISSION)
+        tree = app.query_one("#scene")
+        leaf = next(n for n in _walk(tree.root) if n.data is not None)
+        tree.select_node(leaf)
+        await pilot.pause()
+        assert app.query_one(MapPane).scene.highlight == leaf.data.position
+        assert f"selected {leaf.data.name}" in _log(app)
+
+
+@pytest.mark.asyncio
+async def test_the_map_zooms_and_pans_with_keys(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, MISSION)
+        await pilot.press("f2", "plus", "plus", "left")
+        pane = app.query_one(MapPane)
+        assert pane.zoom == pytest.approx(2.25) and pane.centre is not None
+        await pilot.press("0")
+        assert pane.zoom == 1.0 and pane.centre is None
+
+
+class _SlowConsole(Console):
+    """Holds 'slow' until released, so that a test can cancel a command mid-way."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.release = threading.Event()
+
+    def run(self, text: str) -> Outcome:
+        if text == "slow":
+            self.release.wait(10)
+            return Outcome(text, OutcomeKind.OK, "slow finished")
+        return super().run(text)
+
+
+@pytest.mark.asyncio
+async def test_a_cancelled_worker_leaves_a_usable_screen(coarse_office_file, tmp_path):
+    console = _SlowConsole(Session(str(coarse_office_file)), runs=tmp_path / "runs")
+    app = GroundplanApp(console, load_world=False)
+    async with app.run_test(size=SIZE) as pilot:
+        app.query_one("#command").value = "slow"
+        await pilot.press("enter")
+        await pilot.pause()
+        assert app.busy == "slow" and app.query_one("#status").display
+        await pilot.press("escape")
+        assert app.busy == "" and not app.query_one("#status").display
+        assert "cancelled: slow" in _log(app)
+        console.release.set()
+        await _settle(pilot)
+        assert "slow finished" not in _log(app)   # the cancelled result is dropped
+        await _type(pilot, "help quit")
+        assert "quit — leave the console" in _log(app)
+
+
+@pytest.mark.asyncio
+async def test_the_palette_offers_the_commands(app):
+    async with app.run_test(size=SIZE) as pilot:
+        titles = [c.title for c in app.get_system_commands(app.screen)]
+        assert "map" in titles and "step [N]" in titles and "help [COMMAND]" in titles
+
+
+@pytest.mark.asyncio
+async def test_f9_puts_a_mission_on_the_command_line(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("f9")
+        assert app.query_one("#command").value == MISSION
+
+
+@pytest.mark.asyncio
+async def test_quit_leaves(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _type(pilot, "quit")
+        assert not app.is_running
+
+
+@pytest.mark.asyncio
+async def test_the_command_line_suggests_completions(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        suggester = app.query_one("#command").suggester
+        assert await suggester.get_suggestion("sho") == "show"
+        assert await suggester.get_suggestion("where is plant-1") in {
+            "where is plant-1", "where is plant-10", "where is plant-11", "where is plant-12"}
+
+
+# ---------------------------------------------------------------- snapshots
+
+def _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    return GroundplanApp(_console(coarse_office_file, coarse_office_index, Path("runs")))
+
+
+async def _steady(pilot) -> None:
+    pilot.app.query_one("#command").cursor_blink = False
+    await _settle(pilot)
+
+
+def test_snapshot_first_screen(snap_compare, coarse_office_file, coarse_office_index, tmp_path,
+                               monkeypatch):
+    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch)
+    assert snap_compare(app, terminal_size=SIZE, run_before=_steady)
+
+
+def test_snapshot_after_a_mission(snap_compare, coarse_office_file, coarse_office_index,
+                                  tmp_path, monkeypatch):
+    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch)
+
+    async def mission(pilot) -> None:
+        await _steady(pilot)
+        await _type(pilot, MISSION)
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=mission)
+
+
+def test_snapshot_of_an_error(snap_compare, coarse_office_file, coarse_office_index, tmp_path,
+                              monkeypatch):
+    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch)
+
+    async def error(pilot) -> None:
+        await _steady(pilot)
+        await _type(pilot, "plnts in hallway?")
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=error)
