@@ -272,3 +272,19 @@ def test_split_commands_joins_rmpl_until_it_balances():
              "plants?"]
     assert list(split_commands(lines)) == [
         "(define-control-program p (r)\n  (sequence\n    (q r)))", "map", "plants?"]
+
+
+def test_loading_a_file_keeps_spark_dsg_notes_and_leaves_descriptor_1_alone(corpus,
+                                                                             monkeypatch):
+    """A face draws on descriptor 1 from its own thread: loading a file must not move it."""
+    import os
+
+    moved = []
+    real_dup2 = os.dup2
+    monkeypatch.setattr(os, "dup2", lambda a, b, *rest: (moved.append(b), real_dup2(a, b, *rest)))
+    before = os.fstat(1)
+    outcome = Console().run(f"load dsg {corpus / 'dsg' / 'spark_dsg_apartment_dsg.json'}")
+    assert outcome.kind is OutcomeKind.OK
+    assert "note: Loading file with outdated encoding" in outcome.text
+    assert 1 not in moved
+    assert os.fstat(1).st_ino == before.st_ino
