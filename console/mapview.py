@@ -75,6 +75,21 @@ def _path(value) -> np.ndarray | None:
     return points[:, :2] if points.ndim == 2 and len(points) else None
 
 
+_last_model: list = [None, None]   # the last model drawn and its rings: a step redraws the same
+
+
+def _model_geometry(model) -> tuple:
+    if _last_model[0] is not model:
+        regions = getattr(model, "safe_regions", None) or ()
+        _last_model[:] = [model, (
+            tuple(_ring(p) for p in model.obstacles),
+            tuple(_ring(getattr(r, "polygon", r)) for r in regions),
+            tuple(_ring(r.polygon) for r in model.interest_regions),
+            tuple(tuple(np.asarray(r.polygon.centroid.coords[0], dtype=float)[:2])
+                  for r in model.interest_regions))]
+    return _last_model[1]
+
+
 def scene_of(model, execution=None, highlight: tuple[float, float] | None = None) -> MapScene:
     """The map of an executive model, with the trajectory and the vehicle when there are.
 
@@ -82,15 +97,12 @@ def scene_of(model, execution=None, highlight: tuple[float, float] | None = None
     build has them. ``execution`` is the executive's last report: its ``executed`` path and
     ``position`` place the vehicle, else the vehicle is at the model's start.
     """
-    regions = getattr(model, "safe_regions", None) or ()
+    obstacles, safe_regions, interest_regions, targets = _model_geometry(model)
     vehicle = getattr(execution, "position", None) if execution is not None else None
     return MapScene(
         bounds=tuple(float(v) for v in model.bounds),
-        obstacles=tuple(_ring(p) for p in model.obstacles),
-        safe_regions=tuple(_ring(getattr(r, "polygon", r)) for r in regions),
-        interest_regions=tuple(_ring(r.polygon) for r in model.interest_regions),
-        targets=tuple(tuple(np.asarray(r.polygon.centroid.coords[0], dtype=float)[:2])
-                      for r in model.interest_regions),
+        obstacles=obstacles, safe_regions=safe_regions, interest_regions=interest_regions,
+        targets=targets,
         planned=_path(getattr(model, "trajectory", None)),
         executed=_path(getattr(execution, "executed", None)),
         vehicle=tuple(vehicle[:2]) if vehicle is not None else tuple(model.start),
@@ -126,17 +138,18 @@ class _Canvas:
             return
         xs = self.x0 + (np.arange(c0, c1) + 0.5) * self.step
         ys = self.y1 - (np.arange(r0, r1) + 0.5) * self.step
-        px, py = np.meshgrid(xs, ys)
-        inside = np.zeros(px.shape, dtype=bool)
-        ax, ay = ring[:-1, 0], ring[:-1, 1]
-        bx, by = ring[1:, 0], ring[1:, 1]
-        for xa, ya, xb, yb in zip(ax, ay, bx, by):
-            if ya == yb:
-                continue
-            crosses = (ya > py) != (yb > py)
-            x_cross = xa + (py - ya) * (xb - xa) / (yb - ya)
-            inside ^= crosses & (px < x_cross)
-        mask[r0:r1, c0:c1] |= inside
+        a, b = ring[:-1], ring[1:]
+        keep = a[:, 1] != b[:, 1]
+        a, b = a[keep], b[keep]
+        # for each dot row and each edge: does the edge cross the row, and where
+        y = ys[:, None]
+        crosses = (a[:, 1] > y) != (b[:, 1] > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_cross = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+        x_cross = np.where(crosses, x_cross, -np.inf)           # (rows, edges)
+        # a dot is inside when an odd number of crossings lie to its right
+        right = (xs[None, :, None] < x_cross[:, None, :]).sum(axis=2)
+        mask[r0:r1, c0:c1] |= (right % 2).astype(bool)
         self.line(mask, ring)   # a sliver thinner than a dot still shows
 
     def line(self, mask: np.ndarray, points: np.ndarray) -> None:
@@ -145,12 +158,13 @@ class _Canvas:
             self.point(mask, points)
             return
         segments = np.diff(points, axis=0)
-        lengths = np.hypot(segments[:, 0], segments[:, 1])
-        samples = [points[:1]]
-        for start, segment, length in zip(points[:-1], segments, lengths):
-            n = max(int(np.ceil(2 * length / self.step)), 1)
-            samples.append(start + segment * (np.arange(1, n + 1) / n)[:, None])
-        self.point(mask, np.concatenate(samples))
+        counts = np.maximum(np.ceil(2 * np.hypot(segments[:, 0], segments[:, 1])
+                                    / self.step).astype(int), 1)
+        which = np.repeat(np.arange(len(segments)), counts)
+        starts = np.cumsum(counts) - counts
+        fraction = (np.arange(counts.sum()) - starts[which] + 1) / counts[which]
+        samples = points[:-1][which] + segments[which] * fraction[:, None]
+        self.point(mask, np.concatenate([points[:1], samples]))
 
     def point(self, mask: np.ndarray, points: np.ndarray) -> None:
         rows, cols = self.to_dots(np.asarray(points, dtype=float).reshape(-1, 2))
@@ -185,23 +199,15 @@ def draw(scene: MapScene, width: int, height: int, *, zoom: float = 1.0,
     ⣿⣿⣿⣿
     """
     width, height = max(int(width), 1), max(int(height), 1)
-    canvas = _Canvas(_view(scene.bounds, max(zoom, 1e-3), centre), width, height)
-    bits = np.zeros((height, width), dtype=np.uint16)
-    layers = np.zeros((height, width), dtype=np.uint8)
+    view = _view(scene.bounds, max(zoom, 1e-3), centre)
+    canvas = _Canvas(view, width, height)
+    static, static_layers = _static(scene, canvas, (view, width, height))
+    bits, layers = static.copy(), static_layers.copy()
 
     def paint(layer: Layer, mask: np.ndarray) -> None:
         cell_bits = canvas.cells(mask)
         bits[:] |= cell_bits
         layers[cell_bits > 0] = np.maximum(layers[cell_bits > 0], layer)
-
-    for layer, rings, filled in ((Layer.OBSTACLE, scene.obstacles, True),
-                                 (Layer.SAFE_REGION, scene.safe_regions, False),
-                                 (Layer.INTEREST, scene.interest_regions, False)):
-        if rings:
-            mask = canvas.empty()
-            for ring in rings:
-                (canvas.fill if filled else canvas.line)(mask, ring)
-            paint(layer, mask)
     for layer, path in ((Layer.PLANNED, scene.planned), (Layer.EXECUTED, scene.executed)):
         if path is not None and len(path):
             mask = canvas.empty()
@@ -218,10 +224,36 @@ def draw(scene: MapScene, width: int, height: int, *, zoom: float = 1.0,
             chars[row, col] = ord(_MARKERS[layer])
             layers[row, col] = layer
     rows = tuple("".join(map(chr, row)) for row in chars)
-    x0 = canvas.x0
-    y1 = canvas.y1
-    view = (x0, y1 - canvas.step * canvas.dots_y, x0 + canvas.step * canvas.dots_x, y1)
-    return MapPicture(rows, layers, view, canvas.step * 2)
+    x0, y1 = canvas.x0, canvas.y1
+    shown = (x0, y1 - canvas.step * canvas.dots_y, x0 + canvas.step * canvas.dots_x, y1)
+    return MapPicture(rows, layers, shown, canvas.step * 2)
+
+
+# The last static layers drawn (obstacles and regions do not move between steps), kept with the
+# geometry they were drawn from so that a new scene is never mistaken for the old one.
+_static_cache: list = [None, None, None]
+
+
+def _static(scene: MapScene, canvas: _Canvas, key: tuple) -> tuple[np.ndarray, np.ndarray]:
+    geometry = (scene.obstacles, scene.safe_regions, scene.interest_regions)
+    cached_geometry, cached_key, drawn = _static_cache
+    if (cached_geometry is not None and cached_key == key
+            and all(a is b for a, b in zip(cached_geometry, geometry))):
+        return drawn
+    bits = np.zeros((canvas.height, canvas.width), dtype=np.uint16)
+    layers = np.zeros((canvas.height, canvas.width), dtype=np.uint8)
+    for layer, rings, filled in ((Layer.OBSTACLE, scene.obstacles, True),
+                                 (Layer.SAFE_REGION, scene.safe_regions, False),
+                                 (Layer.INTEREST, scene.interest_regions, False)):
+        if rings:
+            mask = canvas.empty()
+            for ring in rings:
+                (canvas.fill if filled else canvas.line)(mask, ring)
+            cell_bits = canvas.cells(mask)
+            bits |= cell_bits
+            layers[cell_bits > 0] = np.maximum(layers[cell_bits > 0], layer)
+    _static_cache[:] = [geometry, key, (bits, layers)]
+    return bits, layers
 
 
 def legend(picture: MapPicture) -> str:

@@ -141,7 +141,7 @@ class GroundplanApp(App):
         Load the world when the screen opens (tests that script every step pass False).
     """
 
-    CSS_PATH = "tui.tcss"
+    CSS_PATH = Path(__file__).with_name("tui.tcss")   # also for subclasses elsewhere
     TITLE = "groundplan"
     BINDINGS = [
         Binding("f5", "command('step')", "step"),
@@ -162,6 +162,7 @@ class GroundplanApp(App):
         self.commands = console or Console(world=world)
         self.load_world = load_world
         self._engine_lock = threading.Lock()   # the Session is used by one thread at a time
+        self._shown: tuple = (None, None, None)   # the plan, model and execution on screen
         self.sub_title = str(Path(str(self.commands.session.world)).name)
 
     def compose(self) -> ComposeResult:
@@ -236,14 +237,15 @@ class GroundplanApp(App):
         self._follow(outcome)
 
     def _follow(self, outcome: Outcome) -> None:
-        """Update the panes from what the command did."""
+        """Update the panes from what the command changed (the plan, the model, the execution)."""
         run = self.commands.session.last_run
-        if run is not None and outcome.ok or outcome.kind is OutcomeKind.INFEASIBLE:
-            self._fill_plan(self.commands.state.last_plan, self.commands.state.execution)
-            try:
-                self.query_one(MapPane).scene = self.commands.map_scene()
-            except Exception:   # no model yet (a plan alone): the map keeps what it shows
-                pass
+        state = self.commands.state
+        shown = (state.last_plan, run.model if run else None, state.execution)
+        if any(a is not b for a, b in zip(shown, self._shown)):
+            self._shown = shown
+            self._fill_plan(state.last_plan, state.execution)
+            pane = self.query_one(MapPane)
+            pane.scene = self.commands.map_scene() if shown[1] is not None else None
         self.sub_title = (f"{Path(str(self.commands.session.world)).name}"
                           + (f" — {run.command.source}" if run else ""))
 

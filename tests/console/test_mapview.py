@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from shapely.geometry import Point, Polygon
+import shapely
+from shapely.geometry import Polygon
 
 from console.mapview import Layer, MapScene, draw, legend
 
@@ -26,7 +27,7 @@ def _dots(picture) -> np.ndarray:
     return lit
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(st.floats(0.5, 9.5), st.floats(0.5, 9.5)), min_size=3, max_size=7))
 def test_filled_dots_are_the_polygon_within_a_dot(points):
     polygon = Polygon(points).convex_hull
@@ -37,13 +38,12 @@ def test_filled_dots_are_the_polygon_within_a_dot(points):
     lit = _dots(picture)
     x0, _, _, y1 = picture.bounds
     step = picture.metres_per_cell / 2
-    for r in range(lit.shape[0]):
-        for c in range(lit.shape[1]):
-            centre = Point(x0 + (c + 0.5) * step, y1 - (r + 0.5) * step)
-            if polygon.buffer(-step).contains(centre):
-                assert lit[r, c], (r, c)
-            if not polygon.buffer(step).contains(centre):
-                assert not lit[r, c], (r, c)
+    rows, cols = np.indices(lit.shape)
+    xs, ys = x0 + (cols + 0.5) * step, y1 - (rows + 0.5) * step
+    surely_in = shapely.contains_xy(polygon.buffer(-step), xs, ys)
+    surely_out = ~shapely.contains_xy(polygon.buffer(step), xs, ys)
+    assert lit[surely_in].all()
+    assert not lit[surely_out].any()
 
 
 def test_markers_and_layers():
