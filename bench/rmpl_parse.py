@@ -1,15 +1,23 @@
 """Parsing benchmarks: a large generated initial state and a long sequence of calls.
 
-The baseline is the same text split by one regular-expression tokenizer: the floor for any parser
-written in Python, so the ratio says how much the grammar and AST cost on top of reading tokens.
+Two baselines for the same text. The regex tokenizer splits it with one regular expression: the
+floor for any parser written in Python, so that ratio says how much the grammar and AST cost on
+top of reading tokens. Stock Lark (LALR, ``lexer="contextual"``, the same grammar and lexer
+settings) builds its own parse tree: that ratio says what groundplan's AST building costs against
+Lark used as it comes. A custom lexer would have to show its worth there: the one groundplan had
+was 1.25-1.3x faster than Lark's contextual lexer and was dropped (the bar was 1.3x).
 """
 
 from __future__ import annotations
 
 import re
+from functools import lru_cache
+from typing import Callable
+
+from lark import Lark
 
 from bench.harness import Case, register
-from grammar.parse import parse
+from grammar.parse import FormWordsAsNames, parse, rmpl_grammar
 
 _TOKENS = re.compile(r'\s+|;[^\n]*|"(?:[^"\\]|\\.)*"|[()]|[^\s()";]+')
 
@@ -31,20 +39,45 @@ def sequence_text(calls: int) -> str:
             "    (sequence (:slack t)\n" + steps + ")))\n")
 
 
-def _case(text: str, what: str) -> Case:
+@lru_cache(maxsize=1)
+def _stock_lark() -> Lark:
+    return Lark(rmpl_grammar(), parser="lalr", lexer="contextual", postlex=FormWordsAsNames(),
+                maybe_placeholders=False)
+
+
+def _case(text: str, what: str, baseline_name: str, baseline: Callable[[], object]) -> Case:
     return Case(
         size=f"{len(text.encode()) / 1e6:.2f} MB, {what}",
         run=lambda: parse(text, "bench.rmpl"),
-        baseline_name="regex tokenizer",
-        baseline=lambda: _TOKENS.findall(text),
+        baseline_name=baseline_name,
+        baseline=baseline,
     )
+
+
+def _floor(text: str, what: str) -> Case:
+    return _case(text, what, "regex tokenizer", lambda: _TOKENS.findall(text))
+
+
+def _against_lark(text: str, what: str) -> Case:
+    lark = _stock_lark()
+    return _case(text, what, "stock Lark, contextual lexer, parse tree", lambda: lark.parse(text))
 
 
 @register("parse-initial-state")
 def parse_initial_state() -> Case:
-    return _case(initial_state_text(10_000), "10,000 objects")
+    return _floor(initial_state_text(10_000), "10,000 objects")
 
 
 @register("parse-sequence")
 def parse_sequence() -> Case:
-    return _case(sequence_text(5_000), "5,000 calls")
+    return _floor(sequence_text(5_000), "5,000 calls")
+
+
+@register("parse-initial-state-vs-lark")
+def parse_initial_state_vs_lark() -> Case:
+    return _against_lark(initial_state_text(10_000), "10,000 objects")
+
+
+@register("parse-sequence-vs-lark")
+def parse_sequence_vs_lark() -> Case:
+    return _against_lark(sequence_text(5_000), "5,000 calls")
