@@ -162,14 +162,28 @@ class MissionCommand:
     upper: float
 
 
+class _WordsEverywhere:
+    """Lark's post-lexer hook, used only for ``always_accept``: the contextual lexer of every
+    parser state can read a WORD, so a keyword is never the prefix of a longer word ("iss" is
+    one word, an error after "where", not "is" + "s"); tokens pass through unchanged."""
+
+    always_accept = ("WORD",)
+
+    def process(self, stream):
+        return stream
+
+
 @lru_cache(maxsize=1)
 def _parser() -> Lark:
-    return Lark.open("command.lark", rel_to=__file__, parser="lalr", lexer="basic",
-                     start=["query", "mission"], propagate_positions=True, cache=True)
+    # The contextual lexer reserves a keyword only where the grammar can take it: objects and
+    # rooms named 's', 'mission', 'seconds' or 'room-3' are names everywhere else.
+    return Lark.open("command.lark", rel_to=__file__, parser="lalr", lexer="contextual",
+                     postlex=_WordsEverywhere(), start=["query", "mission"],
+                     propagate_positions=True, cache=True)
 
 
 def keywords() -> tuple[str, ...]:
-    """The words the grammar reserves (they cannot name a class or a room type).
+    """The grammar's keywords; each is reserved only where the grammar can take it.
 
     >>> "where" in keywords() and "within" in keywords()
     True

@@ -288,3 +288,43 @@ def test_loading_a_file_keeps_spark_dsg_notes_and_leaves_descriptor_1_alone(corp
     assert "note: Loading file with outdated encoding" in outcome.text
     assert 1 not in moved
     assert os.fstat(1).st_ino == before.st_ino
+
+
+_CORPUS_GRAPHS = ("spark_dsg_apartment_dsg.json", "hydra_gnn_x8F5xyUWy9e_0_gt_partial_dsg_600.json",
+                  "hydra_gnn_x8F5xyUWy9e_0_gt_partial_dsg_1447.json",
+                  "omniplanner_b45_clip_final_connected_rooms_and_labelspace.json")
+
+
+@pytest.mark.parametrize("name", _CORPUS_GRAPHS)
+def test_every_object_and_room_of_a_corpus_graph_can_be_named(corpus, name):
+    """Names from real graphs (R1, trash-3, seating-12, ...) are never taken for keywords."""
+    console = Console(world=str(corpus / "dsg" / name))
+    index = console.session.scene()
+    for object_name, node in index.by_name.items():
+        outcome = console.run(f"where is {object_name}")
+        assert outcome.kind is OutcomeKind.OK, outcome.text
+        assert outcome.value.objects[0].id == node
+    for room in index.room_by_name.values():
+        outcome = console.run(f"what is in {index.scene.nodes[room].name}")
+        assert outcome.kind is OutcomeKind.OK, outcome.text
+        assert {f.id for f in outcome.value.objects} <= set(index.scene.contents(room))
+
+
+def test_names_that_are_keywords_elsewhere_name_objects(coarse_office, tmp_path):
+    """An object named 's' and one named 'room-3': words the grammar reserves elsewhere."""
+    import dataclasses
+
+    from engine.dsg import save_scene_graph
+
+    scene = coarse_office
+    objects = [n for n in scene.nodes.values() if n.name.startswith("plant-")][:3]
+    renamed = {objects[0].id: "s", objects[1].id: "room-3", objects[2].id: "seconds"}
+    nodes = {i: (dataclasses.replace(n, name=renamed[i]) if i in renamed else n)
+             for i, n in scene.nodes.items()}
+    path = tmp_path / "renamed.sparkdsg"
+    save_scene_graph(dataclasses.replace(scene, nodes=nodes), path)
+    console = Console(world=str(path))
+    for node, name in renamed.items():
+        outcome = console.run(f"where is {name}?")
+        assert outcome.kind is OutcomeKind.OK, outcome.text
+        assert outcome.value.objects[0].id == node

@@ -59,9 +59,9 @@ def test_completion_inside_the_list_form_keeps_the_quote(console):
     assert only.text == "move-and-water" and only.start_position == -len("move-and-wa")
 
 
-def test_completion_of_paths_after_load_kind(console, tmp_path):
+def test_completion_of_paths_after_load_kind(console, tmp_path, monkeypatch):
     (tmp_path / "fleet.yaml").write_text("")
-    os.chdir(tmp_path)
+    monkeypatch.chdir(tmp_path)
     assert "fleet.yaml" in _complete(console, "load vehicles fl") or \
         "eet.yaml" in _complete(console, "load vehicles fl")
 

@@ -9,7 +9,7 @@ from hypothesis import given, strategies as st
 
 from grammar.command import (CommandError, CommandSyntaxError, ContainsQuery, ContentsQuery,
                              CountQuery, NearQuery, ObjectsQuery, Ref, RoomsWithQuery, WhereQuery,
-                             Words, keywords, parse_query)
+                             Words, keywords, parse_mission, parse_query)
 
 
 @pytest.mark.parametrize("text, kind, fields", [
@@ -47,6 +47,27 @@ def test_positions_and_ids():
     assert parse_query("what is within 2.5 m of p(1)").distance == 2.5
 
 
+@pytest.mark.parametrize("text, name", [
+    ("where is s", "s"), ("where is room-3", "room-3"), ("where is mission", "mission"),
+    ("where is seconds", "seconds"), ("what is in room-3", "room-3"),
+    ("plants within 5 m of s", "s"), ("which rooms contain s", "s"),
+])
+def test_keywords_are_reserved_only_where_the_grammar_takes_them(text, name):
+    query = parse_query(text)
+    words = getattr(query, "target", None) or getattr(query, "room", None) or query.cls
+    assert words.text == name
+
+
+def test_a_mission_room_may_be_named_s_and_s_is_still_the_unit_after_the_bounds():
+    mission = parse_mission("mission robot move-and-water plant s within 0..10 s")
+    assert mission.room.text == "s" and mission.upper == 10
+
+
+def test_a_keyword_slip_inside_words_reaches_the_engine_as_words():
+    # 'many' is a keyword only after 'how': here the sentence is a class the scene will reject
+    assert parse_query("hw many plants").cls.text == "hw many plants"
+
+
 def test_case_is_folded_except_in_node_ids():
     assert parse_query("PLANTS In Hallways").cls.text == "plants"
     assert parse_query("where is P(3)").target.text == "P(3)"
@@ -58,7 +79,7 @@ def test_case_is_folded_except_in_node_ids():
     ("plants within x m of plant-3", "unexpected 'x'", 15, ""),
     ("plants % kitchen", "unexpected character '%'", 8, ""),
     ("where iss plant-3", "unexpected 'iss'", 7, "did you mean 'is' instead of 'iss'?"),
-    ("hw many plants", "unexpected 'many'", 4, "did you mean 'how' instead of 'hw'?"),
+    ("how mny plants", "unexpected 'mny'", 5, "did you mean 'many' instead of 'mny'?"),
     ("whre is plant-3", "unexpected 'is'", 6, "did you mean 'where' instead of 'whre'?"),
     ("   ", "empty question", 1, ""),
 ])
