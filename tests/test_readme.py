@@ -20,7 +20,7 @@ def test_the_readme_has_exactly_two_setup_commands():
     blocks = shell_blocks()
     assert len(blocks) == 2 and all("\n" not in b for b in blocks)
     install, test = blocks
-    assert "pip install ." in install and "groundplan parse" in install
+    assert "pip install ." in install and install.endswith("groundplan")   # opens the console
     assert "'.[test]'" in test and "pytest" in test
 
 
