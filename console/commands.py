@@ -23,13 +23,13 @@ from pathlib import Path
 from console import mapview, render
 from engine import session as engine
 from engine.session import Session
-from grammar.command import CommandSyntaxError, parse_mission
+from grammar.command import CommandError, CommandSyntaxError, parse_mission
 from grammar.errors import GroundplanError
 from grammar.parse import parse
 
 __all__ = ["OutcomeKind", "Outcome", "CommandInfo", "COMMANDS", "SHOW_TOPICS", "LOAD_KINDS",
            "Vocabulary", "ConsoleState", "OutlineObject", "OutlineRoom", "OutlineBuilding",
-           "SceneOutline", "Console", "open_parentheses", "split_commands"]
+           "SceneOutline", "Console", "open_parentheses", "split_commands", "prompt_lines"]
 
 
 class OutcomeKind(enum.Enum):
@@ -111,6 +111,8 @@ COMMANDS: tuple[CommandInfo, ...] = (
                 "a parse error is shown at its line and column."),
 )
 _BY_NAME = {c.name: c for c in COMMANDS}
+_QUESTION_WORDS = frozenset({"where", "which", "how", "what", "does", "do", "is", "are", "list",
+                             "show", "find", "anything"})
 _ALIASES = {"exit": "quit", "?": "help"}
 
 
@@ -172,14 +174,6 @@ class Vocabulary:
     rooms: tuple[str, ...] = ()
     objects: tuple[str, ...] = ()
     ids: tuple[str, ...] = ()
-
-    def words(self) -> tuple[str, ...]:
-        """Every word, each once, in a stable order."""
-        seen: dict[str, None] = {}
-        for group in (self.commands, SHOW_TOPICS, LOAD_KINDS, self.actions, self.classes,
-                      self.room_types, self.rooms, self.objects, self.ids):
-            seen.update(dict.fromkeys(group))
-        return tuple(seen)
 
 
 @dataclass(frozen=True)
@@ -318,6 +312,8 @@ class Console:
         verb, _, rest = command.partition(" ")
         verb = _ALIASES.get(verb.lower(), verb.lower())
         rest = rest.strip()
+        if verb == "show" and not rest:
+            return _usage(command, "show")
         if verb == "show" and rest.split(" ")[0].lower() not in SHOW_TOPICS:
             return self._ask(command)      # 'show plants in hallway' is a question
         if verb == "mission":
@@ -380,11 +376,15 @@ class Console:
     def _ask(self, command: str) -> Outcome:
         try:
             answer = self.session.ask(command)
-        except CommandSyntaxError as error:
+        except CommandError as error:
             verb = command.split(" ")[0]
-            return Outcome(command, OutcomeKind.ERROR, _line(str(error)) + (
-                f"  note: '{verb}' is not a command either; 'help' lists the commands\n"
-                if error.column > 1 else ""))
+            # A sentence the grammar could only read as one long class name, or not at all
+            # past its first word, is most likely a mistyped command.
+            whole = error.column == 1 and error.width > len(verb)
+            syntax = isinstance(error, CommandSyntaxError) and error.column > 1
+            note = (f"  note: '{verb}' is not a command either; 'help' lists the commands\n"
+                    if verb.lower() not in _QUESTION_WORDS and (whole or syntax) else "")
+            return Outcome(command, OutcomeKind.ERROR, _line(str(error)) + note)
         return Outcome(command, OutcomeKind.OK, render.answer(answer), answer)
 
     def _define(self, command: str) -> Outcome:
@@ -595,7 +595,7 @@ class Console:
         texts, kind = [], OutcomeKind.OK
         for text in split_commands(lines):
             outcome = self.run(text)
-            texts.append(_prompted(text) + outcome.text)
+            texts.append("".join(f"{line}\n" for line in prompt_lines(text)) + outcome.text)
             if outcome.kind is OutcomeKind.QUIT:
                 break
             if not outcome.ok and kind is OutcomeKind.OK:
@@ -620,7 +620,9 @@ class _CommandUsage(GroundplanError, ValueError):
 
     def __init__(self, command: str, name: str, problem: str = "") -> None:
         info = _BY_NAME[name]
-        lead = f"error: {problem}" if problem else f"error: '{command}' is not how '{name}' goes"
+        lead = (f"error: {problem}" if problem
+                else f"error: '{name}' needs more" if command == name
+                else f"error: '{command}' is not how '{name}' is written")
         super().__init__(f"{lead}\n  usage: {info.usage}\n  hint: {info.summary}")
 
 
@@ -639,9 +641,14 @@ def _line(text: str) -> str:
     return text if text.endswith("\n") else text + "\n"
 
 
-def _prompted(text: str) -> str:
-    first, *rest = text.split("\n")
-    return "".join([f"> {first}\n", *(f"... {line}\n" for line in rest)])
+def prompt_lines(command: str) -> list[str]:
+    """A command as a transcript writes it: ``> first line``, then ``... more`` lines.
+
+    >>> prompt_lines("(defclass a ()\n  ())")
+    ['> (defclass a ()', '...   ())']
+    """
+    first, *rest = command.split("\n")
+    return [f"> {first}", *(f"... {line}" for line in rest)]
 
 
 def _internal(error: BaseException) -> str:

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
-from console.commands import Console, Outcome, OutcomeKind
+from console.commands import Console, Outcome, OutcomeKind, prompt_lines
 from grammar.errors import GroundplanError
 
 __all__ = ["Step", "Transcript", "TranscriptError", "StepResult", "Replay", "read_transcript",
@@ -233,7 +233,7 @@ def updated_text(run: Replay) -> str:
     for number, line in enumerate(lines, 1):
         if number in by_line:
             result = by_line[number]
-            out.extend(_prompted(result.step.command))
+            out.extend(prompt_lines(result.step.command))
             out.extend(result.actual.splitlines())
             replacing = True
         elif replacing and not line.startswith(("#", ">")):
@@ -242,11 +242,6 @@ def updated_text(run: Replay) -> str:
             replacing = False
             out.append(line)
     return "".join(f"{line}\n" for line in out)
-
-
-def _prompted(command: str) -> list[str]:
-    first, *rest = command.split("\n")
-    return [f"> {first}", *(f"... {line}" for line in rest)]
 
 
 def run_file(path: str | Path, out: TextIO, *, check: bool = False,
@@ -265,7 +260,7 @@ def run_file(path: str | Path, out: TextIO, *, check: bool = False,
         return 0
 
     def show(result: StepResult) -> None:
-        out.write("".join(f"{line}\n" for line in _prompted(result.step.command)))
+        out.write("".join(f"{line}\n" for line in prompt_lines(result.step.command)))
         out.write(result.actual)
         out.flush()
 

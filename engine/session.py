@@ -34,12 +34,13 @@ if TYPE_CHECKING:
     from engine.verify import VerifiedMission
 
 __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
-           "MissionRun", "symbol", "SessionStateError"]
+           "MissionRun", "symbol", "SessionStateError", "ExecutiveModel"]
 
 # The engine's modules are imported on first use, here and only here (``_engine``): the scene,
 # geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
 # planner's numpy a tenth, and `groundplan parse` needs neither.
 _REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "TourOrder": "ground",
+               "ExecutiveModel": "executive_model",
                "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp"}
 
 

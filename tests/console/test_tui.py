@@ -78,7 +78,8 @@ async def test_a_bad_command_shows_an_error_and_the_app_lives_on(app):
     async with app.run_test(size=SIZE) as pilot:
         await _settle(pilot)
         await _type(pilot, "frobnicate the thing")
-        assert "error: unexpected 'the'" in _log(app)
+        assert "error: no class 'frobnicate the thing'" in _log(app)
+        assert "'frobnicate' is not a command either" in _log(app)
         await _type(pilot, "help quit")
         assert "quit — leave the console" in _log(app)
         assert app.is_running
@@ -168,7 +169,7 @@ async def test_a_cancelled_worker_leaves_a_usable_screen(coarse_office_file, tmp
 
 @pytest.mark.asyncio
 async def test_the_palette_offers_the_commands(app):
-    async with app.run_test(size=SIZE) as pilot:
+    async with app.run_test(size=SIZE):
         titles = [c.title for c in app.get_system_commands(app.screen)]
         assert "map" in titles and "step [N]" in titles and "help [COMMAND]" in titles
 
