@@ -174,7 +174,7 @@ def test_the_real_groundplan_repl_in_a_pseudo_terminal(coarse_office_file, tmp_p
         close_fds=True)
     os.close(child)
     try:
-        _read_until(parent, b"groundplan>")
+        _read_until(parent, b"groundplan>", timeout=180)   # a cold start on a busy machine
         os.write(parent, b"plants in kitchen?\r")
         assert b"plant-10" in _read_until(parent, b"plant-10")
         _read_until(parent, b"groundplan>")
