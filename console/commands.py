@@ -17,8 +17,10 @@ import shlex
 import tempfile
 import traceback
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from console import mapview, render
 from engine import session as engine
@@ -91,11 +93,16 @@ COMMANDS: tuple[CommandInfo, ...] = (
     CommandInfo("explain", "explain", "why the last plan is infeasible, and what to relax"),
     CommandInfo("show", "show plan|rmpl|tpn|model|regions|state",
                 "the last mission's plan, generated RMPL, TPN, model, safe regions; the state"),
+    CommandInfo("execute", "execute [seed N] [DISTURBANCE...]",
+                "ready the last mission's execution in simulation, with disturbances",
+                "Disturbances: noise:SIGMA (metres of position noise), push (a shove off the "
+                "path), slow:F (the vehicle at F of its speed), block:ROOM/ROOM (a door found "
+                "closed). 'step' and 'run' start an undisturbed execution by themselves."),
     CommandInfo("step", "step [N]", "dispatch the next N events of the execution (default 1)"),
-    CommandInfo("run", "run", "execute the mission to its end"),
-    CommandInfo("pause", "pause", "pause the execution"),
-    CommandInfo("resume", "resume", "resume a paused execution"),
-    CommandInfo("abort", "abort", "stop the execution for good"),
+    CommandInfo("run", "run", "execute the mission to its end (or until paused)"),
+    CommandInfo("pause", "pause", "pause the execution: a run stops after its current step"),
+    CommandInfo("resume", "resume", "resume a paused execution and run it to its end"),
+    CommandInfo("abort", "abort", "stop the vehicle and end the execution as failed"),
     CommandInfo("reset", "reset", "forget the mission, its execution and the RMPL typed in"),
     CommandInfo("load", "load world|dsg|domain|vehicles PATH",
                 "use a scene graph, an RMPL domain or a vehicles file from now on",
@@ -237,6 +244,8 @@ class _State:
     vehicles: Path | None = None
     mission_count: int = 0
     execution: object = None           # the executive's last report, once it has started
+    dispatched: dict[str, float] = field(default_factory=dict)   # event id -> when it happened
+    trail: list = field(default_factory=list)   # the vehicle's positions, step by step
 
 
 class Console:
@@ -275,8 +284,8 @@ class Console:
         self._verbs: dict[str, Callable[[str, str], Outcome]] = {
             "help": self._help, "mission": self._mission, "verify": self._verify,
             "plan": self._plan, "explain": self._explain, "show": self._show,
-            "step": self._step, "run": self._run, "pause": self._pause, "resume": self._resume,
-            "abort": self._abort, "reset": self._reset, "load": self._load,
+            "execute": self._execute, "step": self._step, "run": self._run,
+            "pause": self._pause, "resume": self._resume, "abort": self._abort, "reset": self._reset, "load": self._load,
             "world": self._world, "export": self._export, "map": self._map,
             "source": self._source, "quit": self._quit,
         }
@@ -406,7 +415,7 @@ class Console:
         run = self.session.mission(text, out=self._mission_folder(text), until=until,
                                    vehicles=self.state.vehicles)
         self.state.last_plan, self.state.last_plan_name = run.plan, "main"
-        self.state.execution = None
+        self._forget_execution()
         kind = OutcomeKind.OK if run.feasible else OutcomeKind.INFEASIBLE
         return Outcome(command, kind, render.mission_run(run), run)
 
@@ -494,34 +503,91 @@ class Console:
 
     # ------------------------------------------------------------ execution
 
-    def _executive(self, command: str, method: str, *args) -> Outcome:
-        call = getattr(self.session, method, None)
-        if call is None:
-            raise engine.SessionStateError(
-                f"'{command.split(' ')[0]}' needs the executive, which this build does not have")
-        if self.state.execution is None and method not in ("execute", "abort"):
-            self._model()
-            self.state.execution = self.session.execute()
-        report = call(*args)
+    def _forget_execution(self) -> None:
+        self.state.execution = None
+        self.state.dispatched = {}
+        self.state.trail = []
+
+    def _record(self, report) -> None:
+        """Keep what the map and the plan table show of an execution: events and the path."""
         self.state.execution = report
-        return Outcome(command, OutcomeKind.OK, render.step_report(report), report)
+        if hasattr(report, "samples"):   # a whole Execution: every event, the executed path
+            self.state.dispatched = {e.id: e.time for e in report.events}
+            self.state.trail = [row[1:3] for row in report.samples]
+        else:
+            self.state.dispatched.update({e.id: e.time for e in report.events})
+            self.state.trail.append(report.state.position[:2])
+
+    def _started(self) -> None:
+        if self.session.executive is None:
+            self._execute("execute", "")
+
+    def _ended(self, text: str) -> tuple[OutcomeKind, str]:
+        """The outcome's kind, and the summary and files once the execution is over."""
+        run, executive = self.session.last_run, self.session.executive
+        if executive is None or executive.status is engine.ExecutionStatus.RUNNING:
+            return OutcomeKind.OK, text
+        execution = run.execution
+        written = [n for n in ("execution.json", "executed.csv") if n in run.files]
+        text += render.execution_summary(execution) + (
+            f"wrote {run.out}: {', '.join(written)}\n" if written else "")
+        return (OutcomeKind.OK if execution.succeeded else OutcomeKind.INFEASIBLE), text
+
+    def _execute(self, command: str, rest: str) -> Outcome:
+        words = shlex.split(rest)
+        seed = 0
+        if words[:1] == ["seed"]:
+            if len(words) < 2 or not words[1].isdigit():
+                raise _CommandUsage(command, "execute", "'seed' takes a whole number")
+            seed, words = int(words[1]), words[2:]
+        self._model()
+        report = self.session.execute(seed, tuple(words))
+        self._forget_execution()
+        self._record(report)
+        said = f", disturbances {' '.join(words)}" if words else ""
+        return Outcome(command, OutcomeKind.OK,
+                       f"execution ready (seed {seed}{said}): {report.remaining} events to "
+                       f"dispatch; the vehicle is at ({report.state.position[0]:.2f}, "
+                       f"{report.state.position[1]:.2f})\n", report)
 
     def _step(self, command: str, rest: str) -> Outcome:
         if rest and not (rest.isdigit() and int(rest) > 0):
             raise _CommandUsage(command, "step", f"'{rest}' is not a number of events")
-        return self._executive(command, "step", int(rest or 1))
+        self._started()
+        report = self.session.step(int(rest or 1))
+        self._record(report)
+        kind, text = self._ended(render.execution_step(report)
+                                 + f"t = {report.time:.2f} s, {report.remaining} events to go\n")
+        return Outcome(command, kind, text, report)
 
     def _run(self, command: str, rest: str) -> Outcome:
-        return self._executive(command, "run_execution")
+        self._started()
+        execution = self.session.run_execution()
+        self._record(execution)
+        if execution.status is engine.ExecutionStatus.RUNNING:
+            return Outcome(command, OutcomeKind.OK,
+                           f"paused at t = {self.session.executive.time:.2f} s: 'resume' goes "
+                           "on\n", execution)
+        kind, text = self._ended("")
+        return Outcome(command, kind, text, execution)
 
     def _pause(self, command: str, rest: str) -> Outcome:
-        return self._executive(command, "pause")
+        self.session.pause()
+        return Outcome(command, OutcomeKind.OK,
+                       f"paused at t = {self.session.executive.time:.2f} s: a run stops after "
+                       "its current step; 'step' still works, 'resume' runs on\n")
 
     def _resume(self, command: str, rest: str) -> Outcome:
-        return self._executive(command, "resume")
+        execution = self.session.resume()
+        self._record(execution)
+        kind, text = self._ended("")
+        return Outcome(command, kind, text, execution)
 
     def _abort(self, command: str, rest: str) -> Outcome:
-        return self._executive(command, "abort")
+        report = self.session.abort()
+        self._record(report)
+        kind, text = self._ended(render.execution_step(report))
+        return Outcome(command, kind, text, report)
 
     # ------------------------------------------------------------ files and state
 
@@ -548,7 +614,7 @@ class Console:
                 target.endswith((".json", ".sparkdsg")) else str(self._path(target))
             described = self.session.describe_world(world)
             self.session.world = world
-            self.state = dataclasses.replace(self.state, execution=None)
+            self._forget_execution()
             return Outcome(command, OutcomeKind.OK,
                            f"world: {os.path.basename(world)}\n"
                            + render.description(described, world), described)
@@ -585,7 +651,11 @@ class Console:
 
     def map_scene(self) -> mapview.MapScene:
         """What the map shows now: the last model, its trajectory and the vehicle."""
-        return mapview.scene_of(self._model(), self.state.execution)
+        executive = self.session.executive
+        return mapview.scene_of(
+            self._model(), planned=tuple(executive.planned) if executive is not None else (),
+            executed=np.array(self.state.trail) if self.state.trail else None,
+            vehicle=self.state.trail[-1] if self.state.trail else None)
 
     def _source(self, command: str, rest: str) -> Outcome:
         if not rest:
@@ -633,8 +703,8 @@ def _usage(command: str, name: str) -> Outcome:
 def _execution_status(report) -> str | None:
     if report is None:
         return None
-    status = getattr(report, "status", None)
-    return str(getattr(status, "value", status)) if status is not None else "started"
+    time = getattr(report, "time", None)
+    return report.status.value + (f" at t = {time:.2f} s" if time is not None else "")
 
 
 def _line(text: str) -> str:

@@ -36,22 +36,25 @@ class Layer(enum.IntEnum):
 _MARKERS = {Layer.TARGET: "◆", Layer.HIGHLIGHT: "◎", Layer.VEHICLE: "●"}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MapScene:
-    """The geometry to draw, in metres: polygons as (N, 2) rings, paths as (N, 2) arrays."""
+    """The geometry to draw, in metres: polygons as (N, 2) rings, paths as (N, 2) arrays.
+
+    Scenes compare by identity (arrays have no single truth value): a new scene is a redraw.
+    """
 
     bounds: tuple[float, float, float, float]
     obstacles: tuple[np.ndarray, ...] = ()
     safe_regions: tuple[np.ndarray, ...] = ()
     interest_regions: tuple[np.ndarray, ...] = ()
     targets: tuple[tuple[float, float], ...] = ()
-    planned: np.ndarray | None = None
+    planned: tuple[np.ndarray, ...] = ()
     executed: np.ndarray | None = None
     vehicle: tuple[float, float] | None = None
     highlight: tuple[float, float] | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MapPicture:
     """A drawn map: one string per row of cells and the Layer of every cell."""
 
@@ -71,7 +74,7 @@ def _ring(polygon) -> np.ndarray:
 def _path(value) -> np.ndarray | None:
     if value is None:
         return None
-    points = np.asarray(getattr(value, "positions", value), dtype=float)
+    points = np.asarray(value, dtype=float)
     return points[:, :2] if points.ndim == 2 and len(points) else None
 
 
@@ -90,22 +93,21 @@ def _model_geometry(model) -> tuple:
     return _last_model[1]
 
 
-def scene_of(model, execution=None, highlight: tuple[float, float] | None = None) -> MapScene:
-    """The map of an executive model, with the trajectory and the vehicle when there are.
+def scene_of(model, *, planned: tuple[np.ndarray, ...] = (), executed: np.ndarray | None = None,
+             vehicle=None, highlight: tuple[float, float] | None = None) -> MapScene:
+    """The map of an executive model, with the routes planned, the path executed, the vehicle.
 
-    ``model`` is an ExecutiveModel; its ``safe_regions`` and ``trajectory`` are drawn when the
-    build has them. ``execution`` is the executive's last report: its ``executed`` path and
-    ``position`` place the vehicle, else the vehicle is at the model's start.
+    ``model`` is an ExecutiveModel (its ``safe_regions`` are drawn when it has them); ``planned``
+    the executive's routes, ``executed`` the vehicle's positions so far; the vehicle is at its
+    last position, else at the model's start.
     """
     obstacles, safe_regions, interest_regions, targets = _model_geometry(model)
-    vehicle = getattr(execution, "position", None) if execution is not None else None
+    here = vehicle if vehicle is not None else model.start
     return MapScene(
         bounds=tuple(float(v) for v in model.bounds),
         obstacles=obstacles, safe_regions=safe_regions, interest_regions=interest_regions,
-        targets=targets,
-        planned=_path(getattr(model, "trajectory", None)),
-        executed=_path(getattr(execution, "executed", None)),
-        vehicle=tuple(vehicle[:2]) if vehicle is not None else tuple(model.start),
+        targets=targets, planned=tuple(_path(p) for p in planned if _path(p) is not None),
+        executed=_path(executed), vehicle=(float(here[0]), float(here[1])),
         highlight=highlight)
 
 
@@ -208,10 +210,12 @@ def draw(scene: MapScene, width: int, height: int, *, zoom: float = 1.0,
         cell_bits = canvas.cells(mask)
         bits[:] |= cell_bits
         layers[cell_bits > 0] = np.maximum(layers[cell_bits > 0], layer)
-    for layer, path in ((Layer.PLANNED, scene.planned), (Layer.EXECUTED, scene.executed)):
-        if path is not None and len(path):
+    for layer, paths in ((Layer.PLANNED, scene.planned),
+                         (Layer.EXECUTED, () if scene.executed is None else (scene.executed,))):
+        if paths:
             mask = canvas.empty()
-            canvas.line(mask, path)
+            for path in paths:
+                canvas.line(mask, path)
             paint(layer, mask)
     chars = np.where(bits > 0, bits + _BRAILLE, ord(" ")).astype(np.uint32)
     markers = [(Layer.TARGET, p) for p in scene.targets]

@@ -30,7 +30,7 @@ from textual.worker import get_current_worker
 from console import mapview
 from console.commands import COMMANDS, Console, Outcome, OutcomeKind, SceneOutline
 from console.repl import ConsoleCompleter
-from engine.session import symbol
+from engine.session import ExecutionStatus, symbol
 
 __all__ = ["GroundplanApp", "MapPane", "CommandSuggester", "main"]
 
@@ -163,6 +163,7 @@ class GroundplanApp(App):
         self.load_world = load_world
         self._engine_lock = threading.Lock()   # the Session is used by one thread at a time
         self._shown: tuple = (None, None, None)   # the plan, model and execution on screen
+        self._pause_requested = False
         self.sub_title = str(Path(str(self.commands.session.world)).name)
 
     def compose(self) -> ComposeResult:
@@ -183,7 +184,8 @@ class GroundplanApp(App):
 
     def on_mount(self) -> None:
         table = self.query_one("#plan", DataTable)
-        table.add_columns("event", "earliest", "latest", "activity", "status")
+        for label in ("event", "earliest", "latest", "activity", "status"):
+            table.add_column(label, key=label)
         self.query_one("#map").border_title = "map"
         table.border_title = "plan"
         self.query_one("#scene").border_title = "scene"
@@ -196,11 +198,39 @@ class GroundplanApp(App):
     # ------------------------------------------------------------ running commands
 
     def run_command(self, text: str, *, echo: bool = True) -> None:
-        """Run one command in the worker; the log shows it, the panes follow its Outcome."""
+        """Run one command in the worker; the log shows it, the panes follow its Outcome.
+
+        ``run`` and ``resume`` step the execution in the worker, one event instant at a time,
+        so that the plan table and the map follow it; ``pause`` stops that loop at once.
+        """
         if echo:
             self.query_one("#log", RichLog).write(Text(f"> {text}", style="bold"))
+        verb = text.split(" ")[0].lower()
+        if verb == "pause":
+            self._pause_requested = True
+            outcome = self.commands.run(text)   # a flag: it never waits for the engine's lock
+            self.post_message(CommandDone(outcome))
+            return
         self.busy = text
-        self._work(text)
+        if verb in ("run", "resume") and text.strip().lower() == verb:
+            self._pause_requested = False
+            self._run_steps()
+        else:
+            self._work(text)
+
+    @work(thread=True, exclusive=True, group="command")
+    def _run_steps(self) -> None:
+        worker = get_current_worker()
+        while not worker.is_cancelled and not self._pause_requested:
+            with self._engine_lock:
+                outcome = self.commands.run("step")
+            if worker.is_cancelled:
+                return
+            self.post_message(CommandDone(outcome))
+            report = outcome.value
+            if outcome.kind is not OutcomeKind.OK or report is None or \
+                    report.status is not ExecutionStatus.RUNNING:
+                return
 
     @work(thread=True, exclusive=True, group="command")
     def _work(self, text: str) -> None:
@@ -224,8 +254,11 @@ class GroundplanApp(App):
             f"running: {busy.splitlines()[0] if busy else ''}  (Escape cancels)")
 
     def on_command_done(self, message: CommandDone) -> None:
-        self.busy = ""
         outcome = message.outcome
+        if not (outcome.command == "step" and self.busy in ("run", "resume")
+                and not self._pause_requested and outcome.ok and outcome.value is not None
+                and outcome.value.status is ExecutionStatus.RUNNING):
+            self.busy = ""
         log = self.query_one("#log", RichLog)
         style = {OutcomeKind.ERROR: "red", OutcomeKind.INTERNAL: "bold red",
                  OutcomeKind.INFEASIBLE: "yellow"}.get(outcome.kind, "")
@@ -237,19 +270,40 @@ class GroundplanApp(App):
         self._follow(outcome)
 
     def _follow(self, outcome: Outcome) -> None:
-        """Update the panes from what the command changed (the plan, the model, the execution)."""
+        """Update the panes from what the command changed (the plan, the model, the execution).
+
+        A new plan refills the plan table; a step only rewrites the status of its events.
+        """
         run = self.commands.session.last_run
         state = self.commands.state
         shown = (state.last_plan, run.model if run else None, state.execution)
+        if shown[0] is not self._shown[0] or shown[1] is not self._shown[1]:
+            self._fill_plan(state.last_plan)
+        elif shown[2] is not self._shown[2]:
+            self._update_statuses()
         if any(a is not b for a, b in zip(shown, self._shown)):
-            self._shown = shown
-            self._fill_plan(state.last_plan, state.execution)
             pane = self.query_one(MapPane)
             pane.scene = self.commands.map_scene() if shown[1] is not None else None
+        self._shown = shown
         self.sub_title = (f"{Path(str(self.commands.session.world)).name}"
                           + (f" — {run.command.source}" if run else ""))
 
-    def _fill_plan(self, result, execution) -> None:
+    def _status(self, event_id: str) -> Text:
+        time = self.commands.state.dispatched.get(event_id)
+        if time is None:
+            return Text("planned", style="grey50")
+        return Text(f"done at {time:.2f} s", style="green")
+
+    def _update_statuses(self) -> None:
+        table = self.query_one("#plan", DataTable)
+        for event_id in self.commands.state.dispatched:
+            if event_id in table.rows:
+                table.update_cell(event_id, "status", self._status(event_id))
+        if not self.commands.state.dispatched:
+            for key in list(table.rows):
+                table.update_cell(key, "status", self._status(key.value))
+
+    def _fill_plan(self, result) -> None:
         table = self.query_one("#plan", DataTable)
         table.clear()
         qsp = getattr(result, "qsp", None)
@@ -263,13 +317,10 @@ class GroundplanApp(App):
             args = " ".join(_argument(a) for a in episode.args)
             starts.setdefault(episode.start, []).append(f"({episode.activity} {args}) starts")
             starts.setdefault(episode.end, []).append(f"({episode.activity} {args}) ends")
-        done = _dispatched(execution)
         for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest)):
-            status = done.get(event.id, "planned")
             table.add_row(event.id, f"{event.earliest:g}", f"{event.latest:g}",
                           "; ".join(starts.get(event.id, [])) or event.name,
-                          Text(status, style="green" if status != "planned" else "grey50"),
-                          key=event.id)
+                          self._status(event.id), key=event.id)
 
     @on(OutlineReady)
     def _fill_tree(self, message: OutlineReady) -> None:
@@ -361,12 +412,6 @@ def _argument(value) -> str:
     if isinstance(value, int) and value >= 1 << 56:
         return symbol(value)
     return str(value)
-
-
-def _dispatched(execution) -> dict[str, str]:
-    """Each event's status from the executive's last report (none before execution)."""
-    statuses = getattr(execution, "event_status", None) or {}
-    return {str(k): str(getattr(v, "value", v)) for k, v in dict(statuses).items()}
 
 
 def main(world: str = "office") -> int:

@@ -342,3 +342,65 @@ def test_the_readme_tour_runs_word_for_word(console):
         outcome = console.run(command)
         assert outcome.kind is OutcomeKind.OK, (command, outcome.text)
     assert (console.base / "my-first-mission" / "qsp.json").is_file()
+
+
+def _windows(console: Console) -> dict:
+    return {e.id: (e.earliest, e.latest) for e in console.session.last_run.plan.qsp.events}
+
+
+def test_steps_dispatch_events_inside_their_planned_windows(console):
+    assert console.run(MISSION).kind is OutcomeKind.OK
+    first = console.run("step")
+    assert first.kind is OutcomeKind.OK and first.value.events
+    windows = _windows(console)
+    assert console.run("step 2").kind is OutcomeKind.OK
+    dispatched = console.state.dispatched
+    assert len(dispatched) >= 3
+    for event_id, time in dispatched.items():
+        earliest, latest = windows[event_id]
+        assert earliest - 1e-6 <= time <= latest + 1e-6, (event_id, time)
+    assert "events to go" in first.text
+
+
+def test_run_finishes_the_mission_and_writes_the_execution_files(console):
+    console.run(MISSION)
+    console.run("step")
+    outcome = console.run("run")
+    assert outcome.kind is OutcomeKind.OK and outcome.value.succeeded
+    assert set(console.state.dispatched) == set(_windows(console))
+    run = console.session.last_run
+    assert {"execution.json", "executed.csv"} <= set(run.files)
+    assert f"wrote {run.out}: execution.json, executed.csv" in outcome.text
+    picture = console.run("map").value
+    assert (picture.layers == 5).any()   # the executed path is drawn
+
+
+def test_pause_stops_a_run_before_it_starts_and_resume_goes_on(console):
+    console.run(MISSION)
+    console.run("step")
+    assert console.run("pause").kind is OutcomeKind.OK
+    paused = console.run("run")
+    assert "paused" in paused.text and paused.value.status.value == "running"
+    resumed = console.run("resume")
+    assert resumed.value.succeeded
+
+
+def test_a_disturbance_is_replanned(console):
+    console.run(MISSION)
+    ready = console.run("execute seed 3 push")
+    assert ready.kind is OutcomeKind.OK and "push" in ready.text
+    outcome = console.run("run")
+    assert outcome.value.replans and "replan" in outcome.text
+
+
+def test_abort_ends_the_execution_as_failed(console):
+    console.run(MISSION)
+    console.run("step")
+    outcome = console.run("abort")
+    assert outcome.kind is OutcomeKind.INFEASIBLE and "failed" in outcome.text
+
+
+def test_execute_rejects_an_unknown_disturbance(console):
+    console.run(MISSION)
+    outcome = console.run("execute bogus")
+    assert outcome.kind is OutcomeKind.ERROR and "unknown disturbance" in outcome.text

@@ -49,7 +49,7 @@ def test_filled_dots_are_the_polygon_within_a_dot(points):
 def test_markers_and_layers():
     square = np.array([[0, 0], [4, 0], [4, 4], [0, 4], [0, 0]], dtype=float)
     path = np.array([[5.0, 1.0], [9.0, 1.0]])
-    scene = MapScene((0, 0, 10, 5), obstacles=(square,), planned=path, targets=((8.0, 4.0),),
+    scene = MapScene((0, 0, 10, 5), obstacles=(square,), planned=(path,), targets=((8.0, 4.0),),
                      vehicle=(5.0, 1.0))
     picture = draw(scene, 20, 5)
     text = "".join(picture.rows)

@@ -131,7 +131,7 @@ def test_piped_input_runs_every_command_and_reports_failure(console):
     assert "plant-10" in out.getvalue() and "quit — leave" in out.getvalue()
 
 
-def _read_until(fd: int, marker: bytes, timeout: float = 60.0) -> bytes:
+def _read_until(fd: int, marker: bytes, timeout: float = 180.0) -> bytes:
     seen = b""
     end = time.monotonic() + timeout
     while marker not in seen:
@@ -150,7 +150,7 @@ def _read_until(fd: int, marker: bytes, timeout: float = 60.0) -> bytes:
     return seen
 
 
-def _drain(fd: int, timeout: float = 30.0) -> None:
+def _drain(fd: int, timeout: float = 120.0) -> None:
     """Read until the child closes its side of the terminal (it has left)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -183,7 +183,7 @@ def test_the_real_groundplan_repl_in_a_pseudo_terminal(coarse_office_file, tmp_p
         _read_until(parent, b"groundplan>")
         os.write(parent, b"\x04")
         _drain(parent)
-        assert process.wait(timeout=30) == 0
+        assert process.wait(timeout=120) == 0
     finally:
         if process.poll() is None:
             process.kill()

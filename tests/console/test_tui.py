@@ -236,3 +236,44 @@ def test_snapshot_of_an_error(snap_compare, coarse_office_file, coarse_office_in
         await _type(pilot, "plnts in hallway?")
 
     assert snap_compare(app, terminal_size=SIZE, run_before=error)
+
+
+@pytest.mark.asyncio
+async def test_a_step_updates_the_plan_table_and_the_map(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, MISSION)
+        pane = app.query_one(MapPane)
+        start = pane.scene.vehicle
+        await pilot.press("f5")   # step
+        await _settle(pilot)
+        await pilot.press("f5")
+        await _settle(pilot)
+        table = app.query_one("#plan")
+        dispatched = app.commands.state.dispatched
+        assert dispatched
+        for event_id, time in dispatched.items():
+            assert str(table.get_cell(event_id, "status")) == f"done at {time:.2f} s"
+        waiting = [k.value for k in table.rows if k.value not in dispatched]
+        assert all(str(table.get_cell(k, "status")) == "planned" for k in waiting)
+        assert pane.scene.vehicle != start and pane.scene.executed is not None
+        assert "events to go" in _log(app)
+
+
+@pytest.mark.asyncio
+async def test_run_steps_to_the_end_and_pause_stops_it(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, MISSION)
+        await pilot.press("f6")   # run
+        await pilot.press("f7")   # pause, while it runs
+        await _settle(pilot)
+        paused_at = len(app.commands.state.dispatched)
+        assert paused_at < len(app.commands.session.last_run.plan.qsp.events)
+        assert app.busy == ""
+        await _type(pilot, "resume")
+        await app.workers.wait_for_complete()
+        await _settle(pilot)
+        assert len(app.commands.state.dispatched) == len(
+            app.commands.session.last_run.plan.qsp.events)
+        assert "execution: succeeded" in _log(app)
