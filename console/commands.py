@@ -712,7 +712,7 @@ def _line(text: str) -> str:
 
 
 def prompt_lines(command: str) -> list[str]:
-    """A command as a transcript writes it: ``> first line``, then ``... more`` lines.
+    r"""A command as a transcript writes it: ``> first line``, then ``... more`` lines.
 
     >>> prompt_lines("(defclass a ()\n  ())")
     ['> (defclass a ()', '...   ())']
