@@ -2,9 +2,11 @@
 
 - ``tui-first-screen``: a new TUI on the office (world in the user cache) until its first screen
   is drawn and the scene tree is filled, then closed; target under 1.5 s.
-- ``tui-update``: one command typed into a live TUI until the screen shows its result: ``step``
-  when the build has an executive, else ``plan`` with the plan table refilled and the map
-  redrawn as a step would; target under 100 ms.
+- ``tui-step``: one ``step`` typed into a live TUI until the screen shows it: the engine's
+  step (dispatch, tracking, simulation up to the next event) and the screen's update.
+- ``tui-redraw``: the screen's share alone: a command whose result refills the plan table's
+  statuses and redraws the map, as a step does, with next to no engine work; target under
+  100 ms for the update.
 - ``repl-query``: a question read by the REPL's prompt from pipe input, answered and printed;
   target under 50 ms. Baseline: the same question through the command layer alone.
 """
@@ -98,16 +100,24 @@ class _LiveApp:
         done.result()
 
 
-@register("tui-update", repeat=20)
-def tui_update() -> Case:
+@register("tui-step", repeat=10)
+def tui_step() -> Case:
     console = _office_console()
     live = _LiveApp(_TimedApp(console))
     live.command(_MISSION)
-    if hasattr(console.session, "step"):
-        return Case(size="'step' in the plant mission, 140 x 45 cells",
-                    run=lambda: live.command("step"))
-    return Case(size="'plan' redrawing the plan table and map, 140 x 45 cells",
-                run=lambda: live.command("plan", redraw=True))
+    live.command("execute")   # the mission has 13 dispatch instants: every timed step is real
+    return Case(size="'step' in the plant mission (engine and screen), 140 x 45 cells",
+                run=lambda: live.command("step"))
+
+
+@register("tui-redraw", repeat=20)
+def tui_redraw() -> Case:
+    console = _office_console()
+    live = _LiveApp(_TimedApp(console))
+    live.command(_MISSION)
+    live.command("step 3")
+    return Case(size="the plan table and map redrawn after a command, 140 x 45 cells",
+                run=lambda: live.command("show state", redraw=True))
 
 
 @register("repl-query", repeat=50)
