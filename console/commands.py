@@ -245,7 +245,7 @@ class _State:
     mission_count: int = 0
     execution: object = None           # the executive's last report, once it has started
     dispatched: dict[str, float] = field(default_factory=dict)   # event id -> when it happened
-    trail: list = field(default_factory=list)   # the vehicle's positions, step by step
+    trail: list = field(default_factory=list)   # the vehicle's positions as sampled, so far
 
 
 class Console:
@@ -285,9 +285,9 @@ class Console:
             "help": self._help, "mission": self._mission, "verify": self._verify,
             "plan": self._plan, "explain": self._explain, "show": self._show,
             "execute": self._execute, "step": self._step, "run": self._run,
-            "pause": self._pause, "resume": self._resume, "abort": self._abort, "reset": self._reset, "load": self._load,
-            "world": self._world, "export": self._export, "map": self._map,
-            "source": self._source, "quit": self._quit,
+            "pause": self._pause, "resume": self._resume, "abort": self._abort,
+            "reset": self._reset, "load": self._load, "world": self._world,
+            "export": self._export, "map": self._map, "source": self._source, "quit": self._quit,
         }
 
     # ------------------------------------------------------------ the one entry point
@@ -513,10 +513,13 @@ class Console:
         self.state.execution = report
         if hasattr(report, "samples"):   # a whole Execution: every event, the executed path
             self.state.dispatched = {e.id: e.time for e in report.events}
-            self.state.trail = [row[1:3] for row in report.samples]
+            samples = report.samples
         else:
             self.state.dispatched.update({e.id: e.time for e in report.events})
-            self.state.trail.append(report.state.position[:2])
+            samples = self.session.executive.execution().samples   # the record so far
+        self.state.trail = [row[1:3] for row in samples]
+        if not self.state.trail and hasattr(report, "state"):
+            self.state.trail = [report.state.position[:2]]
 
     def _started(self) -> None:
         if self.session.executive is None:

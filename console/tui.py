@@ -298,10 +298,10 @@ class GroundplanApp(App):
         table = self.query_one("#plan", DataTable)
         for event_id in self.commands.state.dispatched:
             if event_id in table.rows:
-                table.update_cell(event_id, "status", self._status(event_id))
+                table.update_cell(event_id, "status", self._status(event_id), update_width=True)
         if not self.commands.state.dispatched:
             for key in list(table.rows):
-                table.update_cell(key, "status", self._status(key.value))
+                table.update_cell(key, "status", self._status(key.value), update_width=True)
 
     def _fill_plan(self, result) -> None:
         table = self.query_one("#plan", DataTable)

@@ -277,3 +277,15 @@ async def test_run_steps_to_the_end_and_pause_stops_it(app):
         assert len(app.commands.state.dispatched) == len(
             app.commands.session.last_run.plan.qsp.events)
         assert "execution: succeeded" in _log(app)
+
+
+def test_snapshot_while_stepping(snap_compare, coarse_office_file, coarse_office_index, tmp_path,
+                                 monkeypatch):
+    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch)
+
+    async def stepped(pilot) -> None:
+        await _steady(pilot)
+        await _type(pilot, MISSION)
+        await _type(pilot, "step 4")
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=stepped)
