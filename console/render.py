@@ -100,12 +100,12 @@ def plan_result(result: PlanResult, program: str) -> str:
         args = _arguments(episode.args)
         episodes_at.setdefault(episode.start, []).append(f"starts ({episode.activity} {args})")
         episodes_at.setdefault(episode.end, []).append(f"ends ({episode.activity} {args})")
-    threats = sum(c.kind == "threat" for c in qsp.constraints)
+    threats = sum(c.kind is session.ConstraintKind.THREAT for c in qsp.constraints)
     text = (f"{qsp.program}: planned, {len(qsp.episodes)} activities, "
             f"{len(qsp.causal_links)} causal links, {threats} threat orderings\n")
     rows = [("event", "earliest", "latest", "activities")]
-    for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest, int(e.id[1:]))):
-        rows.append((event.id, seconds(event.earliest), seconds(event.latest),
+    for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest, e.id)):
+        rows.append((event.label, seconds(event.earliest), seconds(event.latest),
                      "; ".join(episodes_at.get(event.id, [])) or event.name))
     text += table(rows)
     if qsp.choices:

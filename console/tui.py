@@ -317,10 +317,10 @@ class GroundplanApp(App):
             args = " ".join(_argument(a) for a in episode.args)
             starts.setdefault(episode.start, []).append(f"({episode.activity} {args}) starts")
             starts.setdefault(episode.end, []).append(f"({episode.activity} {args}) ends")
-        for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest)):
-            table.add_row(event.id, f"{event.earliest:g}", f"{event.latest:g}",
+        for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest, e.id)):
+            table.add_row(event.label, f"{event.earliest:g}", f"{event.latest:g}",
                           "; ".join(starts.get(event.id, [])) or event.name,
-                          self._status(event.id), key=event.id)
+                          self._status(event.label), key=event.label)
 
     @on(OutlineReady)
     def _fill_tree(self, message: OutlineReady) -> None:

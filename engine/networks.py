@@ -15,6 +15,7 @@ from pathlib import Path
 from grammar.errors import GroundplanError
 
 from engine import stn as stnlib
+from engine import stnu
 
 __all__ = ["NetworkFormatError", "Link", "TemporalNetwork", "NetworkReport", "read_network",
            "analyse"]
@@ -65,14 +66,14 @@ class TemporalNetwork:
 class NetworkReport:
     """The verdicts on a network and the figures behind them.
 
-    ``strongly_controllable`` and ``dynamically_controllable`` are None when the network has no
-    contingent link. ``reasons`` explains each negative verdict.
+    Without a contingent link a network is strongly and dynamically controllable exactly when it
+    is consistent. ``reasons`` explains each negative verdict.
     """
 
     network: TemporalNetwork
     consistent: bool
-    strongly_controllable: bool | None
-    dynamically_controllable: bool | None
+    strongly_controllable: bool
+    dynamically_controllable: bool
     reasons: tuple[str, ...]
     conflict: tuple[str, ...]
 
@@ -298,16 +299,19 @@ def analyse(network: TemporalNetwork) -> NetworkReport:
         conflict = tuple(dict.fromkeys(str(label) for label in cycle))
         reasons.append("inconsistent: the bounds on this cycle cannot hold together: "
                        + ", ".join(conflict))
-    contingents = [stnlib.Contingent(link.start, link.end, link.lb, link.ub, link.name)
+    contingents = [stnu.ContingentLink(link.start, link.end, link.lb, link.ub, link.name)
                    for link in network.links if link.contingent]
     if not contingents:
-        return NetworkReport(network, cycle is None, None, None, tuple(reasons), conflict)
-    requirements = [stnlib.Requirement(link.start, link.end, link.lb, link.ub, link.name)
+        # Without contingent links every schedule is the agent's: strongly and dynamically
+        # controllable exactly when consistent.
+        return NetworkReport(network, cycle is None, cycle is None, cycle is None,
+                             tuple(reasons), conflict)
+    requirements = [stnu.RequirementLink(link.start, link.end, link.lb, link.ub, link.name)
                     for link in network.links if not link.contingent]
     if cycle is not None:
         return NetworkReport(network, False, False, False, tuple(reasons), conflict)
-    strong = stnlib.strongly_controllable(n, requirements, contingents)
-    dynamic = stnlib.dynamically_controllable(n, requirements, contingents)
+    strong = stnu.strongly_controllable(n, requirements, contingents)
+    dynamic = stnu.dynamically_controllable(n, requirements, contingents)
     if not strong.controllable:
         reasons.append("not strongly controllable: " + (strong.reason or ""))
     if not dynamic.controllable:

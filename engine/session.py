@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
            "MissionRun", "symbol", "ExecutionError", "ExecutionStatus", "StepReport", "Execution",
-           "SessionStateError", "ExecutiveModel"]
+           "ConstraintKind", "SessionStateError", "ExecutiveModel"]
 
 # The engine's modules are imported on first use, here and only here (``_engine``): the scene,
 # geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
@@ -47,7 +47,8 @@ __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "To
 _REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "TourOrder": "ground",
                "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp",
                "ExecutionStatus": "executive", "StepReport": "executive",
-               "Execution": "executive", "ExecutiveModel": "executive_model"}
+               "Execution": "executive", "ConstraintKind": "tpn",
+               "ExecutiveModel": "executive_model"}
 
 
 def _engine(name: str) -> ModuleType:

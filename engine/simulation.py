@@ -22,7 +22,7 @@ from shapely.geometry import Polygon
 
 from grammar.errors import GroundplanError
 
-from engine.domain import Symbol, Value, format_value
+from engine.values import Symbol, Value, format_value
 from engine.dsg import Layer, SceneGraph
 
 __all__ = [

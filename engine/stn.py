@@ -1,16 +1,16 @@
-"""Simple temporal networks and their contingent form (STNU): the maths of time, nothing else.
+"""Simple temporal networks: the maths of time, nothing else.
 
-Owns consistency (sparse, incremental, negative-cycle extraction), all-pairs bounds, windows, the
-minimal dispatchable network and strong/dynamic controllability. Knows no RMPL, no TPN, no files.
+Owns consistency (sparse, incremental, negative-cycle extraction), all-pairs bounds, windows and
+the minimal dispatchable network; controllability of contingent links is engine.stnu's. Knows no
+RMPL, no TPN, no files.
 """
 
 from __future__ import annotations
 
-import enum
 import heapq
 import math
 from collections import deque
-from collections.abc import Hashable, Iterable, Sequence
+from collections.abc import Hashable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,15 +19,9 @@ __all__ = [
     "INF",
     "STN",
     "Edge",
-    "Requirement",
-    "Contingent",
-    "Verdict",
-    "Controllability",
     "DispatchableNetwork",
     "floyd_warshall",
     "minimal_dispatchable",
-    "strongly_controllable",
-    "dynamically_controllable",
 ]
 
 INF = math.inf
@@ -39,7 +33,7 @@ class Edge:
 
     x: int
     y: int
-    weight: float
+    weight: int | float
     label: Hashable
 
 
@@ -58,6 +52,8 @@ class STN:
     ``add(x, y, b)`` states ``x - y <= b``: an edge from ``y`` to ``x`` of weight ``b``. The network
     is consistent when no cycle has negative total weight; a consistent network keeps a feasible
     potential (a schedule) that the incremental check repairs locally when one edge is added.
+    Weights may be Python ints (exact at any size: engine.planner works in integer ticks) or
+    floats; the network keeps whatever arithmetic its weights use.
 
     Examples
     --------
@@ -76,7 +72,7 @@ class STN:
         self.edges: list[Edge] = []
         self._out: list[list[int]] = [[] for _ in range(events)]
         self._in: list[list[int]] = [[] for _ in range(events)]
-        self._potential: list[float] = [0.0] * events
+        self._potential: list[int | float] = [0] * events
         self._potential_valid = True
         self._trail: list[tuple[int, float]] = []
 
@@ -91,7 +87,7 @@ class STN:
         """Add an event; returns its index."""
         self._out.append([])
         self._in.append([])
-        self._potential.append(0.0)
+        self._potential.append(0)
         return len(self._out) - 1
 
     def add(self, x: int, y: int, b: float, label: Hashable = None) -> None:
@@ -100,7 +96,7 @@ class STN:
             return
         self._out[y].append(len(self.edges))
         self._in[x].append(len(self.edges))
-        self.edges.append(Edge(x, y, float(b), label))
+        self.edges.append(Edge(x, y, b, label))
         if self._potential_valid and self._potential[y] + b < self._potential[x]:
             self._potential_valid = False
 
@@ -144,7 +140,7 @@ class STN:
         n = self.size
         edges = self.edges
         arcs = [[(edges[i].x, edges[i].weight, i) for i in out] for out in self._out]
-        dist = [0.0] * n
+        dist: list[int | float] = [0] * n
         parent = [-1] * n
         labelled: Iterable[int] = range(n)
         # Every pass does at least a Bellman-Ford round's work, so n passes without settling
@@ -317,7 +313,7 @@ class STN:
             raise ValueError("try_add needs a consistent network; check it first")
         potential = self._potential
         new_index = len(self.edges)
-        self.edges.append(Edge(x, y, float(b), label))
+        self.edges.append(Edge(x, y, b, label))
         self._out[y].append(new_index)
         self._in[x].append(new_index)
         if potential[y] + b >= potential[x]:
@@ -334,7 +330,7 @@ class STN:
             self._out[y].pop()
             self._in[x].pop()
             return [label] + [self.edges[i].label for i in cycle]
-        sign = 1.0 if later else -1.0
+        sign = 1 if later else -1
         for event, amount in shift.items():
             self._trail.append((event, potential[event]))
             potential[event] += sign * amount
@@ -385,7 +381,7 @@ class STN:
                 reduced = edge.weight + pu - potential[v] if earlier else \
                     edge.weight + potential[v] - pu
                 moved = du - reduced
-                if moved > shift.get(v, 0.0) and v not in settled:
+                if moved > shift.get(v, 0) and v not in settled:
                     shift[v] = moved
                     parent[v] = index
                     heapq.heappush(heap, (-moved, v))
@@ -442,39 +438,55 @@ class STN:
             raise ValueError("the network is inconsistent")
         return list(self._potential)
 
-    def distances_from(self, origin: int, reverse: bool = False) -> list[float]:
+    def distances_from(self, origin: int, reverse: bool = False) -> list[int | float]:
         """Shortest-path distances from ``origin`` (Dijkstra on costs reduced by the schedule).
 
         ``distances_from(o)[e]`` is the tightest implied bound on ``t_e - t_o``; with
         ``reverse=True`` it is the tightest bound on ``t_o - t_e``.
         """
         potential = self.schedule()
+        reduced, _ = self._dijkstra(origin, reverse, potential)
+        sign = -1 if reverse else 1
+        return [r + sign * (potential[v] - potential[origin]) if r != INF else INF
+                for v, r in enumerate(reduced)]
+
+    def tightest_path(self, origin: int, target: int, reverse: bool = False) -> list[Hashable]:
+        """The labels of the edges whose sum is ``distances_from(origin, reverse)[target]``
+        (empty when ``target`` is ``origin`` or out of reach), from ``origin`` on."""
+        reduced, parent = self._dijkstra(origin, reverse, self.schedule())
+        labels = []
+        node = target
+        while node != origin and parent[node] >= 0:
+            edge = self.edges[parent[node]]
+            labels.append(edge.label)
+            node = edge.y if not reverse else edge.x
+        return labels[::-1]
+
+    def _dijkstra(self, origin: int, reverse: bool, potential: list
+                  ) -> tuple[list[int | float], list[int]]:
         n = self.size
-        if reverse:
-            adjacency: list[list[tuple[int, float]]] = [[] for _ in range(n)]
-            for edge in self.edges:
-                # reduced cost of y->x is w + p[y] - p[x] >= 0; reversed, x->y.
-                cost = edge.weight + potential[edge.y] - potential[edge.x]
-                adjacency[edge.x].append((edge.y, cost))
-        else:
-            adjacency = [[] for _ in range(n)]
-            for edge in self.edges:
-                cost = edge.weight + potential[edge.y] - potential[edge.x]
-                adjacency[edge.y].append((edge.x, cost))
-        reduced = [INF] * n
-        reduced[origin] = 0.0
-        heap = [(0.0, origin)]
+        adjacency: list[list[tuple[int, int | float, int]]] = [[] for _ in range(n)]
+        for index, edge in enumerate(self.edges):
+            # The reduced cost of y -> x is w + p[y] - p[x] >= 0; reversed, x -> y.
+            cost = edge.weight + potential[edge.y] - potential[edge.x]
+            if reverse:
+                adjacency[edge.x].append((edge.y, cost, index))
+            else:
+                adjacency[edge.y].append((edge.x, cost, index))
+        reduced: list[int | float] = [INF] * n
+        parent = [-1] * n
+        reduced[origin] = 0
+        heap = [(0, origin)]
         while heap:
             d, u = heapq.heappop(heap)
             if d > reduced[u]:
                 continue
-            for v, w in adjacency[u]:
+            for v, w, index in adjacency[u]:
                 if d + w < reduced[v]:
                     reduced[v] = d + w
+                    parent[v] = index
                     heapq.heappush(heap, (d + w, v))
-        sign = -1.0 if reverse else 1.0
-        return [r + sign * (potential[v] - potential[origin]) if r != INF else INF
-                for v, r in enumerate(reduced)]
+        return reduced, parent
 
     def windows(self, origin: int) -> tuple[np.ndarray, np.ndarray]:
         """Earliest and latest time of every event relative to ``origin`` (infinite when open)."""
@@ -483,9 +495,14 @@ class STN:
         return earliest, latest
 
     def apsp(self) -> np.ndarray:
-        """All-pairs tightest bounds: ``D[y, x]`` bounds ``t_x - t_y`` (Floyd-Warshall; small)."""
-        matrix = np.full((self.size, self.size), INF)
-        np.fill_diagonal(matrix, 0.0)
+        """All-pairs tightest bounds: ``D[y, x]`` bounds ``t_x - t_y`` (Floyd-Warshall; small).
+
+        Exact: integer weights beyond a float's 53 bits make it a matrix of Python ints.
+        """
+        exact = any(isinstance(e.weight, int) and abs(e.weight) > 2 ** 53 for e in self.edges)
+        matrix = np.full((self.size, self.size), INF, dtype=object if exact else float)
+        for i in range(self.size):
+            matrix[i, i] = 0
         for edge in self.edges:
             if edge.weight < matrix[edge.y, edge.x]:
                 matrix[edge.y, edge.x] = edge.weight
@@ -500,7 +517,7 @@ def floyd_warshall(matrix: np.ndarray) -> np.ndarray:
     >>> floyd_warshall(np.array([[0.0, 5.0], [-2.0, 0.0]])).tolist()
     [[0.0, 5.0], [-2.0, 0.0]]
     """
-    distances = np.array(matrix, dtype=float)
+    distances = np.array(matrix, dtype=object if matrix.dtype == object else float)
     for k in range(distances.shape[0]):
         np.minimum(distances, distances[:, k, None] + distances[None, k, :], out=distances)
     return distances
@@ -548,7 +565,7 @@ def minimal_dispatchable(stn: STN) -> DispatchableNetwork:
     d = stn.apsp()
     n = stn.size
     leader = np.arange(n)
-    offset = np.zeros(n)
+    offset = np.zeros(n, dtype=d.dtype)
     for e in range(n):
         for f in range(e):
             if leader[f] == f and d[f, e] != INF and d[f, e] == -d[e, f]:
@@ -572,190 +589,7 @@ def minimal_dispatchable(stn: STN) -> DispatchableNetwork:
                     dominated = True
                     break
             if not dominated:
-                kept.append(Edge(int(b), int(a), float(d[a, b]), None))
+                weight = d[a, b]
+                kept.append(Edge(int(b), int(a), weight if d.dtype == object else float(weight),
+                                 None))
     return DispatchableNetwork(leader, offset, tuple(kept))
-
-
-# ------------------------------------------------------------------ controllability
-
-
-@dataclass(frozen=True, slots=True)
-class Requirement:
-    """A requirement link ``lb <= t_end - t_start <= ub`` (None: open) with a caller's label."""
-
-    start: int
-    end: int
-    lb: float | None
-    ub: float | None
-    label: Hashable = None
-
-
-@dataclass(frozen=True, slots=True)
-class Contingent:
-    """A contingent link: nature picks ``t_end - t_start`` in ``[lb, ub]``, ``0 <= lb <= ub``."""
-
-    start: int
-    end: int
-    lb: float
-    ub: float
-    label: Hashable = None
-
-
-class Verdict(enum.Enum):
-    """The answer of a controllability check."""
-
-    CONTROLLABLE = "controllable"
-    NOT_CONTROLLABLE = "not controllable"
-
-
-@dataclass(frozen=True, slots=True)
-class Controllability:
-    """A controllability verdict with its reason (the labels on the failing cycle)."""
-
-    verdict: Verdict
-    reason: str | None = None
-    labels: tuple[Hashable, ...] = ()
-
-    @property
-    def controllable(self) -> bool:
-        return self.verdict is Verdict.CONTROLLABLE
-
-
-def _check_contingents(events: int, contingents: Sequence[Contingent]) -> None:
-    ends = [c.end for c in contingents]
-    if len(set(ends)) != len(ends):
-        raise ValueError("two contingent links end at the same event")
-    for c in contingents:
-        if not (0 <= c.lb <= c.ub < INF) or not (0 <= c.start < events and 0 <= c.end < events):
-            raise ValueError(f"contingent link {c.label!r} needs 0 <= lb <= ub < inf "
-                             "on known events")
-
-
-def strongly_controllable(events: int, requirements: Iterable[Requirement],
-                          contingents: Sequence[Contingent]) -> Controllability:
-    """Strong controllability (Vidal & Fargier): one schedule of the free events fits every outcome.
-
-    Each contingent end is written as its controllable ancestor plus an uncertain offset; every
-    requirement is tightened by the worst offsets and the resulting STN must be consistent.
-
-    Examples
-    --------
-    >>> c = [Contingent(0, 1, 1, 10)]
-    >>> strongly_controllable(3, [Requirement(1, 2, 0, 2)], c).controllable
-    False
-    >>> strongly_controllable(3, [Requirement(0, 2, 10, 12)], c).controllable
-    True
-    """
-    _check_contingents(events, contingents)
-    by_end = {c.end: c for c in contingents}
-
-    def root(event: int) -> tuple[int, float, float]:
-        low = high = 0.0
-        seen = set()
-        while event in by_end:
-            if event in seen:
-                raise ValueError("contingent links form a cycle")
-            seen.add(event)
-            link = by_end[event]
-            low, high, event = low + link.lb, high + link.ub, link.start
-        return event, low, high
-
-    stn = STN(events)
-    for r in requirements:
-        s, s_low, s_high = root(r.start)
-        e, e_low, e_high = root(r.end)
-        # t_end - t_start = (e + w_e) - (s + w_s) must stay in [lb, ub] for every w.
-        if r.ub is not None and r.ub != INF:
-            stn.add(e, s, r.ub - e_high + s_low, r.label)
-        if r.lb is not None and r.lb != -INF:
-            stn.add(s, e, -r.lb + e_low - s_high, r.label)
-    cycle = stn.negative_cycle()
-    if cycle is None:
-        return Controllability(Verdict.CONTROLLABLE)
-    return Controllability(Verdict.NOT_CONTROLLABLE,
-                           "no single schedule fits every contingent outcome of: "
-                           + ", ".join(str(label) for label in dict.fromkeys(cycle)),
-                           tuple(dict.fromkeys(cycle)))
-
-
-def dynamically_controllable(events: int, requirements: Iterable[Requirement],
-                             contingents: Sequence[Contingent]) -> Controllability:
-    """Dynamic controllability by the labelled-distance-graph reductions (Morris & Muscettola 2005).
-
-    The no-case (all-pairs closure), upper-case, lower-case, cross-case and label-removal rules are
-    applied until nothing tightens; the network is dynamically controllable iff the AllMax
-    projection (ordinary and upper-case edges taken as plain edges) stays consistent throughout.
-    Dense matrices: meant for networks of up to a few hundred events.
-
-    Examples
-    --------
-    >>> c = [Contingent(0, 1, 20, 40)]
-    >>> dynamically_controllable(3, [Requirement(1, 2, 0, 10)], c).controllable
-    True
-    >>> late = [Requirement(0, 2, 0, 30), Requirement(1, 2, 0, 10)]
-    >>> dynamically_controllable(3, late, c).controllable
-    False
-    """
-    _check_contingents(events, contingents)
-    requirements = list(requirements)
-    n = events
-    # ordinary[p, q] = w: t_q - t_p <= w. upper[k][p] = w: t_a - t_p <= w while contingent k
-    # (activation a) has not occurred yet -- the agent must wait for it or for that bound.
-    ordinary = np.full((n, n), INF)
-    np.fill_diagonal(ordinary, 0.0)
-    for r in requirements:
-        if r.ub is not None and r.ub != INF:
-            ordinary[r.start, r.end] = min(ordinary[r.start, r.end], r.ub)
-        if r.lb is not None and r.lb != -INF:
-            ordinary[r.end, r.start] = min(ordinary[r.end, r.start], -r.lb)
-    upper = np.full((len(contingents), n), INF)
-    for k, c in enumerate(contingents):
-        ordinary[c.start, c.end] = min(ordinary[c.start, c.end], c.ub)
-        ordinary[c.end, c.start] = min(ordinary[c.end, c.start], -c.lb)
-        upper[k, c.end] = -c.ub
-    labels = [r.label for r in requirements] + [c.label for c in contingents]
-
-    def failure(reason: str) -> Controllability:
-        named = tuple(label for label in labels if label is not None)
-        return Controllability(Verdict.NOT_CONTROLLABLE, reason, named)
-
-    for _ in range(2 * n * n + 8):
-        closure = floyd_warshall(ordinary)
-        if (np.diag(closure) < 0).any():
-            return failure("the requirement links are inconsistent even before any outcome")
-        allmax = closure.copy()
-        for k, c in enumerate(contingents):
-            allmax[:, c.start] = np.minimum(allmax[:, c.start], upper[k])
-        allmax = floyd_warshall(allmax)
-        if (np.diag(allmax) < 0).any():
-            late = [str(c.label) for k, c in enumerate(contingents)
-                    if np.isfinite(upper[k]).any() and (upper[k] < -c.lb).any()]
-            return failure("if the contingent durations come out longest, some requirement must "
-                           "already have been met before the agent can observe them"
-                           + (f" (waits on {', '.join(late)})" if late else ""))
-        new_ordinary = closure.copy()
-        new_upper = upper.copy()
-        for k, c in enumerate(contingents):
-            # Upper-case rule through the closure: p -x-> q -C:y-> a gives p -C:x+y-> a.
-            new_upper[k] = np.minimum(new_upper[k], (closure + upper[k][None, :]).min(axis=1))
-            # Lower-case rule: a -c:l-> c -y-> r, y < 0, gives a -l+y-> r.
-            row = closure[c.end]
-            negative = (row < 0) & (np.arange(n) != c.end)
-            new_ordinary[c.start, negative] = np.minimum(new_ordinary[c.start, negative],
-                                                         c.lb + row[negative])
-            # Cross-case rule: a -c:l-> c -C':y-> a', y < 0, C' != c, gives a -C':l+y-> a'.
-            for other in range(len(contingents)):
-                if other != k and upper[other, c.end] < 0:
-                    new_upper[other, c.start] = min(new_upper[other, c.start],
-                                                    c.lb + upper[other, c.end])
-        for k, c in enumerate(contingents):
-            # Label removal: a wait bound met even by the earliest outcome is an ordinary bound.
-            removable = new_upper[k] >= -c.lb
-            new_ordinary[removable, c.start] = np.minimum(new_ordinary[removable, c.start],
-                                                          new_upper[k][removable])
-            new_upper[k][removable] = INF
-            new_upper[k][new_upper[k] >= new_ordinary[:, c.start]] = INF
-        if np.array_equal(new_ordinary, ordinary) and np.array_equal(new_upper, upper):
-            return Controllability(Verdict.CONTROLLABLE)
-        ordinary, upper = new_ordinary, new_upper
-    return failure("the reductions did not settle")

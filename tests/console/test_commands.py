@@ -84,7 +84,7 @@ def test_show_plan_gives_every_planned_event_its_window(planned):
     qsp = planned.session.last_run.plan.qsp
     assert outcome.kind is OutcomeKind.OK
     for event in qsp.events:
-        assert any(line.split()[:1] == [event.id] for line in outcome.text.splitlines())
+        assert any(line.split()[:1] == [event.label] for line in outcome.text.splitlines())
 
 
 def test_show_rmpl_is_the_generated_files_and_parses(planned):
@@ -345,7 +345,7 @@ def test_the_readme_tour_runs_word_for_word(console):
 
 
 def _windows(console: Console) -> dict:
-    return {e.id: (e.earliest, e.latest) for e in console.session.last_run.plan.qsp.events}
+    return {e.label: (e.earliest, e.latest) for e in console.session.last_run.plan.qsp.events}
 
 
 def test_steps_dispatch_events_inside_their_planned_windows(console):

@@ -40,13 +40,15 @@ SLACK = 1e-6
 def schedule_violations(qsp: QSP, events, *, complete: bool) -> list[str]:
     """What is wrong with a dispatch log against the QSP's own constraints and windows."""
     problems = []
-    times: dict[str, float] = {}
-    order: dict[str, int] = {}
+    times: dict[int, float] = {}
+    order: dict[int, int] = {}
+    by_label = {e.label: e.id for e in qsp.events}   # the log names events as JSON does
     for position, event in enumerate(events):
-        if event.id in times:
+        key = by_label[event.id]
+        if key in times:
             problems.append(f"{event.id} happened twice")
-        times[event.id] = event.time
-        order[event.id] = position
+        times[key] = event.time
+        order[key] = position
     log_times = [e.time for e in events]
     if any(b < a - SLACK for a, b in zip(log_times, log_times[1:])):
         problems.append("the log goes back in time")
