@@ -294,9 +294,10 @@ def tpn(network: TPN) -> str:
             f"episodes, {len(network.constraints)} constraints, {len(network.choices)} "
             f"choices\n")
     rows = [("episode", "from", "to", "duration (s)")]
-    for episode in network.episodes:
+    for episode in network.episodes:   # bounds may be exact Fractions: shown as seconds
+        bounds = f"[{seconds(float(episode.lb))}, {seconds(float(episode.ub))}]"
         rows.append((f"({episode.activity} {_arguments(episode.args)})", f"e{episode.start}",
-                     f"e{episode.end}", f"[{seconds(episode.lb)}, {seconds(episode.ub)}]"))
+                     f"e{episode.end}", bounds))
     return text + table(rows)
 
 

@@ -94,7 +94,8 @@ async def test_a_mission_fills_the_plan_table_and_the_map(app):
         table = app.query_one("#plan")
         assert table.row_count == len(run.plan.qsp.events)
         first = table.get_row_at(0)
-        assert first[0] == min(run.plan.qsp.events, key=lambda e: (e.earliest, e.latest, e.id)).label
+        earliest = min(run.plan.qsp.events, key=lambda e: (e.earliest, e.latest, e.id))
+        assert first[0] == earliest.label
         pane = app.query_one(MapPane)
         assert pane.scene is not None and pane.scene.vehicle == tuple(run.model.start)
         assert len(pane.scene.interest_regions) == len(run.model.interest_regions)
