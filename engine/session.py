@@ -25,6 +25,7 @@ from grammar.parse import parse, parse_file
 if TYPE_CHECKING:
     from engine.domain import Domain
     from engine.dsg import symbol
+    from engine.executive_model import ExecutiveModel
     from engine.ground import TourOrder
     from engine.qsp import PlanResult, PlanStatus
     from engine.mission import MissionRun, Stage
@@ -32,10 +33,13 @@ if TYPE_CHECKING:
     from engine.executive import Execution, ExecutionStatus, Executive, StepReport
     from engine.simulation import Disturbance
     from engine.query import Answer, Description, SceneIndex
+    from engine.tpn import TPN
+    from engine.vehicles import Vehicle
+    from engine.verify import VerifiedMission
 
 __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
            "MissionRun", "symbol", "ExecutionError", "ExecutionStatus", "StepReport", "Execution",
-           "ConstraintKind"]
+           "ConstraintKind", "SessionStateError", "ExecutiveModel"]
 
 # The engine's modules are imported on first use, here and only here (``_engine``): the scene,
 # geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
@@ -43,7 +47,8 @@ __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "To
 _REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "TourOrder": "ground",
                "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp",
                "ExecutionStatus": "executive", "StepReport": "executive",
-               "Execution": "executive", "ConstraintKind": "tpn"}
+               "Execution": "executive", "ConstraintKind": "tpn",
+               "ExecutiveModel": "executive_model"}
 
 
 def _engine(name: str) -> ModuleType:
@@ -58,6 +63,15 @@ def __getattr__(name: str) -> object:
 
 class ExecutionError(GroundplanError, RuntimeError):
     """An execution command with nothing to execute (no feasible mission with a model yet)."""
+
+
+def _shown(path: Path) -> Path:
+    """A shipped file's path as messages show it: relative to the working folder when inside it
+    (``engine/worlds/office/domain.rmpl:83``, as a compiler would), else as it is."""
+    try:
+        return path.relative_to(Path.cwd())
+    except ValueError:
+        return path
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,7 +178,7 @@ class Session:
 
     def _domain_programs(self) -> tuple[ast.Program, ...]:
         if not self.domain_programs:
-            self.domain_programs = (parse_file(_engine("worlds").domain_path()),)
+            self.domain_programs = (parse_file(_shown(_engine("worlds").domain_path())),)
         return self.domain_programs
 
     def plan(self, paths: list[str | Path], program: str = "main") -> PlanResult:
@@ -367,3 +381,99 @@ class Session:
         files = dict(self.last_run.files)
         files.update(_engine("executive").write_execution(execution, self.last_setup.out))
         self.last_run = dataclasses.replace(self.last_run, execution=execution, files=files)
+
+    # ------------------------------------------------------------ for the console's commands
+
+    def domain(self) -> Domain:
+        """The domain missions use now: the session's files and definitions, else the world's."""
+        return _engine("domain").build_domain(list(self._domain_programs()))
+
+    def verify(self, text: str) -> VerifiedMission:
+        """Algorithm 1 alone: check a mission command against the session's domain.
+
+        Raises
+        ------
+        grammar.command.CommandError
+            A malformed command, or one the domain cannot carry out.
+        """
+        return _engine("verify").verify(parse_mission(text), self.domain())
+
+    @staticmethod
+    def read_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
+        """Read a vehicles file (``engine.vehicles``), to check it before missions use it.
+
+        Raises
+        ------
+        engine.vehicles.VehiclesError
+            For a file that is not a usable vehicles file.
+        """
+        return _engine("vehicles").load_vehicles(path)
+
+    def mission_tpn(self) -> TPN:
+        """The temporal plan network of the last mission's ``main`` (``engine.tpn.TPN``).
+
+        Raises
+        ------
+        SessionStateError
+            When no mission has run yet.
+        """
+        run = self._last_run()
+        generated = self.parse_rmpl([run.files["initial-state.rmpl"], run.files["main.rmpl"]])
+        domain = _engine("domain").build_domain([*self._domain_programs(), *generated])
+        return _engine("tpn").expand(domain, "main")
+
+    def generated_rmpl(self) -> str:
+        """The initial state and ``main`` the last mission wrote, as the planner read them.
+
+        Raises
+        ------
+        SessionStateError
+            When no mission has run yet.
+        """
+        run = self._last_run()
+        return "".join(Path(run.files[name]).read_text(encoding="utf-8")
+                       for name in ("initial-state.rmpl", "main.rmpl"))
+
+    def export(self, folder: str | Path) -> tuple[Path, ...]:
+        """Copy the files of the last mission into ``folder`` (atomic writes).
+
+        Raises
+        ------
+        SessionStateError
+            When no mission has run yet.
+        engine.files.OverwriteError
+            When a copy would replace one of the mission's inputs or its own source.
+        """
+        run = self._last_run()
+        files = _engine("files")
+        folder = Path(folder)
+        targets = {name: folder / Path(path).name for name, path in run.files.items()}
+        files.refuse_inputs(targets.values(), [*run.files.values(), *self._input_files()])
+        return tuple(files.write_atomic(targets[name], Path(path).read_bytes())
+                     for name, path in run.files.items())
+
+    def reset(self) -> None:
+        """Forget the last mission, its execution and the RMPL typed in; loaded scenes stay
+        (they are caches)."""
+        self.last_run = None
+        self.last_setup = None
+        self.executive = None
+        self.domain_programs = ()
+
+    @staticmethod
+    def write_text(path: str | Path, text: str) -> Path:
+        """Write a text file atomically (``engine.files``), such as a rewritten transcript."""
+        return _engine("files").write_atomic(Path(path), text.encode("utf-8"))
+
+    def _last_run(self) -> MissionRun:
+        if self.last_run is None:
+            raise SessionStateError("no mission yet: give one first, such as "
+                                    '["robot", "move-and-water", "plant", "hallway", (0,3600)]')
+        return self.last_run
+
+    def _input_files(self) -> list[Path]:
+        return [Path(p.file) for p in self.domain_programs if Path(p.file).is_file()]
+
+
+class SessionStateError(GroundplanError, RuntimeError):
+    """A command that needs something the session does not have yet (a mission, a plan)."""
