@@ -184,7 +184,7 @@ def mission_run(run: MissionRun) -> str:
                      f"{leg:.1f} m", f"{move:g} s", f"{lower:g} s"))
     text += table(rows) if problem.targets else ""
     text += "".join(f"warning: {warning}\n" for warning in problem.warnings)
-    if run.feasible:
+    if run.planned:
         qsp = result.qsp
         end = max(qsp.events, key=lambda e: e.earliest)
         text += (f"plan: ok, {len(qsp.episodes)} activities, {len(qsp.causal_links)} causal "
@@ -229,6 +229,14 @@ def mission_run(run: MissionRun) -> str:
                     if model.mesh_faces else "")
                  + f", {len(model.interest_regions)} interest regions\n")
         text += "".join(f"warning: {warning}\n" for warning in model.warnings)
+    if run.cover is not None:
+        text += (f"regions: {_count(len(run.cover.regions), 'safe region')} covering "
+                 f"{run.cover.covered_fraction:.0%} of the free space reachable from the start\n")
+    if run.unsafe_targets:
+        text += (f"infeasible: {len(run.unsafe_targets)} of {len(problem.targets)} targets "
+                 f"cannot be reached safely: no safe region meets their interest region\n")
+        text += "".join(f"  {t.name} ({session.symbol(t.object_id)})\n"
+                        for t in run.unsafe_targets)
     return text + f"wrote {run.out}: {', '.join(run.files)}\n"
 
 

@@ -2,7 +2,8 @@
 
 Owns the ConfigurationSpace of each vehicle (its obstacles dilated by its radius, the free space
 inside the building, its connected parts, shortest free paths and their lower bounds), the
-ExecutiveModel (vehicles, obstacles, interest regions, start, map bounds) and its two renderings:
+ExecutiveModel (vehicles, obstacles, interest regions, start, map bounds, and the safe regions
+once the regions stage has put them there) and its two renderings:
 the YAML file the executive reads (docs/formats.md) and the map picture (thesis figure 4.4). It
 plans nothing; files are written atomically.
 """
@@ -35,7 +36,10 @@ from engine.geometry import (fill_narrow_holes, floor_height, interest_region, o
 from engine.vehicles import Vehicle, vehicles_to_data
 
 if TYPE_CHECKING:
+    import networkx as nx
+
     from engine.ground import PlannerProblem
+    from engine.iris import SafeRegion
     from engine.query import SceneIndex
     from engine.verify import VerifiedMission
 
@@ -461,7 +465,9 @@ class ExecutiveModel:
     ``obstacle_source`` says where the obstacles came from ("mesh" or "bounding boxes");
     ``configuration_spaces`` each vehicle's (by name); ``problem`` the grounded mission it was
     built for (its tour and legs), None for a model made by hand; ``rooms`` each room's name and
-    outline; ``warnings`` what the model could not do well (no mesh).
+    outline; ``warnings`` what the model could not do well (no mesh); ``safe_regions`` the
+    convex IRIS regions of the first vehicle's free space and ``region_graph`` their overlaps
+    (engine.iris.region_graph), both empty until the regions stage runs.
     """
 
     vehicles: tuple[Vehicle, ...]
@@ -477,6 +483,8 @@ class ExecutiveModel:
     problem: PlannerProblem | None = None
     rooms: tuple[tuple[str, Polygon], ...] = ()
     warnings: tuple[str, ...] = ()
+    safe_regions: tuple[SafeRegion, ...] = ()
+    region_graph: nx.Graph | None = None
 
 
 def target_box(scene: SceneGraph, node_id: int) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -604,6 +612,15 @@ def model_to_data(model: ExecutiveModel) -> dict:
                              for r in model.interest_regions],
         "interest_region_delta": model.delta,
     })
+    if model.safe_regions:
+        data["safe_regions"] = [{"id": r.id, "A": np.round(r.A, 6).tolist(),
+                                 "b": np.round(r.b, 6).tolist(),
+                                 "vertices": np.round(r.vertices, 4).tolist(),
+                                 "area": round(float(r.area), 3)}
+                                for r in model.safe_regions]
+        graph = model.region_graph
+        data["region_edges"] = ([[int(i), int(j)] for i, j in sorted(graph.edges)]
+                                if graph is not None else [])
     return data
 
 
@@ -666,7 +683,8 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
     """Draw the model like the thesis' figure 4.4, for a robotics user.
 
     Obstacles black; where the vehicle fits but cannot get to from the start, grey; interest
-    regions as green outlines with the part to stand in filled; unreachable targets in red with
+    regions as green outlines with the part to stand in filled; the safe regions, when the model
+    has them, filled in translucent blue; unreachable targets in red with
     a cross; the tour as numbered legs along the free paths; room names; a scale bar; the start
     pink. Labels that would cover one another are left out (a room's name first).
     """
@@ -698,6 +716,10 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
     if len(vertices):
         axes.add_patch(PathPatch(PlotPath(vertices, codes), facecolor="black",
                                  edgecolor="black", linewidth=0.2))
+    if model.safe_regions:
+        from engine.iris import draw_regions
+
+        draw_regions(axes, model.safe_regions)
     labels = _Labels(axes, char_width=(x1 - x0) / 150, height=(y1 - y0) / 60)
     for name, outline in model.rooms:
         if outline.is_empty:
@@ -765,6 +787,9 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
                Line2D([], [], color="#1f77b4", label="tour, legs numbered in order"),
                Line2D([], [], color="#ff69b4", marker="o", markeredgecolor="black",
                       linestyle="none", label=f"start of {model.vehicles[0].name}")]
+    if model.safe_regions:
+        handles.append(Patch(facecolor="#1f77b4", alpha=0.25,
+                             label=f"{len(model.safe_regions)} safe regions (IRIS)"))
     figure.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.76, 0.93), fontsize=7,
                   frameon=False)
     buffer = io.BytesIO()

@@ -1,8 +1,8 @@
-"""The mission pipeline in stages: verify, ground, plan, then the executive's model.
+"""The mission pipeline in stages: verify, ground, plan, the executive's model, its safe regions.
 
 Owns the order of the stages, what each hands the next, the files each writes into the run
-folder, and the MissionRun that collects them; later stages (regions, trajectory, execution)
-append to ``STAGES``. It keeps no state between missions (that is engine.session) and decides
+folder, and the MissionRun that collects them; the stages after the model (regions, execution)
+import their numerical stacks when they run, so that a mission stopping earlier never loads them. It keeps no state between missions (that is engine.session) and decides
 no folder names (engine.files).
 """
 
@@ -16,13 +16,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+import shapely
 from grammar import ast
 from grammar.command import MissionCommand
 from grammar.emit import emit
 from grammar.parse import parse_file
 
+from engine import worlds
 from engine.domain import build_domain
-from engine.dsg import symbol
+from engine.dsg import Layer, symbol
 from engine.executive_model import (ExecutiveModel, build_model, configuration_space, write_map,
                                     write_model)
 from engine.files import check_run_folder, refuse_inputs, remove_stale, write_atomic
@@ -36,17 +39,20 @@ from engine.verify import VerifiedMission, verify
 
 if TYPE_CHECKING:
     from engine.executive import Execution, Executive, StepReport
+    from engine.iris import RegionCover
     from engine.simulation import Disturbance
 
-__all__ = ["Stage", "MissionSetup", "MissionRun", "STAGES", "OUTPUT_FILES", "run_mission",
+__all__ = ["Stage", "MissionSetup", "UnsafeTarget", "MissionRun", "STAGES", "OUTPUT_FILES", "run_mission",
            "prepare_execution"]
 
 
 class Stage(enum.Enum):
-    """How far a mission goes: to the plan, on to the executive's model, or through execution."""
+    """How far a mission goes: to the plan, the executive's model, its safe regions, or through
+    execution."""
 
     PLAN = "plan"
     MODEL = "model"
+    REGIONS = "regions"
     EXECUTION = "execution"
 
 
@@ -76,10 +82,21 @@ class MissionSetup:
 
 
 @dataclass(frozen=True)
+class UnsafeTarget:
+    """A target whose interest region meets no safe region: nowhere to stand in it that the
+    trajectory optimiser could reach through convex obstacle-free regions."""
+
+    name: str
+    object_id: int
+
+
+@dataclass(frozen=True)
 class MissionRun:
     """What one mission produced: each stage's result and the files written (name -> path).
 
-    A stage that did not run leaves its result None.
+    A stage that did not run leaves its result None (``cover`` is the regions stage's; its
+    regions are also on ``model``). ``unsafe_targets`` are the targets the regions stage found
+    no safe region in: the mission is then infeasible.
     """
 
     command: MissionCommand
@@ -92,6 +109,8 @@ class MissionRun:
     files: dict[str, Path] = field(default_factory=dict)
     leg_sources: tuple[str, ...] = ()
     execution: Execution | None = None
+    cover: RegionCover | None = None
+    unsafe_targets: tuple[UnsafeTarget, ...] = ()
 
     @property
     def legs(self) -> tuple[dict, ...]:
@@ -106,9 +125,14 @@ class MissionRun:
                                                                problem.move_seconds, sources))
 
     @property
-    def feasible(self) -> bool:
+    def planned(self) -> bool:
+        """Whether every target was reached and the plan found (whatever the later stages say)."""
         return (not self.problem.unreachable and self.plan is not None
                 and self.plan.status is PlanStatus.OK)
+
+    @property
+    def feasible(self) -> bool:
+        return self.planned and not self.unsafe_targets
 
     @property
     def least_duration(self) -> float:
@@ -140,6 +164,11 @@ class MissionRun:
             "interest_regions": len(model.interest_regions) if model else None,
             "warnings": list(problem.warnings) + (list(model.warnings) if model else []),
         }
+        if self.cover is not None:
+            document["safe_regions"] = len(self.cover.regions)
+            document["covered_fraction"] = round(self.cover.covered_fraction, 4)
+            document["unsafe_targets"] = [{"id": symbol(t.object_id), "name": t.name}
+                                          for t in self.unsafe_targets]
         if self.plan is not None and self.plan.conflict is not None:
             planned = self.plan.to_json()
             document["conflict"] = planned.get("conflict")
@@ -201,6 +230,37 @@ def _model(setup: MissionSetup, run: MissionRun) -> MissionRun:
     return dataclasses.replace(run, model=model, files=files)
 
 
+# ------------------------------------------------------------ safe regions (engine.iris)
+
+
+def _regions(setup: MissionSetup, run: MissionRun) -> MissionRun:
+    """IRIS regions covering the free space of the first vehicle's start, seeded at the scene's
+    places there; every target's interest region must meet one."""
+    # scipy's optimisers and the cover are loaded only by a mission that goes this far.
+    from engine.iris import cached_cover, region_graph, unreachable_targets
+
+    model = run.model
+    vehicle = model.vehicles[0]
+    space = model.configuration_spaces[vehicle.name]
+    home = space.component_of(model.start)
+    free = space.components[home] if home is not None else space.free
+    places = np.array([n.position[:2] for n in setup.scene.scene.layer(Layer.PLACES)],
+                      dtype=float).reshape(-1, 2)
+    inside = shapely.contains_xy(free, places[:, 0], places[:, 1]) if len(places) else []
+    cover = cached_cover(worlds.cache_dir(), free, places[inside], space.bounds, vehicle.radius)
+    graph = region_graph(cover.regions)
+    targets = [r for r in model.interest_regions
+               if r.object_id in {t.id for t in run.problem.targets}]
+    missing = unreachable_targets(cover.regions, [r.polygon for r in targets])
+    model = dataclasses.replace(model, safe_regions=cover.regions, region_graph=graph)
+    files = dict(run.files)
+    files["executive-model.yaml"] = write_model(model, setup.out / "executive-model.yaml")
+    files["map.png"] = write_map(model, setup.out / "map.png", setup.command.source)
+    unsafe = tuple(UnsafeTarget(targets[i].name, targets[i].object_id) for i in missing)
+    return dataclasses.replace(run, model=model, files=files, cover=cover,
+                               unsafe_targets=unsafe)
+
+
 # ------------------------------------------------------------ execution (engine.executive)
 
 
@@ -240,6 +300,7 @@ def _execute(setup: MissionSetup, run: MissionRun) -> MissionRun:
 STAGES: tuple[tuple[Stage, Callable[[MissionSetup, MissionRun], MissionRun]], ...] = (
     (Stage.PLAN, _plan),
     (Stage.MODEL, _model),
+    (Stage.REGIONS, _regions),
     (Stage.EXECUTION, _execute),
 )
 

@@ -1,0 +1,119 @@
+"""The regions stage: safe regions on the model, in the YAML and on the map; unsafe targets."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+import shapely
+import yaml
+from shapely.geometry import Polygon
+
+from grammar.command import parse_mission
+from grammar.parse import parse_file
+from engine import worlds
+from engine.mission import MissionSetup, Stage, run_mission
+from engine.vehicles import load_vehicles
+
+DOMAIN = (parse_file(worlds.domain_path()),)
+(ROBOT,) = load_vehicles(worlds.vehicles_path())
+COMMAND = parse_mission('["robot", "move-and-water", "plant", "hallway", (0,3600)]')
+
+
+@pytest.fixture(scope="module")
+def regions_run(coarse_office_index, tmp_path_factory):
+    out = tmp_path_factory.mktemp("regions")
+    return run_mission(MissionSetup(COMMAND, DOMAIN, coarse_office_index, (ROBOT,), out),
+                       Stage.REGIONS)
+
+
+def test_every_safe_region_is_free_of_the_undilated_obstacles(regions_run):
+    model = regions_run.model
+    assert regions_run.feasible and model.safe_regions
+    obstacles = shapely.union_all(np.array(model.obstacles, dtype=object))
+    for region in model.safe_regions:
+        polygon = Polygon(region.vertices)
+        assert polygon.is_valid and polygon.area > 0
+        # Free of the obstacles grown by (almost) the robot's radius, so of the obstacles too.
+        assert polygon.intersection(obstacles).area < 1e-6
+        assert polygon.intersection(obstacles.buffer(ROBOT.radius * 0.99)).area < 1e-6
+        # A and b are the same polygon as the vertices.
+        assert (region.vertices @ region.A.T <= region.b + 1e-6).all()
+
+
+def test_every_target_meets_a_safe_region_and_the_graph_joins_them(regions_run):
+    model = regions_run.model
+    union = shapely.union_all(np.array([r.polygon for r in model.safe_regions], dtype=object))
+    for region in model.interest_regions:
+        assert union.intersection(region.polygon).area > 0
+    graph = model.region_graph
+    assert graph.number_of_nodes() == len(model.safe_regions)
+    for i, j in graph.edges:
+        overlap = model.safe_regions[i].polygon.intersection(model.safe_regions[j].polygon)
+        assert overlap.area > 0
+
+
+def test_the_regions_are_written_into_the_model_file_and_drawn(regions_run):
+    from matplotlib.image import imread
+
+    data = yaml.safe_load(regions_run.files["executive-model.yaml"].read_text())
+    written = data["safe_regions"]
+    assert len(written) == len(regions_run.model.safe_regions)
+    for entry, region in zip(written, regions_run.model.safe_regions):
+        A, b = np.array(entry["A"]), np.array(entry["b"])
+        assert A.shape == (len(b), 2)
+        assert (np.array(entry["vertices"]) @ A.T <= b + 1e-3).all()
+        assert Polygon(entry["vertices"]).area == pytest.approx(region.area, rel=1e-3)
+    assert len(data["region_edges"]) == regions_run.model.region_graph.number_of_edges()
+    pixels = imread(regions_run.files["map.png"])[..., :3]
+    # The regions' translucent blue over white: light blue pixels.
+    light_blue = ((pixels[..., 2] > 0.8) & (pixels[..., 0] < 0.85) & (pixels[..., 0] > 0.6))
+    assert light_blue.sum() > 5000
+    assert regions_run.to_json()["safe_regions"] == len(written)
+
+
+def test_a_target_no_safe_region_meets_makes_the_mission_infeasible(regions_run,
+                                                                    coarse_office_index,
+                                                                    tmp_path, monkeypatch):
+    import engine.iris
+
+    # Only the regions around the start: the targets elsewhere have nowhere safe to stand.
+    start = np.array(regions_run.model.start)
+    near = tuple(r for r in regions_run.model.safe_regions
+                 if r.polygon.distance(shapely.Point(start)) < 1e-9)
+    assert near
+    covered = engine.iris.RegionCover(near, 0.1, 1.0, 0.0, regions_run.cover.bounds)
+    monkeypatch.setattr(engine.iris, "cached_cover", lambda *args, **kwargs: covered)
+    run = run_mission(MissionSetup(COMMAND, DOMAIN, coarse_office_index, (ROBOT,), tmp_path),
+                      Stage.EXECUTION)
+    assert not run.feasible and run.execution is None
+    union = shapely.union_all(np.array([r.polygon for r in near], dtype=object))
+    expected = {r.name for r in run.model.interest_regions
+                if union.intersection(r.polygon).area < 1e-4}
+    assert expected and {t.name for t in run.unsafe_targets} == expected
+    assert {t["name"] for t in run.to_json()["unsafe_targets"]} == expected
+
+
+def test_a_mission_to_the_model_does_not_load_the_regions_stack(tmp_path):
+    import subprocess
+
+    code = ("import sys\n"
+            "from grammar.command import parse_mission\n"
+            "from grammar.parse import parse_file\n"
+            "from engine import worlds\n"
+            "from engine.query import SceneIndex\n"
+            "from engine.worlds import builder\n"
+            "from engine.mission import MissionSetup, Stage, run_mission\n"
+            "from engine.vehicles import load_vehicles\n"
+            "plan = builder.read_floor_plan(worlds.floor_plan_path('office'))\n"
+            "scene = builder.build(plan.coarser(floor_cell=1.0, wall_cell=1.0))\n"
+            "command = parse_mission('[\"robot\", \"move-and-water\", \"plant\", \"hallway\", "
+            "(0,3600)]')\n"
+            f"run_mission(MissionSetup(command, (parse_file(worlds.domain_path()),), "
+            f"SceneIndex(scene), tuple(load_vehicles(worlds.vehicles_path())), "
+            f"__import__('pathlib').Path({str(tmp_path)!r})), Stage.MODEL)\n"
+            "print('cvxpy' in sys.modules, 'engine.iris' in sys.modules)\n")
+    shown = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           check=True).stdout.split()
+    assert shown == ["False", "False"]
