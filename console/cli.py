@@ -99,6 +99,14 @@ def _build_parser() -> argparse.ArgumentParser:
     query.add_argument("--json", action="store_true", help="print one JSON document")
     query.set_defaults(handler=_query)
 
+    regions = commands.add_parser("regions", help="the IRIS safe regions of a world for the "
+                                  "first vehicle, and their graph")
+    _world_option(regions)
+    regions.add_argument("--vehicles", metavar="FILE",
+                         help="the vehicles file (default: the office's)")
+    regions.add_argument("--json", action="store_true", help="print one JSON document")
+    regions.set_defaults(handler=_regions)
+
     mission = commands.add_parser("mission", help="the whole pipeline for a one-line mission")
     mission.add_argument("command", metavar="COMMAND",
                          help='e.g. \'["robot", "move-and-water", "plant", "hallway", (0,3600)]\'')
@@ -261,6 +269,15 @@ def _query(args: argparse.Namespace, session: Session, out: TextIO) -> int:
         _write_json(found.to_json(), out)
     else:
         out.write(render.answer(found))
+    return EXIT_OK
+
+
+def _regions(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+    found = session.regions(args.world, args.vehicles)
+    if args.json:
+        _write_json(found.to_json(), out)
+    else:
+        out.write(render.region_cover(found))
     return EXIT_OK
 
 

@@ -473,11 +473,8 @@ class Console:
         model = self._model()
         if topic == "model":
             return Outcome(command, OutcomeKind.OK, render.executive_model(model), model)
-        regions = getattr(model, "safe_regions", None)
-        if regions is None:
-            raise engine.SessionStateError(
-                "no safe regions: this build's missions stop at the executive model")
-        return Outcome(command, OutcomeKind.OK, render.safe_regions(regions), regions)
+        regions = self.session.mission_regions()
+        return Outcome(command, OutcomeKind.OK, render.region_cover(regions), regions)
 
     def _model(self):
         run = self.session.last_run

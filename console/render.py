@@ -17,12 +17,12 @@ if TYPE_CHECKING:
     from console.commands import ConsoleState
     from engine.session import (TPN, Answer, Description, Domain, Execution, ExecutiveModel,
                                 MissionRun, NetworkReport, PlanResult, ProgramSummary,
-                                StepReport, VerifiedMission)
+                                SafeRegions, StepReport, VerifiedMission)
 
 __all__ = ["table", "seconds", "summary", "plan_result", "network_report", "description",
            "answer", "mission_run", "bench_results", "execution_step", "execution_summary",
            "command_list", "command_help", "defined", "domain_summary", "fleet", "verified",
-           "explanation", "tpn", "executive_model", "safe_regions", "console_state"]
+           "explanation", "tpn", "executive_model", "region_cover", "console_state"]
 
 
 def table(rows: Sequence[Sequence[str]], indent: str = "  ") -> str:
@@ -340,13 +340,21 @@ def executive_model(model: ExecutiveModel) -> str:
     return text + "".join(f"warning: {w}\n" for w in model.warnings)
 
 
-def safe_regions(regions: Sequence) -> str:
-    """``show regions``: each convex safe region's size."""
-    rows = [("region", "vertices", "area")]
-    for i, region in enumerate(regions):
-        polygon = getattr(region, "polygon", region)
-        rows.append((f"S{i}", str(len(polygon.exterior.coords) - 1), f"{polygon.area:.2f} m2"))
-    return f"{_count(len(regions), 'safe region')}\n" + table(rows)
+def region_cover(found: SafeRegions) -> str:
+    """``groundplan regions`` and ``show regions``: the cover, then each region and its
+    neighbours in the region graph."""
+    cover, graph = found.cover, found.graph
+    text = (f"{_count(len(cover.regions), 'safe region')} for {found.vehicle} covering "
+            f"{cover.covered_fraction:.1%} of the {cover.reachable_area:.1f} m2 reachable from "
+            f"its start; {_count(graph.number_of_edges(), 'overlap')} in the region graph; "
+            f"computed in {cover.seconds:.1f} s\n")
+    rows = [("region", "vertices", "area", "seed", "overlaps")]
+    for region in cover.regions:
+        neighbours = sorted(graph.neighbors(region.id)) if region.id in graph else []
+        rows.append((f"S{region.id}", str(len(region.vertices)), f"{region.area:.2f} m2",
+                     f"({region.seed[0]:.2f}, {region.seed[1]:.2f})",
+                     " ".join(f"S{n}" for n in neighbours) or "-"))
+    return text + table(rows)
 
 
 def console_state(state: ConsoleState) -> str:

@@ -35,6 +35,7 @@ __all__ = [
     "PlannerProblem",
     "Unreachable",
     "ground_mission",
+    "vehicle_start",
     "move_bounds",
     "generated_comments",
 ]
@@ -192,6 +193,25 @@ def _no_targets(verified: VerifiedMission, index: SceneIndex, room_type: str | N
     return "; ".join(parts)
 
 
+def vehicle_start(scene: SceneGraph, vehicle: Vehicle) -> tuple[tuple[float, float], str]:
+    """Where ``vehicle`` starts, and where that came from: the scene graph's first agent, else
+    the vehicles file's ``start``.
+
+    Raises
+    ------
+    GroundingError
+        Neither gives a start.
+    """
+    if scene.agents:
+        agent_node = min(scene.agents)
+        x, y, _ = scene.agents[agent_node]
+        return (x, y), f"the scene graph's agent {symbol(agent_node)}"
+    if vehicle.start is not None:
+        return vehicle.start, "the vehicles file"
+    raise GroundingError(f"vehicle {vehicle.name} has no start: the scene graph has no agent "
+                         f"layer, so give it start: [x, y] in the vehicles file")
+
+
 def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain, vehicle: Vehicle,
                    *, order: TourOrder = TourOrder.SHORTEST,
                    space: ConfigurationSpace | None = None, delta: float = 1.0) -> PlannerProblem:
@@ -235,15 +255,7 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
             NoTargetsError, command, command.target,
             f"no {verified.target_class}{where} in this scene",
             _no_targets(verified, index, room_type))
-    if scene.agents:
-        agent_node = min(scene.agents)
-        x, y, _ = scene.agents[agent_node]
-        start, start_source = (x, y), f"the scene graph's agent {symbol(agent_node)}"
-    elif vehicle.start is not None:
-        start, start_source = vehicle.start, "the vehicles file"
-    else:
-        raise GroundingError(f"vehicle {vehicle.name} has no start: the scene graph has no agent "
-                             f"layer, so give it start: [x, y] in the vehicles file")
+    start, start_source = vehicle_start(scene, vehicle)
     places = [node.id for node in scene.layer(Layer.PLACES)]
     if not places:
         raise GroundingError("the scene graph has no places: targets cannot be mapped to "

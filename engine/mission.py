@@ -25,9 +25,9 @@ from grammar.parse import parse_file
 
 from engine import worlds
 from engine.domain import build_domain
-from engine.dsg import Layer, symbol
-from engine.executive_model import (ExecutiveModel, build_model, configuration_space, write_map,
-                                    write_model)
+from engine.dsg import Layer, SceneGraph, symbol
+from engine.executive_model import (ConfigurationSpace, ExecutiveModel, build_model,
+                                    configuration_space, write_map, write_model)
 from engine.files import check_run_folder, refuse_inputs, remove_stale, write_atomic
 from engine.ground import PlannerProblem, TourOrder, generated_comments, ground_mission
 from engine.planner import plan
@@ -39,10 +39,12 @@ from engine.verify import VerifiedMission, verify
 
 if TYPE_CHECKING:
     from engine.executive import Execution, Executive, StepReport
+    import networkx as nx
+
     from engine.iris import RegionCover
     from engine.simulation import Disturbance
 
-__all__ = ["Stage", "MissionSetup", "UnsafeTarget", "MissionRun", "STAGES", "OUTPUT_FILES", "run_mission",
+__all__ = ["Stage", "MissionSetup", "UnsafeTarget", "MissionRun", "SafeRegions", "safe_regions", "STAGES", "OUTPUT_FILES", "run_mission",
            "prepare_execution"]
 
 
@@ -233,31 +235,66 @@ def _model(setup: MissionSetup, run: MissionRun) -> MissionRun:
 # ------------------------------------------------------------ safe regions (engine.iris)
 
 
+@dataclass(frozen=True, eq=False)
+class SafeRegions:
+    """A vehicle's safe regions: the cover of the free space it can reach and its region graph.
+
+    ``to_json()`` is engine.iris.to_json's regions document.
+    """
+
+    vehicle: str
+    cover: RegionCover
+    graph: nx.Graph
+
+    def to_json(self) -> dict:
+        from engine.iris import to_json
+
+        return to_json(self.cover, self.graph)
+
+
+def safe_regions(scene: SceneGraph, space: ConfigurationSpace,
+                 start: tuple[float, float]) -> SafeRegions:
+    """IRIS regions covering the part of ``space``'s free space that holds ``start``, seeded at
+    the scene's places there first; cached in the world cache folder per free space and radius.
+
+    Parameters
+    ----------
+    scene
+        The scene graph whose places seed the cover.
+    space
+        The vehicle's configuration space.
+    start
+        Where the vehicle starts: only the free space connected to it is covered.
+    """
+    # scipy's optimisers and the cover are loaded only by what goes this far.
+    from engine.iris import cached_cover, region_graph
+
+    home = space.component_of(start)
+    free = space.components[home] if home is not None else space.free
+    places = np.array([n.position[:2] for n in scene.layer(Layer.PLACES)],
+                      dtype=float).reshape(-1, 2)
+    inside = shapely.contains_xy(free, places[:, 0], places[:, 1])
+    cover = cached_cover(worlds.cache_dir(), free, places[inside], space.bounds,
+                         space.vehicle.radius)
+    return SafeRegions(space.vehicle.name, cover, region_graph(cover.regions))
+
+
 def _regions(setup: MissionSetup, run: MissionRun) -> MissionRun:
-    """IRIS regions covering the free space of the first vehicle's start, seeded at the scene's
-    places there; every target's interest region must meet one."""
-    # scipy's optimisers and the cover are loaded only by a mission that goes this far.
-    from engine.iris import cached_cover, region_graph, unreachable_targets
+    """The safe regions of the first vehicle; every target's interest region must meet one."""
+    from engine.iris import unreachable_targets
 
     model = run.model
-    vehicle = model.vehicles[0]
-    space = model.configuration_spaces[vehicle.name]
-    home = space.component_of(model.start)
-    free = space.components[home] if home is not None else space.free
-    places = np.array([n.position[:2] for n in setup.scene.scene.layer(Layer.PLACES)],
-                      dtype=float).reshape(-1, 2)
-    inside = shapely.contains_xy(free, places[:, 0], places[:, 1]) if len(places) else []
-    cover = cached_cover(worlds.cache_dir(), free, places[inside], space.bounds, vehicle.radius)
-    graph = region_graph(cover.regions)
+    found = safe_regions(setup.scene.scene, model.configuration_spaces[model.vehicles[0].name],
+                         model.start)
     targets = [r for r in model.interest_regions
                if r.object_id in {t.id for t in run.problem.targets}]
-    missing = unreachable_targets(cover.regions, [r.polygon for r in targets])
-    model = dataclasses.replace(model, safe_regions=cover.regions, region_graph=graph)
+    missing = unreachable_targets(found.cover.regions, [r.polygon for r in targets])
+    model = dataclasses.replace(model, safe_regions=found.cover.regions, region_graph=found.graph)
     files = dict(run.files)
     files["executive-model.yaml"] = write_model(model, setup.out / "executive-model.yaml")
     files["map.png"] = write_map(model, setup.out / "map.png", setup.command.source)
     unsafe = tuple(UnsafeTarget(targets[i].name, targets[i].object_id) for i in missing)
-    return dataclasses.replace(run, model=model, files=files, cover=cover,
+    return dataclasses.replace(run, model=model, files=files, cover=found.cover,
                                unsafe_targets=unsafe)
 
 

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     from engine.executive_model import ExecutiveModel
     from engine.ground import TourOrder
     from engine.qsp import PlanResult, PlanStatus
-    from engine.mission import MissionRun, Stage
+    from engine.mission import MissionRun, SafeRegions, Stage
     from engine.networks import NetworkReport
     from engine.executive import Execution, ExecutionStatus, Executive, StepReport
     from engine.simulation import Disturbance
@@ -38,13 +38,13 @@ if TYPE_CHECKING:
     from engine.verify import VerifiedMission
 
 __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
-           "MissionRun", "symbol", "ExecutionError", "ExecutionStatus", "StepReport", "Execution",
+           "MissionRun", "SafeRegions", "symbol", "ExecutionError", "ExecutionStatus", "StepReport", "Execution",
            "ConstraintKind", "SessionStateError", "ExecutiveModel"]
 
 # The engine's modules are imported on first use, here and only here (``_engine``): the scene,
 # geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
 # planner's numpy a tenth, and `groundplan parse` needs neither.
-_REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "TourOrder": "ground",
+_REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "SafeRegions": "mission", "TourOrder": "ground",
                "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp",
                "ExecutionStatus": "executive", "StepReport": "executive",
                "Execution": "executive", "ConstraintKind": "tpn",
@@ -296,6 +296,46 @@ class Session:
         self.last_setup = setup
         self.last_run = mission.run_mission(setup, until or mission.Stage.MODEL)
         return self.last_run
+
+    def regions(self, world: str | Path | None = None,
+                vehicles: str | Path | None = None) -> SafeRegions:
+        """The safe regions of the fleet's first vehicle in a world: the IRIS cover of the free
+        space connected to its start, and the region graph (cached per world and radius).
+
+        Raises
+        ------
+        engine.ground.GroundingError
+            No start for the vehicle (no agent in the scene graph, none in the vehicles file).
+        grammar.errors.GroundplanError
+            Bad vehicles or scene-graph files.
+        """
+        worlds = _engine("worlds")
+        vehicles_file = Path(vehicles) if vehicles is not None else worlds.vehicles_path()
+        vehicle = _engine("vehicles").load_vehicles(vehicles_file)[0]
+        scene = self.scene(world).scene
+        start, _ = _engine("ground").vehicle_start(scene, vehicle)
+        space = _engine("executive_model").configuration_space(scene, vehicle)
+        return _engine("mission").safe_regions(scene, space, (float(start[0]), float(start[1])))
+
+    def mission_regions(self) -> SafeRegions:
+        """The last mission's safe regions: its regions stage's when it ran that far, else those
+        of its model's first vehicle from its start (computed, or read from the cache).
+
+        Raises
+        ------
+        SessionStateError
+            No mission yet, or one that stopped before its executive model.
+        """
+        run = self._last_run()
+        if run.model is None:
+            raise SessionStateError("no executive model yet: give a feasible mission first, such "
+                                    'as ["robot", "move-and-water", "plant", "hallway", (0,3600)]')
+        mission, model = _engine("mission"), run.model
+        vehicle = model.vehicles[0]
+        if run.cover is not None and model.region_graph is not None:
+            return mission.SafeRegions(vehicle.name, run.cover, model.region_graph)
+        return mission.safe_regions(self.last_setup.scene.scene,
+                                    model.configuration_spaces[vehicle.name], model.start)
 
     # ------------------------------------------------------------ execution
 
