@@ -116,10 +116,11 @@ def _build_parser() -> argparse.ArgumentParser:
                          help="the vehicles file (default: the office's)")
     mission.add_argument("--out", metavar="DIR",
                          help="where to write (default: a new ./runs/ folder)")
-    mission.add_argument("--until", choices=["plan", "model", "regions", "execution"],
+    mission.add_argument("--until", choices=["plan", "model", "regions", "trajectory",
+                                             "execution"],
                          default="execution",
-                         help="stop after the plan, the executive model or its safe regions, or "
-                              "run the mission in simulation (default)")
+                         help="stop after the plan, the executive model, its safe regions or the "
+                              "trajectory, or run the mission in simulation (default)")
     mission.add_argument("--seed", type=int, default=0, metavar="N",
                          help="seeds the simulation's random draws (default 0)")
     mission.add_argument("--disturbance", action="append", default=[], metavar="D",

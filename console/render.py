@@ -237,6 +237,15 @@ def mission_run(run: MissionRun) -> str:
                  f"cannot be reached safely: no safe region meets their interest region\n")
         text += "".join(f"  {t.name} ({session.symbol(t.object_id)})\n"
                         for t in run.unsafe_targets)
+    if run.trajectory is not None:
+        result = run.trajectory
+        if result.trajectory is not None:
+            text += (f"trajectory: {result.status.value} by {result.method.value}, "
+                     f"{result.trajectory.times[-1]:.2f} s through "
+                     f"{_count(len(result.legs), 'leg')}\n")
+        else:   # the message names the leg, and by how much it misses its window
+            text += (f"trajectory: {result.status.value} by {result.method.value}: "
+                     f"{result.message}\n")
     return text + f"wrote {run.out}: {', '.join(run.files)}\n"
 
 

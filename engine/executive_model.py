@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 
     from engine.ground import PlannerProblem
     from engine.iris import SafeRegion
+    from engine.trajectory import Trajectory
     from engine.query import SceneIndex
     from engine.verify import VerifiedMission
 
@@ -679,12 +680,14 @@ class _Labels:
         return False
 
 
-def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
+def write_map(model: ExecutiveModel, path: Path, title: str = "",
+              trajectory: Trajectory | None = None) -> Path:
     """Draw the model like the thesis' figure 4.4, for a robotics user.
 
     Obstacles black; where the vehicle fits but cannot get to from the start, grey; interest
     regions as green outlines with the part to stand in filled; the safe regions, when the model
-    has them, filled in translucent blue; unreachable targets in red with
+    has them, filled in translucent blue; a ``trajectory`` as thesis figure 6.2 draws it (red
+    between events, dashed black along the motion); unreachable targets in red with
     a cross; the tour as numbered legs along the free paths; room names; a scale bar; the start
     pink. Labels that would cover one another are left out (a room's name first).
     """
@@ -761,6 +764,10 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
         shown = order[:24] + ([f"... and {len(order) - 24} more"] if len(order) > 24 else [])
         figure.text(0.775, 0.52, "tour\n" + "\n".join(shown), fontsize=7, va="top",
                     family="monospace")
+    if trajectory is not None:
+        from engine.trajectory import plot
+
+        plot(axes, trajectory)
     axes.plot(*model.start, marker="o", markersize=9, color="#ff69b4", markeredgecolor="black",
               linestyle="none")
     rough = max((x1 - x0) / 8, 1e-3)
@@ -787,6 +794,9 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "") -> Path:
                Line2D([], [], color="#1f77b4", label="tour, legs numbered in order"),
                Line2D([], [], color="#ff69b4", marker="o", markeredgecolor="black",
                       linestyle="none", label=f"start of {model.vehicles[0].name}")]
+    if trajectory is not None:
+        handles.append(Line2D([], [], color="black", linestyle="--",
+                              label=f"trajectory ({trajectory.method.value})"))
     if model.safe_regions:
         handles.append(Patch(facecolor="#1f77b4", alpha=0.25,
                              label=f"{len(model.safe_regions)} safe regions (IRIS)"))

@@ -42,25 +42,28 @@ if TYPE_CHECKING:
     import networkx as nx
 
     from engine.iris import RegionCover
+    from engine.trajectory import TrajectoryResult, Waypoint
     from engine.simulation import Disturbance
 
-__all__ = ["Stage", "MissionSetup", "UnsafeTarget", "MissionRun", "SafeRegions", "safe_regions", "STAGES", "OUTPUT_FILES", "run_mission",
+__all__ = ["Stage", "MissionSetup", "UnsafeTarget", "MissionRun", "SafeRegions", "safe_regions",
+           "tour_waypoints", "STAGES", "OUTPUT_FILES", "run_mission",
            "prepare_execution"]
 
 
 class Stage(enum.Enum):
-    """How far a mission goes: to the plan, the executive's model, its safe regions, or through
-    execution."""
+    """How far a mission goes: to the plan, the executive's model, its safe regions, the
+    trajectory through them, or through execution."""
 
     PLAN = "plan"
     MODEL = "model"
     REGIONS = "regions"
+    TRAJECTORY = "trajectory"
     EXECUTION = "execution"
 
 
 # Every file a run may write, in the order the stages write them.
 OUTPUT_FILES = ("initial-state.rmpl", "main.rmpl", "qsp.json", "executive-model.yaml", "map.png",
-                "execution.json", "executed.csv")
+                "trajectory.csv", "execution.json", "executed.csv")
 
 
 @dataclass(frozen=True)
@@ -98,7 +101,8 @@ class MissionRun:
 
     A stage that did not run leaves its result None (``cover`` is the regions stage's; its
     regions are also on ``model``). ``unsafe_targets`` are the targets the regions stage found
-    no safe region in: the mission is then infeasible.
+    no safe region in: the mission is then infeasible, as it is when ``trajectory`` (the
+    trajectory stage's result) found no trajectory in the plan's windows.
     """
 
     command: MissionCommand
@@ -113,6 +117,7 @@ class MissionRun:
     execution: Execution | None = None
     cover: RegionCover | None = None
     unsafe_targets: tuple[UnsafeTarget, ...] = ()
+    trajectory: TrajectoryResult | None = None
 
     @property
     def legs(self) -> tuple[dict, ...]:
@@ -134,7 +139,8 @@ class MissionRun:
 
     @property
     def feasible(self) -> bool:
-        return self.planned and not self.unsafe_targets
+        return (self.planned and not self.unsafe_targets
+                and (self.trajectory is None or self.trajectory.status.solved))
 
     @property
     def least_duration(self) -> float:
@@ -171,6 +177,16 @@ class MissionRun:
             document["covered_fraction"] = round(self.cover.covered_fraction, 4)
             document["unsafe_targets"] = [{"id": symbol(t.object_id), "name": t.name}
                                           for t in self.unsafe_targets]
+        if self.trajectory is not None:
+            result = self.trajectory
+            document["trajectory"] = {
+                "status": result.status.value, "method": result.method.value,
+                "duration": (round(float(result.trajectory.times[-1]), 3)
+                             if result.trajectory is not None else None),
+                "message": result.message,
+                "infeasible_leg": result.infeasible_leg,
+                "shortfall": (round(result.shortfall, 3) if result.shortfall is not None
+                              else None)}
         if self.plan is not None and self.plan.conflict is not None:
             planned = self.plan.to_json()
             document["conflict"] = planned.get("conflict")
@@ -298,6 +314,49 @@ def _regions(setup: MissionSetup, run: MissionRun) -> MissionRun:
                                unsafe_targets=unsafe)
 
 
+# ------------------------------------------------------------ trajectory (engine.trajectory)
+
+
+def tour_waypoints(run: MissionRun) -> tuple[Waypoint, ...]:
+    """The trajectory's waypoints from a run's plan: each target's interest region, entered in
+    the window of the end of its move and held for the least duration of the activity after it.
+    """
+    from engine.trajectory import Waypoint
+
+    qsp, model = run.plan.qsp, run.model
+    window = {e.id: e for e in qsp.events}
+    ordered = sorted(qsp.episodes, key=lambda e: (window[e.start].earliest, window[e.end].earliest))
+    moves = [k for k, episode in enumerate(ordered) if episode.activity == "move"]
+    region = {r.object_id: r for r in model.interest_regions}
+    waypoints = []
+    for target, k in zip(run.problem.targets, moves):
+        arrival = window[ordered[k].end]
+        dwell = float(ordered[k + 1].lb) if k + 1 < len(ordered) else 0.0
+        pieces = [p for p in getattr(region[target.id].polygon, "geoms",
+                                     [region[target.id].polygon])]
+        waypoints.append(Waypoint(target.name, max(pieces, key=lambda p: p.area),
+                                  float(arrival.earliest), float(arrival.latest), dwell))
+    return tuple(waypoints)
+
+
+def _trajectory(setup: MissionSetup, run: MissionRun) -> MissionRun:
+    """A trajectory through the safe regions that meets every target in its window."""
+    from engine.trajectory import Method, State, plan_trajectory, write_csv
+
+    model = run.model
+    result = plan_trajectory(model.safe_regions, model.region_graph,
+                             State(np.asarray(model.start, dtype=float)), tour_waypoints(run),
+                             model.vehicles[0], end_window=(setup.command.lower,
+                                                            setup.command.upper),
+                             method=Method.REGION_GRAPH, bounds=model.bounds)
+    files = dict(run.files)
+    if result.trajectory is not None:
+        files["trajectory.csv"] = write_csv(result.trajectory, setup.out / "trajectory.csv")
+        files["map.png"] = write_map(model, setup.out / "map.png", setup.command.source,
+                                     result.trajectory)
+    return dataclasses.replace(run, trajectory=result, files=files)
+
+
 # ------------------------------------------------------------ execution (engine.executive)
 
 
@@ -338,6 +397,7 @@ STAGES: tuple[tuple[Stage, Callable[[MissionSetup, MissionRun], MissionRun]], ..
     (Stage.PLAN, _plan),
     (Stage.MODEL, _model),
     (Stage.REGIONS, _regions),
+    (Stage.TRAJECTORY, _trajectory),
     (Stage.EXECUTION, _execute),
 )
 

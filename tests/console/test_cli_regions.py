@@ -56,3 +56,18 @@ def test_show_regions_shows_the_last_missions_regions(coarse_office_file, tmp_pa
     # The same cover as `groundplan regions` for the same world and vehicle.
     assert (json.loads(run("regions", "--world", str(coarse_office_file), "--json")[1])["regions"]
             == found.to_json()["regions"])
+
+
+def test_a_mission_to_its_trajectory_prints_it_and_exits_1_when_it_is_late(coarse_office_file,
+                                                                          tmp_path):
+    command = '["robot", "move-and-water", "plant", "hallway", (0,{})]'
+    code, text = run("mission", command.format(3600), "--world", str(coarse_office_file),
+                     "--out", str(tmp_path / "ok"), "--until", "trajectory")
+    assert code == EXIT_OK
+    assert "regions: " in text and "trajectory: optimal by region-graph, " in text
+    assert (tmp_path / "ok" / "trajectory.csv").is_file()
+    code, text = run("mission", command.format(45), "--world", str(coarse_office_file),
+                     "--out", str(tmp_path / "late"), "--until", "trajectory")
+    assert code == 1
+    assert "plan: ok" in text and "trajectory: infeasible by region-graph: leg " in text
+    assert "s after its window [" in text   # the shortfall, in seconds
