@@ -1,9 +1,11 @@
-"""The mission pipeline in stages: verify, ground, plan, the executive's model, its safe regions.
+"""The mission pipeline in stages: verify, ground, plan, the executive's model, its safe
+regions, the trajectory through them, execution.
 
 Owns the order of the stages, what each hands the next, the files each writes into the run
-folder, and the MissionRun that collects them; the stages after the model (regions, execution)
-import their numerical stacks when they run, so that a mission stopping earlier never loads them. It keeps no state between missions (that is engine.session) and decides
-no folder names (engine.files).
+folder, and the MissionRun that collects them; the stages after the model import their numerical
+stacks (scipy's optimisers, cvxpy) when they run, so that a mission stopping earlier never loads
+them. It keeps no state between missions (that is engine.session) and decides no folder names
+(engine.files).
 """
 
 from __future__ import annotations

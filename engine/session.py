@@ -38,13 +38,14 @@ if TYPE_CHECKING:
     from engine.verify import VerifiedMission
 
 __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
-           "MissionRun", "SafeRegions", "symbol", "ExecutionError", "ExecutionStatus", "StepReport", "Execution",
-           "ConstraintKind", "SessionStateError", "ExecutiveModel"]
+           "MissionRun", "SafeRegions", "symbol", "ExecutionError", "ExecutionStatus",
+           "StepReport", "Execution", "ConstraintKind", "SessionStateError", "ExecutiveModel"]
 
 # The engine's modules are imported on first use, here and only here (``_engine``): the scene,
 # geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
 # planner's numpy a tenth, and `groundplan parse` needs neither.
-_REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "SafeRegions": "mission", "TourOrder": "ground",
+_REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "SafeRegions": "mission",
+               "TourOrder": "ground",
                "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp",
                "ExecutionStatus": "executive", "StepReport": "executive",
                "Execution": "executive", "ConstraintKind": "tpn",
