@@ -6,7 +6,6 @@ source span and a hint. It does not expand programs into networks (engine.tpn) a
 
 from __future__ import annotations
 
-import difflib
 import math
 import sys
 from collections.abc import Iterable, Mapping, Sequence
@@ -14,6 +13,7 @@ from dataclasses import dataclass, field
 
 from grammar import ast
 from grammar.errors import GroundplanError
+from grammar.words import suggest
 
 from engine.values import (BUILTIN_TYPES, Value, format_value, literal_value, type_accepts,
                            type_text)
@@ -55,17 +55,6 @@ class DomainError(GroundplanError, ValueError):
     def __init__(self, problems: Iterable[DomainIssue]) -> None:
         self.problems = tuple(problems)
         super().__init__("\n".join(str(p) for p in self.problems))
-
-
-def _did_you_mean(name: str, candidates: Iterable[str], what: str) -> str:
-    close = difflib.get_close_matches(name, list(candidates), n=1)
-    if close:
-        return f"did you mean '{close[0]}'?"
-    known = sorted(candidates)
-    if not known:
-        return f"no {what} is defined"
-    listed = ", ".join(known[:8]) + (", ..." if len(known) > 8 else "")
-    return f"known {what}s: {listed}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,7 +169,7 @@ def _build_classes(defs: Sequence[ast.DefClass], check: _Checker) -> dict[str, C
         for superclass in d.superclasses:
             if superclass not in by_name:
                 check.add(d.span, f"class '{name}' names unknown superclass '{superclass}'",
-                          _did_you_mean(superclass, by_name, "class"))
+                          suggest(superclass, by_name, what="class"))
                 continue
             parent = resolve(superclass, trail + (name,))
             if parent is not None:
@@ -240,7 +229,7 @@ def _build_objects(states: Sequence[ast.InitialState], classes: Mapping[str, Cla
             if cls is None:
                 check.add(definition.span, f"object '{definition.name}' is of unknown class "
                           f"'{definition.class_name}'",
-                          _did_you_mean(definition.class_name, classes, "class"))
+                          suggest(definition.class_name, classes, what="class"))
                 continue
             values: dict[str, Value] = {name: slot.initform for name, slot in cls.slots.items()
                                         if slot.initform is not None}
@@ -254,7 +243,7 @@ def _build_objects(states: Sequence[ast.InitialState], classes: Mapping[str, Cla
             if slot is None:
                 initargs = [s.initarg for s in cls.slots.values() if s.initarg]
                 check.add(arg.span, f"class '{cls.name}' has no initarg :{arg.name}",
-                          _did_you_mean(arg.name, initargs, "initarg"))
+                          suggest(arg.name, initargs, what="initarg"))
                 continue
             value = literal_value(arg.value)
             if value is None:
@@ -324,7 +313,7 @@ def _check_expression(expression: ast.Expression, program: ast.ControlProgram, d
         owners = domain.accessors.get(expression.function)
         if owners is None:
             check.add(expression.span, f"unknown accessor '{expression.function}'",
-                      _did_you_mean(expression.function, domain.accessors, "accessor"))
+                      suggest(expression.function, domain.accessors, what="accessor"))
             return None
         if len(expression.arguments) != 1:
             check.add(expression.span, f"accessor '{expression.function}' takes 1 argument, "
@@ -340,7 +329,7 @@ def _check_expression(expression: ast.Expression, program: ast.ControlProgram, d
             else:
                 check.add(argument.span, f"'{argument.name}' is neither a parameter of "
                           f"'{program.name}' nor an object",
-                          _did_you_mean(argument.name, program.parameters, "parameter"))
+                          suggest(argument.name, program.parameters, what="parameter"))
             if cls is not None:
                 slot = cls.slot_for_accessor(expression.function)
                 if slot is None:
@@ -356,7 +345,7 @@ def _check_expression(expression: ast.Expression, program: ast.ControlProgram, d
                                                                                  domain):
         check.add(expression.span, f"'{expression.name}' is neither a parameter of "
                   f"'{program.name}' nor an object",
-                  _did_you_mean(expression.name, program.parameters, "parameter"))
+                  suggest(expression.name, program.parameters, what="parameter"))
     return None
 
 
@@ -414,7 +403,7 @@ def _check_body(root: ast.Body, program: ast.ControlProgram, domain: Domain,
             callee = domain.programs.get(body.program)
             if callee is None:
                 check.add(body.span, f"unknown control program '{body.program}'",
-                          _did_you_mean(body.program, domain.programs, "control program"))
+                          suggest(body.program, domain.programs, what="control program"))
             elif len(callee.parameters) != len(body.arguments):
                 check.add(body.span, f"'{body.program}' takes {len(callee.parameters)} argument"
                           f"{'s' if len(callee.parameters) != 1 else ''} "
@@ -448,23 +437,6 @@ def _check_body(root: ast.Body, program: ast.ControlProgram, domain: Domain,
             _check_duration(body.duration, "delay", check)
 
 
-def _calls(root: ast.Body) -> list[ast.Call]:
-    calls, pending = [], [root]
-    while pending:
-        body = pending.pop()
-        if isinstance(body, ast.Call):
-            calls.append(body)
-        elif isinstance(body, ast.Sequence):
-            pending.extend(reversed(body.steps))
-        elif isinstance(body, ast.Parallel):
-            pending.extend(reversed(body.branches))
-        elif isinstance(body, ast.Choose):
-            pending.extend(reversed([alternative.body for alternative in body.alternatives]))
-        elif isinstance(body, ast.WithTemporalConstraint):
-            pending.append(body.body)
-    return calls
-
-
 def _check_recursion(programs: Mapping[str, ast.ControlProgram], check: _Checker) -> None:
     # A sketch is expanded in full before planning, so a program that calls itself (directly or
     # through others) would never finish expanding.
@@ -474,7 +446,7 @@ def _check_recursion(programs: Mapping[str, ast.ControlProgram], check: _Checker
         state[name] = 1
         program = programs[name]
         if not isinstance(program.body, ast.Primitive):
-            for call in _calls(program.body):
+            for call in ast.calls(program.body):
                 if call.program not in programs:
                     continue
                 if state.get(call.program) == 1:

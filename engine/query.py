@@ -7,7 +7,6 @@ the scene graph and the room classification; it never prints.
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -17,7 +16,7 @@ from engine.geometry import floor_height
 from engine.dsg import Layer, Limitation, SceneGraph, SceneGraphError, parse_symbol, symbol
 from engine import worlds
 from engine.rooms import Classification, Classifier, classify_rooms
-from grammar.words import Lexicon, plural, singular
+from grammar.words import Lexicon, plural, singular, suggest
 from grammar.command import (CommandError, ContainsQuery, ContentsQuery, CountQuery, NearQuery,
                              ObjectsQuery, Query, Ref, RoomsWithQuery, WhereQuery, Words,
                              keyword_slip, parse_query)
@@ -124,9 +123,7 @@ class SceneIndex:
     # -- resolving the words of a question -------------------------------------------------
 
     def _unknown(self, query: Query, words: Words, what: str, choices) -> UnknownWordError:
-        close = difflib.get_close_matches(words.text[:_QUOTED], sorted(set(choices)), n=3,
-                                          cutoff=0.6)
-        hint = f"did you mean {' or '.join(close)}?" if close else keyword_slip(
+        hint = suggest(words.text[:_QUOTED], choices, shown="{}", most=3) or keyword_slip(
             words.text[:_QUOTED])
         width = words.end_column - words.column
         source = query.source

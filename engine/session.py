@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from engine.executive_model import ExecutiveModel
     from engine.ground import TourOrder
     from engine.qsp import PlanResult, PlanStatus
+    from engine.tpn import ConstraintKind
     from engine.mission import MissionRun, Stage
     from engine.networks import NetworkReport
     from engine.executive import Execution, ExecutionStatus, Executive, StepReport

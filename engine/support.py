@@ -11,6 +11,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Hashable
+from fractions import Fraction
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from engine import stn as stnlib
 from engine.labels import (BoundLabel, Failure, FailureKind, GaveUp, Label, Link, Ordering,
                            Side, Task, Threat, Timebase, Write)
 from engine.tpn import TPN, Const, Constraint, ConstraintKind, Episode, Fluent, Requirement
-from engine.values import format_value, same_value
+from engine.values import Value, format_value, same_value
 
 __all__ = ["Candidate"]
 

@@ -8,14 +8,13 @@ Building is engine/worlds/builder.py's; reading files is engine/dsg.py's.
 from __future__ import annotations
 
 import contextlib
-import difflib
 import functools
 import hashlib
 import os
 import time
 from pathlib import Path
 
-from grammar.words import DEFAULT, Lexicon
+from grammar.words import DEFAULT, Lexicon, did_you_mean
 
 from engine import dsg
 from engine.dsg import SceneGraph, SceneGraphError
@@ -83,8 +82,8 @@ def cache_path(name: str) -> Path:
 
 
 def _unknown_world(name: str) -> SceneGraphError:
-    close = difflib.get_close_matches(name, world_names(), n=1)
-    hint = f"; did you mean {close[0]}?" if close else ""
+    close = did_you_mean(name, world_names())
+    hint = f"; did you mean {close}?" if close else ""
     return SceneGraphError(f"no built-in world or file named {name!r} (worlds: "
                            f"{', '.join(world_names())}){hint}")
 
