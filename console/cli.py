@@ -73,6 +73,9 @@ def _build_parser() -> argparse.ArgumentParser:
     plan.add_argument("files", nargs="+", metavar="FILE")
     plan.add_argument("--program", default="main", metavar="NAME",
                       help="the control program to plan (default: main)")
+    plan.add_argument("--controllability", choices=["consistent", "strong", "dynamic"],
+                      default="dynamic",
+                      help="what a plan with contingent durations must be (default: dynamic)")
     plan.add_argument("--json", action="store_true", help="print the QSP or conflict as JSON")
     plan.set_defaults(handler=_plan)
 
@@ -215,7 +218,8 @@ def _bench(args: argparse.Namespace, session: Session, out: TextIO) -> int:
 
 
 def _plan(args: argparse.Namespace, session: Session, out: TextIO) -> int:
-    result = session.plan(args.files, args.program)
+    result = session.plan(args.files, args.program,
+                          controllability=engine.Control(args.controllability))
     if args.json:
         _write_json(result.to_json(), out)
     else:

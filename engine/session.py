@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from engine.executive_model import ExecutiveModel
     from engine.ground import TourOrder
     from engine.qsp import PlanResult, PlanStatus
+    from engine.planner import Control
     from engine.tpn import ConstraintKind
     from engine.mission import MissionRun, Stage
     from engine.networks import NetworkReport
@@ -49,7 +50,7 @@ _REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "TourOrder": "ground
                "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp",
                "ExecutionStatus": "executive", "StepReport": "executive",
                "Execution": "executive", "ConstraintKind": "tpn",
-               "ExecutiveModel": "executive_model"}
+               "ExecutiveModel": "executive_model", "Control": "planner"}
 
 
 def _engine(name: str) -> ModuleType:
@@ -182,11 +183,14 @@ class Session:
             self.domain_programs = (parse_file(_shown(_engine("worlds").domain_path())),)
         return self.domain_programs
 
-    def plan(self, paths: list[str | Path], program: str = "main") -> PlanResult:
+    def plan(self, paths: list[str | Path], program: str = "main", *,
+             controllability: Control | None = None) -> PlanResult:
         """Plan ``program`` of RMPL files taken together (``engine.qsp.PlanResult``).
 
         Domain, initial state and the program may be split across the files. An infeasible
-        mission is a result (status INFEASIBLE with its Conflict), not an exception.
+        mission is a result (status INFEASIBLE with its Conflict), not an exception. With
+        contingent durations the plan must be ``controllability`` (default dynamically)
+        controllable.
 
         Raises
         ------
@@ -195,8 +199,10 @@ class Session:
         engine.domain.DomainError
             For RMPL that parses but that the planner cannot use (each problem at file:line).
         """
+        planner = _engine("planner")
         domain = _engine("domain").build_domain(self.parse_rmpl(paths))
-        return _engine("planner").plan(_engine("tpn").expand(domain, program))
+        return planner.plan(_engine("tpn").expand(domain, program),
+                            controllability=controllability or planner.Control.DYNAMIC)
 
     def check_network(self, path: str | Path) -> NetworkReport:
         """Consistency and controllability of a temporal-network file (``engine.networks``).

@@ -114,3 +114,20 @@ def test_network_bad_file_exits_2(tmp_path, capsys):
     code, _ = run("network", str(bad))
     assert code == EXIT_BAD_INPUT
     assert "not valid JSON" in capsys.readouterr().err
+
+
+def test_controllability_chooses_what_a_plan_with_contingent_durations_must_be(tmp_path):
+    bus = tmp_path / "bus.rmpl"
+    bus.write_text("""(define-control-program wait-for-bus ()
+  (declare (primitive)
+    (duration (simple :lower-bound 1 :upper-bound 10) :contingent t)))
+(define-control-program main ()
+  (with-temporal-constraint (simple-temporal :upper-bound 5)
+    (wait-for-bus)))""")
+    # The bus may take up to 10 s and main allows 5: a schedule exists (consistent), but none
+    # fits every outcome the agent cannot choose, with (dynamic) or without (strong) observing.
+    assert run("plan", str(bus), "--controllability", "consistent")[0] == EXIT_OK
+    for level in ("strong", "dynamic"):
+        code, text = run("plan", str(bus), "--controllability", level)
+        assert code == EXIT_INFEASIBLE and "not controllable" in text
+    assert run("plan", str(bus))[0] == EXIT_INFEASIBLE   # dynamic is the default
