@@ -14,7 +14,7 @@ import os
 import sys
 import tempfile
 import traceback
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TextIO
 
 from console import render
@@ -197,6 +197,14 @@ def _write_json(document: object, out: TextIO) -> None:
     out.write("\n")
 
 
+def _show(result, args: argparse.Namespace, out: TextIO, text: Callable[[], str]) -> None:
+    """The result as its JSON document under --json, else as the text ``text`` renders."""
+    if args.json:
+        _write_json(result.to_json(), out)
+    else:
+        out.write(text())
+
+
 def _parse(args: argparse.Namespace, session: Session, out: TextIO) -> int:
     programs = session.parse_rmpl(args.files)
     if args.json:
@@ -239,10 +247,7 @@ def _plan(args: argparse.Namespace, session: Session, out: TextIO) -> int:
 
 def _network(args: argparse.Namespace, session: Session, out: TextIO) -> int:
     report = session.check_network(args.file)
-    if args.json:
-        _write_json(report.to_json(), out)
-    else:
-        out.write(render.network_report(report))
+    _show(report, args, out, lambda: render.network_report(report))
     return EXIT_OK
 
 
@@ -261,28 +266,19 @@ def _world(args: argparse.Namespace, session: Session, out: TextIO) -> int:
                          "FILE)")
     name = target[0] if target else "office"
     described = session.describe_world(name)
-    if args.json:
-        _write_json(described.to_json(), out)
-    else:
-        out.write(render.description(described, name))
+    _show(described, args, out, lambda: render.description(described, name))
     return EXIT_OK
 
 
 def _query(args: argparse.Namespace, session: Session, out: TextIO) -> int:
     found = session.ask(args.text, args.world)
-    if args.json:
-        _write_json(found.to_json(), out)
-    else:
-        out.write(render.answer(found))
+    _show(found, args, out, lambda: render.answer(found))
     return EXIT_OK
 
 
 def _regions(args: argparse.Namespace, session: Session, out: TextIO) -> int:
     found = session.regions(args.world, args.vehicles)
-    if args.json:
-        _write_json(found.to_json(), out)
-    else:
-        out.write(render.region_cover(found))
+    _show(found, args, out, lambda: render.region_cover(found))
     return EXIT_OK
 
 
