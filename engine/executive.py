@@ -820,7 +820,7 @@ class Executive:
                 what = (f"{activity.text} overran: it is not done by {latest:.2f} s"
                         if activity is not None and activity.id in self.running
                         else f"{info.name} can no longer happen by {latest:.2f} s")
-                self._reschedule(what)
+                self._check_schedule(what, recompute=True)
                 return
 
     # ------------------------------------------------------------ moving
@@ -964,8 +964,8 @@ class Executive:
                                  self.top_accel * self.believed_fraction)
         _, latest = self.dispatcher.window(leg.activity.end)
         if self.time + remaining > latest + EPSILON:
-            self._reschedule(f"{leg.activity.text} needs {remaining:.1f} s more and cannot end "
-                             f"by {latest:.2f} s")
+            self._check_schedule(f"{leg.activity.text} needs {remaining:.1f} s more and cannot "
+                                 f"end by {latest:.2f} s", recompute=True)
 
     def _sense_doors(self) -> None:
         position = Point(*self.plant.state.position)
@@ -1070,20 +1070,6 @@ class Executive:
             self._fail(self._impossible(cause, cycle))
         elif recompute:
             self._adopt(network, cause)
-
-    def _reschedule(self, cause: str) -> None:
-        """Replan the schedule from now: what happened stays, each move still to finish needs at
-        least its estimate, nothing else may happen before now. Fails when no schedule fits."""
-        if self.status is not ExecutionStatus.RUNNING:
-            return
-        network = self._remaining_network(self._leg_estimates(), cause)
-        if network is None:
-            return
-        cycle = network.negative_cycle()
-        if cycle is not None:
-            self._fail(self._impossible(cause, cycle))
-            return
-        self._adopt(network, cause)
 
     def _remaining_network(self, estimates: dict[str, tuple[float, str]],
                            cause: str = "") -> stnlib.STN | None:

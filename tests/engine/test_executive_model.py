@@ -14,8 +14,7 @@ from engine.domain import build_domain
 from engine.query import SceneIndex
 from engine.executive_model import build_model
 from engine.ground import ground_mission
-from engine.verify import (
-    verify)
+from engine.verify import verify
 from engine.vehicles import load_vehicles
 
 DOMAIN_PROGRAM = parse_file(worlds.domain_path())
