@@ -1,4 +1,4 @@
-"""Benchmarks of dynamic controllability (engine.stnu) on STNUs built from a seed.
+"""Benchmarks of dynamic controllability (engine.planning.stnu) on STNUs built from a seed.
 
 Two shapes: a TPN-shaped plan (blocks of parallel episodes between a fork and a join, a tenth of
 them contingent, under a mission deadline) and a denser web where every precedence has a
@@ -11,8 +11,8 @@ from __future__ import annotations
 import random
 
 from bench.harness import Case, register
-from engine.stn import STN
-from engine.stnu import ContingentLink, RequirementLink, dynamically_controllable
+from engine.planning.stn import STN
+from engine.planning.stnu import ContingentLink, RequirementLink, dynamically_controllable
 
 __all__ = ["tpn_shaped_stnu", "web_shaped_stnu"]
 

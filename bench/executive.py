@@ -15,7 +15,7 @@ import tempfile
 from pathlib import Path
 
 from bench.harness import Case, register
-from engine import worlds
+from engine.scene import worlds
 from engine.mission import Stage, prepare_execution
 from engine.session import Session
 

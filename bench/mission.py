@@ -16,13 +16,13 @@ import tempfile
 from pathlib import Path
 
 from bench.harness import Case, register
-from engine import worlds
-from engine.dsg import SceneGraph
-from engine.geometry import (obstacle_polygons, project_triangles, relevant_faces,
+from engine.scene import worlds
+from engine.scene.dsg import SceneGraph
+from engine.motion.geometry import (obstacle_polygons, project_triangles, relevant_faces,
                              relevant_faces_by_loop)
 from engine.mission import Stage
 from engine.session import Session
-from engine.vehicles import load_vehicles
+from engine.motion.vehicles import load_vehicles
 
 _MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 

@@ -11,16 +11,16 @@ from pathlib import Path
 import networkx as nx
 
 from bench.harness import Case, register
-from engine.domain import build_domain
-from engine.planner import plan
-from engine.qsp import PlanStatus
-from engine.stn import STN
-from engine.tpn import expand
+from engine.planning.domain import build_domain
+from engine.planning.planner import plan
+from engine.planning.qsp import PlanStatus
+from engine.planning.stn import STN
+from engine.planning.tpn import expand
 from grammar.parse import parse, parse_file
 
 __all__ = ["tpn_shaped_stn", "office_mission"]
 
-_DOMAIN = Path(__file__).resolve().parent.parent / "engine" / "worlds" / "office" / "domain.rmpl"
+_DOMAIN = Path(__file__).resolve().parent.parent / "engine" / "scene" / "worlds" / "office" / "domain.rmpl"
 
 
 def tpn_shaped_stn(events: int, seed: int = 0) -> STN:

@@ -15,14 +15,15 @@ import numpy as np
 import shapely
 
 from bench.harness import Case, register
-from engine import iris, worlds
-from engine.dsg import Layer
-from engine.geometry import fill_narrow_holes, obstacle_polygons, project_triangles, relevant_faces
+from engine.motion import iris
+from engine.scene import worlds
+from engine.scene.dsg import Layer
+from engine.motion.geometry import fill_narrow_holes, obstacle_polygons, project_triangles, relevant_faces
 
 __all__ = ["office_configuration_space", "OFFICE_RADIUS", "OFFICE_SEEDS"]
 
 OFFICE_RADIUS = 0.45
-"""The office robot's radius (engine/worlds/office/vehicles.yaml)."""
+"""The office robot's radius (engine/scene/worlds/office/vehicles.yaml)."""
 
 OFFICE_SEEDS = np.array([[10.0, 8.2], [2.5, 15.0], [13.0, 15.0], [20.0, 22.0], [38.7, 15.0],
                          [25.0, 8.2]])
@@ -31,7 +32,7 @@ OFFICE_SEEDS = np.array([[10.0, 8.2], [2.5, 15.0], [13.0, 15.0], [20.0, 22.0], [
 
 @functools.cache
 def office_configuration_space(radius: float = OFFICE_RADIUS, height: float = 1.0):
-    """The office's configuration space for a round robot, as engine.executive_model builds it.
+    """The office's configuration space for a round robot, as engine.grounding.model builds it.
 
     Returns
     -------
@@ -56,7 +57,7 @@ def office_configuration_space(radius: float = OFFICE_RADIUS, height: float = 1.
 def _drake_iris(edges: np.ndarray, bounds, seeds: np.ndarray):
     """Drake's Iris from each seed on the same segments and bounds, or None without pydrake.
 
-    Default IrisOptions (the stopping rule engine.iris_region copies) except that the region must
+    Default IrisOptions (the stopping rule engine.motion.iris_region copies) except that the region must
     hold its seed, as ours does.
     """
     try:

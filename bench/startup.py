@@ -14,7 +14,7 @@ import sys
 import tempfile
 
 from bench.harness import Case, register
-from engine import worlds
+from engine.scene import worlds
 
 _MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 

@@ -15,12 +15,12 @@ import numpy as np
 
 from bench.harness import Case, register
 from bench.regions import office_configuration_space
-from engine import iris
-from engine import trajectory as tr
-from engine.geometry import interest_region
-from engine.query import SceneIndex, ask
-from engine.vehicles import load_vehicles
-from engine.worlds import load_world, vehicles_path
+from engine.motion import iris
+from engine.motion import trajectory as tr
+from engine.motion.geometry import interest_region
+from engine.scene.query import SceneIndex, ask
+from engine.motion.vehicles import load_vehicles
+from engine.scene.worlds import load_world, vehicles_path
 
 
 @functools.cache

@@ -13,9 +13,9 @@ import tempfile
 from pathlib import Path
 
 from bench.harness import Case, register
-from engine import worlds
-from engine.dsg import Layer, SceneGraph
-from engine.query import SceneIndex, ask
+from engine.scene import worlds
+from engine.scene.dsg import Layer, SceneGraph
+from engine.scene.query import SceneIndex, ask
 
 _QUESTION = "plants in hallways?"
 

@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from engine.files import write_atomic
-from engine.geometry import polygons
+from engine.motion.geometry import polygons
 
 if TYPE_CHECKING:
-    from engine.executive_model import ExecutiveModel
-    from engine.trajectory import Trajectory
+    from engine.grounding.model import ExecutiveModel
+    from engine.motion.trajectory import Trajectory
 
 __all__ = ["write_map"]
 
@@ -110,7 +110,7 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
         axes.add_patch(PathPatch(PlotPath(vertices, codes), facecolor="black",
                                  edgecolor="black", linewidth=0.2))
     if model.safe_regions:
-        from engine.iris import draw_regions
+        from engine.motion.iris import draw_regions
 
         draw_regions(axes, model.safe_regions)
     labels = _Labels(axes, char_width=(x1 - x0) / 150, height=(y1 - y0) / 60)
@@ -155,7 +155,7 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
         figure.text(0.775, 0.52, "tour\n" + "\n".join(shown), fontsize=7, va="top",
                     family="monospace")
     if trajectory is not None:
-        from engine.trajectory import plot
+        from engine.motion.trajectory import plot
 
         plot(axes, trajectory)
     overlaid = overlay(axes) if overlay is not None else []

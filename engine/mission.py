@@ -28,29 +28,29 @@ from grammar.command import MissionCommand
 from grammar.emit import emit
 from grammar.parse import parse_file
 
-from engine import worlds
-from engine.domain import build_domain
-from engine.dsg import Layer, SceneGraph, symbol
-from engine.executive_model import (ConfigurationSpace, ExecutiveModel, build_model,
-                                    configuration_space, write_model)
+from engine.scene import worlds
+from engine.planning.domain import build_domain
+from engine.scene.dsg import Layer, SceneGraph, symbol
+from engine.grounding.model import ExecutiveModel, build_model, write_model
+from engine.grounding.space import ConfigurationSpace, configuration_space
 from engine.files import check_run_folder, refuse_inputs, remove_stale, write_atomic
-from engine.ground import (PlannerProblem, TourOrder, generated_comments, ground_mission,
+from engine.grounding.ground import (PlannerProblem, TourOrder, generated_comments, ground_mission,
                            move_bounds)
 from engine.mapfigure import write_map
-from engine.planner import plan
-from engine.qsp import PlannedEpisode, PlanResult, PlanStatus
-from engine.query import SceneIndex
-from engine.tpn import TPN, expand
-from engine.vehicles import Vehicle
-from engine.verify import VerifiedMission, verify
+from engine.planning.planner import plan
+from engine.planning.qsp import PlannedEpisode, PlanResult, PlanStatus
+from engine.scene.query import SceneIndex
+from engine.planning.tpn import TPN, expand
+from engine.motion.vehicles import Vehicle
+from engine.grounding.verify import VerifiedMission, verify
 
 if TYPE_CHECKING:
-    from engine.executive import Execution, Executive, StepReport
+    from engine.execution.executive import Execution, Executive, StepReport
     import networkx as nx
 
-    from engine.iris import RegionCover
-    from engine.trajectory import TrajectoryResult, Waypoint
-    from engine.simulation import Disturbance
+    from engine.motion.iris import RegionCover
+    from engine.motion.trajectory import TrajectoryResult, Waypoint
+    from engine.execution.simulation import Disturbance
 
 __all__ = ["Stage", "MissionSetup", "UnsafeTarget", "MissionRun", "SafeRegions", "safe_regions",
            "tour_waypoints", "STAGES", "OUTPUT_FILES", "run_mission",
@@ -250,14 +250,14 @@ def _model(setup: MissionSetup, run: MissionRun) -> MissionRun:
     return dataclasses.replace(run, model=model, files=files)
 
 
-# ------------------------------------------------------------ safe regions (engine.iris)
+# ------------------------------------------------------------ safe regions (engine.motion.iris)
 
 
 @dataclass(frozen=True, eq=False)
 class SafeRegions:
     """A vehicle's safe regions: the cover of the free space it can reach and its region graph.
 
-    ``to_json()`` is engine.iris.to_json's regions document.
+    ``to_json()`` is engine.motion.iris.to_json's regions document.
     """
 
     vehicle: str
@@ -265,7 +265,7 @@ class SafeRegions:
     graph: nx.Graph
 
     def to_json(self) -> dict:
-        from engine.iris import to_json
+        from engine.motion.iris import to_json
 
         return to_json(self.cover, self.graph)
 
@@ -285,7 +285,7 @@ def safe_regions(scene: SceneGraph, space: ConfigurationSpace,
         Where the vehicle starts: only the free space connected to it is covered.
     """
     # scipy's optimisers and the cover are loaded only by what goes this far.
-    from engine.iris import cached_cover, region_graph
+    from engine.motion.iris import cached_cover, region_graph
 
     home = space.component_of(start)
     free = space.components[home] if home is not None else space.free
@@ -299,7 +299,7 @@ def safe_regions(scene: SceneGraph, space: ConfigurationSpace,
 
 def _regions(setup: MissionSetup, run: MissionRun) -> MissionRun:
     """The safe regions of the first vehicle; every target's interest region must meet one."""
-    from engine.iris import unreachable_targets
+    from engine.motion.iris import unreachable_targets
 
     model = run.model
     found = safe_regions(setup.scene.scene, model.configuration_spaces[model.vehicles[0].name],
@@ -315,7 +315,7 @@ def _regions(setup: MissionSetup, run: MissionRun) -> MissionRun:
                                unsafe_targets=unsafe)
 
 
-# ------------------------------------------------------------ trajectory (engine.trajectory)
+# ------------------------------------------------------------ trajectory (engine.motion.trajectory)
 
 
 def _tour_moves(run: MissionRun) -> list[tuple[PlannedEpisode, float, float]]:
@@ -342,7 +342,7 @@ def tour_waypoints(run: MissionRun) -> tuple[Waypoint, ...]:
     the window of the end of its move and held for the least duration of the activity after it;
     its leg starts no earlier than its move's start event may.
     """
-    from engine.trajectory import Waypoint
+    from engine.motion.trajectory import Waypoint
 
     window = {e.id: e for e in run.plan.qsp.events}
     region = {r.object_id: r for r in run.model.interest_regions}
@@ -364,9 +364,9 @@ def _flown_plan(run: MissionRun, result: TrajectoryResult) -> tuple[PlanResult |
     network so that every window shrinks to what the trajectory allows. When the plan cannot
     take a leg's duration, the trajectory is infeasible on that leg, by the seconds it overruns.
     """
-    from engine.qsp import PlannedConstraint, tighten
-    from engine.tpn import ConstraintKind
-    from engine.trajectory import Status
+    from engine.planning.qsp import PlannedConstraint, tighten
+    from engine.planning.tpn import ConstraintKind
+    from engine.motion.trajectory import Status
 
     moves = _tour_moves(run)
     added = [PlannedConstraint(move.start, move.end, Fraction(leg.duration), math.inf,
@@ -389,7 +389,7 @@ def _flown_plan(run: MissionRun, result: TrajectoryResult) -> tuple[PlanResult |
 def _trajectory(setup: MissionSetup, run: MissionRun) -> MissionRun:
     """A trajectory through the safe regions that meets every target in its window; the plan
     the executive receives (and qsp.json) is tightened by its timing."""
-    from engine.trajectory import Method, State, plan_trajectory, write_csv
+    from engine.motion.trajectory import Method, State, plan_trajectory, write_csv
 
     model = run.model
     result = plan_trajectory(model.safe_regions, model.region_graph,
@@ -409,7 +409,7 @@ def _trajectory(setup: MissionSetup, run: MissionRun) -> MissionRun:
     return dataclasses.replace(run, plan=planned, trajectory=result, files=files)
 
 
-# ------------------------------------------------------------ execution (engine.executive)
+# ------------------------------------------------------------ execution (engine.execution.executive)
 
 
 def ready_for_execution(setup: MissionSetup, run: MissionRun) -> MissionRun:
@@ -441,12 +441,12 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
 
     Raises
     ------
-    engine.simulation.DisturbanceError
+    engine.execution.simulation.DisturbanceError
         For a ``block`` that names no door of the scene.
     """
     # The execution stack is imported only by a run that executes.
-    from engine.executive import Executive, plan_view
-    from engine.simulation import DisturbanceKind, door_blocker
+    from engine.execution.executive import Executive, plan_view
+    from engine.execution.simulation import DisturbanceKind, door_blocker
 
     generated = [parse_file(run.files[name]) for name in ("initial-state.rmpl", "main.rmpl")]
     domain = build_domain([*setup.domain, *generated])
@@ -469,7 +469,7 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
 def write_execution_files(setup: MissionSetup, run: MissionRun,
                           execution: Execution) -> MissionRun:
     """execution.json, executed.csv and map.png with the planned and executed paths."""
-    from engine.executive import write_execution
+    from engine.execution.executive import write_execution
 
     files = dict(run.files)
     files.update(write_execution(execution, setup.out))
@@ -477,7 +477,7 @@ def write_execution_files(setup: MissionSetup, run: MissionRun,
 
 
 def _execute(setup: MissionSetup, run: MissionRun) -> MissionRun:
-    from engine.executive import ExecutionStatus, write_execution
+    from engine.execution.executive import ExecutionStatus, write_execution
 
     executive = prepare_execution(setup, run)
     while executive.status is ExecutionStatus.RUNNING:
@@ -509,9 +509,9 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
 
     Raises
     ------
-    engine.verify.MissionError
+    engine.grounding.verify.MissionError
         A command the domain or the scene cannot carry out (algorithm 1's typed errors).
-    engine.ground.GroundingError
+    engine.grounding.ground.GroundingError
         A scene or fleet that cannot ground the mission (no start, no places, no path).
     engine.files.OverwriteError
         An output that would replace one of ``setup.inputs``, or a folder that is empty text
@@ -540,7 +540,7 @@ def _draw_map(setup: MissionSetup, run: MissionRun) -> MissionRun:
     flown = run.trajectory.trajectory if run.trajectory is not None else None
     overlay = None
     if run.execution is not None:
-        from engine.executive import plot_execution
+        from engine.execution.executive import plot_execution
 
         overlay = functools.partial(plot_execution, execution=run.execution, colour="#9467bd",
                                     first_plan=flown is None)

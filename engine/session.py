@@ -23,21 +23,21 @@ from grammar.emit import emit
 from grammar.parse import parse, parse_file
 
 if TYPE_CHECKING:
-    from engine.domain import Domain
-    from engine.dsg import symbol
-    from engine.executive_model import ExecutiveModel
-    from engine.ground import TourOrder
-    from engine.qsp import PlanResult, PlanStatus
-    from engine.planner import Control
-    from engine.tpn import ConstraintKind
+    from engine.planning.domain import Domain
+    from engine.scene.dsg import symbol
+    from engine.grounding.model import ExecutiveModel
+    from engine.grounding.ground import TourOrder
+    from engine.planning.qsp import PlanResult, PlanStatus
+    from engine.planning.planner import Control
+    from engine.planning.tpn import ConstraintKind
     from engine.mission import MissionRun, SafeRegions, Stage
-    from engine.networks import NetworkReport
-    from engine.executive import Execution, ExecutionStatus, Executive, StepReport
-    from engine.simulation import Disturbance
-    from engine.query import Answer, Description, SceneIndex
-    from engine.tpn import TPN
-    from engine.vehicles import Vehicle
-    from engine.verify import VerifiedMission
+    from engine.planning.networks import NetworkReport
+    from engine.execution.executive import Execution, ExecutionStatus, Executive, StepReport
+    from engine.execution.simulation import Disturbance
+    from engine.scene.query import Answer, Description, SceneIndex
+    from engine.planning.tpn import TPN
+    from engine.motion.vehicles import Vehicle
+    from engine.grounding.verify import VerifiedMission
 
 __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
            "MissionRun", "SafeRegions", "symbol", "ExecutionError", "ExecutionStatus",
@@ -47,11 +47,11 @@ __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "To
 # geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
 # planner's numpy a tenth, and `groundplan parse` needs neither.
 _REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "SafeRegions": "mission",
-               "TourOrder": "ground",
-               "symbol": "dsg", "PlanStatus": "qsp", "PlanResult": "qsp",
-               "ExecutionStatus": "executive", "StepReport": "executive",
-               "Execution": "executive", "ConstraintKind": "tpn",
-               "ExecutiveModel": "executive_model", "Control": "planner"}
+               "TourOrder": "grounding.ground",
+               "symbol": "scene.dsg", "PlanStatus": "planning.qsp", "PlanResult": "planning.qsp",
+               "ExecutionStatus": "execution.executive", "StepReport": "execution.executive",
+               "Execution": "execution.executive", "ConstraintKind": "planning.tpn",
+               "ExecutiveModel": "grounding.model", "Control": "planning.planner"}
 
 
 def _engine(name: str) -> ModuleType:
@@ -70,7 +70,7 @@ class ExecutionError(GroundplanError, RuntimeError):
 
 def _shown(path: Path) -> Path:
     """A shipped file's path as messages show it: relative to the working folder when inside it
-    (``engine/worlds/office/domain.rmpl:83``, as a compiler would), else as it is."""
+    (``engine/scene/worlds/office/domain.rmpl:83``, as a compiler would), else as it is."""
     try:
         return path.relative_to(Path.cwd())
     except ValueError:
@@ -148,12 +148,12 @@ class Session:
 
         Raises
         ------
-        grammar.errors.RMPLSyntaxError, engine.domain.DomainError
+        grammar.errors.RMPLSyntaxError, engine.planning.domain.DomainError
             When a file does not parse or the files do not make a usable domain (then the
             session keeps the domain it had).
         """
         programs = tuple(self.parse_rmpl(paths))
-        domain = _engine("domain").build_domain(list(programs))
+        domain = _engine("planning.domain").build_domain(list(programs))
         self.domain_programs = programs
         return domain
 
@@ -164,7 +164,7 @@ class Session:
 
         Raises
         ------
-        grammar.errors.RMPLSyntaxError, engine.domain.DomainError
+        grammar.errors.RMPLSyntaxError, engine.planning.domain.DomainError
             When the text does not parse or the domain it makes is unusable (then the session
             keeps the domain it had).
         """
@@ -175,18 +175,18 @@ class Session:
                                  program.file)
                      for program in self._domain_programs())
         programs = (*kept, added)
-        domain = _engine("domain").build_domain(list(programs))
+        domain = _engine("planning.domain").build_domain(list(programs))
         self.domain_programs = programs
         return domain
 
     def _domain_programs(self) -> tuple[ast.Program, ...]:
         if not self.domain_programs:
-            self.domain_programs = (parse_file(_shown(_engine("worlds").domain_path())),)
+            self.domain_programs = (parse_file(_shown(_engine("scene.worlds").domain_path())),)
         return self.domain_programs
 
     def plan(self, paths: list[str | Path], program: str = "main", *,
              controllability: Control | None = None) -> PlanResult:
-        """Plan ``program`` of RMPL files taken together (``engine.qsp.PlanResult``).
+        """Plan ``program`` of RMPL files taken together (``engine.planning.qsp.PlanResult``).
 
         Domain, initial state and the program may be split across the files. An infeasible
         mission is a result (status INFEASIBLE with its Conflict), not an exception. With
@@ -197,23 +197,23 @@ class Session:
         ------
         grammar.errors.RMPLSyntaxError
             For a file that does not parse.
-        engine.domain.DomainError
+        engine.planning.domain.DomainError
             For RMPL that parses but that the planner cannot use (each problem at file:line).
         """
-        planner = _engine("planner")
-        domain = _engine("domain").build_domain(self.parse_rmpl(paths))
-        return planner.plan(_engine("tpn").expand(domain, program),
+        planner = _engine("planning.planner")
+        domain = _engine("planning.domain").build_domain(self.parse_rmpl(paths))
+        return planner.plan(_engine("planning.tpn").expand(domain, program),
                             controllability=controllability or planner.Control.DYNAMIC)
 
     def check_network(self, path: str | Path) -> NetworkReport:
-        """Consistency and controllability of a temporal-network file (``engine.networks``).
+        """Consistency and controllability of a temporal-network file (``engine.planning.networks``).
 
         Raises
         ------
-        engine.networks.NetworkFormatError
+        engine.planning.networks.NetworkFormatError
             For a file that is not MERS TPN XML, CCTP XML or HEATlab STNU JSON.
         """
-        networks = _engine("networks")
+        networks = _engine("planning.networks")
         return networks.analyse(networks.read_network(path))
 
     # ------------------------------------------------------------ scenes
@@ -226,37 +226,37 @@ class Session:
 
         Raises
         ------
-        engine.dsg.SceneGraphError
+        engine.scene.dsg.SceneGraphError
             For an unknown world (with a did-you-mean) or a file that cannot be used.
         """
         key = str(self.world if world is None else world)
         if key not in self.scenes:
-            self.scenes[key] = _engine("query").SceneIndex(_engine("worlds").open_scene(key))
+            self.scenes[key] = _engine("scene.query").SceneIndex(_engine("scene.worlds").open_scene(key))
         return self.scenes[key]
 
     def describe_world(self, world: str | Path | None = None) -> Description:
-        """What a scene graph holds (``engine.query.Description``): layers, rooms, classes."""
-        return _engine("query").describe(self.scene(world))
+        """What a scene graph holds (``engine.scene.query.Description``): layers, rooms, classes."""
+        return _engine("scene.query").describe(self.scene(world))
 
     def export_world(self, world: str | Path, path: str | Path) -> Path:
         """Write a world or file as a spark-dsg file (JSON for ``.json``, else binary).
 
         Raises
         ------
-        engine.dsg.SceneGraphError
+        engine.scene.dsg.SceneGraphError
             When ``path`` is the file the scene graph was read from.
         """
-        return _engine("dsg").save_scene_graph(self.scene(world).scene, path)
+        return _engine("scene.dsg").save_scene_graph(self.scene(world).scene, path)
 
     def ask(self, text: str, world: str | Path | None = None) -> Answer:
-        """Answer a question about a scene graph (``engine.query.Answer``).
+        """Answer a question about a scene graph (``engine.scene.query.Answer``).
 
         Raises
         ------
         grammar.command.CommandError
             For a sentence the grammar does not accept or a word the scene does not know.
         """
-        return _engine("query").ask(self.scene(world), text)
+        return _engine("scene.query").ask(self.scene(world), text)
 
     # ------------------------------------------------------------ missions
 
@@ -279,17 +279,17 @@ class Session:
         ------
         grammar.command.CommandError
             A malformed command, or one the domain or the scene cannot carry out
-            (engine.verify's typed errors).
+            (engine.grounding.verify's typed errors).
         grammar.errors.GroundplanError
             Bad domain, vehicles or scene-graph files; an output that would replace an input.
         """
-        mission, worlds = _engine("mission"), _engine("worlds")
+        mission, worlds = _engine("mission"), _engine("scene.worlds")
         command = parse_mission(text)
         world = self.world if world is None else world
         domain_programs = (tuple(self.parse_rmpl([domain])) if domain is not None
                            else self._domain_programs())
         vehicles_file = Path(vehicles) if vehicles is not None else worlds.vehicles_path()
-        fleet = _engine("vehicles").load_vehicles(vehicles_file)
+        fleet = _engine("motion.vehicles").load_vehicles(vehicles_file)
         scene = self.scene(world)
         folder = (Path(out) if out is not None else _engine("files").new_run_folder(
             Path("runs"), f"{command.action.text}-{command.target.text}"))
@@ -340,17 +340,17 @@ class Session:
 
         Raises
         ------
-        engine.ground.GroundingError
+        engine.grounding.ground.GroundingError
             No start for the vehicle (no agent in the scene graph, none in the vehicles file).
         grammar.errors.GroundplanError
             Bad vehicles or scene-graph files.
         """
-        worlds = _engine("worlds")
+        worlds = _engine("scene.worlds")
         vehicles_file = Path(vehicles) if vehicles is not None else worlds.vehicles_path()
-        vehicle = _engine("vehicles").load_vehicles(vehicles_file)[0]
+        vehicle = _engine("motion.vehicles").load_vehicles(vehicles_file)[0]
         scene = self.scene(world).scene
-        start, _ = _engine("ground").vehicle_start(scene, vehicle)
-        space = _engine("executive_model").configuration_space(scene, vehicle)
+        start, _ = _engine("grounding.ground").vehicle_start(scene, vehicle)
+        space = _engine("grounding.model").configuration_space(scene, vehicle)
         return _engine("mission").safe_regions(scene, space, (float(start[0]), float(start[1])))
 
     def mission_regions(self) -> SafeRegions:
@@ -379,7 +379,7 @@ class Session:
     def _disturbances(items: tuple[str | Disturbance, ...]) -> tuple[Disturbance, ...]:
         if not items:
             return ()   # the simulation (and scipy) are not imported for a mission without any
-        parse = _engine("simulation").parse_disturbance
+        parse = _engine("execution.simulation").parse_disturbance
         return tuple(parse(item) if isinstance(item, str) else item for item in items)
 
     def execute(self, seed: int = 0, disturbances: tuple[str | Disturbance, ...] = ()
@@ -395,7 +395,7 @@ class Session:
         ExecutionError
             When no mission has run to a feasible plan with its model, or no trajectory meets
             the plan (the trajectory planner's message says why).
-        engine.simulation.DisturbanceError
+        engine.execution.simulation.DisturbanceError
             For a disturbance the simulation does not know, or a door the scene does not have.
         """
         run, setup = self.last_run, self.last_setup
@@ -464,7 +464,7 @@ class Session:
 
     def _write_if_done(self) -> None:
         executive = self._executive()
-        if executive.status is _engine("executive").ExecutionStatus.RUNNING:
+        if executive.status is _engine("execution.executive").ExecutionStatus.RUNNING:
             return
         self.last_run = _engine("mission").write_execution_files(self.last_setup, self.last_run,
                                                                  executive.execution())
@@ -473,7 +473,7 @@ class Session:
 
     def domain(self) -> Domain:
         """The domain missions use now: the session's files and definitions, else the world's."""
-        return _engine("domain").build_domain(list(self._domain_programs()))
+        return _engine("planning.domain").build_domain(list(self._domain_programs()))
 
     def verify(self, text: str) -> VerifiedMission:
         """Algorithm 1 alone: check a mission command against the session's domain.
@@ -483,21 +483,21 @@ class Session:
         grammar.command.CommandError
             A malformed command, or one the domain cannot carry out.
         """
-        return _engine("verify").verify(parse_mission(text), self.domain())
+        return _engine("grounding.verify").verify(parse_mission(text), self.domain())
 
     @staticmethod
     def read_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
-        """Read a vehicles file (``engine.vehicles``), to check it before missions use it.
+        """Read a vehicles file (``engine.motion.vehicles``), to check it before missions use it.
 
         Raises
         ------
-        engine.vehicles.VehiclesError
+        engine.motion.vehicles.VehiclesError
             For a file that is not a usable vehicles file.
         """
-        return _engine("vehicles").load_vehicles(path)
+        return _engine("motion.vehicles").load_vehicles(path)
 
     def mission_tpn(self) -> TPN:
-        """The temporal plan network the last mission planned (``engine.tpn.TPN``).
+        """The temporal plan network the last mission planned (``engine.planning.tpn.TPN``).
 
         Raises
         ------

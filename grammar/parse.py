@@ -3,7 +3,7 @@
 The Lark LALR parser, with Lark's contextual lexer, builds the AST as it reduces (an inline
 transformer, for speed), taking spans from the tokens. Every failure leaves as an RMPLSyntaxError
 naming file:line:col; grammar/diagnose.py finds the words for Lark's failures. It does not check
-meaning across forms (unknown classes, arity): that is engine.domain's work. It runs a little over
+meaning across forms (unknown classes, arity): that is engine.planning.domain's work. It runs a little over
 600 lines because the transformer is one class, one method per rule of rmpl.lark, kept together.
 """
 

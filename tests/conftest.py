@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from engine import worlds
-from engine.dsg import SceneGraph, save_scene_graph
-from engine.query import SceneIndex
-from engine.worlds import builder
+from engine.scene import worlds
+from engine.scene.dsg import SceneGraph, save_scene_graph
+from engine.scene.query import SceneIndex
+from engine.scene.worlds import builder
 
 FIXTURES = Path(__file__).parent / "fixtures"
 REPOSITORY = Path(__file__).parent.parent

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from grammar.command import MissionCommand, parse_mission
 from grammar.parse import parse_file
-from engine import worlds
-from engine.domain import build_domain
-from engine.vehicles import load_vehicles
+from engine.scene import worlds
+from engine.planning.domain import build_domain
+from engine.motion.vehicles import load_vehicles
 
 DOMAIN_PROGRAM = parse_file(worlds.domain_path())
 DOMAIN = build_domain([DOMAIN_PROGRAM])

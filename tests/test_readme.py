@@ -32,7 +32,7 @@ def test_ci_runs_the_readme_test_command_as_written():
 def test_the_tour_shows_what_the_commands_print(capsys):
     tour = re.findall(r"```console\n\$ \.venv/bin/groundplan (parse [^\n]+)\n(.*?)```", README,
                       re.DOTALL)
-    summary = next((args, out) for args, out in tour if args == "parse engine/worlds/office/domain.rmpl")
+    summary = next((args, out) for args, out in tour if args == "parse engine/scene/worlds/office/domain.rmpl")
     out = io.StringIO()
     assert main(summary[0].split(), out=out) == 0
     assert out.getvalue() == summary[1]

@@ -14,7 +14,7 @@ from console.cli import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, main
 from grammar.parse import parse
 
 ROOT = Path(__file__).parents[2]
-DOMAIN = ROOT / "engine/worlds/office/domain.rmpl"
+DOMAIN = ROOT / "engine/scene/worlds/office/domain.rmpl"
 THESIS = ROOT / "tests/fixtures/thesis"
 
 

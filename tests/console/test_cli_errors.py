@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from console.cli import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, main
-from engine import worlds
+from engine.scene import worlds
 
 THESIS = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 KEYS = {"kind", "message", "file", "line", "column", "hint"}

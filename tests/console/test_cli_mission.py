@@ -11,7 +11,7 @@ import shapely
 import yaml
 
 from console.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, main
-from engine import worlds
+from engine.scene import worlds
 from grammar.parse import parse_file
 
 THESIS = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'

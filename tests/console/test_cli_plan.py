@@ -9,7 +9,7 @@ from pathlib import Path
 from console.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, main
 
 REPOSITORY = Path(__file__).resolve().parents[2]
-OFFICE = str(REPOSITORY / "engine" / "worlds" / "office" / "domain.rmpl")
+OFFICE = str(REPOSITORY / "engine" / "scene" / "worlds" / "office" / "domain.rmpl")
 THESIS = REPOSITORY / "tests" / "fixtures" / "thesis" / "corrected"
 STATE = str(THESIS / "listing-3.4.rmpl")
 MAIN = str(THESIS / "listing-3.5.rmpl")

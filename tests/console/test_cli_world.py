@@ -9,7 +9,7 @@ import pytest
 import spark_dsg
 
 from console.cli import EXIT_BAD_INPUT, EXIT_OK, main
-from engine import worlds
+from engine.scene import worlds
 
 B45 = "omniplanner_b45_clip_final_connected_rooms_and_labelspace.json"
 

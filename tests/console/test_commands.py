@@ -181,7 +181,7 @@ def test_plan_of_rmpl_files(console, office_domain_file, tmp_path):
 
 
 def test_load_vehicles_and_domain(console, office_domain_file, tmp_path):
-    from engine.worlds import vehicles_path
+    from engine.scene.worlds import vehicles_path
 
     assert console.run(f"load vehicles {vehicles_path()}").kind is OutcomeKind.OK
     assert console.state.vehicles == vehicles_path()
@@ -314,7 +314,7 @@ def test_names_that_are_keywords_elsewhere_name_objects(coarse_office, tmp_path)
     """An object named 's' and one named 'room-3': words the grammar reserves elsewhere."""
     import dataclasses
 
-    from engine.dsg import save_scene_graph
+    from engine.scene.dsg import save_scene_graph
 
     scene = coarse_office
     objects = [n for n in scene.nodes.values() if n.name.startswith("plant-")][:3]

@@ -5,7 +5,7 @@ nature ends the running contingent links within their bounds, the agent sees whi
 this instant and then executes any free events at the same instant (instantaneous reaction),
 and wins when every event is executed and every requirement holds. ``dense_controllable`` is
 the labelled-distance-graph reduction to a fixpoint (Morris and Muscettola 2005) on dense
-matrices, the algorithm engine.stnu used before Morris 2014's.
+matrices, the algorithm engine.planning.stnu used before Morris 2014's.
 """
 
 from __future__ import annotations

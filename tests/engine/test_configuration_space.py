@@ -11,13 +11,14 @@ import scipy.sparse
 import shapely
 from scipy.sparse.csgraph import dijkstra
 
-from engine.dsg import Box, Layer, Mesh
-from engine.executive_model import build_model, configuration_space
-from engine.geometry import (fill_narrow_holes, obstacle_polygons, project_triangles,
+from engine.scene.dsg import Box, Layer, Mesh
+from engine.grounding.model import build_model
+from engine.grounding.space import configuration_space
+from engine.motion.geometry import (fill_narrow_holes, obstacle_polygons, project_triangles,
                              relevant_faces)
-from engine.ground import GroundingError, ground_mission
-from engine.query import SceneIndex
-from engine.verify import verify
+from engine.grounding.ground import GroundingError, ground_mission
+from engine.scene.query import SceneIndex
+from engine.grounding.verify import verify
 
 import office_case
 from office_case import DOMAIN, ROBOT
@@ -203,8 +204,8 @@ def test_obstacle_outlines_are_simplified_without_shrinking(space, index):
 
 def test_a_scene_files_configuration_space_is_kept_on_disk_and_read_back(coarse_office_file,
                                                                           tmp_path, monkeypatch):
-    from engine import executive_model
-    from engine.dsg import load_scene_graph
+    from engine.grounding import space as executive_model
+    from engine.scene.dsg import load_scene_graph
 
     monkeypatch.setenv("GROUNDPLAN_CACHE", str(tmp_path))
     scene = load_scene_graph(coarse_office_file)

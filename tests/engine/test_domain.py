@@ -6,13 +6,13 @@ from pathlib import Path
 
 import pytest
 
-from engine.domain import DomainError, build_domain
-from engine.values import Symbol, same_value
+from engine.planning.domain import DomainError, build_domain
+from engine.planning.values import Symbol, same_value
 from grammar import ast
 from grammar.parse import parse, parse_file
 
 REPOSITORY = Path(__file__).resolve().parents[2]
-OFFICE = REPOSITORY / "engine" / "worlds" / "office" / "domain.rmpl"
+OFFICE = REPOSITORY / "engine" / "scene" / "worlds" / "office" / "domain.rmpl"
 THESIS = REPOSITORY / "tests" / "fixtures" / "thesis" / "corrected"
 
 CLASSES = """

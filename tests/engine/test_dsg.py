@@ -1,4 +1,4 @@
-"""engine.dsg: NodeSymbols, the corpus of real Hydra files, round trips, bad files."""
+"""engine.scene.dsg: NodeSymbols, the corpus of real Hydra files, round trips, bad files."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import pytest
 import spark_dsg
 from hypothesis import given, strategies as st
 
-from engine.dsg import (Capability, Layer, Mesh, SceneGraphError, load_scene_graph, make_symbol,
+from engine.scene.dsg import (Capability, Layer, Mesh, SceneGraphError, load_scene_graph, make_symbol,
                         parse_symbol, save_scene_graph, symbol)
-from engine.worlds import builder, floor_plan_path
+from engine.scene.worlds import builder, floor_plan_path
 
 LOADABLE = [
     "hydra_gnn_x8F5xyUWy9e_0_gt_partial_dsg_1447.json",
@@ -237,9 +237,9 @@ def test_mesh_checks_its_arrays():
 
 
 def test_a_spark_dsg_file_must_be_named_as_one(tmp_path):
-    from engine.dsg import SceneGraphError, save_scene_graph
-    from engine import worlds
-    from engine.worlds import builder
+    from engine.scene.dsg import SceneGraphError, save_scene_graph
+    from engine.scene import worlds
+    from engine.scene.worlds import builder
 
     scene = builder.build(builder.read_floor_plan(worlds.floor_plan_path("office")).coarser(
         floor_cell=2.0, wall_cell=2.0))

@@ -12,14 +12,14 @@ import pytest
 from hypothesis import given, settings, target
 from hypothesis import strategies as st
 
-from engine.domain import build_domain
-from engine.networks import Link, TemporalNetwork, analyse, read_network
-from engine.planner import plan
-from engine.qsp import PlanStatus
-from engine.stn import STN
-from engine.stnu import (ContingentLink, ControllabilityGaveUp, RequirementLink,
+from engine.planning.domain import build_domain
+from engine.planning.networks import Link, TemporalNetwork, analyse, read_network
+from engine.planning.planner import plan
+from engine.planning.qsp import PlanStatus
+from engine.planning.stn import STN
+from engine.planning.stnu import (ContingentLink, ControllabilityGaveUp, RequirementLink,
                          dynamically_controllable)
-from engine.tpn import expand
+from engine.planning.tpn import expand
 from grammar.parse import parse
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -19,16 +19,16 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString
 
-from engine import stn as stnlib
-from engine.executive import (Executive, ExecutionStatus, IncrementalDispatcher, ReplanKind,
+from engine.planning import stn as stnlib
+from engine.execution.executive import (Executive, ExecutionStatus, IncrementalDispatcher, ReplanKind,
                               Settings, plan_view, plot_execution)
-from engine.executive_model import ExecutiveModel
+from engine.grounding.model import ExecutiveModel
 from engine.mission import Stage
-from engine.qsp import QSP, EventWindow, PlannedConstraint, PlannedEpisode
+from engine.planning.qsp import QSP, EventWindow, PlannedConstraint, PlannedEpisode
 from engine.session import ExecutionError, Session
-from engine.simulation import DisturbanceError, door_blocker
-from engine.vehicles import load_vehicles
-from engine import worlds
+from engine.execution.simulation import DisturbanceError, door_blocker
+from engine.motion.vehicles import load_vehicles
+from engine.scene import worlds
 
 WATER_ALL = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 TIGHT = '["robot", "move-and-water", "plant", "hallway", (0,120)]'
@@ -299,7 +299,7 @@ def test_execution_needs_a_mission_first(tmp_path):
 
 def test_the_mission_stage_runs_and_writes_the_execution(coarse_office_file, tmp_path,
                                                          monkeypatch):
-    import engine.executive
+    import engine.execution.executive
 
     drawn = []
 
@@ -308,7 +308,7 @@ def test_the_mission_stage_runs_and_writes_the_execution(coarse_office_file, tmp
         drawn.append((execution, artists))
         return artists
 
-    monkeypatch.setattr(engine.executive, "plot_execution", recording)
+    monkeypatch.setattr(engine.execution.executive, "plot_execution", recording)
     seen = []
     run = Session(coarse_office_file).mission(WATER_ALL, out=tmp_path, until=Stage.EXECUTION,
                                               on_step=seen.append)
@@ -428,9 +428,9 @@ def test_both_dispatchers_carry_out_the_office_plan_alike(office):
 
 
 def test_a_plan_past_the_dispatchable_size_limit_is_dispatched_incrementally():
-    from engine.domain import build_domain
-    from engine.planner import plan
-    from engine.tpn import expand
+    from engine.planning.domain import build_domain
+    from engine.planning.planner import plan
+    from engine.planning.tpn import expand
     from grammar.parse import parse
 
     calls = " ".join("(wait)" for _ in range(90))

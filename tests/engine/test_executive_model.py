@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 import shapely
 
-from engine.query import SceneIndex
-from engine.executive_model import build_model
-from engine.ground import ground_mission
-from engine.verify import verify
+from engine.scene.query import SceneIndex
+from engine.grounding.model import build_model
+from engine.grounding.ground import ground_mission
+from engine.grounding.verify import verify
 from office_case import DOMAIN, ROBOT, mission
 
 
@@ -56,7 +56,7 @@ def test_a_region_with_no_room_to_stand_makes_its_target_unreachable(index):
 
 
 def test_a_model_made_by_hand_is_written_and_drawn(tmp_path):
-    from engine.executive_model import ExecutiveModel, model_to_data
+    from engine.grounding.model import ExecutiveModel, model_to_data
     from engine.mapfigure import write_map
 
     wall = shapely.box(-1, -0.1, 1, 0.1)

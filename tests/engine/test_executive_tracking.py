@@ -10,17 +10,17 @@ from shapely.geometry import LineString, box
 
 from grammar.parse import parse, parse_file
 
-from engine import worlds
-from engine.domain import build_domain
-from engine.iris import SafeRegion, halfspaces, region_graph
-from engine.mpc import Tracker
-from engine.qsp import PlanStatus
-from engine.replanning import RemainingStep, reschedule
-from engine.simulation import SimulatedVehicle
-from engine.tracking import MoveTarget, RegionMap, cut_legs, replan_legs
-from engine.trajectory import region_path
-from engine.values import Symbol
-from engine.vehicles import load_vehicles
+from engine.scene import worlds
+from engine.planning.domain import build_domain
+from engine.motion.iris import SafeRegion, halfspaces, region_graph
+from engine.motion.mpc import Tracker
+from engine.planning.qsp import PlanStatus
+from engine.execution.replanning import RemainingStep, reschedule
+from engine.execution.simulation import SimulatedVehicle
+from engine.execution.tracking import MoveTarget, RegionMap, cut_legs, replan_legs
+from engine.motion.trajectory import region_path
+from engine.planning.values import Symbol
+from engine.motion.vehicles import load_vehicles
 
 BOUNDS = np.array([[-2.0, 2.0], [-2.0, 2.0]])
 (ROBOT,) = load_vehicles(worlds.vehicles_path())

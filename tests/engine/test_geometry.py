@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from engine.geometry import (
+from engine.motion.geometry import (
     interest_region,
     obstacle_polygons,
     obstacles_from_boxes,

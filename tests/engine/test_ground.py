@@ -14,16 +14,16 @@ from hypothesis import strategies as st
 from grammar.ast import Program
 from grammar.emit import emit
 from grammar.parse import parse
-from engine.domain import build_domain
-from engine.dsg import Layer
-from engine.planner import plan
-from engine.qsp import PlanStatus
-from engine.query import SceneIndex
-from engine.tpn import ConstraintKind, expand
-from engine.ground import (GroundingError, MoveBounds, TourOrder, _tour, generated_comments,
+from engine.planning.domain import build_domain
+from engine.scene.dsg import Layer
+from engine.planning.planner import plan
+from engine.planning.qsp import PlanStatus
+from engine.scene.query import SceneIndex
+from engine.planning.tpn import ConstraintKind, expand
+from engine.grounding.ground import (GroundingError, MoveBounds, TourOrder, _tour, generated_comments,
                            ground_mission, move_bounds)
 from engine.mission import MissionSetup, Stage, run_mission
-from engine.verify import (
+from engine.grounding.verify import (
     NoTargetsError, verify)
 from office_case import DOMAIN, DOMAIN_PROGRAM, ROBOT, mission
 

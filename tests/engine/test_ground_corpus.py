@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 import shapely
 
-from engine.dsg import SceneGraphError
+from engine.scene.dsg import SceneGraphError
 from engine.session import Session
-from engine.verify import NoTargetsError
+from engine.grounding.verify import NoTargetsError
 
 B45 = "omniplanner_b45_clip_final_connected_rooms_and_labelspace.json"
 
@@ -18,8 +18,8 @@ def _b45_vehicles(corpus: Path, folder: Path) -> Path:
     """The office's robot, starting at b45's first place (the file has no agent layer)."""
     import yaml
 
-    from engine import worlds
-    from engine.dsg import Layer, load_scene_graph
+    from engine.scene import worlds
+    from engine.scene.dsg import Layer, load_scene_graph
 
     scene = load_scene_graph(corpus / "dsg" / B45)
     first = min(scene.layer(Layer.PLACES), key=lambda n: n.id)
@@ -44,7 +44,7 @@ def test_b45_trash_in_hallways_runs_to_a_model_built_from_boxes(corpus: Path, tm
     space = run.model.configuration_spaces["robot1"]
     assert space.floor < -0.5 and "bounding boxes" in space.floor_source
     scene = run.model.problem and Session().scene(corpus / "dsg" / B45).scene
-    from engine.dsg import Layer
+    from engine.scene.dsg import Layer
 
     objects = [n for n in scene.layer(Layer.OBJECTS) if n.box is not None]
     as_floor = [n.name for n in objects if n.box.max[2] - space.floor < 0.05]
@@ -59,7 +59,7 @@ def test_b45_trash_in_hallways_runs_to_a_model_built_from_boxes(corpus: Path, tm
 
 def test_b45_with_the_office_start_is_an_error_naming_the_nearest_free_point(corpus: Path,
                                                                              tmp_path):
-    from engine.ground import GroundingError
+    from engine.grounding.ground import GroundingError
 
     with pytest.raises(GroundingError, match=r"start \(2\.5, 15\).*off the map.*nearest free"):
         Session().mission('["robot", "move-and-empty", "trashcan", "hallway", (0,3600)]',
@@ -83,7 +83,7 @@ def test_the_unreadable_graph_is_a_clear_error(corpus: Path, tmp_path):
 
 
 def test_the_agent_layer_gives_the_start(corpus: Path):
-    from engine.dsg import load_scene_graph, symbol
+    from engine.scene.dsg import load_scene_graph, symbol
 
     scene = load_scene_graph(corpus / "dsg" / "spark_dsg_apartment_dsg.json")
     assert {symbol(n): tuple(round(v, 3) for v in p) for n, p in scene.agents.items()} == {
@@ -91,13 +91,13 @@ def test_the_agent_layer_gives_the_start(corpus: Path):
 
 
 def test_a_mission_starts_where_the_scene_graph_agent_is(corpus: Path, tmp_path):
-    from engine.ground import ground_mission
-    from engine.verify import verify
-    from engine.domain import build_domain
-    from engine.query import SceneIndex
-    from engine.vehicles import load_vehicles
-    from engine import worlds
-    from engine.dsg import load_scene_graph
+    from engine.grounding.ground import ground_mission
+    from engine.grounding.verify import verify
+    from engine.planning.domain import build_domain
+    from engine.scene.query import SceneIndex
+    from engine.motion.vehicles import load_vehicles
+    from engine.scene import worlds
+    from engine.scene.dsg import load_scene_graph
     from grammar.command import parse_mission
     from grammar.parse import parse_file
     import dataclasses

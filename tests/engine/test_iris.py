@@ -13,8 +13,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
 
-from engine import iris
-from engine.iris import SeedError
+from engine.motion import iris
+from engine.motion.iris import SeedError
 
 BOUNDS = (0.0, 0.0, 10.0, 8.0)
 

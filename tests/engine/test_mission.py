@@ -10,9 +10,9 @@ import pytest
 
 from grammar.command import parse_mission
 from grammar.parse import parse_file
-from engine import worlds
+from engine.scene import worlds
 from engine.mission import MissionSetup, Stage, run_mission
-from engine.vehicles import load_vehicles
+from engine.motion.vehicles import load_vehicles
 
 DOMAIN = (parse_file(worlds.domain_path()),)
 (ROBOT,) = load_vehicles(worlds.vehicles_path())
@@ -80,8 +80,8 @@ def test_the_map_leaves_no_quarter_of_the_plan_blank(coarse_office_index, tmp_pa
 
 
 def test_doors_narrower_than_the_robot_make_the_mission_infeasible_naming_the_room(tmp_path):
-    from engine.query import SceneIndex
-    from engine.worlds import builder
+    from engine.scene.query import SceneIndex
+    from engine.scene.worlds import builder
 
     plan = builder.read_floor_plan(worlds.floor_plan_path("office"))
     narrow = dataclasses.replace(plan.coarser(floor_cell=1.0, wall_cell=1.0), doors=tuple(

@@ -12,9 +12,9 @@ from shapely.geometry import Polygon
 
 from grammar.command import parse_mission
 from grammar.parse import parse_file
-from engine import worlds
+from engine.scene import worlds
 from engine.mission import MissionSetup, Stage, run_mission
-from engine.vehicles import load_vehicles
+from engine.motion.vehicles import load_vehicles
 
 DOMAIN = (parse_file(worlds.domain_path()),)
 (ROBOT,) = load_vehicles(worlds.vehicles_path())
@@ -76,15 +76,15 @@ def test_the_regions_are_written_into_the_model_file_and_drawn(regions_run):
 def test_a_target_no_safe_region_meets_makes_the_mission_infeasible(regions_run,
                                                                     coarse_office_index,
                                                                     tmp_path, monkeypatch):
-    import engine.iris
+    import engine.motion.iris
 
     # Only the regions around the start: the targets elsewhere have nowhere safe to stand.
     start = np.array(regions_run.model.start)
     near = tuple(r for r in regions_run.model.safe_regions
                  if r.polygon.distance(shapely.Point(start)) < 1e-9)
     assert near
-    covered = engine.iris.RegionCover(near, 0.1, 1.0, 0.0, regions_run.cover.bounds)
-    monkeypatch.setattr(engine.iris, "cached_cover", lambda *args, **kwargs: covered)
+    covered = engine.motion.iris.RegionCover(near, 0.1, 1.0, 0.0, regions_run.cover.bounds)
+    monkeypatch.setattr(engine.motion.iris, "cached_cover", lambda *args, **kwargs: covered)
     run = run_mission(MissionSetup(COMMAND, DOMAIN, coarse_office_index, (ROBOT,), tmp_path),
                       Stage.EXECUTION)
     assert not run.feasible and run.execution is None
@@ -101,11 +101,11 @@ def test_a_mission_to_the_model_does_not_load_the_regions_stack(tmp_path):
     code = ("import sys\n"
             "from grammar.command import parse_mission\n"
             "from grammar.parse import parse_file\n"
-            "from engine import worlds\n"
-            "from engine.query import SceneIndex\n"
-            "from engine.worlds import builder\n"
+            "from engine.scene import worlds\n"
+            "from engine.scene.query import SceneIndex\n"
+            "from engine.scene.worlds import builder\n"
             "from engine.mission import MissionSetup, Stage, run_mission\n"
-            "from engine.vehicles import load_vehicles\n"
+            "from engine.motion.vehicles import load_vehicles\n"
             "plan = builder.read_floor_plan(worlds.floor_plan_path('office'))\n"
             "scene = builder.build(plan.coarser(floor_cell=1.0, wall_cell=1.0))\n"
             "command = parse_mission('[\"robot\", \"move-and-water\", \"plant\", \"hallway\", "
@@ -113,7 +113,7 @@ def test_a_mission_to_the_model_does_not_load_the_regions_stack(tmp_path):
             f"run_mission(MissionSetup(command, (parse_file(worlds.domain_path()),), "
             f"SceneIndex(scene), tuple(load_vehicles(worlds.vehicles_path())), "
             f"__import__('pathlib').Path({str(tmp_path)!r})), Stage.MODEL)\n"
-            "print('cvxpy' in sys.modules, 'engine.iris' in sys.modules)\n")
+            "print('cvxpy' in sys.modules, 'engine.motion.iris' in sys.modules)\n")
     shown = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            check=True).stdout.split()
     assert shown == ["False", "False"]
@@ -125,7 +125,7 @@ def test_the_region_graph_reaches_every_room_the_robot_can_drive_into(regions_ru
     regions joined to the start's region must cover most of each (doorways included)."""
     import networkx as nx
 
-    from engine.dsg import Layer
+    from engine.scene.dsg import Layer
 
     model = regions_run.model
     space = model.configuration_spaces[ROBOT.name]

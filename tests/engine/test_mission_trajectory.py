@@ -12,11 +12,11 @@ import shapely
 
 from grammar.command import parse_mission
 from grammar.parse import parse_file
-from engine import worlds
+from engine.scene import worlds
 from engine.mission import MissionSetup, Stage, run_mission
-from engine.qsp import QSP, EventWindow, PlannedConstraint, tighten
-from engine.tpn import ConstraintKind
-from engine.vehicles import load_vehicles
+from engine.planning.qsp import QSP, EventWindow, PlannedConstraint, tighten
+from engine.planning.tpn import ConstraintKind
+from engine.motion.vehicles import load_vehicles
 
 DOMAIN = (parse_file(worlds.domain_path()),)
 (ROBOT,) = load_vehicles(worlds.vehicles_path())
@@ -93,7 +93,7 @@ def planned(coarse_office_index, tmp_path_factory):
 
 
 def _bounds_matrix(qsp) -> np.ndarray:
-    """All-pairs tightest bounds of a QSP's constraints (an oracle apart from engine.stn)."""
+    """All-pairs tightest bounds of a QSP's constraints (an oracle apart from engine.planning.stn)."""
     index = {e.id: k for k, e in enumerate(qsp.events)}
     matrix = np.full((len(index), len(index)), np.inf)
     np.fill_diagonal(matrix, 0.0)

@@ -6,7 +6,7 @@ import csv
 
 import pytest
 
-from engine.networks import Link, NetworkFormatError, TemporalNetwork, analyse, read_network
+from engine.planning.networks import Link, NetworkFormatError, TemporalNetwork, analyse, read_network
 
 
 def _rows(corpus):

@@ -10,16 +10,16 @@ from fractions import Fraction
 import pytest
 
 from grammar.parse import parse
-from engine import worlds
-from engine.domain import build_domain
-from engine import planner
-from engine.labels import Timebase
-from engine.planner import plan
-from engine.qsp import PlanStatus
-from engine.resource import unary_overload
-from engine.support import Candidate
-from engine.tpn import expand
-from engine.validate import validate
+from engine.scene import worlds
+from engine.planning.domain import build_domain
+from engine.planning import planner
+from engine.planning.labels import Timebase
+from engine.planning.planner import plan
+from engine.planning.qsp import PlanStatus
+from engine.planning.resource import unary_overload
+from engine.planning.support import Candidate
+from engine.planning.tpn import expand
+from engine.planning.validate import validate
 
 NOT_IN_TRANSIT = "(requires (at :start (not (= (location robot) 0))))"
 

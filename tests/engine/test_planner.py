@@ -11,16 +11,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from engine.domain import build_domain
-from engine.planner import INSTANT, plan
-from engine.relax import smallest_loosening
-from engine.qsp import PlanStatus
-from engine.tpn import ConstraintKind, expand
-from engine.validate import validate
+from engine.planning.domain import build_domain
+from engine.planning.planner import INSTANT, plan
+from engine.planning.relax import smallest_loosening
+from engine.planning.qsp import PlanStatus
+from engine.planning.tpn import ConstraintKind, expand
+from engine.planning.validate import validate
 from grammar.parse import parse, parse_file
 
 REPOSITORY = Path(__file__).resolve().parents[2]
-OFFICE = REPOSITORY / "engine" / "worlds" / "office" / "domain.rmpl"
+OFFICE = REPOSITORY / "engine" / "scene" / "worlds" / "office" / "domain.rmpl"
 THESIS = REPOSITORY / "tests" / "fixtures" / "thesis" / "corrected"
 
 STATE = """(define-initial-state s () (:objects

@@ -12,11 +12,11 @@ from fractions import Fraction
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from engine.domain import build_domain
-from engine.planner import plan
-from engine.qsp import PlanStatus
-from engine.tpn import expand
-from engine.validate import validate
+from engine.planning.domain import build_domain
+from engine.planning.planner import plan
+from engine.planning.qsp import PlanStatus
+from engine.planning.tpn import expand
+from engine.planning.validate import validate
 from grammar.parse import parse
 
 DELAY = "(delay (simple :lower-bound {} :upper-bound {}))"

@@ -1,6 +1,6 @@
 """The semantics of docs/rmpl.md, "What a plan means", on small hand-derived sketches.
 
-Every plan returned is checked by engine.validate, which shares no code with the planner.
+Every plan returned is checked by engine.planning.validate, which shares no code with the planner.
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from engine.domain import DomainError, build_domain
-from engine.planner import INSTANT, plan
-from engine.qsp import PlanResult, PlanStatus
-from engine.tpn import ConstraintKind, EpisodeBounds, expand
-from engine.validate import validate
+from engine.planning.domain import DomainError, build_domain
+from engine.planning.planner import INSTANT, plan
+from engine.planning.qsp import PlanResult, PlanStatus
+from engine.planning.tpn import ConstraintKind, EpisodeBounds, expand
+from engine.planning.validate import validate
 from grammar.errors import GroundplanError
 from grammar.parse import parse
 
@@ -295,7 +295,7 @@ WAITS = """(define-control-program wait () (declare (primitive)
 
 
 def test_a_plan_must_be_dynamically_controllable_by_default():
-    from engine.planner import Control
+    from engine.planning.planner import Control
     late = WAITS + "(define-control-program main () (with-temporal-constraint " \
                    "(simple-temporal :upper-bound 30) (wait)))"
     tpn = expand(build_domain([parse(late, "w.rmpl")]))
@@ -308,7 +308,7 @@ def test_a_plan_must_be_dynamically_controllable_by_default():
 
 
 def test_strong_controllability_can_be_required():
-    from engine.planner import Control
+    from engine.planning.planner import Control
     tight = WAITS + "(define-control-program main () (sequence (:slack nil) (wait) (go)))"
     tpn = expand(build_domain([parse(tight, "w.rmpl")]))
     # The go must start the instant the wait ends: reactive dispatch manages, a fixed schedule

@@ -5,14 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from engine.domain import build_domain
-from engine.planner import plan
-from engine.qsp import PlanStatus
-from engine.tpn import expand
+from engine.planning.domain import build_domain
+from engine.planning.planner import plan
+from engine.planning.qsp import PlanStatus
+from engine.planning.tpn import expand
 from grammar.parse import parse, parse_file
 
 REPOSITORY = Path(__file__).resolve().parents[2]
-OFFICE = REPOSITORY / "engine" / "worlds" / "office" / "domain.rmpl"
+OFFICE = REPOSITORY / "engine" / "scene" / "worlds" / "office" / "domain.rmpl"
 THESIS = REPOSITORY / "tests" / "fixtures" / "thesis" / "corrected"
 
 

@@ -1,4 +1,4 @@
-"""engine.query: answers on the office and on real graphs, against answers computed here."""
+"""engine.scene.query: answers on the office and on real graphs, against answers computed here."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ import pytest
 import spark_dsg
 from hypothesis import given, settings, strategies as st
 
-from engine import worlds
-from engine.dsg import Layer, load_scene_graph, make_symbol
-from engine.query import SceneIndex, UnknownWordError, ask, describe, plural
-from engine.rooms import Classification, Source
-from engine.worlds import builder
+from engine.scene import worlds
+from engine.scene.dsg import Layer, load_scene_graph, make_symbol
+from engine.scene.query import SceneIndex, UnknownWordError, ask, describe, plural
+from engine.scene.rooms import Classification, Source
+from engine.scene.worlds import builder
 from grammar.command import CommandSyntaxError
 
 B45 = "omniplanner_b45_clip_final_connected_rooms_and_labelspace.json"
@@ -247,7 +247,7 @@ def test_objects_near_an_object_are_those_within_the_default_distance(index):
 
 
 def test_a_long_unknown_word_is_quoted_once_and_cut(index):
-    from engine.query import _QUOTED
+    from engine.scene.query import _QUOTED
 
     with pytest.raises(UnknownWordError) as caught:
         ask(index, "x" * 10_000)

@@ -1,14 +1,14 @@
-"""engine.rooms: labels first, the decision tree for the rest, explanations, pluggability."""
+"""engine.scene.rooms: labels first, the decision tree for the rest, explanations, pluggability."""
 
 from __future__ import annotations
 
 import pytest
 
-from engine import worlds
-from engine.dsg import Layer, load_scene_graph
-from engine.rooms import (Classification, Classifier, DecisionTree, LabelClassifier, Leaf,
+from engine.scene import worlds
+from engine.scene.dsg import Layer, load_scene_graph
+from engine.scene.rooms import (Classification, Classifier, DecisionTree, LabelClassifier, Leaf,
                           RulesError, Source, classify_rooms, read_rules, room_features)
-from engine.worlds import builder
+from engine.scene.worlds import builder
 
 B45 = "omniplanner_b45_clip_final_connected_rooms_and_labelspace.json"
 

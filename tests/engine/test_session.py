@@ -8,7 +8,7 @@ import pytest
 
 from grammar.errors import RMPLSyntaxError
 from engine import session as engine
-from engine.domain import DomainError
+from engine.planning.domain import DomainError
 from engine.session import ProgramSummary, Session
 
 THESIS = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'

@@ -9,7 +9,7 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine.simulation import (Disturbance, DisturbanceError, DisturbanceKind,
+from engine.execution.simulation import (Disturbance, DisturbanceError, DisturbanceKind,
                                SimulatedVehicle, WorldState, door_blocker, effect_target,
                                parse_disturbance)
 

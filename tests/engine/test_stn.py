@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine.stn import INF, STN, floyd_warshall, minimal_dispatchable
-from engine.stnu import (ContingentLink, RequirementLink, dynamically_controllable,
+from engine.planning.stn import INF, STN, floyd_warshall, minimal_dispatchable
+from engine.planning.stnu import (ContingentLink, RequirementLink, dynamically_controllable,
                          strongly_controllable)
 
 edges_strategy = st.integers(2, 7).flatmap(lambda n: st.tuples(

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from engine.domain import DomainError, build_domain
-from engine.values import Symbol
-from engine.tpn import Const, ConstraintKind, Fluent, expand
+from engine.planning.domain import DomainError, build_domain
+from engine.planning.values import Symbol
+from engine.planning.tpn import Const, ConstraintKind, Fluent, expand
 from grammar import ast
 from grammar.parse import parse, parse_file
 
 REPOSITORY = Path(__file__).resolve().parents[2]
-OFFICE = REPOSITORY / "engine" / "worlds" / "office" / "domain.rmpl"
+OFFICE = REPOSITORY / "engine" / "scene" / "worlds" / "office" / "domain.rmpl"
 THESIS = REPOSITORY / "tests" / "fixtures" / "thesis" / "corrected"
 
 STATE = """(define-initial-state s () (:objects

@@ -13,10 +13,10 @@ from hypothesis import strategies as st
 from matplotlib.figure import Figure
 from shapely.geometry import LineString, Point
 
-from engine import iris
-from engine import trajectory as tr
-from engine.trajectory import Method, State, Status, Waypoint
-from engine.vehicles import Vehicle
+from engine.motion import iris
+from engine.motion import trajectory as tr
+from engine.motion.trajectory import Method, State, Status, Waypoint
+from engine.motion.vehicles import Vehicle
 
 RADIUS = 0.2
 VEHICLE = Vehicle("robot", np.array([[-2.0, 2.0], [-1.5, 1.5]]), np.array([[-1.0, 1.0], [-0.8, 0.8]]),
@@ -231,10 +231,10 @@ def test_csv_and_plot(two_rooms, tmp_path) -> None:
 @pytest.fixture(scope="module")
 def office():
     from bench.regions import office_configuration_space
-    from engine.geometry import interest_region
-    from engine.query import SceneIndex, ask
-    from engine.vehicles import load_vehicles
-    from engine.worlds import load_world, vehicles_path
+    from engine.motion.geometry import interest_region
+    from engine.scene.query import SceneIndex, ask
+    from engine.motion.vehicles import load_vehicles
+    from engine.scene.worlds import load_world, vehicles_path
 
     free, dilated, bounds, seeds, start, obstacles = office_configuration_space()
     cover = iris.cover(free, seeds, bounds, origin=start)
@@ -303,8 +303,8 @@ def test_solving_a_milp_prints_nothing() -> None:
 
     program = """
 import numpy as np, shapely
-from engine import iris, trajectory as tr
-from engine.vehicles import Vehicle
+from engine.motion import iris, trajectory as tr
+from engine.motion.vehicles import Vehicle
 vehicle = Vehicle("r", np.array([[-2, 2], [-2, 2.0]]), np.array([[-1, 1], [-1, 1.0]]), 0.2, 1.0, ())
 region = iris.iris_region(np.zeros((0, 2, 2)), np.array([1.0, 1.0]), (0, 0, 4, 4))
 solution = tr.milp_leg([region], iris.region_graph([region]), tr.State(np.array([1.0, 1.0])),

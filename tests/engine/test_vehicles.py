@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from engine.vehicles import VehiclesError, load_vehicles, vehicles_to_data
+from engine.motion.vehicles import VehiclesError, load_vehicles, vehicles_to_data
 
-OFFICE = Path(__file__).parents[2] / "engine/worlds/office/vehicles.yaml"
+OFFICE = Path(__file__).parents[2] / "engine/scene/worlds/office/vehicles.yaml"
 
 
 def test_the_office_ships_the_thesis_robot():

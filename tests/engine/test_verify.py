@@ -6,9 +6,9 @@ import pytest
 
 from grammar.command import parse_mission
 from grammar.parse import parse
-from engine.domain import build_domain
-from engine.query import SceneIndex
-from engine.verify import (
+from engine.planning.domain import build_domain
+from engine.scene.query import SceneIndex
+from engine.grounding.verify import (
     ActionNotApplicableError, AgentCannotActError, TypingRule, UnknownActionError, UnknownAgentTypeError,
     UnknownObjectTypeError, parameter_types, verify)
 from office_case import DOMAIN, DOMAIN_PROGRAM, mission

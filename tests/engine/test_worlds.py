@@ -1,4 +1,4 @@
-"""engine.worlds: the office floor plan, its mesh, places and objects, determinism, the cache."""
+"""engine.scene.worlds: the office floor plan, its mesh, places and objects, determinism, the cache."""
 
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ import pytest
 import shapely
 import spark_dsg
 
-from engine import worlds
-from engine.dsg import Capability, Layer, MeshFile, SceneGraphError, save_scene_graph
-from engine.worlds import builder
+from engine.scene import worlds
+from engine.scene.dsg import Capability, Layer, MeshFile, SceneGraphError, save_scene_graph
+from engine.scene.worlds import builder
 
 ROBOT_HEIGHT = 1.0   # algorithm 3 of the thesis keeps faces with a vertex z in [0.05, H]
 
@@ -230,7 +230,7 @@ def test_the_cache_key_is_the_same_in_every_process():
     import subprocess
     import sys
 
-    code = "from engine import worlds; print(worlds.world_key('office'))"
+    code = "from engine.scene import worlds; print(worlds.world_key('office'))"
     keys = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            check=True).stdout for _ in range(2)}
     assert len(keys) == 1 and keys.pop().strip() == worlds.world_key("office")

@@ -15,7 +15,7 @@ from grammar import ast
 from grammar.emit import emit
 from grammar.parse import parse, parse_file
 
-OFFICE_DOMAIN = Path(str(files("engine") / "worlds/office/domain.rmpl"))  # as installed
+OFFICE_DOMAIN = Path(str(files("engine.scene.worlds") / "office/domain.rmpl"))  # as installed
 
 
 # ---------------------------------------------------------------- oracles: the plain recursive walks

@@ -92,8 +92,8 @@ def _corpus_names() -> list[str]:
     folder = os.environ.get("GROUNDPLAN_CORPUS")
     if not folder:
         return []
-    from engine.dsg import SceneGraphError, load_scene_graph
-    from engine.query import SceneIndex
+    from engine.scene.dsg import SceneGraphError, load_scene_graph
+    from engine.scene.query import SceneIndex
 
     names = set()
     for path in sorted((Path(folder) / "dsg").glob("*.json")):

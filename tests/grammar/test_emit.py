@@ -12,7 +12,7 @@ from grammar.emit import emit, emit_condition, emit_expression, emit_form
 from grammar.parse import parse, parse_file
 
 ROOT = Path(__file__).parents[2]
-OFFICE_DOMAIN = Path(str(files("engine") / "worlds/office/domain.rmpl"))  # as installed
+OFFICE_DOMAIN = Path(str(files("engine.scene.worlds") / "office/domain.rmpl"))  # as installed
 GOLDEN = Path(__file__).parent / "golden" / "emit"
 SOURCES = {
     "office-domain": OFFICE_DOMAIN,

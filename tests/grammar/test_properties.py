@@ -18,7 +18,7 @@ from grammar.parse import parse
 from rmpl_strategies import programs
 
 ROOT = Path(__file__).parents[2]
-OFFICE_DOMAIN = Path(str(files("engine") / "worlds/office/domain.rmpl"))  # as installed
+OFFICE_DOMAIN = Path(str(files("engine.scene.worlds") / "office/domain.rmpl"))  # as installed
 VALID_FILES = [OFFICE_DOMAIN,
                *sorted((ROOT / "tests/fixtures/thesis/corrected").glob("*.rmpl"))]
 SETTINGS = settings(max_examples=300, deadline=None,

@@ -1,0 +1,4 @@
+"""The Magellan-like executive: dispatch, MPC tracking, monitoring, replanning, and the simulation.
+
+The highest room below the pipeline (engine.mission): it may import every other room.
+"""

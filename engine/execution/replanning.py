@@ -1,0 +1,122 @@
+"""Schedule replans: the activity planner run again from where an execution stands.
+
+Owns the remaining problem, written as RMPL (through grammar.emit, so that a conflict names
+lines of the text planned): the objects' attributes now as the initial state, the activities
+not finished as ``main``'s steps in their planned order (each move bounded below by the time its
+new leg needs), and the time left until the mission's deadline as ``main``'s upper bound. The
+planner (engine.planning.planner) plans it as it plans a mission. It decides nothing about when to replan
+(engine.execution.executive does) and dispatches nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from grammar import ast
+from grammar.emit import emit
+from grammar.parse import parse
+
+from engine.planning.domain import Domain, build_domain
+from engine.planning.planner import plan
+from engine.planning.qsp import PlanResult
+from engine.planning.tpn import expand
+from engine.planning.values import Symbol, Value
+
+__all__ = ["RemainingStep", "Reschedule", "reschedule"]
+
+
+@dataclass(frozen=True)
+class RemainingStep:
+    """One activity still to do: its program, its arguments, and for a move the least seconds
+    it needs from now (None: the activity's own bounds)."""
+
+    activity: str
+    args: tuple[Value, ...]
+    lower: float | None = None
+
+
+@dataclass(frozen=True)
+class Reschedule:
+    """A schedule replan's outcome: the planner's result and the RMPL it planned."""
+
+    result: PlanResult
+    text: str
+    file: str
+
+
+def _literal(value: Value) -> ast.Expression:
+    if isinstance(value, bool):
+        return ast.Boolean(value)
+    if isinstance(value, int):
+        return ast.Integer(value)
+    if isinstance(value, float):
+        return ast.Float(value)
+    if isinstance(value, Symbol):
+        return ast.Keyword(value.name[1:]) if value.name.startswith(":") else ast.Variable(
+            value.name)
+    return ast.String(str(value))
+
+
+def _initial_state(domain: Domain, world: Mapping[str, Mapping[str, Value]]) -> ast.InitialState:
+    objects = []
+    for name in sorted(world):
+        info = domain.objects.get(name)
+        if info is None:
+            continue
+        cls = domain.classes[info.class_name]
+        initargs = []
+        for accessor, value in sorted(world[name].items()):
+            slot = cls.slot_for_accessor(accessor) or cls.slots.get(accessor)
+            if slot is not None and slot.initarg is not None:
+                initargs.append(ast.InitArg(slot.initarg, _literal(value)))
+        objects.append(ast.ObjectDefinition(name, info.class_name, tuple(initargs)))
+    return ast.InitialState("now", (), tuple(objects))
+
+
+def _seconds(value: float) -> int | float:
+    """Seconds as RMPL writes them: whole when whole, else to the millisecond."""
+    value = round(value, 3)
+    return int(value) if float(value).is_integer() else value
+
+
+def reschedule(programs: Sequence[ast.Program], domain: Domain,
+               world: Mapping[str, Mapping[str, Value]], steps: Sequence[RemainingStep],
+               horizon: float, file: str) -> Reschedule:
+    """Plan what is left: ``steps`` one after another (slack between them) within ``horizon``
+    seconds from now, from the objects' attributes ``world``.
+
+    Parameters
+    ----------
+    programs
+        The prior domain (classes and control programs) the mission was planned with.
+    domain
+        That domain with the mission's initial state (for the objects' classes).
+    world
+        object -> accessor -> value, now.
+    steps
+        The activities not finished, in their planned order.
+    horizon
+        The seconds left until the mission's deadline (infinite: no upper bound).
+    file
+        The name the planned text goes by in a conflict's explanation.
+    """
+    names = sorted({a.name for step in steps for a in step.args if isinstance(a, Symbol)
+                    and a.name in domain.objects})
+    body: list[ast.Body] = []
+    for step in steps:
+        call = ast.Call(step.activity, tuple(_literal(a) for a in step.args))
+        if step.lower is not None and step.lower > 0:
+            # Rounded down to the hundredth, so that the bound stays below what can be done.
+            body.append(ast.WithTemporalConstraint(call, lower=_seconds(
+                math.floor(step.lower * 100) / 100)))
+        else:
+            body.append(call)
+    upper = _seconds(math.floor(horizon * 1000) / 1000) if math.isfinite(horizon) else None
+    main = ast.ControlProgram("main", tuple(names), ast.WithTemporalConstraint(
+        ast.Sequence(tuple(body), slack=True), lower=0, upper=upper))
+    text = emit(ast.Program((_initial_state(domain, world), main)))
+    generated = parse(text, file)
+    result = plan(expand(build_domain([*programs, generated])))
+    return Reschedule(result, text, file)

@@ -1,0 +1,342 @@
+"""Algorithm 3's space: where a vehicle's centre may be, and where it may stand at each target.
+
+Owns the ConfigurationSpace of each vehicle (its obstacles dilated by its radius, the free space
+inside the building, its connected parts, shortest free paths and their lower bounds) with its disk
+cache, and each target's InterestRegion. Below engine.grounding.ground, which puts the tour and
+its legs through it; it plans nothing and knows no mission.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import pickle
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import shapely
+import shapely.ops
+from shapely.geometry import MultiPolygon, Point, Polygon
+
+from engine.files import write_atomic
+from engine.motion.geometry import (VisibilityGraph, fill_narrow_holes, floor_height, interest_region,
+                                    obstacle_polygons, obstacles_from_boxes, polygons,
+                                    project_triangles, relevant_faces, simplify_outward,
+                                    visibility_graph)
+from engine.motion.vehicles import Vehicle, vehicles_to_data
+from engine.scene.dsg import Layer, SceneGraph
+
+__all__ = ["ConfigurationSpace", "configuration_space", "InterestRegion", "target_box", "region_of"]
+
+# How much of each circular arc of a dilation the exact free space keeps: 8 segments a quarter
+# (the polygon lies within 2.2 mm of the exact disc buffer for a 0.45 m robot).
+_QUAD_SEGMENTS = 8
+
+
+@dataclass(frozen=True)
+class ConfigurationSpace:
+    """Where one vehicle's centre may be: the building minus its obstacles dilated by its radius.
+
+    Attributes
+    ----------
+    vehicle
+        The vehicle it is for.
+    obstacles
+        The merged, undilated obstacle outlines (simplified outward, never smaller).
+    dilated
+        The obstacles grown by the vehicle's radius (a shapely buffer, arcs as 8 chords a
+        quarter circle).
+    free
+        The building's footprint minus ``dilated``: a (Multi)Polygon.
+    components
+        The connected parts of ``free``, largest first.
+    footprint
+        The building's outline the free space is cut from.
+    bounds
+        ``footprint``'s (x_min, y_min, x_max, y_max).
+    floor
+        The floor's z, and ``floor_source`` where it came from.
+    obstacle_source, mesh_faces, kept_faces, note
+        Where the obstacles came from ("mesh" or "bounding boxes"), the mesh's faces and those
+        the obstacle filter kept, and what the obstacles lack (a warning, or "").
+
+    relaxed_free
+        A slightly larger free space: the footprint minus the obstacles dilated with one chord
+        per quarter circle (that dilation lies inside the exact one).
+
+    Shortest paths (``distances``, ``shortest_path``) run through a visibility graph of the
+    reflex corners of ``relaxed_free``: their lengths are therefore never longer than any path
+    a vehicle of this radius can drive, so they are true lower bounds; a path may cut a corner
+    by at most the chord's depth (0.29 of the radius), a few centimetres of length a corner.
+    """
+
+    vehicle: Vehicle
+    obstacles: tuple[Polygon, ...]
+    dilated: Polygon | MultiPolygon
+    free: Polygon | MultiPolygon
+    components: tuple[Polygon, ...]
+    footprint: Polygon
+    floor: float
+    floor_source: str
+    relaxed_free: Polygon | MultiPolygon = field(repr=False)
+    obstacle_source: str = "mesh"
+    mesh_faces: int = 0
+    kept_faces: int = 0
+    note: str = ""
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        return tuple(float(b) for b in self.footprint.bounds)
+
+    @functools.cached_property
+    def _graph(self) -> VisibilityGraph:
+        return visibility_graph(self.relaxed_free)
+
+    def component_of(self, point) -> int | None:
+        """The index in ``components`` of the part holding ``point`` (x, y), or None."""
+        where = Point(float(point[0]), float(point[1]))
+        for index, part in enumerate(self.components):
+            if part.covers(where):
+                return index
+        return None
+
+    def nearest_free(self, point) -> tuple[float, float]:
+        """The point of the free space nearest ``point``."""
+        where = Point(float(point[0]), float(point[1]))
+        if self.free.is_empty:
+            return float(point[0]), float(point[1])
+        nearest = shapely.ops.nearest_points(self.free, where)[0]
+        return float(nearest.x), float(nearest.y)
+
+    def distances(self, points) -> tuple[np.ndarray, list[list[np.ndarray | None]]]:
+        """Shortest free-path lengths between every pair of ``points`` (K x 2), and the paths.
+
+        Returns a K x K array of metres (inf where no path joins them) and ``paths[i][j]``, the
+        polyline (N x 2) of each finite one. Points outside the free space join the corners they
+        see all the same: the length is then a lower bound only.
+        """
+        return self._graph.shortest_paths(points)
+
+    def shortest_path(self, a, b) -> tuple[float, np.ndarray | None]:
+        """The shortest free path from ``a`` to ``b``: its length (a true lower bound on any
+        drivable path, inf when none) and its polyline."""
+        table, paths = self.distances([a, b])
+        return float(table[0, 1]), paths[0][1]
+
+    def narrowest_gap(self, a, b) -> float:
+        """The widest vehicle (diameter, m) whose free space still joins ``a`` and ``b``.
+
+        Found by bisection on the radius, to a centimetre; 0 when even a point cannot pass.
+        """
+        undilated = shapely.union_all(np.array(self.obstacles, dtype=object)) if self.obstacles \
+            else Polygon()
+        low, high = 0.0, self.vehicle.radius
+        pa, pb = Point(*map(float, a[:2])), Point(*map(float, b[:2]))
+
+        def joined(radius: float) -> bool:
+            free = self.footprint.difference(undilated.buffer(radius, quad_segs=2)) if radius \
+                else self.footprint.difference(undilated)
+            return any(p.covers(pa) and p.covers(pb) for p in polygons(free))
+
+        if not joined(low):
+            return 0.0
+        while high - low > 0.005:
+            middle = (low + high) / 2
+            low, high = (middle, high) if joined(middle) else (low, middle)
+        return 2 * low
+
+    def standing_area(self, region: Polygon, target: Polygon) -> Polygon | MultiPolygon:
+        """The free part of ``region`` from which the vehicle faces ``target`` (its footprint).
+
+        A free piece of the region counts when the straight line from its point nearest the
+        target to the target crosses no obstacle beyond the target's box (grown by 2 cm): a
+        piece behind a wall, in the next room or outside, does not.
+        """
+        pieces = polygons(region.intersection(self.free))
+        nearby = [o for o in self.obstacles if o.distance(region) <= 1e-9]
+        # The target's own outline is no wall; a wall it stands against still is.
+        walls = (shapely.union_all(np.array(nearby, dtype=object)).difference(
+            target.buffer(0.02, join_style="mitre")) if nearby else None)
+        kept = []
+        for piece in pieces:
+            near_piece, near_target = shapely.ops.nearest_points(piece, target)
+            reach = shapely.LineString([near_piece, near_target])
+            if walls is None or not reach.crosses(walls) and not reach.within(walls):
+                kept.append(piece)
+        return shapely.union_all(np.array(kept, dtype=object)) if kept else Polygon()
+
+
+def _footprint(scene: SceneGraph, obstacles: tuple[Polygon, ...]) -> Polygon:
+    """The building's outline: its box, else the rooms' boxes, else around places and obstacles."""
+    buildings = [n for n in scene.layer(Layer.BUILDINGS) if n.box is not None]
+    if buildings:
+        return shapely.union_all([shapely.box(n.box.min[0], n.box.min[1], n.box.max[0],
+                                              n.box.max[1]) for n in buildings]).envelope
+    points = [n.position[:2] for n in scene.layer(Layer.PLACES)]
+    points += [xy for o in obstacles for xy in np.asarray(o.exterior.coords)]
+    if not points:
+        return Polygon()
+    xy = np.asarray(points, dtype=float)
+    margin = 1.0
+    return shapely.box(*(xy.min(axis=0) - margin), *(xy.max(axis=0) + margin))
+
+
+@functools.lru_cache(maxsize=4)
+def _obstacles(scene: SceneGraph, height: float, radius: float
+               ) -> tuple[tuple[Polygon, ...], str, int, int, str, float, str]:
+    """A scene's obstacles for an agent of this size: kept, since every mission needs the same.
+
+    Returns the polygons, their source, the mesh's face count, the faces kept, a warning, and
+    the floor's height with where it came from.
+    """
+    mesh = scene.mesh
+    boxed = [n for n in scene.layer(Layer.OBJECTS) if n.box is not None]
+    bottoms = np.array([n.box.min[2] for n in boxed], dtype=float)
+    if mesh is not None and len(mesh.faces):
+        floor, floor_source = floor_height(mesh.vertices, bottoms)
+        kept = relevant_faces(mesh.vertices, mesh.faces, height, floor=floor)
+        obstacles = simplify_outward(fill_narrow_holes(obstacle_polygons(
+            project_triangles(mesh.vertices, mesh.faces[kept])), radius))
+        return obstacles, "mesh", len(mesh.faces), len(kept), "", floor, floor_source
+    floor, floor_source = floor_height(None, bottoms)
+    low = np.array([n.box.min for n in boxed], dtype=float).reshape(-1, 3)
+    high = np.array([n.box.max for n in boxed], dtype=float).reshape(-1, 3)
+    return (obstacles_from_boxes(low, high, height, floor=floor), "bounding boxes", 0, 0,
+            f"the scene graph has no mesh: obstacles are the bounding boxes of its {len(boxed)} "
+            f"objects, so walls are missing", floor, floor_source)
+
+
+def configuration_space(scene: SceneGraph, vehicle: Vehicle) -> ConfigurationSpace:
+    """The configuration space of ``vehicle`` in ``scene`` (kept: every mission needs it)."""
+    return _space(scene, vehicle.radius, vehicle.height, _VehicleKey(vehicle))
+
+
+@dataclass(frozen=True)
+class _VehicleKey:
+    """A vehicle as a cache key: its arrays compared by value."""
+
+    vehicle: Vehicle = field(compare=False)
+
+    def __hash__(self) -> int:
+        return hash(self.vehicle.name)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _VehicleKey) and vehicles_to_data(
+            (self.vehicle,)) == vehicles_to_data((other.vehicle,))
+
+
+@functools.lru_cache(maxsize=8)
+def _space(scene: SceneGraph, radius: float, height: float, key: _VehicleKey
+           ) -> ConfigurationSpace:
+    vehicle = key.vehicle
+    cache = _cache_file(scene, radius, height)
+    if cache is not None and cache.is_file():
+        try:
+            stored = pickle.loads(cache.read_bytes())
+            space = ConfigurationSpace(vehicle, *stored["space"])
+            space.__dict__["_graph"] = VisibilityGraph(*stored["graph"])
+            return space
+        except (OSError, pickle.UnpicklingError, KeyError, TypeError, ValueError, EOFError):
+            cache.unlink(missing_ok=True)   # a damaged entry is rebuilt below
+    obstacles, source, faces, kept, note, floor, floor_source = _obstacles(scene, height, radius)
+    footprint = _footprint(scene, obstacles)
+    array = np.array(obstacles, dtype=object)
+    if len(array):
+        dilated = shapely.union_all(shapely.buffer(array, radius, quad_segs=_QUAD_SEGMENTS))
+        relaxed = shapely.union_all(shapely.buffer(array, radius, quad_segs=1))
+    else:
+        dilated = relaxed = Polygon()
+    free = footprint.difference(dilated)
+    space = ConfigurationSpace(vehicle, obstacles, dilated, free, polygons(free), footprint,
+                               floor, floor_source, footprint.difference(relaxed), source, faces,
+                               kept, note)
+    if cache is not None:
+        graph = space._graph
+        fields = (obstacles, dilated, free, space.components, footprint, floor, floor_source,
+                  space.relaxed_free, source, faces, kept, note)
+        with contextlib.suppress(OSError):
+            write_atomic(cache, pickle.dumps({"space": fields, "graph": (
+                graph.corners, graph.before, graph.after, graph.edges, graph.links,
+                graph.lengths)}))
+            _prune(cache.parent)
+    return space
+
+
+# How many configuration spaces the disk cache keeps (the most recently written).
+_KEPT_SPACES = 16
+
+
+def _prune(folder: Path) -> None:
+    entries = sorted(folder.glob("*.pickle"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for stale in entries[_KEPT_SPACES:]:
+        stale.unlink(missing_ok=True)
+
+
+# The code a cached configuration space depends on: a change to it makes the entry stale.
+_CODE = (Path(__file__), Path(__file__).parents[1] / "motion" / "geometry.py")
+
+
+def _cache_file(scene: SceneGraph, radius: float, height: float) -> Path | None:
+    """Where the configuration space of a scene read from a file is kept between processes.
+
+    Keyed by the file (path, size, time), a fingerprint of the scene as it is in memory (so an
+    edited copy of a loaded scene is not mistaken for it), the vehicle's size and this code.
+    """
+    if scene.source is None or not Path(scene.source).is_file():
+        return None
+    from engine.scene import worlds
+
+    stat = Path(scene.source).stat()
+    digest = hashlib.sha256(f"{Path(scene.source).resolve()}|{stat.st_size}|{stat.st_mtime_ns}|"
+                            f"{radius!r}|{height!r}|{len(scene.nodes)}".encode())
+    digest.update(scene.mesh_fingerprint())
+    digest.update(repr(sorted((n.id, n.box) for n in scene.layer(Layer.OBJECTS))).encode())
+    for path in _CODE:
+        digest.update(path.read_bytes())
+    return worlds.cache_dir() / "spaces" / f"{digest.hexdigest()[:20]}.pickle"
+
+
+@dataclass(frozen=True)
+class InterestRegion:
+    """Where the agent may stand to act on one target.
+
+    ``box`` is the target's bounding box grown by delta, in 2D; ``polygon`` the part of it the
+    vehicle's centre may occupy and reach from the start facing the target (empty when there is
+    none); ``standing_area`` its area in square metres.
+    """
+
+    name: str
+    object_id: int
+    polygon: Polygon | MultiPolygon
+    standing_area: float
+    box: Polygon
+
+
+
+def target_box(scene: SceneGraph, node_id: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """A target's box corners, and whether it had a box (else its position stands for both)."""
+    node = scene.nodes[node_id]
+    if node.box is not None:
+        return np.array(node.box.min, dtype=float), np.array(node.box.max, dtype=float), True
+    position = np.array(node.position, dtype=float)
+    return position, position, False
+
+
+def region_of(space: ConfigurationSpace, scene: SceneGraph, name: str, node_id: int,
+              delta: float, start_component: int | None) -> InterestRegion:
+    """A target's interest region for the vehicle of ``space``, reachable from the start."""
+    low, high, _ = target_box(scene, node_id)
+    region_box = interest_region(low, high, delta)
+    footprint = shapely.box(low[0], low[1], high[0], high[1])
+    if footprint.area == 0:
+        footprint = Point(float(low[0]), float(low[1])).buffer(1e-3)
+    standing = space.standing_area(region_box, footprint)
+    if start_component is not None and not standing.is_empty:
+        standing = standing.intersection(space.components[start_component])
+        standing = shapely.union_all(np.array(polygons(standing), dtype=object)) \
+            if polygons(standing) else Polygon()
+    return InterestRegion(name, node_id, standing, float(standing.area), region_box)
+
+

@@ -1,0 +1,546 @@
+"""The cover of a vehicle's reachable free space by IRIS regions, and the region graph.
+
+Owns RegionCover, the greedy cover (seeded at the vehicle's start, then the scene graph's places,
+then the centre of the largest uncovered disc), the region graph (Marcucci et al.'s graph of
+convex sets, one edge per usable overlap), the regions JSON document (docs/formats.md) and its
+on-disk cache. One region's growth is engine.motion.iris_region's, re-exported here for callers of the
+whole. It takes shapely geometry and numpy arrays already in configuration space (obstacles
+dilated by the vehicle's radius); it knows nothing of scene graphs, vehicles files or missions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+import shapely
+import shapely.ops
+from scipy import ndimage
+from shapely.geometry import MultiPolygon, Polygon
+
+import engine.motion.iris_region
+from engine.files import write_atomic
+from engine.motion.iris_region import (Bounds, SafeRegion, SeedError, chebyshev_ball, polygon_parts,
+                                draw_regions, halfspaces, inscribed_ellipse, iris_region,
+                                obstacle_edges)
+
+__all__ = [
+    "SeedError",
+    "SafeRegion",
+    "RegionCover",
+    "obstacle_edges",
+    "inscribed_ellipse",
+    "iris_region",
+    "cover",
+    "region_graph",
+    "unreachable_targets",
+    "halfspaces",
+    "chebyshev_ball",
+    "to_json",
+    "cover_from_json",
+    "cover_key",
+    "cached_cover",
+    "draw_regions",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class RegionCover:
+    """Safe regions covering a share of the reachable free space.
+
+    ``covered_fraction`` is the covered share of ``reachable_area`` (the free space connected to
+    the vehicle's start, or to at least one seed), computed exactly with shapely; ``seconds`` the
+    wall time the cover took to compute (not to load).
+    """
+
+    regions: tuple[SafeRegion, ...]
+    covered_fraction: float
+    reachable_area: float
+    seconds: float
+    bounds: Bounds
+
+
+def _ccw_vertices(polygon: Polygon) -> np.ndarray:
+    ring = shapely.geometry.polygon.orient(polygon, 1.0).exterior
+    return np.asarray(ring.coords, dtype=float)[:-1, :2]
+
+
+def _reachable(free, seeds: np.ndarray) -> Polygon | MultiPolygon:
+    parts = polygon_parts(free)
+    points = shapely.points(np.atleast_2d(seeds))
+    kept = [p for p in parts if shapely.contains(p, points).any()]
+    return shapely.union_all(kept) if kept else Polygon()
+
+
+# ---------------------------------------------------------------- the cover
+
+
+class _Uncovered:
+    """The reachable free space sampled on a square grid, and each sample's gap: a lower bound on
+    its distance to the nearest obstacle or region (so the largest uncovered disc is the sample
+    with the largest gap).
+
+    The gap starts as the Euclidean distance transform of the raster (distance to the nearest
+    blocked sample, less half a cell) and shrinks with each region by ``max_i (a_i . x - b_i)``,
+    which never exceeds the distance from x to the region (negative inside it). Each new region
+    costs one vectorised pass over the samples instead of a polygon difference.
+    """
+
+    def __init__(self, reachable, resolution: float, max_cells: int) -> None:
+        x0, y0, x1, y1 = reachable.bounds
+        cell = max(resolution, math.sqrt((x1 - x0) * (y1 - y0) / max_cells))
+        xs = np.arange(x0 + cell / 2, x1, cell)
+        ys = np.arange(y0 + cell / 2, y1, cell)
+        X, Y = np.meshgrid(xs, ys)
+        shapely.prepare(reachable)
+        inside = shapely.contains_xy(reachable, X, Y)
+        distance = ndimage.distance_transform_edt(np.pad(inside, 1))[1:-1, 1:-1] * cell
+        self.cell = cell
+        self.x, self.y = X[inside], Y[inside]
+        self.points = np.stack([self.x, self.y], axis=1)
+        self.clearance = np.maximum(distance[inside] - cell / 2, 0.0)
+        self.gap = self.clearance.copy()
+        self.uncovered = np.ones(len(self.points), dtype=bool)
+
+    @property
+    def covered_share(self) -> float:
+        return 1.0 - self.uncovered.sum() / max(len(self.points), 1)
+
+    def add(self, region: SafeRegion) -> None:
+        excess = _excess(self.x, self.y, region)
+        self.uncovered &= excess > 0
+        np.minimum(self.gap, excess, out=self.gap)
+
+    def largest_gap(self) -> tuple[np.ndarray, float]:
+        best = int(np.argmax(self.gap))
+        return self.points[best], float(self.gap[best])
+
+    def refuse(self, point: np.ndarray) -> None:
+        """Never offer the sample at ``point`` again (IRIS could not grow from it)."""
+        self.gap[np.linalg.norm(self.points - point, axis=1) < 1e-9] = -1.0
+
+
+PLACE_SHARE = 0.99
+"""A place seeds the next region when its disc is this share of the largest uncovered disc."""
+
+
+def _excess(x: np.ndarray, y: np.ndarray, region: SafeRegion) -> np.ndarray:
+    """``max_i (a_i . p - b_i)`` for each point p = (x, y): one row at a time, which on tens
+    of thousands of points is an order of magnitude faster than a matrix product and a
+    reduction over its short axis."""
+    excess = np.full(len(x), -np.inf)
+    for (a1, a2), bound in zip(region.A, region.b):
+        np.maximum(excess, x * a1 + y * a2 - bound, out=excess)
+    return excess
+
+
+def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None = None,
+          target_fraction: float = 0.95, max_regions: int = 200, min_clearance: float = 0.05,
+          min_radius: float = 0.05, tolerance: float = 1e-2, resolution: float = 0.1,
+          max_cells: int = 250_000) -> RegionCover:
+    """Cover the reachable free space with IRIS regions, greedily, until ``target_fraction``.
+
+    The obstacles IRIS avoids are the boundary segments of ``free`` itself (the building minus
+    the dilated obstacles), so every region lies in free space. The reachable free space is the
+    part of ``free`` that holds ``origin`` (the vehicle's start), or without one the union of the
+    parts that hold a seed. The first region is grown from ``origin``, so a region always holds
+    the start. Each next seed is the place (of ``seeds``) farthest from what is covered or
+    blocked, unless the largest uncovered disc is more than twice as wide: then that disc's
+    centre. Coverage is followed on a grid of samples (see ``resolution``) and checked exactly
+    with shapely at the end; a shortfall found then resumes the greedy loop. Where the regions
+    fall apart into pieces the region graph does not join, regions are added between them
+    (seeded nearest both sides) until it is connected.
+
+    Parameters
+    ----------
+    free
+        The configuration space's free part, a shapely (Multi)Polygon.
+    seeds
+        n x 2 candidate seeds, e.g. the scene graph's places; those outside ``free`` are ignored.
+    bounds
+        The map bounds (xmin, ymin, xmax, ymax).
+    origin
+        Where the vehicle starts: only the free space connected to it is covered.
+    target_fraction
+        Stop once this share of the reachable free area is covered.
+    max_regions
+        Stop after this many regions whatever the coverage.
+    min_clearance
+        Uncovered pieces narrower than a disc of this radius are not worth a region.
+    min_radius
+        The region graph's threshold (see region_graph), for the connecting step.
+    tolerance
+        IRIS' stopping rule (see iris_region).
+    resolution, max_cells
+        The spacing of the coverage samples in metres, coarsened so that the reachable space's
+        bounding box holds at most ``max_cells`` of them.
+
+    Returns
+    -------
+    RegionCover
+
+    Raises
+    ------
+    SeedError
+        When no seed lies in free space, or ``origin`` does not (or touches an obstacle).
+    """
+    started = time.perf_counter()
+    seeds = np.atleast_2d(np.asarray(seeds, dtype=float)).reshape(-1, 2)
+    if origin is not None:
+        origin = np.asarray(origin, dtype=float).reshape(2)
+        reachable = _reachable(free, origin)
+        if reachable.area <= 0:
+            raise SeedError(f"the start ({origin[0]:.3f}, {origin[1]:.3f}) is not in free space: "
+                            f"the vehicle is inside or against an obstacle")
+    else:
+        reachable = _reachable(free, seeds)
+    total = reachable.area
+    if total <= 0:
+        raise SeedError(f"none of the {len(seeds)} seeds lies in free space: nothing is reachable")
+    edges = obstacle_edges(free)
+    samples = _Uncovered(reachable, resolution, max_cells)
+    places = seeds[shapely.contains_xy(reachable, seeds[:, 0], seeds[:, 1])]
+    place_gap = shapely.distance(shapely.points(places), reachable.boundary)
+    regions: list[SafeRegion] = []
+
+    def add(region: SafeRegion) -> None:
+        nonlocal place_gap
+        regions.append(region)
+        samples.add(region)
+        place_gap = np.minimum(place_gap, _excess(places[:, 0], places[:, 1], region))
+
+    if origin is not None:
+        try:
+            add(iris_region(edges, origin, bounds, region_id=0, tolerance=tolerance))
+        except SeedError as error:
+            raise SeedError(f"the start ({origin[0]:.3f}, {origin[1]:.3f}) is where no safe "
+                            f"region can grow: {error}") from None
+    goal = target_fraction
+    graph = nx.Graph()
+    while True:
+        while len(regions) < max_regions and samples.covered_share < goal:
+            centre, widest = samples.largest_gap()
+            if widest < min_clearance:
+                break
+            best = int(np.argmax(place_gap)) if len(places) else -1
+            use_place = best >= 0 and place_gap[best] >= max(min_clearance, PLACE_SHARE * widest)
+            seed = places[best] if use_place else centre
+            try:
+                add(iris_region(edges, seed, bounds, region_id=len(regions),
+                                tolerance=tolerance))
+            except SeedError:
+                if use_place:
+                    place_gap[best] = -1.0
+                else:
+                    samples.refuse(centre)
+        _extend_graph(graph, regions, min_radius)
+        for region in _connect(regions, graph, edges, reachable, samples, places, bounds,
+                               max_regions - len(regions), min_radius=min_radius,
+                               min_clearance=min_clearance, tolerance=tolerance):
+            add(region)
+        _extend_graph(graph, regions, min_radius)
+        covered = _covered_fraction(reachable, regions)
+        stuck = samples.largest_gap()[1] < min_clearance or len(regions) >= max_regions
+        if covered >= target_fraction or stuck or samples.covered_share >= 1.0:
+            break
+        # The samples overrate the coverage (uncovered slivers along walls fall between them).
+        goal = min(1.0, goal + (target_fraction - covered) + 1e-3)
+    return RegionCover(tuple(regions), covered, float(total), time.perf_counter() - started,
+                       tuple(float(v) for v in bounds))
+
+
+def _covered_fraction(reachable, regions: Sequence[SafeRegion]) -> float:
+    if not regions:
+        return 0.0
+    union = shapely.union_all([r.polygon for r in regions])
+    return float(1.0 - reachable.difference(union).area / reachable.area)
+
+
+def _connect(regions: list[SafeRegion], graph: nx.Graph, edges: np.ndarray, reachable,
+             samples: _Uncovered, places: np.ndarray, bounds: Bounds, budget: int, *,
+             min_radius: float, min_clearance: float, tolerance: float, attempts: int = 2,
+             tries: int = 4, reach: float = 2.0) -> list[SafeRegion]:
+    """Regions that join the region graph's components, where a cover by area left gaps.
+
+    Each round takes the largest component apart from the first region's (the start's) and
+    grows a region from the free point between both: among the samples and places within
+    ``reach`` of the component, more than ``min_radius`` from obstacles (nearer, the way is too
+    narrow for a usable overlap) and in neither part, those whose distances to the two add up
+    least (to two samples' spacing), and of these the one most nearly as far from one part as
+    from the other: the middle of the doorway, typically; up to ``tries`` of them, nearest that
+    first, until one joins the part. A component that ``attempts`` rounds did not join (a
+    pocket behind a passage narrower than the overlap threshold) is left. ``graph`` is the
+    region graph of ``regions`` and grows with the regions added.
+    """
+    added: list[SafeRegion] = []
+    failures: dict[int, int] = {}
+    free_points = np.vstack([samples.points, places])
+    # Seeds lie outside every region: the uncovered samples, and the places; a seed tried once
+    # is not offered again.
+    offered = np.concatenate([samples.uncovered, np.ones(len(places), dtype=bool)])
+    walls = shapely.STRtree(shapely.linestrings(edges))
+    while budget > len(added):
+        everything = regions + added
+        components = sorted(nx.connected_components(graph), key=min)
+        apart = [c for c in components[1:] if failures.get(min(c), 0) < attempts]
+        if not apart:
+            break
+        target = max(apart, key=lambda c: sum(everything[i].area for i in c))
+        failures[min(target)] = failures.get(min(target), 0) + 1
+        side = shapely.union_all([everything[i].polygon for i in target])
+        x0, y0, x1, y1 = side.bounds
+        near = free_points[offered & (free_points[:, 0] >= x0 - reach)
+                           & (free_points[:, 0] <= x1 + reach) & (free_points[:, 1] >= y0 - reach)
+                           & (free_points[:, 1] <= y1 + reach)]
+        points = shapely.points(near)
+        wide = _distance(walls, points) > min_radius
+        near, points = near[wide], points[wide]
+        to_main = _distance(shapely.STRtree([everything[i].polygon for i in components[0]]),
+                            points)
+        to_side = _distance(shapely.STRtree([everything[i].polygon for i in target]), points)
+        # Every free point on the straight way through a doorway scores alike; the one halfway
+        # between the two parts is in the doorway itself, where a region grows through it.
+        between = (to_main > 0) & (to_side > 0)
+        if not between.any():
+            continue
+        score = np.where(between, to_main + to_side, np.inf)
+        ties = np.flatnonzero(score <= score.min() + 2 * samples.cell)
+        tried: list[np.ndarray] = []
+        # IRIS grows through a narrow doorway only from near its middle: the likeliest seeds
+        # first, a few of them, until the part is joined.
+        for index in ties[np.argsort(np.abs(to_main - to_side)[ties])]:
+            if len(tried) == tries or budget <= len(added):
+                break
+            seed = near[index]
+            if any(np.linalg.norm(seed - t) < 1.5 * samples.cell for t in tried):
+                continue
+            tried.append(seed)
+            try:
+                added.append(iris_region(edges, _waist(reachable, seed), bounds,
+                                         region_id=len(everything), tolerance=tolerance))
+            except SeedError:
+                continue
+            everything = regions + added
+            _extend_graph(graph, everything, min_radius)
+            if nx.has_path(graph, min(components[0]), min(target)):
+                break
+        for seed in tried:
+            offered &= np.linalg.norm(free_points - seed, axis=1) > 1e-9
+    return added
+
+
+def _distance(tree: shapely.STRtree, points: np.ndarray) -> np.ndarray:
+    """Each point's distance to the nearest geometry of ``tree`` (0 inside one)."""
+    found = np.full(len(points), np.inf)
+    if len(points):
+        (which, _), distance = tree.query_nearest(points, return_distance=True)
+        np.minimum.at(found, which, distance)
+    return found
+
+
+def _waist(free, point: np.ndarray, reach: float = 0.4, step: float = 0.01) -> np.ndarray:
+    """The middle of the narrowest cross-section of the passage ``point`` is in.
+
+    A region grows through a doorway of the configuration space (an hourglass between the
+    dilated door jambs) only from within a few centimetres of its waist; a sample seldom falls
+    there. The cross-section through ``point`` runs from its nearest obstacle point across;
+    sliding it along the passage by up to ``reach`` finds the narrowest.
+    """
+    where = shapely.Point(float(point[0]), float(point[1]))
+    nearest = np.asarray(shapely.ops.nearest_points(free.boundary, where)[0].coords[0])
+    across = point - nearest
+    if not np.linalg.norm(across) > 1e-9:
+        return point
+    across /= np.linalg.norm(across)
+    along = np.array([-across[1], across[0]])
+    offsets = np.arange(-reach, reach + step / 2, step)
+    centres = point + offsets[:, None] * along
+    lines = shapely.linestrings(np.stack([centres - 2 * reach * across,
+                                          centres + 2 * reach * across], axis=1))
+    best, width = point, np.inf
+    for centre, cut in zip(centres, shapely.intersection(lines, free)):
+        for piece in getattr(cut, "geoms", [cut]):
+            if isinstance(piece, shapely.LineString) and not piece.is_empty and \
+                    piece.distance(shapely.Point(*centre)) < 1e-9 and piece.length < width:
+                ends = np.asarray(piece.coords)
+                best, width = (ends[0] + ends[-1]) / 2, piece.length
+    return best
+
+
+# ---------------------------------------------------------------- the region graph
+
+
+def _overlap(first: SafeRegion, second: SafeRegion, min_radius: float) -> dict | None:
+    """The edge between two regions: their intersection and its Chebyshev disc, or None when
+    that disc is not wider than ``min_radius``."""
+    overlap = first.polygon.intersection(second.polygon)
+    if not isinstance(overlap, Polygon) or overlap.area <= 0:
+        return None
+    # A convex polygon's inradius is at most twice its area over its perimeter.
+    if 2 * overlap.area / overlap.length <= min_radius:
+        return None
+    vertices = _ccw_vertices(overlap)
+    A, b = halfspaces(vertices)
+    centre, radius = chebyshev_ball(A, b)
+    if radius <= min_radius:
+        return None
+    return {"A": A, "b": b, "vertices": vertices, "centre": centre, "radius": radius}
+
+
+def _extend_graph(graph: nx.Graph, regions: Sequence[SafeRegion], min_radius: float) -> None:
+    """Add to ``graph`` the regions it lacks (nodes are positions in ``regions``, which are the
+    regions' ids in a cover) and their edges to every region."""
+    known = graph.number_of_nodes()
+    if known == len(regions):
+        return
+    boxes = np.array([np.r_[r.vertices.min(axis=0), r.vertices.max(axis=0)] for r in regions])
+    for k in range(known, len(regions)):
+        graph.add_node(regions[k].id, region=regions[k])
+        low, high = boxes[k, :2], boxes[k, 2:]
+        near = np.flatnonzero((boxes[:k, :2] <= high).all(axis=1)
+                              & (boxes[:k, 2:] >= low).all(axis=1))
+        for j in near:
+            data = _overlap(regions[j], regions[k], min_radius)
+            if data is not None:
+                graph.add_edge(regions[j].id, regions[k].id, **data)
+
+
+def region_graph(regions: Sequence[SafeRegion], *, min_radius: float = 0.05) -> nx.Graph:
+    """The graph of convex sets: one node per region, one edge per usable overlap.
+
+    Two regions are joined when their intersection holds a disc of radius above ``min_radius``
+    (its Chebyshev radius): a narrower overlap is no place to change regions in. Candidate pairs
+    come from an STRtree of the regions.
+
+    Returns
+    -------
+    networkx.Graph
+        Node ``i`` is ``regions[i].id`` with attribute ``region``; edge ``(i, j)`` carries the
+        intersection polytope ``A``, ``b``, its counter-clockwise ``vertices``, and ``centre`` and
+        ``radius`` of its Chebyshev disc.
+
+    Examples
+    --------
+    >>> left = iris_region(np.zeros((0, 2, 2)), np.array([1.0, 1.0]), (0, 0, 3, 2))
+    >>> right = iris_region(np.zeros((0, 2, 2)), np.array([3.0, 1.0]), (2, 0, 5, 2))
+    >>> right = SafeRegion(1, right.A, right.b, right.vertices, right.area, right.seed, right.C, right.d)
+    >>> graph = region_graph([left, right])
+    >>> sorted(graph.edges), round(graph.edges[0, 1]["radius"], 6)
+    ([(0, 1)], 0.5)
+    """
+    graph = nx.Graph()
+    for region in regions:
+        graph.add_node(region.id, region=region)
+    polygons = [r.polygon for r in regions]
+    tree = shapely.STRtree(polygons)
+    left, right = tree.query(polygons, predicate="intersects")
+    for i, j in zip(left.tolist(), right.tolist()):
+        if i < j:
+            data = _overlap(regions[i], regions[j], min_radius)
+            if data is not None:
+                graph.add_edge(regions[i].id, regions[j].id, **data)
+    return graph
+
+
+def unreachable_targets(regions: Sequence[SafeRegion], targets: Sequence[Polygon], *,
+                        min_area: float = 1e-4) -> tuple[int, ...]:
+    """The indices of the ``targets`` (interest regions) that no safe region meets in at least
+    ``min_area`` square metres: nowhere to stand in them safely.
+
+    >>> square = iris_region(np.zeros((0, 2, 2)), np.array([1.0, 1.0]), (0, 0, 2, 2))
+    >>> unreachable_targets([square], [shapely.box(1, 1, 3, 3), shapely.box(5, 5, 6, 6)])
+    (1,)
+    """
+    if not regions:
+        return tuple(range(len(targets)))
+    tree = shapely.STRtree([r.polygon for r in regions])
+    polygons = tree.geometries
+    missing = []
+    for index, target in enumerate(targets):
+        near = tree.query(target, predicate="intersects")
+        if not any(polygons[k].intersection(target).area >= min_area for k in near):
+            missing.append(index)
+    return tuple(missing)
+
+
+# ---------------------------------------------------------------- the document and the cache
+
+
+def to_json(cover: RegionCover, graph: nx.Graph | None = None, *, digits: int | None = 6) -> dict:
+    """The regions document (docs/formats.md): regions, edges, covered_fraction, seconds.
+
+    ``graph`` defaults to region_graph(cover.regions); ``digits`` rounds every number (None keeps
+    full precision, as the cache does).
+    """
+    graph = region_graph(cover.regions) if graph is None else graph
+
+    def _array(values) -> list | float:
+        values = np.asarray(values, dtype=float)
+        return (values if digits is None else np.round(values, digits)).tolist()
+
+    return {
+        "regions": [{"id": r.id, "A": _array(r.A), "b": _array(r.b),
+                     "vertices": _array(r.vertices), "area": _array(r.area),
+                     "seed": _array(r.seed), "ellipse": {"C": _array(r.C), "d": _array(r.d)}}
+                    for r in cover.regions],
+        "edges": [{"regions": [int(i), int(j)], "A": _array(data["A"]), "b": _array(data["b"]),
+                   "vertices": _array(data["vertices"]), "radius": _array(data["radius"])}
+                  for i, j, data in sorted(graph.edges(data=True))],
+        "covered_fraction": _array(cover.covered_fraction),
+        "reachable_area": _array(cover.reachable_area),
+        "bounds": _array(cover.bounds),
+        "seconds": _array(cover.seconds),
+    }
+
+
+def cover_from_json(document: dict) -> RegionCover:
+    """A RegionCover back from its regions document (the edges are recomputed by region_graph)."""
+    regions = tuple(SafeRegion(int(r["id"]), np.array(r["A"], float).reshape(-1, 2),
+                               np.array(r["b"], float), np.array(r["vertices"], float).reshape(-1, 2),
+                               float(r["area"]), np.array(r["seed"], float),
+                               np.array(r["ellipse"]["C"], float), np.array(r["ellipse"]["d"], float))
+                    for r in document["regions"])
+    return RegionCover(regions, float(document["covered_fraction"]),
+                       float(document["reachable_area"]), float(document["seconds"]),
+                       tuple(float(v) for v in document["bounds"]))
+
+
+def cover_key(free, seeds: np.ndarray, bounds: Bounds, radius: float, **parameters) -> str:
+    """A digest of everything a cover depends on: the free space, the seeds, the bounds, the
+    vehicle's radius, the parameters and the source of this module and of engine.motion.iris_region (as
+    the world cache keys on the builder's)."""
+    digest = hashlib.sha256()
+    digest.update(shapely.to_wkb(shapely.normalize(free), hex=False))
+    digest.update(np.ascontiguousarray(np.asarray(seeds, dtype=float)).tobytes())
+    digest.update(np.asarray(bounds, dtype=float).tobytes())
+    digest.update(repr(float(radius)).encode())
+    digest.update(repr(sorted(parameters.items())).encode())
+    for source in (__file__, engine.motion.iris_region.__file__):
+        digest.update(Path(source).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def cached_cover(folder: Path, free, seeds: np.ndarray, bounds: Bounds, radius: float,
+                 **parameters) -> RegionCover:
+    """cover(...) through a file ``regions-KEY.json`` in ``folder``: computed once per key.
+
+    A damaged entry is recomputed; older entries for other keys are left for other vehicles.
+    ``parameters`` are cover's keyword arguments.
+    """
+    path = Path(folder) / f"regions-{cover_key(free, seeds, bounds, radius, **parameters)}.json"
+    if path.is_file():
+        try:
+            return cover_from_json(json.loads(path.read_text()))
+        except (ValueError, KeyError, TypeError):
+            path.unlink(missing_ok=True)
+    result = cover(free, seeds, bounds, **parameters)
+    document = to_json(result, graph=nx.Graph(), digits=None)
+    write_atomic(path, json.dumps(document).encode())
+    return result

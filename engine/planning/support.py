@@ -1,0 +1,886 @@
+"""Support and threats for one choice assignment: causal links, threat orderings, exact time.
+
+Owns the search that links every requirement of a candidate to a producer and orders every
+threat (the semantics of docs/rmpl.md, "What a plan means"), with the closure of the orderings
+made kept incrementally; threats are found, filtered and skipped in bulk (numpy columns, a
+fluent at a time), so that hundreds of activities on one attribute cost no quadratic loop in
+Python. The values it passes around are engine.planning.labels'. Explanations are engine.planning.explain's; the
+choice search and relaxations are engine.planning.planner's and engine.planning.relax's. It never prints.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Hashable, Sequence
+from fractions import Fraction
+
+import numpy as np
+
+from grammar import ast
+
+from engine.planning import stn as stnlib
+from engine.planning.labels import (BoundLabel, Failure, FailureKind, GaveUp, Label, Link, Ordering,
+                           Side, Task, Threat, Timebase, Write)
+from engine.planning.tpn import TPN, Const, Constraint, ConstraintKind, Episode, Fluent, Requirement
+from engine.planning.values import Value, format_value, same_value
+
+__all__ = ["Candidate"]
+
+
+def _rows(bitsets: list[int], n: int) -> np.ndarray:
+    """Python-int bitsets as the rows of a matrix of 64-bit words (bit b of row a: word b >> 6,
+    bit b & 63)."""
+    words = (n + 63) // 64
+    data = b"".join(bits.to_bytes(8 * words, "little") for bits in bitsets)
+    return np.frombuffer(data, dtype="<u8").reshape(n, words).astype(np.uint64)
+
+
+class _Closure:
+    """Which events are ordered, kept closed as orderings are added: bit ``b`` of row ``a`` of
+    ``reach`` says ``t_a <= t_b`` in every schedule, of ``strict`` that ``t_b >= t_a + INSTANT``.
+
+    Adding ``a -> b`` joins what follows ``b`` to every event that precedes ``a`` (one row
+    operation over the ancestors of ``a``, 64 events a word), so a threat that earlier orderings
+    already resolve costs one lookup.
+    """
+
+    def __init__(self, after: list[int], strictly: list[int]) -> None:
+        n = len(after)
+        self.reach = _rows(after, n)
+        self.strict = _rows(strictly, n)
+
+    def implies(self, a: int, b: int, strict: bool) -> bool:
+        return bool(int((self.strict if strict else self.reach)[a, b >> 6]) >> (b & 63) & 1)
+
+    def implies_many(self, a: np.ndarray, b: np.ndarray, strict: bool) -> np.ndarray:
+        """``implies`` for arrays of events at once."""
+        matrix = self.strict if strict else self.reach
+        return ((matrix[a, b >> 6] >> (b & 63).astype(np.uint64)) & np.uint64(1)).astype(bool)
+
+    def _column(self, matrix: np.ndarray, a: int) -> np.ndarray:
+        return ((matrix[:, a >> 6] >> np.uint64(a & 63)) & np.uint64(1)).astype(bool)
+
+    def add(self, a: int, b: int, strict: bool) -> None:
+        if self.implies(a, b, strict):
+            return
+        before = self._column(self.reach, a)
+        strictly_before = self._column(self.strict, a)
+        follows, strictly_follows = self.reach[b].copy(), self.strict[b].copy()
+        self.strict[before] |= strictly_follows
+        self.strict[before if strict else strictly_before] |= follows
+        self.reach[before] |= follows
+
+
+def _value_key(value: Value) -> tuple:
+    """Equal exactly when ``same_value`` says so: booleans apart from numbers, numbers by value."""
+    if isinstance(value, bool):
+        return (bool, value)
+    if isinstance(value, (int, float)):
+        return (float, value)
+    return (type(value), value)
+
+
+def _breaking(link: Link) -> tuple[bool, tuple]:
+    """How a write breaks ``link``: (True, key) when a write of that value does, (False, key)
+    when a write of any value but that one does (``Link.broken_by``, by value keys)."""
+    if link.forbidden is not None:
+        return True, _value_key(link.forbidden)
+    return False, _value_key(link.value)
+
+
+class _ThreatTable:
+    """The threats of a candidate as columns, appended to and never shrunk: the search's agenda
+    names them by row, so that the runs an ordering resolves are checked and skipped in bulk
+    and a threat object is made only for a decision."""
+
+    _COLUMNS = (("link", np.int64), ("write", np.int64), ("finish", np.int64),
+                ("event", np.int64), ("producer", np.int64), ("own", bool),
+                ("rank", np.float64), ("writer_rank", np.float64))
+
+    def __init__(self) -> None:
+        self.size = 0
+        self.columns = {name: np.zeros(1024, dtype) for name, dtype in self._COLUMNS}
+        self.exact: dict[int, tuple[int, int]] = {}  # ranks a float would round
+
+    def extend(self, **values: np.ndarray) -> range:
+        """Append rows (``producer`` -1: the initial state); the rows made."""
+        count = len(values["link"])
+        need = self.size + count
+        if need > len(self.columns["link"]):
+            capacity = max(need, 2 * len(self.columns["link"]))
+            for name, column in self.columns.items():
+                grown = np.zeros(capacity, column.dtype)
+                grown[:self.size] = column[:self.size]
+                self.columns[name] = grown
+        for name, column in self.columns.items():
+            column[self.size:need] = values[name]
+        rows = range(self.size, need)
+        self.size = need
+        return rows
+
+    def resolved(self, rows: np.ndarray, closure: _Closure) -> np.ndarray:
+        """``Candidate.resolved`` for many rows at once."""
+        c = self.columns
+        return _resolved(c["finish"][rows], c["event"][rows], c["producer"][rows],
+                         c["own"][rows], closure)
+
+
+def _resolved(finish: np.ndarray, event: np.ndarray, producer: np.ndarray, own: np.ndarray,
+              closure: _Closure) -> np.ndarray:
+    """Which threats (check ends at ``finish``, write at ``event``, producer's write at
+    ``producer`` or -1, the consumer's ``own`` write) the closure resolves already."""
+    after = np.where(own, (event == finish) | closure.implies_many(finish, event, False),
+                     closure.implies_many(finish, event, True))
+    linked = producer >= 0
+    return after | linked & closure.implies_many(event, np.where(linked, producer, 0), True)
+
+
+class _Made:
+    """``count`` pairs made by ``make(index)`` when first read, each made once."""
+
+    def __init__(self, count: int, make) -> None:
+        self.count = count
+        self.make = make
+        self.made: dict[int, tuple] = {}
+
+    def get(self, index: int) -> tuple:
+        if index < 0:
+            index += self.count
+        if not 0 <= index < self.count:
+            raise IndexError(index)
+        pair = self.made.get(index)
+        if pair is None:
+            pair = self.made[index] = self.make(index)
+        return pair
+
+    def part(self, which: int) -> "_MadePart":
+        return _MadePart(self, which)
+
+
+class _Rows(Sequence):
+    """``rows`` read through ``make``, each when asked for."""
+
+    def __init__(self, rows: list[int], make) -> None:
+        self.rows, self.make = rows, make
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __getitem__(self, index):
+        return self.make(self.rows[index])
+
+
+class _MadePart(Sequence):
+    """One side (options or links) of a ``_Made``, read as a sequence."""
+
+    def __init__(self, made: _Made, which: int) -> None:
+        self.source, self.which = made, which
+
+    def __len__(self) -> int:
+        return self.source.count
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        return self.source.get(index)[self.which]
+
+
+def _ordered(key: np.ndarray, *ties: np.ndarray) -> np.ndarray:
+    """Indices sorted by ``key`` (stable: ``ties``, most significant first, break ties)."""
+    return np.lexsort(tuple(reversed(ties)) + (key,))
+
+
+# Beyond this many events the orderings are not kept closed (two n-by-n bit matrices).
+_CLOSURE_UP_TO = 6000
+
+
+class Candidate:
+    """One complete choice assignment being planned, in integer ticks."""
+
+    def __init__(self, tpn: TPN, assignment: frozenset[tuple[int, int]], timebase: Timebase,
+                 max_attempts: int) -> None:
+        self.tpn = tpn
+        self.assignment = assignment
+        self.timebase = timebase
+        self.instant = timebase.instant
+        self.episodes = [e for e in tpn.episodes if e.guard <= assignment]
+        self.constraints = [c for c in tpn.constraints if c.guard <= assignment]
+        self.active_events = sorted({c.start for c in self.constraints}
+                                    | {c.end for c in self.constraints} | {tpn.start, tpn.end})
+        self.added: list[Ordering] = []
+        self.links: list[Link] = []
+        self.max_attempts = max_attempts
+        self.attempts = 0
+        self.writers: dict[Fluent, list[Write]] = {}
+        for episode in self.episodes:
+            for effect in episode.effects:
+                event = episode.start if effect.when is ast.When.AT_START else episode.end
+                self.writers.setdefault(effect.fluent, []).append(
+                    Write(episode, event, effect.value))
+        self.stn = stnlib.STN(len(tpn.events))
+        for c in self.constraints:
+            self.add_constraint(self.stn, c)
+        self._texts: dict[int, str] = {}
+        self._closure: _Closure | None = None
+        self._closed = 0  # how many of ``added`` the closure holds
+        self._threat_table = _ThreatTable()
+        written = [(f, w) for f, writes in self.writers.items() for w in writes]
+        self._all_writes = [w for _, w in written]
+        self._write_row = {(w.episode.id, w.event, f): i for i, (f, w) in enumerate(written)}
+        self._codes: dict[tuple, int] = {}
+        self._write_columns: dict[Fluent, tuple[np.ndarray, ...]] = {}
+        self._link_rows: dict[int, tuple] = {}
+        self._link_cache = (np.zeros(0, np.int64), np.zeros((0, 10), np.int64))
+
+    def add_constraint(self, stn: stnlib.STN, c: Constraint, lb: Fraction | None = None,
+                       ub: Fraction | float | None = None) -> None:
+        """``c`` (or ``c`` with other bounds) as two labelled STN edges in ticks."""
+        ticks = self.timebase.ticks
+        stn.add(c.end, c.start, ticks(c.ub if ub is None else ub), BoundLabel(c.id, Side.UPPER))
+        stn.add(c.start, c.end, -ticks(c.lb if lb is None else lb), BoundLabel(c.id, Side.LOWER))
+
+    def text(self, episode: Episode) -> str:
+        """``episode.text``, formatted once: threat texts repeat it quadratically often."""
+        text = self._texts.get(episode.id)
+        if text is None:
+            text = self._texts[episode.id] = episode.text
+        return text
+
+    # -------------------------------------------------------- precedence
+
+    def precedence(self, orderings: list[Ordering] = ()) -> tuple[list[int], list[int]]:
+        """Bitsets from the program (and ``orderings``): bit b of ``after[a]`` says ``t_a <= t_b``
+        always; of ``strictly[a]``, ``t_b >= t_a + INSTANT`` (through an edge at least that long).
+        """
+        n = len(self.tpn.events)
+        ticks = self.timebase.ticks
+        successors: list[list[tuple[int, bool]]] = [[] for _ in range(n)]
+        for c in self.constraints:
+            lb, ub = ticks(c.lb), ticks(c.ub)
+            if lb >= 0:
+                successors[c.start].append((c.end, lb >= self.instant))
+            if ub <= 0:
+                successors[c.end].append((c.start, -ub >= self.instant))
+        for o in orderings:
+            successors[o.start].append((o.end, o.gap >= self.instant))
+        after = [0] * n
+        strictly = [0] * n
+        state = [0] * n
+        for root in range(n):
+            if state[root]:
+                continue
+            stack = [(root, iter(successors[root]))]
+            state[root] = 1
+            while stack:
+                node, children = stack[-1]
+                child = next(children, None)
+                if child is None:
+                    stack.pop()
+                    bits, strict = 1 << node, 0
+                    for s, long in successors[node]:
+                        bits |= after[s]
+                        strict |= after[s] if long else strictly[s]
+                    after[node], strictly[node] = bits, strict
+                    state[node] = 2
+                elif state[child[0]] == 0:
+                    state[child[0]] = 1
+                    stack.append((child[0], iter(successors[child[0]])))
+                # state 1: a zero-length cycle (rigid [0, 0]); its members share bits later.
+        return after, strictly
+
+    def closure(self) -> _Closure | None:
+        """The closure of the program and every ordering added so far (None when too large)."""
+        if len(self.tpn.events) > _CLOSURE_UP_TO:
+            return None
+        if self._closure is None:
+            self._closure = _Closure(*self.precedence(self.added))
+            self._closed = len(self.added)
+        for o in self.added[self._closed:]:
+            self._closure.add(o.start, o.end, o.gap >= self.instant)
+        self._closed = len(self.added)
+        return self._closure
+
+    def implied(self, a: int, b: int, strict: bool) -> bool:
+        """Whether ``t_a <= t_b`` (``strict``: ``t_a + INSTANT <= t_b``) holds already."""
+        closure = self._closure
+        if closure is not None and self._closed == len(self.added):
+            return closure.implies(a, b, strict)
+        closure = self.closure()
+        if closure is not None:
+            return closure.implies(a, b, strict)
+        after, strictly = self._static
+        return bool(((strictly if strict else after)[a] >> b) & 1)
+
+    # -------------------------------------------------------- requirements
+
+    def resolve(self, term) -> Fluent | Const | None:
+        """A fluent nobody writes is its initial value (None: it has none)."""
+        if isinstance(term, Fluent) and term not in self.writers:
+            value = self.tpn.initial.get(term)
+            return None if value is None else Const(value)
+        return term
+
+    def support_task(self, episode: Episode, requirement: Requirement, begin: int, finish: int,
+                     left: Fluent | Const, right: Fluent | Const) -> Task:
+        """Every way to support ``requirement``: one producer per fluent it reads."""
+        def producers(fluent: Fluent) -> list[tuple[int | None, int, Value]]:
+            found = [(w.episode.id, w.event, w.value) for w in self.writers.get(fluent, ())]
+            # The nearest earlier activity is the likeliest producer: try it first; with none
+            # earlier in the program, the initial state is likelier than a later activity.
+            found.sort(key=lambda p: (p[0] > episode.id, abs(p[0] - episode.id)))
+            if fluent in self.tpn.initial:
+                later = sum(1 for p in found if p[0] > episode.id)
+                found.insert(len(found) - later, (None, self.tpn.start, self.tpn.initial[fluent]))
+            return found
+
+        text = f"{self.text(episode)} requires {requirement}"
+        fluent_side = left if isinstance(left, Fluent) else right
+        task = Task(text, requirement.span, fluent_side, (episode,))
+        if isinstance(left, Fluent) and isinstance(right, Fluent):
+            pairs = [((left, p), (right, q))
+                     for p, q in itertools.product(producers(left), producers(right))
+                     if same_value(p[2], q[2]) == requirement.positive]
+            supports = [(pair, None) for pair in pairs]
+        else:
+            const = right if isinstance(left, Fluent) else left
+            forbidden = None if requirement.positive else const.value
+            writes = self.writers.get(fluent_side, ())
+            initial = (None, self.tpn.start, self.tpn.initial.get(fluent_side))
+            rows = self._producer_rows(fluent_side, episode.id, begin, const.value,
+                                       requirement.positive)
+            supports = _Rows(rows, lambda row: ((
+                (fluent_side, initial if row < 0 else (writes[row].episode.id, writes[row].event,
+                                                        writes[row].value)),), forbidden))
+        # An activity's own write at an instant is not there for its check.
+        if isinstance(supports, list):
+            supports = [(support, forbidden) for support, forbidden in supports
+                        if not any(p == episode.id and e == begin for _, (p, e, _) in support)]
+
+        def made(index: int) -> tuple[tuple[Ordering, ...], tuple[Link, ...]]:
+            support, forbidden = supports[index]
+            # Added even when the program already implies it: the QSP lists every link.
+            return (tuple(Ordering(event, begin, self.instant if producer == episode.id else 0,
+                                   ConstraintKind.CAUSAL_LINK, f"causal link for {text}",
+                                   requirement.span) for _, (producer, event, _) in support),
+                    tuple(Link(fluent, producer, event, value, episode, begin, finish,
+                               requirement, forbidden)
+                          for fluent, (producer, event, value) in support))
+
+        # Most supports of a requirement many activities could meet are never tried: each is
+        # made when the search first looks at it.
+        options = _Made(len(supports), made)
+        task.options, task.links = options.part(0), options.part(1)
+        return task
+
+    def _producer_rows(self, fluent: Fluent, episode: int, begin: int, wanted: Value,
+                       equal: bool) -> list[int]:
+        """The writes of ``fluent`` of ``wanted`` (not ``equal``: of another value) that could
+        support a check of ``episode`` at ``begin``, as positions in ``self.writers[fluent]``
+        (-1: the initial state), the likeliest first: the nearest earlier activity, then the
+        initial state, then later activities, nearest first (ties in the writers' order)."""
+        writer, event, code, _ = self._columns_of(fluent)
+        same = code == self._code(wanted)
+        mask = (same if equal else ~same) & ~((writer == episode) & (event == begin))
+        found = np.flatnonzero(mask)
+        later = writer[found] > episode
+        found = found[np.lexsort((np.abs(writer[found] - episode), later))].tolist()
+        if fluent in self.tpn.initial and \
+                (_value_key(self.tpn.initial[fluent]) == _value_key(wanted)) == equal:
+            found.insert(len(found) - int(later.sum()), -1)
+        return found
+
+    def _code(self, value: Value) -> int:
+        """A small integer per value, equal exactly when ``same_value`` says so."""
+        return self._codes.setdefault(_value_key(value), len(self._codes))
+
+    def _columns_of(self, fluent: Fluent) -> tuple[np.ndarray, ...]:
+        """The writes of ``fluent`` as arrays: episode, event, value code, row in _all_writes."""
+        columns = self._write_columns.get(fluent)
+        if columns is None:
+            writes = self.writers.get(fluent, ())
+            columns = self._write_columns[fluent] = (
+                np.array([w.episode.id for w in writes], np.int64),
+                np.array([w.event for w in writes], np.int64),
+                np.array([self._code(w.value) for w in writes], np.int64),
+                np.array([self._write_row[(w.episode.id, w.event, fluent)] for w in writes],
+                         np.int64))
+        return columns
+
+    def _link_row(self, link: Link) -> tuple:
+        """A link as numbers: its fluent's code, producer episode (-2: the initial state) and
+        event, begin, finish, consumer, whether a write of its breaking value breaks it (a
+        negated link) or a write of any other, that value's code, its own value's code, and
+        the row of its producer's write (-1: the initial state)."""
+        row = self._link_rows.get(id(link))
+        if row is None:
+            equal, _ = _breaking(link)
+            producer = -2 if link.producer is None else link.producer
+            row = self._link_rows[id(link)] = (
+                self._code(("fluent", str(link.fluent))), producer, link.producer_event,
+                link.begin, link.finish, link.consumer.id, equal,
+                self._code(link.forbidden if equal else link.value), self._code(link.value),
+                self._write_row.get((link.producer, link.producer_event, link.fluent), -1))
+        return row
+
+    def _link_matrix(self) -> np.ndarray:
+        """``_link_row`` of every link of ``self.links``, as a matrix kept from call to call:
+        links are only appended and cut back, so the rows of the links still in place stay."""
+        ids = np.fromiter((id(link) for link in self.links), np.int64, len(self.links))
+        cached_ids, matrix = self._link_cache
+        common = min(len(ids), len(cached_ids))
+        differ = np.flatnonzero(ids[:common] != cached_ids[:common])
+        keep = int(differ[0]) if len(differ) else common
+        if keep < len(ids):
+            fresh = np.array([self._link_row(link) for link in self.links[keep:]], np.int64)
+            matrix = np.concatenate([matrix[:keep], fresh.reshape(-1, matrix.shape[1])])
+        else:
+            matrix = matrix[:keep]
+        self._link_cache = (ids, matrix)
+        return matrix
+
+    def _threat(self, row: int) -> Threat:
+        """The threat of a row of the threat table."""
+        c = self._threat_table.columns
+        rank, writer_rank = self._threat_table.exact.get(
+            row, (float(c["rank"][row]), float(c["writer_rank"][row])))
+        return Threat(self.links[int(c["link"][row])], self._all_writes[int(c["write"][row])],
+                      rank, writer_rank)
+
+    def requirements(self) -> list[Task]:
+        """The support tasks; a requirement that can never hold fails the candidate at once."""
+        tasks = []
+        for episode in self.episodes:
+            for requirement in episode.requirements:
+                begin = episode.end if requirement.when is ast.When.AT_END else episode.start
+                finish = episode.start if requirement.when is ast.When.AT_START else episode.end
+                left, right = self.resolve(requirement.left), self.resolve(requirement.right)
+                if left is None or right is None:
+                    raise Failure(FailureKind.NO_VALUE, episode=episode, requirement=requirement)
+                if isinstance(left, Const) and isinstance(right, Const):
+                    if same_value(left.value, right.value) != requirement.positive:
+                        raise Failure(FailureKind.NEVER_HOLDS, episode=episode,
+                                      requirement=requirement)
+                    continue
+                tasks.append(self.support_task(episode, requirement, begin, finish, left, right))
+        return tasks
+
+    # -------------------------------------------------------- threats
+
+    def threats(self, links: tuple[Link, ...], unlinked: bool = False) -> np.ndarray:
+        """Every write that could break one of ``links`` (``unlinked``: only writes that produce
+        none of them), as rows of the threat table (``links`` are ``self.links``); a threat
+        between links that are neighbours in the current schedule first, so that ordering each
+        link after its predecessor resolves the threats between links further apart through
+        the closure. Found a fluent at a time, every link against every write at once."""
+        potential = self.stn.schedule()
+        order = sorted(range(len(links)), key=lambda i: (potential[links[i].begin], i))
+        rank = np.empty(len(links), np.float64)
+        rank[order] = np.arange(len(links))
+        produces: dict[tuple[int | None, int], int] = {}
+        # A write that produces no link takes the place of its activity's links (a move's
+        # in-transit write at its start sits just before the link its end produces).
+        activity_rank: dict[int | None, int] = {}
+        by_fluent: dict[Fluent, list[int]] = {}
+        for i, link in enumerate(links):
+            key = (link.producer, link.producer_event)
+            produces[key] = min(produces.get(key, rank[i]), rank[i])
+            activity_rank[link.producer] = min(activity_rank.get(link.producer, rank[i]), rank[i])
+            by_fluent.setdefault(link.fluent, []).append(i)
+        found = []
+        for fluent, indices in by_fluent.items():
+            episode, event, code, write_row = self._columns_of(fluent)
+            if not len(episode):
+                continue
+            rows = np.array([self._link_row(links[i]) for i in indices], np.int64)
+            producer, producer_event, finish, consumer = rows[:, 1], rows[:, 2], rows[:, 4], \
+                rows[:, 5]
+            same = code[None, :] == rows[:, 7, None]
+            mask = np.where(rows[:, 6, None].astype(bool), same, ~same)
+            mask &= ~((episode[None, :] == producer[:, None]) &
+                      (event[None, :] == producer_event[:, None]))
+            places = list(zip(episode.tolist(), event.tolist()))
+            if unlinked:
+                mask &= ~np.array([p in produces for p in places])[None, :]
+            writer_rank = np.array([produces.get(p, activity_rank.get(p[0], math.inf))
+                                    for p in places], np.float64)
+            li, wj = np.nonzero(mask)
+            found.append((np.asarray(indices, np.int64)[li], wj, write_row[wj], finish[li],
+                          event[wj], np.where(producer[li] == -2, -1, producer_event[li]),
+                          episode[wj] == consumer[li], rank[np.asarray(indices)[li]],
+                          writer_rank[wj]))
+        return self._table_rows(found, lambda link, write: (link, write), unresolved=unlinked)
+
+    def _table_rows(self, found: list[tuple[np.ndarray, ...]], order,
+                    unresolved: bool = False, potential: list | None = None) -> np.ndarray:
+        """Append ``found`` (columns: link, write position, write row, finish, event, producer
+        event, own, rank, writer rank) to the threat table, nearest in the schedule first
+        (ties in ``order(link, write position)`` order); the rows. ``unresolved``: only the
+        threats the orderings so far leave open (those resolved stay so while these rows are
+        on the agenda: undoing an ordering made before them also takes them off). With
+        ``potential`` the ranks are events, ranked by their exact time in that schedule (ticks
+        may exceed what a float holds exactly)."""
+        if not found:
+            return np.zeros(0, np.int64)
+        columns = [np.concatenate(parts, axis=-1) for parts in zip(*found)]
+        closure = self.closure() if unresolved else None
+        if closure is not None:
+            keep = ~_resolved(columns[3], columns[4], columns[5], columns[6], closure)
+            columns = [column[..., keep] for column in columns]
+        link, position, write, finish, event, producer, own, rank, writer_rank = columns
+        exact = None
+        if potential is not None:
+            exact = [(potential[a], potential[b])
+                     for a, b in zip(rank.tolist(), writer_rank.tolist())]
+            ties = list(zip(*(tie.tolist() for tie in order(link, position))))
+            sort = np.array(sorted(range(len(exact)), key=lambda i: (
+                abs(exact[i][0] - exact[i][1]), ties[i])), np.int64)
+            exact = [exact[i] for i in sort.tolist()]
+            rank = np.array([float(a) for a, _ in exact]) if exact else rank[sort]
+            writer_rank = np.array([float(b) for _, b in exact]) if exact else writer_rank[sort]
+        else:
+            distance = np.abs(rank - writer_rank)
+            distance[np.isnan(distance)] = math.inf
+            sort = _ordered(distance, *order(link, position))
+            rank, writer_rank = rank[sort], writer_rank[sort]
+        rows = self._threat_table.extend(
+            link=link[sort], write=write[sort], finish=finish[sort], event=event[sort],
+            producer=producer[sort], own=own[sort], rank=rank, writer_rank=writer_rank)
+        if exact:
+            self._threat_table.exact.update(zip(rows, exact))
+        return np.arange(rows.start, rows.stop, dtype=np.int64)
+
+    def link_threats(self, new: tuple[Link, ...]) -> np.ndarray:
+        """The threats between ``new`` links (the last of ``self.links``) and the links made
+        before them: each link's producer against the other's check, once both links exist
+        (nearest in the current schedule first, each preferring the order the schedule has),
+        as rows of the threat table."""
+        potential = self.stn.schedule()
+        rows = self._link_matrix()
+        fluent, producer, producer_event, begin, finish, consumer, equal, breaking, value, \
+            write = rows.T
+        equal = equal.astype(bool)
+        found = []
+        first_new = len(self.links) - len(new)
+        for k in range(len(new)):
+            at = first_new + k
+            others = np.flatnonzero((fluent == fluent[at]) & (np.arange(len(rows)) != at))
+            same_producer = (producer[others] == producer[at]) & \
+                (producer_event[others] == producer_event[at])
+            # The other's producer against this link's check, then this producer against the
+            # other's check.
+            against_new = (producer[others] != -2) & ~same_producer & \
+                ((value[others] == breaking[at]) == equal[at])
+            against_other = (producer[at] != -2) & ~same_producer & \
+                ((value[at] == breaking[others]) == equal[others])
+            for direction, chosen in ((0, others[against_new]), (1, others[against_other])):
+                count = len(chosen)
+                checked = np.full(count, at) if direction == 0 else chosen
+                writing = chosen if direction == 0 else np.full(count, at)
+                found.append((checked, np.stack([np.full(count, k), chosen,
+                                                 np.full(count, direction)]),
+                              write[writing], finish[checked], producer_event[writing],
+                              np.where(producer[checked] == -2, -1, producer_event[checked]),
+                              producer[writing] == consumer[checked], begin[checked],
+                              begin[writing]))
+        if not found:
+            return np.zeros(0, np.int64)
+        # The order of the pairs: new link, then the other link, then the direction.
+        return self._table_rows(found, lambda link, tie: (tie[0], tie[1], tie[2]),
+                                unresolved=True, potential=potential)
+
+    def resolved(self, threat: Threat) -> bool:
+        """Whether the orderings so far put the write after the check or before the producer."""
+        link, write = threat.link, threat.write
+        closure = self._closure
+        if closure is None or self._closed != len(self.added):
+            closure = self.closure()
+        implied = self.implied if closure is None else closure.implies
+        if write.episode.id == link.consumer.id:
+            # An own write at the last instant of its check is not seen there.
+            if write.event == link.finish or implied(link.finish, write.event, False):
+                return True
+        elif implied(link.finish, write.event, True):
+            return True
+        return link.producer is not None and implied(write.event, link.producer_event, True)
+
+    def threat_task(self, threat: Threat) -> Task:
+        """The decision of a threat: promote the write after the check, or demote it before the
+        producer (first the way that keeps the schedule's order of the links)."""
+        link, write = threat.link, threat.write
+        own = write.episode.id == link.consumer.id
+        text = (f"{self.text(write.episode)} sets {link.fluent} = {format_value(write.value)} "
+                f"while {self.text(link.consumer)} relies on {format_value(link.value)}")
+        span = link.requirement.span
+        options = [(Ordering(link.finish, write.event, 0 if own else self.instant,
+                             ConstraintKind.THREAT, text, span),)]
+        if link.producer is not None:
+            demotion = (Ordering(write.event, link.producer_event, self.instant,
+                                 ConstraintKind.THREAT, text, span),)
+            if threat.writer_rank == math.inf:
+                # A write that produces no link yet goes where the program puts it.
+                first = write.episode.id < link.producer
+            else:
+                first = threat.writer_rank < threat.rank
+            options.insert(0 if first else 1, demotion)
+        return Task(text, span, link.fluent, (write.episode, link.consumer), options,
+                    preferred=threat.writer_rank != math.inf)
+
+    def mutex_tasks(self) -> list[Task]:
+        """Writes of different values to one attribute that could still share an instant."""
+        tasks = []
+        instant = self.instant
+        implied = self.implied
+        # A write that produces a link of one value is kept strictly apart from every other
+        # write of another value by the link's threats (but for its consumer's own writes).
+        kept_apart: dict[tuple[int, int], set[int]] = {}
+        for link in self.links:
+            if link.producer is not None and link.forbidden is None:
+                kept_apart.setdefault((link.producer, link.producer_event), set()).add(
+                    link.consumer.id)
+
+        closure = self.closure()
+        for fluent, writes in self.writers.items():
+            episode, event, code, _ = self._columns_of(fluent)
+            # Every pair at once: ``open_[a, b]`` (a before b in the program's list) when
+            # nothing keeps the two writes apart yet.
+            open_ = np.triu((episode[:, None] != episode[None, :]) &
+                            (code[:, None] != code[None, :]), k=1)
+            kept = np.zeros(len(writes), bool)
+            inside = np.zeros_like(open_)
+            for a, place in enumerate(zip(episode.tolist(), event.tolist())):
+                consumers = kept_apart.get(place)
+                if consumers is not None:
+                    kept[a] = True
+                    for consumer in consumers:
+                        inside[a] |= episode == consumer
+            outside = kept[:, None] & ~inside
+            open_ &= ~(outside | outside.T)
+            first, second = np.nonzero(open_)
+            if closure is not None:
+                ordered = closure.implies_many(event[first], event[second], True) | \
+                    closure.implies_many(event[second], event[first], True)
+                first, second = first[~ordered], second[~ordered]
+            for a, b in zip(first.tolist(), second.tolist()):
+                a, b = writes[a], writes[b]
+                if implied(a.event, b.event, True) or implied(b.event, a.event, True):
+                    continue
+                text = (f"{self.text(a.episode)} and {self.text(b.episode)} set {fluent} to "
+                        f"{format_value(a.value)} and {format_value(b.value)}")
+                span = a.episode.span
+                tasks.append(Task(text, span, fluent, (a.episode, b.episode), [
+                    (Ordering(a.event, b.event, instant, ConstraintKind.THREAT, text, span),),
+                    (Ordering(b.event, a.event, instant, ConstraintKind.THREAT, text, span),)]))
+        return tasks
+
+    # -------------------------------------------------------- the search
+
+    def check_network(self) -> None:
+        """Raise Failure when the candidate's own network is inconsistent."""
+        cycle = self.stn.negative_cycle()
+        if cycle is not None:
+            raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
+
+    def support(self, tasks: list[Task]) -> None:
+        """Link every requirement of ``tasks`` and order every threat, or raise Failure."""
+        # A requirement none of whose supports fits the candidate's own network fails whatever
+        # else is decided: found before any search, it names only what it involves.
+        for task in tasks:
+            cycles = []
+            for option in task.options:
+                mark = (self.stn.mark(), len(self.added), len(self.links))
+                cycle = self.apply(option)
+                self._undo(mark)
+                if cycle is None:
+                    break
+                cycles.append(tuple(cycle))
+            else:
+                raise Failure(FailureKind.SEARCH, task=task, cycles=tuple(cycles),
+                              involved=(task,))
+        self._static = self.precedence()
+        self.search(*self.force(tasks))
+
+    def force(self, tasks: list[Task]) -> tuple[list[Task], np.ndarray]:
+        """Take every support that is the only one, and every threat ordering that is the only
+        way left, at once (one consistency check, not one repair each); the tasks that remain,
+        and the threats to the links taken that are still to be decided (threat table rows)."""
+        remaining = []
+        for task in tasks:
+            if len(task.options) == 1:
+                self.added.extend(task.options[0])
+                self.links.extend(task.links[0])
+            else:
+                remaining.append(task)
+        rows = self.threats(tuple(self.links))
+        program = _Closure(*self._static)
+        c = self._threat_table.columns
+        finish, event, producer, own = (c["finish"][rows], c["event"][rows], c["producer"][rows],
+                                        c["own"][rows])
+        linked = producer >= 0
+        before = np.where(linked, producer, 0)
+        later = np.where(own, program.implies_many(finish, event, False),
+                         program.implies_many(finish, event, True))
+        earlier = linked & program.implies_many(event, before, True)
+        possible = linked & ~program.implies_many(before, event, False)
+        open_ = ~(later | earlier | own & (event == finish))  # not resolved already
+        # One that could still go before its producer is a decision; the others go after.
+        pending = rows[open_ & possible]
+        for row in rows[open_ & ~possible].tolist():
+            threat = self._threat(row)
+            self.added.append(next(o for (o,) in self.threat_task(threat).options
+                                   if o.start == threat.link.finish))
+        for o in self.added:
+            self.stn.add(o.start, o.end, -o.gap, o)
+        cycle = self.stn.negative_cycle()
+        if cycle is not None:
+            raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
+        return remaining, pending
+
+    def apply(self, orderings: tuple[Ordering, ...]) -> list[Hashable] | None:
+        for o in orderings:
+            self.added.append(o)
+            # end - start >= gap, i.e. start - end <= -gap.
+            cycle = self.stn.try_add(o.start, o.end, -o.gap, o)
+            if cycle is not None:
+                return cycle
+        return None
+
+    def _meets(self, option: tuple[Ordering, ...]) -> bool:
+        meets = self.stn.schedule_meets
+        return all(meets(o.start, o.end, -o.gap) for o in option)
+
+    def _undo(self, mark) -> None:
+        stn_mark, added, links = mark
+        self.stn.undo(stn_mark)
+        del self.added[added:]
+        del self.links[links:]
+        if self._closed > added:
+            self._closure = None  # it holds orderings that are gone
+
+    def _resolved_run(self, rows: np.ndarray, start: int, end: int) -> int:
+        """How many agenda entries from ``start`` on are threats (``rows`` >= 0) that the
+        orderings so far resolve, checked a chunk at a time in the closure."""
+        closure = self.closure()
+        count = 0
+        if closure is None:
+            while start + count < end and rows[start + count] >= 0 and \
+                    self.resolved(self._threat(int(rows[start + count]))):
+                count += 1
+            return count
+        chunk = 16
+        while start + count < end:
+            batch = rows[start + count:min(end, start + count + chunk)]
+            done = batch >= 0
+            done[done] = self._threat_table.resolved(batch[done], closure)
+            if not done.all():
+                return count + int(np.argmin(done))
+            count += len(batch)
+            chunk *= 4
+        return count
+
+    def search(self, tasks: list[Task], pending: np.ndarray) -> None:
+        """Chronological backtracking over an agenda: the ``pending`` threats to the supports
+        taken at once, then a support for every other requirement, each followed by the threats
+        between its links and the links before it; then the threats of writes that produce no
+        link (neighbours in the current schedule first, so that a few orderings resolve the
+        rest through the closure); then writes that could still coincide. A threat stands on
+        the agenda as its row of the threat table (``rows`` says which, -1 for a task), so that
+        a run of threats the orderings so far resolve is skipped in one step."""
+        agenda: list[Task | int] = []
+        rows = np.full(max(1024, 2 * len(pending)), -1, np.int64)
+
+        def push(entries: list[Task] | np.ndarray) -> None:
+            nonlocal rows
+            need = len(agenda) + len(entries)
+            if need > len(rows):
+                rows = np.concatenate([rows, np.full(max(need, len(rows)), -1, np.int64)])
+            if isinstance(entries, np.ndarray):
+                rows[len(agenda):need] = entries
+                agenda.extend(entries.tolist())
+            else:
+                rows[len(agenda):need] = -1
+                agenda.extend(entries)
+
+        push(pending)
+        # A trail entry: where the agenda stood (position, requirements taken, length), the
+        # marks of the STN, added and links, and the option taken.
+        trail: list[tuple[tuple[int, int, int], tuple, int]] = []
+        position = requirement = option = 0
+        phases: list[int] = []  # where the agenda's threat and write-apart tasks begin
+        deepest: tuple[int, tuple, Task] | None = None
+        tried: list[tuple[Label, ...]] = []
+        while True:
+            base = (position, requirement, len(agenda))
+            if position == len(agenda):
+                if requirement < len(tasks):
+                    push([tasks[requirement]])
+                    requirement += 1
+                elif len(phases) == 2:
+                    return
+                else:
+                    phases.append(len(agenda))
+                    push(self.threats(tuple(self.links), unlinked=True) if len(phases) == 1
+                         else self.mutex_tasks())
+                    continue
+            task = agenda[position]
+            if isinstance(task, int):
+                run = self._resolved_run(rows, position, len(agenda)) if option == 0 else 0
+                if run:
+                    # The run of threats the orderings so far resolve is skipped as one step
+                    # (backtracking into it goes on to the step before it).
+                    position += run
+                    trail.append((base, (self.stn.mark(), len(self.added), len(self.links)), 2))
+                    continue
+                task = agenda[position] = self.threat_task(self._threat(task))
+                rows[position] = -1
+            if option == 0 and not task.links and any(
+                    all(self.implied(o.start, o.end, o.gap >= self.instant) for o in choice)
+                    for choice in task.options):
+                # Orderings made since the task was raised resolve it already.
+                trail.append((base, (self.stn.mark(), len(self.added), len(self.links)),
+                              len(task.options)))
+                position += 1
+                continue
+            if option == 0:
+                tried = []
+                if len(task.options) == 2 and not task.links and not task.preferred and \
+                        self._meets(task.options[1]) and not self._meets(task.options[0]):
+                    # Try first the ordering the current schedule already meets: it costs
+                    # nothing, where the other would move events (and may fail after a long
+                    # repair).
+                    task.options.reverse()
+            placed = False
+            while option < len(task.options):
+                self.attempts += 1
+                if self.attempts > self.max_attempts:
+                    raise GaveUp(self.attempts, f"{self.max_attempts} orderings tried for one "
+                                 "choice assignment (max_attempts)")
+                mark = (self.stn.mark(), len(self.added), len(self.links))
+                cycle = self.apply(task.options[option])
+                if cycle is None:
+                    trail.append((base, mark, option))
+                    if task.links:
+                        self.links.extend(task.links[option])
+                        push(self.link_threats(task.links[option]))
+                    position += 1
+                    option = 0
+                    placed = True
+                    break
+                tried.append(tuple(cycle))
+                self._undo(mark)
+                option += 1
+            if placed:
+                continue
+            if deepest is None or len(trail) >= deepest[0]:
+                deepest = (len(trail), tuple(tried), task)
+            if not trail:
+                raise Failure(FailureKind.SEARCH, task=deepest[2], cycles=deepest[1],
+                              involved=tuple(self._threat(t) if isinstance(t, int) else t
+                                             for t in agenda))
+            (position, requirement, size), mark, last = trail.pop()
+            self._undo(mark)
+            del agenda[size:]
+            while phases and size <= phases[-1]:
+                phases.pop()
+            option = last + 1
+            tried = []  # the task backed into: its earlier options failed deeper, not here

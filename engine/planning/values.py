@@ -1,0 +1,152 @@
+"""Values of RMPL attributes and literals: symbols, equality, text, slot types, exact seconds.
+
+Owns what a value is and whether a slot's type accepts it; knows no domain, no program, no plan.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import TYPE_CHECKING
+
+from grammar import ast
+
+if TYPE_CHECKING:  # the domain's records, named in annotations only (domain imports values)
+    from engine.planning.domain import ClassInfo, ObjectInfo
+
+__all__ = ["Symbol", "Value", "Seconds", "exact_seconds", "same_value", "format_value",
+           "literal_value", "type_accepts", "type_text", "BUILTIN_TYPES"]
+
+
+@dataclass(frozen=True, slots=True)
+class Symbol:
+    """A symbolic value: an object name, a quoted symbol or a keyword (kept with its colon)."""
+
+    name: str
+
+    def __str__(self) -> str:
+        return self.name
+
+
+Value = int | float | bool | str | Symbol
+
+
+def same_value(a: Value, b: Value) -> bool:
+    """Equality of RMPL values: booleans only equal booleans, numbers compare numerically.
+
+    >>> same_value(1, True), same_value(2, 2.0), same_value(Symbol(":tidy"), Symbol(":tidy"))
+    (False, True, True)
+    """
+    if isinstance(a, bool) or isinstance(b, bool):
+        return isinstance(a, bool) and isinstance(b, bool) and a == b
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return a == b
+    return type(a) is type(b) and a == b
+
+
+def format_value(value: Value) -> str:
+    """A value as RMPL writes it.
+
+    >>> format_value(True), format_value(Symbol("plant-1")), format_value("hi")
+    ('t', 'plant-1', '"hi"')
+    """
+    if isinstance(value, bool):
+        return "t" if value else "nil"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return str(value)
+
+
+def literal_value(expression: ast.Expression) -> Value | None:
+    """The value of an expression that needs no state (None for an accessor call).
+
+    >>> literal_value(ast.Keyword("tidy")), literal_value(ast.Boolean(False))
+    (Symbol(name=':tidy'), False)
+    """
+    if isinstance(expression, ast.Boolean):
+        return expression.value
+    if isinstance(expression, (ast.Integer, ast.Float, ast.String)):
+        return expression.value
+    if isinstance(expression, ast.Keyword):
+        return Symbol(":" + expression.name)
+    if isinstance(expression, (ast.Quoted, ast.Uninterned, ast.Variable)):
+        return Symbol(expression.name)
+    return None
+
+
+_INTEGER_TYPES = {"integer", "fixnum", "bignum"}
+_NUMBER_TYPES = {"float", "real", "number", "double-float", "single-float", "rational"}
+_BOOLEAN_TYPES = {"boolean"}
+_STRING_TYPES = {"string"}
+_SYMBOL_TYPES = {"symbol", "keyword"}
+_ANY_TYPES = {"t"}
+BUILTIN_TYPES = (_INTEGER_TYPES | _NUMBER_TYPES | _BOOLEAN_TYPES | _STRING_TYPES | _SYMBOL_TYPES
+                  | _ANY_TYPES)
+
+
+def type_accepts(slot_type: ast.SlotType | None, value: Value,
+                 objects: Mapping[str, ObjectInfo] | None = None,
+                 classes: Mapping[str, ClassInfo] | None = None) -> bool:
+    """Whether ``value`` is of the slot's ``:type`` (a missing type accepts everything).
+
+    A class name as type accepts the names of objects of that class or of a subclass.
+
+    >>> type_accepts(ast.SymbolType("integer"), 8070450532247991688)
+    True
+    >>> type_accepts(ast.SymbolType("integer"), True)
+    False
+    >>> type_accepts(ast.MemberType((ast.Keyword("tidy"),)), Symbol(":scattered"))
+    False
+    """
+    if slot_type is None:
+        return True
+    if isinstance(slot_type, ast.MemberType):
+        return any(same_value(value, literal_value(v)) for v in slot_type.values
+                   if literal_value(v) is not None)
+    name = slot_type.name.lower()
+    if name in _ANY_TYPES:
+        return True
+    if name in _INTEGER_TYPES:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if name in _NUMBER_TYPES:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if name in _BOOLEAN_TYPES:
+        return isinstance(value, bool)
+    if name in _STRING_TYPES:
+        return isinstance(value, str)
+    if name in _SYMBOL_TYPES:
+        return isinstance(value, Symbol)
+    if classes is not None and name in classes:
+        if not isinstance(value, Symbol) or objects is None or value.name not in objects:
+            return False
+        return classes[objects[value.name].class_name].is_a(name, classes)
+    return True
+
+
+def type_text(slot_type: ast.SlotType | None) -> str:
+    if slot_type is None:
+        return "t"
+    if isinstance(slot_type, ast.MemberType):
+        return "(member " + " ".join(format_value(literal_value(v)) for v in slot_type.values) + ")"
+    return slot_type.name
+
+
+Seconds = Fraction | float
+"""An exact bound in seconds; an open upper bound is ``math.inf`` (the only float)."""
+
+
+def exact_seconds(value: int | float) -> Fraction:
+    """The exact decimal a bound was written as: ``1.1`` is 11/10, not the float nearest it.
+
+    A float parsed from the text is the nearest binary number to the decimal written; its
+    shortest repr is that decimal again, so the exact value is recovered from the repr.
+
+    >>> exact_seconds(1.1) + exact_seconds(2.2) == exact_seconds(3.3)
+    True
+    >>> exact_seconds(2 ** 53 + 1) > 2 ** 53
+    True
+    """
+    if isinstance(value, int):
+        return Fraction(value)
+    return Fraction(repr(float(value)))
