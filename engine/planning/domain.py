@@ -8,15 +8,15 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from grammar import ast
 from grammar.errors import GroundplanError
 from grammar.words import suggest
 
-from engine.planning.values import (BUILTIN_TYPES, Value, format_value, literal_value, type_accepts,
-                           type_text)
+from engine.planning.values import (BUILTIN_TYPES, Symbol, Value, format_value, literal_value,
+                                    type_accepts, type_text)
 
 __all__ = [
     "DomainIssue",
@@ -26,6 +26,7 @@ __all__ = [
     "ObjectInfo",
     "Domain",
     "build_domain",
+    "instance_test",
 ]
 
 
@@ -101,6 +102,17 @@ class ClassInfo:
         if self.name == name:
             return True
         return any(s in classes and classes[s].is_a(name, classes) for s in self.superclasses)
+
+
+def instance_test(objects: Mapping[str, ObjectInfo], classes: Mapping[str, ClassInfo]
+                  ) -> Callable[[Value, str], bool | None]:
+    """Whether a value names an object of a class (or a subclass); None when the name is no class."""
+    def instance_of(value: Value, class_name: str) -> bool | None:
+        if class_name not in classes:
+            return None
+        return (isinstance(value, Symbol) and value.name in objects
+                and classes[objects[value.name].class_name].is_a(class_name, classes))
+    return instance_of
 
 
 @dataclass(frozen=True, slots=True)
@@ -250,7 +262,7 @@ def _build_objects(states: Sequence[ast.InitialState], classes: Mapping[str, Cla
                 check.add(arg.span, f"the value of :{arg.name} is not a constant",
                           "write a literal value")
                 continue
-            if not type_accepts(slot.type, value, objects, classes):
+            if not type_accepts(slot.type, value, instance_test(objects, classes)):
                 check.add(arg.value.span if arg.value.span is not ast.NO_SPAN else arg.span,
                           f"{format_value(value)} is not of type {slot.type_text} "
                           f"(slot '{slot.name}' of class '{cls.name}')",

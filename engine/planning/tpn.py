@@ -17,7 +17,7 @@ from fractions import Fraction
 
 from grammar import ast
 
-from engine.planning.domain import Domain, DomainError, DomainIssue
+from engine.planning.domain import Domain, DomainError, DomainIssue, instance_test
 from engine.planning.values import (Seconds, Symbol, Value, exact_seconds, format_value, literal_value,
                            same_value, type_accepts)
 
@@ -310,8 +310,8 @@ class _Builder:
 
     def check_type(self, fluent: Fluent, value: Value, span: ast.Span) -> None:
         slot, _ = self.domain.attribute(fluent.obj, fluent.accessor)
-        if slot is not None and not type_accepts(slot.type, value, self.domain.objects,
-                                                 self.domain.classes):
+        if slot is not None and not type_accepts(slot.type, value, instance_test(
+                self.domain.objects, self.domain.classes)):
             self.problems.append(DomainIssue(span, f"{fluent} would be {format_value(value)}, "
                                              f"not of type {slot.type_text}",
                                              "pass a value of the slot's :type"))

@@ -5,15 +5,11 @@ Owns what a value is and whether a slot's type accepts it; knows no domain, no p
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import TYPE_CHECKING
 
 from grammar import ast
-
-if TYPE_CHECKING:  # the domain's records, named in annotations only (domain imports values)
-    from engine.planning.domain import ClassInfo, ObjectInfo
 
 __all__ = ["Symbol", "Value", "Seconds", "exact_seconds", "same_value", "format_value",
            "literal_value", "type_accepts", "type_text", "BUILTIN_TYPES"]
@@ -86,11 +82,12 @@ BUILTIN_TYPES = (_INTEGER_TYPES | _NUMBER_TYPES | _BOOLEAN_TYPES | _STRING_TYPES
 
 
 def type_accepts(slot_type: ast.SlotType | None, value: Value,
-                 objects: Mapping[str, ObjectInfo] | None = None,
-                 classes: Mapping[str, ClassInfo] | None = None) -> bool:
+                 instance_of: Callable[[Value, str], bool | None] | None = None) -> bool:
     """Whether ``value`` is of the slot's ``:type`` (a missing type accepts everything).
 
-    A class name as type accepts the names of objects of that class or of a subclass.
+    A class name as type accepts the names of objects of that class or of a subclass:
+    ``instance_of(value, type_name)`` answers that (engine.planning.domain.instance_test), None
+    when the name is no class; a name no builtin type and no class knows accepts everything.
 
     >>> type_accepts(ast.SymbolType("integer"), 8070450532247991688)
     True
@@ -117,11 +114,8 @@ def type_accepts(slot_type: ast.SlotType | None, value: Value,
         return isinstance(value, str)
     if name in _SYMBOL_TYPES:
         return isinstance(value, Symbol)
-    if classes is not None and name in classes:
-        if not isinstance(value, Symbol) or objects is None or value.name not in objects:
-            return False
-        return classes[objects[value.name].class_name].is_a(name, classes)
-    return True
+    verdict = instance_of(value, name) if instance_of is not None else None
+    return True if verdict is None else verdict
 
 
 def type_text(slot_type: ast.SlotType | None) -> str:
