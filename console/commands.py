@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from console import mapview, render, show
-from console.show import MISSION_EXAMPLE, ConsoleState, SceneOutline, Vocabulary
+from console.render import ConsoleState
+from console.show import MISSION_EXAMPLE, SceneOutline, Vocabulary
 from engine import session as engine
 from engine.session import Session
 from grammar.command import (Command, CommandError, CommandSyntaxError, Verb, parse_command,

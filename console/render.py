@@ -9,21 +9,34 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from engine import session
 
 if TYPE_CHECKING:
-    from console.show import ConsoleState
     from engine.session import (TPN, Answer, Description, Domain, Execution, ExecutiveModel,
                                 MissionRun, NetworkReport, PlanResult, ProgramSummary,
                                 SafeRegions, StepReport, VerifiedMission)
 
-__all__ = ["table", "seconds", "summary", "plan_result", "network_report", "description",
+__all__ = ["ConsoleState", "table", "seconds", "summary", "plan_result", "network_report", "description",
            "answer", "mission_run", "later_stages", "bench_results", "execution_step",
            "execution_summary", "command_list", "command_help", "defined", "domain_summary",
            "fleet", "verified", "explanation", "tpn", "executive_model", "region_cover",
            "console_state"]
+
+
+@dataclass(frozen=True)
+class ConsoleState:
+    """What the session holds now, in words: for ``show state`` and the TUI's header."""
+
+    world: str
+    domain: tuple[str, ...]
+    vehicles: str
+    mission: str | None
+    plan: str | None
+    out: str | None
+    execution: str | None
 
 
 def table(rows: Sequence[Sequence[str]], indent: str = "  ") -> str:

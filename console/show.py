@@ -17,24 +17,11 @@ from engine import session as engine
 from engine.session import Session
 from grammar.errors import GroundplanError
 
-__all__ = ["MISSION_EXAMPLE", "ConsoleState", "OutlineObject", "OutlineRoom", "OutlineBuilding",
+__all__ = ["MISSION_EXAMPLE", "OutlineObject", "OutlineRoom", "OutlineBuilding",
            "SceneOutline", "Vocabulary", "model_of", "state_of", "topic", "map_scene",
            "scene_outline", "vocabulary"]
 
 MISSION_EXAMPLE = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
-
-
-@dataclass(frozen=True)
-class ConsoleState:
-    """What the session holds now, in words: for ``show state`` and the TUI's header."""
-
-    world: str
-    domain: tuple[str, ...]
-    vehicles: str
-    mission: str | None
-    plan: str | None
-    out: str | None
-    execution: str | None
 
 
 @dataclass(frozen=True)
@@ -91,12 +78,12 @@ def model_of(session: Session) -> engine.ExecutiveModel:
     return run.model
 
 
-def state_of(session: Session, vehicles, last_plan, execution) -> ConsoleState:
+def state_of(session: Session, vehicles, last_plan, execution) -> render.ConsoleState:
     """What the session holds now, in words (``vehicles`` the file loaded, if any)."""
     run = session.last_run
     programs = session.domain_programs
     time = getattr(execution, "time", None)
-    return ConsoleState(
+    return render.ConsoleState(
         world=str(session.world),
         domain=tuple(os.path.basename(str(p.file)) for p in programs) or ("the world's own",),
         vehicles=str(vehicles) if vehicles else "the world's own",
