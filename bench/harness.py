@@ -1,8 +1,9 @@
-"""The benchmark harness: register cases, time them against their baselines, report medians.
+"""The benchmark harness: register cases, time them against their baselines, yield one row each.
 
 A case is built once (its setup is not timed), then its run and its baseline are each timed
-``repeat`` times; the median is reported with the ratio to the baseline's median. Timing lives
-here and only here: tests never time anything.
+``repeat`` times; the median is reported with the ratio to the baseline's median. A case that
+raises becomes a Failure row and the next case still runs. Timing lives here and only here: tests
+never time anything. Printing the rows is bench/report.py's work, the command line bench/__main__.py's.
 """
 
 from __future__ import annotations
@@ -11,10 +12,11 @@ import importlib
 import pkgutil
 import statistics
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
-from typing import Callable
 
-__all__ = ["Case", "Result", "register", "registered", "run", "discover"]
+__all__ = ["Case", "Result", "Failure", "Row", "register", "registered", "select", "run",
+           "discover"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,6 +41,8 @@ class Case:
 
 @dataclass(frozen=True, slots=True)
 class Result:
+    """A case that ran: its median time beside its baseline's."""
+
     name: str
     size: str
     median_s: float
@@ -51,6 +55,20 @@ class Result:
 
 
 @dataclass(frozen=True, slots=True)
+class Failure:
+    """A case that raised while it was built or timed: the exception's type and message."""
+
+    name: str
+    error: str
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+Row = Result | Failure
+
+
+@dataclass(frozen=True, slots=True)
 class _Registered:
     name: str
     build: Callable[[], Case]
@@ -58,6 +76,8 @@ class _Registered:
 
 
 _REGISTRY: dict[str, _Registered] = {}
+# The modules of this package that hold no cases (importing __main__ would run the program).
+_NOT_CASES = frozenset({"__main__", "harness", "report"})
 
 
 def register(name: str, *, repeat: int = 5) -> Callable[[Callable[[], Case]], Callable[[], Case]]:
@@ -77,13 +97,29 @@ def discover() -> None:
     import bench
 
     for module in pkgutil.iter_modules(bench.__path__):
-        if module.name != "harness":
+        if module.name not in _NOT_CASES:
             importlib.import_module(f"bench.{module.name}")
 
 
 def registered() -> list[str]:
     discover()
     return sorted(_REGISTRY)
+
+
+def select(names: list[str] | None = None) -> list[str]:
+    """The benchmarks to run: the named ones in the order given, or all of them in name order.
+
+    Raises
+    ------
+    KeyError
+        When a name is not registered; the message lists the known names.
+    """
+    known = registered()
+    chosen = list(names or known)
+    unknown = [n for n in chosen if n not in _REGISTRY]
+    if unknown:
+        raise KeyError(f"unknown benchmark {', '.join(unknown)}; known: {', '.join(known)}")
+    return chosen
 
 
 def _median_time(work: Callable[[], object], repeat: int) -> float:
@@ -95,32 +131,30 @@ def _median_time(work: Callable[[], object], repeat: int) -> float:
     return statistics.median(times)
 
 
-def run(names: list[str] | None = None, *, repeat: int | None = None) -> list[Result]:
-    """Run the named benchmarks (all when ``names`` is empty), in name order.
+def _one_line(error: Exception) -> str:
+    message = " ".join(str(error).split())
+    return f"{type(error).__name__}: {message}" if message else type(error).__name__
 
-    Raises
-    ------
-    KeyError
-        When a name is not registered; the message lists the known names.
-    """
-    known = registered()
-    chosen = names or known
-    unknown = [n for n in chosen if n not in _REGISTRY]
-    if unknown:
-        raise KeyError(f"unknown benchmark {', '.join(unknown)}; known: {', '.join(known)}")
-    results = []
-    for name in chosen:
-        entry = _REGISTRY[name]
+
+def _measure(entry: _Registered, repeat: int | None) -> Row:
+    try:
         case = entry.build()
         times = repeat or entry.repeat
         median = _median_time(case.run, times)
         base = _median_time(case.baseline, times) if case.baseline is not None else None
-        results.append(Result(
-            name=name,
-            size=case.size,
-            median_s=median,
-            baseline=case.baseline_name,
-            baseline_median_s=base,
-            ratio=(median / base) if base else None,
-        ))
-    return results
+    except Exception as error:   # one broken case must not cost the rows after it
+        return Failure(entry.name, _one_line(error))
+    return Result(
+        name=entry.name,
+        size=case.size,
+        median_s=median,
+        baseline=case.baseline_name,
+        baseline_median_s=base,
+        ratio=(median / base) if base else None,
+    )
+
+
+def run(names: list[str], *, repeat: int | None = None) -> Iterator[Row]:
+    """Measure each of ``names`` (from select) in turn, yielding its row as soon as it is done."""
+    for name in names:
+        yield _measure(_REGISTRY[name], repeat)

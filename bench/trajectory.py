@@ -126,9 +126,11 @@ def milp_leg() -> Case:
                            time_limit=10.0)
 
     solution = run()
+    # Under the time limit on a loaded machine the MILP may stop with no incumbent: no objective.
+    objective = "none" if solution.objective is None else f"{solution.objective:.3f}"
     gap = "n/a" if solution.mip_gap is None else f"{solution.mip_gap:.2%}"
     size = (f"{len(chosen)} regions, {steps} steps, {duration:.1f} s leg, "
-            f"{solution.status.value}, objective {solution.objective:.3f}, MIP gap {gap}")
+            f"{solution.status.value}, objective {objective}, MIP gap {gap}")
     leg = tr.ConvexLeg(regions, sequence, start, target, steps, vehicle, bounds)
     return Case(size=size, run=run, baseline_name="region-graph LP, same leg",
                 baseline=lambda: leg.best(duration, leg.allocation(lengths)))

@@ -11,8 +11,10 @@ import argparse
 import datetime
 import json
 import os
+import subprocess
 import sys
 import tempfile
+import threading
 import traceback
 from collections.abc import Callable, Sequence
 from typing import TextIO
@@ -61,12 +63,12 @@ def _build_parser() -> argparse.ArgumentParser:
     shape.add_argument("--emit", action="store_true", help="print the canonical RMPL text")
     parse.set_defaults(handler=_parse)
 
-    bench = commands.add_parser("bench", help="run the benchmarks and print their table")
-    bench.add_argument("names", nargs="*", metavar="NAME")
-    bench.add_argument("--json", action="store_true", help="print the results as JSON")
-    bench.add_argument("--repeat", type=int, default=None, metavar="N",
-                       help="runs per benchmark (default: each benchmark's own)")
-    bench.add_argument("--list", action="store_true", help="list the benchmark names")
+    # bench is a face above this one with its own command line (python -m bench): its arguments,
+    # --help included, pass through untouched, which a prefix no argument starts with ensures.
+    bench = commands.add_parser("bench", add_help=False, prefix_chars="+",
+                                help="run the benchmarks, one row each as it finishes "
+                                     "(groundplan bench --help says more)")
+    bench.add_argument("arguments", nargs="*", metavar="ARGS")
     bench.set_defaults(handler=_bench)
 
     plan = commands.add_parser("plan", help="plan the main program of RMPL files (QSP or conflict)")
@@ -219,20 +221,21 @@ def _parse(args: argparse.Namespace, session: Session, out: TextIO) -> int:
 
 
 def _bench(args: argparse.Namespace, session: Session, out: TextIO) -> int:
-    from bench import harness   # the benchmarks import everything; only `bench` pays for it
+    """`python -m bench ARGS` in its own process, its lines relayed as they come, its exit code."""
+    command = [sys.executable, "-m", "bench", *args.arguments]
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          bufsize=1) as process:
+        errors = threading.Thread(target=_relay, args=(process.stderr, sys.stderr), daemon=True)
+        errors.start()
+        _relay(process.stdout, out)
+        errors.join()
+    return process.returncode
 
-    if args.list:
-        out.write("\n".join(harness.registered()) + "\n")
-        return EXIT_OK
-    try:
-        results = harness.run(args.names, repeat=args.repeat)
-    except KeyError as error:
-        raise UsageError(f"groundplan bench: {error.args[0]}") from None
-    if args.json:
-        _write_json([r.to_json() for r in results], out)
-    else:
-        out.write(render.bench_results(results))
-    return EXIT_OK
+
+def _relay(source: TextIO, target: TextIO) -> None:
+    for line in source:
+        target.write(line)
+        target.flush()
 
 
 def _plan(args: argparse.Namespace, session: Session, out: TextIO) -> int:

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
                                 SafeRegions, StepReport, VerifiedMission)
 
 __all__ = ["ConsoleState", "table", "seconds", "summary", "plan_result", "network_report", "description",
-           "answer", "mission_run", "later_stages", "bench_results", "execution_step",
+           "answer", "mission_run", "later_stages", "execution_step",
            "execution_summary", "command_list", "command_help", "defined", "domain_summary",
            "fleet", "verified", "explanation", "tpn", "executive_model", "region_cover",
            "console_state"]
@@ -262,25 +262,6 @@ def later_stages(run: MissionRun) -> str:
             text += (f"trajectory: {result.status.value} by {result.method.value}: "
                      f"{result.message}\n")
     return text + f"wrote {run.out}: {', '.join(run.files)}\n"
-
-
-def _ratio(ratio: float) -> str:
-    """Ours over the baseline's time, and how many times faster or slower that is."""
-    if ratio < 1:
-        return f"{ratio:.3g}x ({1 / ratio:.3g}x faster)"
-    return f"{ratio:.3g}x"
-
-
-def bench_results(results: Iterable) -> str:
-    """The benchmark table: each case's median beside its baseline's, and their ratio."""
-    rows = [("name", "size", "median", "baseline", "baseline median", "ratio")]
-    for r in results:
-        rows.append((
-            r.name, r.size, f"{r.median_s * 1000:.1f} ms", r.baseline or "-",
-            "-" if r.baseline_median_s is None else f"{r.baseline_median_s * 1000:.1f} ms",
-            "-" if r.ratio is None else _ratio(r.ratio),
-        ))
-    return table(rows, indent="")
 
 
 # ---------------------------------------------------------------- the console's commands

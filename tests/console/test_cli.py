@@ -95,7 +95,7 @@ def test_an_internal_error_exits_3_and_writes_the_traceback(monkeypatch, capsys)
 def test_bench_json_has_the_documented_keys():
     code, out = run("bench", "parse-sequence", "--repeat", "1", "--json")
     assert code == EXIT_OK
-    (row,) = json.loads(out)
+    (row,) = [json.loads(line) for line in out.splitlines()]   # JSON Lines: one row a line
     assert set(row) == {"name", "size", "median_s", "baseline", "baseline_median_s", "ratio"}
     assert row["name"] == "parse-sequence" and row["baseline"] == "regex tokenizer"
     assert row["median_s"] > 0 and row["ratio"] == pytest.approx(
@@ -130,5 +130,5 @@ def test_bench_removes_the_run_folders_it_makes(tmp_path):
     result = subprocess.run(command, capture_output=True, text=True, env=env, cwd=ROOT,
                             timeout=600)
     assert result.returncode == 0, result.stderr
-    assert json.loads(result.stdout)[0]["name"] == "mission-office-to-model"
+    assert json.loads(result.stdout.splitlines()[0])["name"] == "mission-office-to-model"
     assert not list(tmp_path.glob("groundplan-bench-mission-*"))
