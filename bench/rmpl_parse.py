@@ -17,7 +17,7 @@ from typing import Callable
 from lark import Lark
 
 from bench.harness import Case, register
-from grammar.parse import FormWordsAsNames, parse, rmpl_grammar
+from grammar.parse import GRAMMAR, FormWordsAsNames, parse
 
 _TOKENS = re.compile(r'\s+|;[^\n]*|"(?:[^"\\]|\\.)*"|[()]|[^\s()";]+')
 
@@ -41,7 +41,7 @@ def sequence_text(calls: int) -> str:
 
 @lru_cache(maxsize=1)
 def _stock_lark() -> Lark:
-    return Lark(rmpl_grammar(), parser="lalr", lexer="contextual", postlex=FormWordsAsNames(),
+    return Lark(GRAMMAR.read_text(encoding="utf-8"), parser="lalr", lexer="contextual", postlex=FormWordsAsNames(),
                 maybe_placeholders=False)
 
 

@@ -30,12 +30,11 @@ from grammar.symbols import (
     TERMINALS,
     Word,
     integer_from_text,
-    lark_terminals,
     string_from_text,
 )
 from grammar.words import one_of, suggest
 
-__all__ = ["parse", "parse_file"]
+__all__ = ["parse", "parse_file", "GRAMMAR", "FormWordsAsNames"]
 
 
 def parse(text: str, file: str = "<string>") -> ast.Program:
@@ -595,7 +594,6 @@ def _package_name(token: Token) -> str:
     return text.removeprefix("#:").removeprefix(":")
 
 
-
 class FormWordsAsNames:
     """Lark's post-lexer hook that lexes every terminal but the form words in every parser state.
 
@@ -613,15 +611,10 @@ class FormWordsAsNames:
         return stream
 
 
-def rmpl_grammar() -> str:
-    """The text Lark reads: rmpl.lark's rules with the terminals of grammar/symbols.py."""
-    return (Path(__file__).with_name("rmpl.lark").read_text(encoding="utf-8")
-            + "\n" + lark_terminals())
-
-
+GRAMMAR = Path(__file__).with_name("rmpl.lark")
 _builder = _Builder()
 _parser = Lark(
-    rmpl_grammar(),
+    GRAMMAR.read_text(encoding="utf-8"),
     parser="lalr",
     lexer="contextual",
     postlex=FormWordsAsNames(),

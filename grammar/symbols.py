@@ -1,8 +1,8 @@
 """The words and literal spellings of RMPL, shared by the parser, its diagnostics and the emitter.
 
-One home for what they must agree on: the form words, the token patterns (the one table rmpl.lark's
-terminals are made from), the options each form takes, and how integers, floats, strings and names
-are written. No parsing of whole forms happens here.
+One home for what they must agree on: the form words, the token patterns (rmpl.lark spells the
+same terminals; tests/grammar/test_parse.py checks that they agree), the options each form takes,
+and how integers, floats, strings and names are written. No parsing of whole forms happens here.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ __all__ = [
     "Terminal",
     "TERMINALS",
     "terminal_name",
-    "lark_terminals",
     "is_name",
     "is_symbol_text",
     "integer_from_text",
@@ -119,15 +118,6 @@ _PATTERNS = {t.name: t.pattern for t in TERMINALS}
 def terminal_name(word: Word) -> str:
     """The rmpl.lark terminal of a form word: ``_SEQUENCE`` (filtered from the tree), ``TRUE``."""
     return word.name if word in (Word.TRUE, Word.FALSE) else f"_{word.name}"
-
-
-def lark_terminals() -> str:
-    """The terminal definitions appended to rmpl.lark: form words, then the token patterns."""
-    lines = [f'{terminal_name(w)}: "{w.value}"' for w in Word]
-    for t in TERMINALS:
-        priority = f".{t.priority}" if t.priority else ""
-        lines.append(f"{t.name}{priority}: /{t.pattern}/{'s' if t.dotall else ''}")
-    return "\n".join(lines) + "\n"
 
 
 _NAME = re.compile(_PATTERNS["NAME"])

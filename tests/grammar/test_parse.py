@@ -225,13 +225,25 @@ def test_to_data_is_json_ready():
     assert call["form"] == "Call" and call["span"]["line"] == 1 and call["span"]["file"] == "f.rmpl"
 
 
+def test_rmpl_lark_loads_in_lark_as_it_is():
+    from lark import Lark
+
+    from grammar.parse import GRAMMAR
+
+    stock = Lark(GRAMMAR.read_text(encoding="utf-8"), parser="lalr", lexer="contextual",
+                 propagate_positions=True)
+    tree = stock.parse("(define-control-program wait () (delay (simple :lower-bound 1)))")
+    assert tree.data == "start" and tree.children[0].data == "control_program"
+
+
 def test_the_parser_lexes_with_the_one_token_table():
     from lark import Lark
 
-    from grammar.parse import rmpl_grammar
+    from grammar.parse import GRAMMAR
     from grammar.symbols import TERMINALS, Word, terminal_name
 
-    terminals = {t.name: t for t in Lark(rmpl_grammar(), parser="lalr").terminals}
+    terminals = {t.name: t for t in Lark(GRAMMAR.read_text(encoding="utf-8"),
+                                         parser="lalr").terminals}
     for entry in TERMINALS:
         # Lark reads a "\n" in a pattern as the newline itself: the same regular expression.
         assert terminals[entry.name].pattern.value.replace("\n", "\\n") == entry.pattern
