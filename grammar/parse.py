@@ -1,14 +1,17 @@
 """RMPL text to AST: the one place RMPL is read, and the one error boundary of that reading.
 
-The Lark LALR parser, with Lark's contextual lexer, builds the AST as it reduces (an inline
-transformer, for speed), taking spans from the tokens. Every failure leaves as an RMPLSyntaxError
-naming file:line:col; grammar/diagnose.py finds the words for Lark's failures. It does not check
-meaning across forms (unknown classes, arity): that is engine.planning.domain's work. It runs a little over
-600 lines because the transformer is one class, one method per rule of rmpl.lark, kept together.
+The Lark LALR parser builds the AST as it reduces (an inline transformer, for speed), taking spans
+from the tokens, which grammar/lexer.py reads; a text that lexer or the parser rejects is read
+again with Lark's contextual lexer, so that every error is the one Lark's lexer gives. Every
+failure leaves as an RMPLSyntaxError naming file:line:col; grammar/diagnose.py finds the words for
+Lark's failures. It does not check meaning across forms (unknown classes, arity): that is
+engine.planning.domain's work. It runs a little over 600 lines because the transformer is one
+class, one method per rule of rmpl.lark, kept together.
 """
 
 from __future__ import annotations
 
+import functools
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +23,7 @@ from lark.exceptions import UnexpectedInput, VisitError
 from grammar import ast
 from grammar.diagnose import BODY_WORDS, explain
 from grammar.errors import RMPLSyntaxError
+from grammar.lexer import RMPLLexer, Unlexable
 from grammar.symbols import (
     CHOICE_OPTIONS,
     DURATION_FLAGS,
@@ -60,15 +64,24 @@ def parse(text: str, file: str = "<string>") -> ast.Program:
 max_observation_delay=None, contingent=False))
     """
     with _lock:
-        _builder.reset(file, text)
         try:
-            return _parser.parse(text)
-        except VisitError as error:
-            if isinstance(error.orig_exc, RMPLSyntaxError):
-                raise error.orig_exc from None
-            raise
+            return _run(_parser, text, file)
+        except (Unlexable, UnexpectedInput):
+            pass   # read again by Lark's own lexer below: the error and its diagnostic are Lark's
+        try:
+            return _run(_lark_lexed(), text, file)
         except UnexpectedInput as error:
             raise explain(error, text, file) from None
+
+
+def _run(parser: Lark, text: str, file: str) -> ast.Program:
+    _builder.reset(file, text)
+    try:
+        return parser.parse(text)
+    except VisitError as error:
+        if isinstance(error.orig_exc, RMPLSyntaxError):
+            raise error.orig_exc from None
+        raise
 
 
 def parse_file(path: str | Path) -> ast.Program:
@@ -613,13 +626,15 @@ class FormWordsAsNames:
 
 GRAMMAR = Path(__file__).with_name("rmpl.lark")
 _builder = _Builder()
-_parser = Lark(
-    GRAMMAR.read_text(encoding="utf-8"),
-    parser="lalr",
-    lexer="contextual",
-    postlex=FormWordsAsNames(),
-    transformer=_builder,
-    maybe_placeholders=False,
-    cache=True,   # Lark keeps the parse table in a temporary file: start-up is a third shorter
-)
+# Lark keeps the parse tables in a temporary file (cache): start-up is a third shorter.
+_OPTIONS: dict[str, Any] = dict(parser="lalr", transformer=_builder, maybe_placeholders=False,
+                                cache=True)
+_parser = Lark(GRAMMAR.read_text(encoding="utf-8"), lexer=RMPLLexer, **_OPTIONS)
 _lock = threading.Lock()
+
+
+@functools.cache
+def _lark_lexed() -> Lark:
+    """The same parser with Lark's contextual lexer: built on the first text that fails."""
+    return Lark(GRAMMAR.read_text(encoding="utf-8"), lexer="contextual",
+                postlex=FormWordsAsNames(), **_OPTIONS)
