@@ -1,11 +1,13 @@
 """Parsing benchmarks: a large generated initial state and a long sequence of calls.
 
-Two baselines for the same text. The regex tokenizer splits it with one regular expression: the
+Three baselines for the same text. The regex tokenizer splits it with one regular expression: the
 floor for any parser written in Python, so that ratio says how much the grammar and AST cost on
 top of reading tokens. Stock Lark (LALR, ``lexer="contextual"``, the same grammar and lexer
-settings) builds its own parse tree: that ratio says what groundplan's AST building costs against
-Lark used as it comes. A custom lexer would have to show its worth there: the one groundplan had
-was 1.25-1.3x faster than Lark's contextual lexer and was dropped (the bar was 1.3x).
+settings) builds its own parse tree: that ratio says what groundplan's parse costs against Lark
+used as it comes. The ``lex-`` rows build Lark's parse tree both ways, with grammar/lexer.py and
+with Lark's contextual lexer, so that their ratio is the lexers' alone: grammar/lexer.py stays only
+while it is at least 1.3x faster there (ratio 0.77 or less). The target is 1 MB/s on the initial
+state (size over median).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import Callable
 from lark import Lark
 
 from bench.harness import Case, register
+from grammar.lexer import RMPLLexer
 from grammar.parse import GRAMMAR, FormWordsAsNames, parse
 
 _TOKENS = re.compile(r'\s+|;[^\n]*|"(?:[^"\\]|\\.)*"|[()]|[^\s()";]+')
@@ -39,9 +42,10 @@ def sequence_text(calls: int) -> str:
             "    (sequence (:slack t)\n" + steps + ")))\n")
 
 
-@lru_cache(maxsize=1)
-def _stock_lark() -> Lark:
-    return Lark(GRAMMAR.read_text(encoding="utf-8"), parser="lalr", lexer="contextual", postlex=FormWordsAsNames(),
+@lru_cache(maxsize=2)
+def _stock_lark(lexer: type[RMPLLexer] | str = "contextual") -> Lark:
+    postlex = FormWordsAsNames() if lexer == "contextual" else None
+    return Lark(GRAMMAR.read_text(encoding="utf-8"), parser="lalr", lexer=lexer, postlex=postlex,
                 maybe_placeholders=False)
 
 
@@ -81,3 +85,21 @@ def parse_initial_state_vs_lark() -> Case:
 @register("parse-sequence-vs-lark")
 def parse_sequence_vs_lark() -> Case:
     return _against_lark(sequence_text(5_000), "5,000 calls")
+
+
+def _lexers(text: str, what: str) -> Case:
+    ours, lark = _stock_lark(RMPLLexer), _stock_lark()
+    return Case(size=f"{len(text.encode()) / 1e6:.2f} MB, {what}, Lark's parse tree",
+                run=lambda: ours.parse(text),
+                baseline_name="the same with Lark's contextual lexer",
+                baseline=lambda: lark.parse(text))
+
+
+@register("lex-initial-state-vs-lark-lexer")
+def lex_initial_state_vs_lark_lexer() -> Case:
+    return _lexers(initial_state_text(10_000), "10,000 objects")
+
+
+@register("lex-sequence-vs-lark-lexer")
+def lex_sequence_vs_lark_lexer() -> Case:
+    return _lexers(sequence_text(5_000), "5,000 calls")
