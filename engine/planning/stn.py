@@ -83,13 +83,6 @@ class STN:
         """The number of events."""
         return len(self._out)
 
-    def add_event(self) -> int:
-        """Add an event; returns its index."""
-        self._out.append([])
-        self._in.append([])
-        self._potential.append(0)
-        return len(self._out) - 1
-
     def add(self, x: int, y: int, b: float, label: Hashable = None) -> None:
         """Add ``x - y <= b`` without checking; ``is_consistent`` checks the whole network later."""
         if b == INF:
@@ -393,21 +386,6 @@ class STN:
         True means ``try_add(x, y, b)`` will succeed at once; False says nothing.
         """
         return self._potential_valid and self._potential[x] - self._potential[y] <= b
-
-    def try_add_interval(self, start: int, end: int, lb: float | None, ub: float | None,
-                         label: Hashable = None) -> list[Hashable] | None:
-        """``try_add`` for ``lb <= end - start <= ub``; on failure neither side stays."""
-        mark = self.mark()
-        if ub is not None and ub != INF:
-            cycle = self.try_add(end, start, ub, label)
-            if cycle is not None:
-                return cycle
-        if lb is not None and lb != -INF:
-            cycle = self.try_add(start, end, -lb, label)
-            if cycle is not None:
-                self.undo(mark)
-                return cycle
-        return None
 
     def mark(self) -> tuple[int, int]:
         """A point to come back to with ``undo`` (edges and schedule repairs since then)."""

@@ -94,17 +94,9 @@ def test_undo_restores_edges_and_schedule():
     assert stn.is_consistent()
     before = stn.schedule()
     mark = stn.mark()
-    assert stn.try_add_interval(1, 2, 10, 20) is None
+    assert stn.try_add(2, 1, 20) is None and stn.try_add(1, 2, -10) is None
     stn.undo(mark)
     assert len(stn.edges) == 2 and stn.schedule() == before
-
-
-def test_try_add_interval_undoes_both_sides_on_failure():
-    stn = STN(2)
-    stn.add_interval(0, 1, 0, 5, "a")
-    assert stn.is_consistent()
-    assert stn.try_add_interval(0, 1, 6, 10, "b") == ["b", "a"]
-    assert len(stn.edges) == 2
 
 
 def test_try_add_needs_a_checked_network():
