@@ -13,6 +13,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Hashable, Sequence
+from dataclasses import dataclass, fields
 from fractions import Fraction
 
 import numpy as np
@@ -191,6 +192,43 @@ def _ordered(key: np.ndarray, *ties: np.ndarray) -> np.ndarray:
     return np.lexsort(tuple(reversed(ties)) + (key,))
 
 
+@dataclass(frozen=True, slots=True)
+class _LinkColumns:
+    """Links as numbers, one array per field (entry i: link i), for every link against every
+    write at once: its fluent's code, producer episode (-2: the initial state) and event,
+    begin, finish, consumer, whether a write of its ``breaking`` value breaks it (``equal``: a
+    negated link) or a write of any other, that value's code, its own ``value``'s code, and the
+    row of its producer's write (-1: the initial state)."""
+
+    fluent: np.ndarray
+    producer: np.ndarray
+    producer_event: np.ndarray
+    begin: np.ndarray
+    finish: np.ndarray
+    consumer: np.ndarray
+    equal: np.ndarray
+    breaking: np.ndarray
+    value: np.ndarray
+    write: np.ndarray
+
+    @staticmethod
+    def of(matrix: np.ndarray) -> _LinkColumns:
+        """The columns of a matrix whose rows are ``_LinkColumns.row`` tuples."""
+        columns = dict(zip(_LINK_NAMES, matrix.reshape(-1, len(_LINK_NAMES)).T))
+        columns["equal"] = columns["equal"].astype(bool)
+        return _LinkColumns(**columns)
+
+    @staticmethod
+    def row(fluent: int, producer: int, producer_event: int, begin: int, finish: int,
+            consumer: int, equal: bool, breaking: int, value: int, write: int) -> tuple:
+        """One link's entries, in the order of the fields (a row of the matrix ``of`` reads)."""
+        return (fluent, producer, producer_event, begin, finish, consumer, equal, breaking,
+                value, write)
+
+
+_LINK_NAMES = tuple(f.name for f in fields(_LinkColumns))
+
+
 # Beyond this many events the orderings are not kept closed (two n-by-n bit matrices).
 _CLOSURE_UP_TO = 6000
 
@@ -231,7 +269,7 @@ class Candidate:
         self._codes: dict[tuple, int] = {}
         self._write_columns: dict[Fluent, tuple[np.ndarray, ...]] = {}
         self._link_rows: dict[int, tuple] = {}
-        self._link_cache = (np.zeros(0, np.int64), np.zeros((0, 10), np.int64))
+        self._link_cache = (np.zeros(0, np.int64), np.zeros((0, len(_LINK_NAMES)), np.int64))
 
     def add_constraint(self, stn: stnlib.STN, c: Constraint, lb: Fraction | None = None,
                        ub: Fraction | float | None = None) -> None:
@@ -408,24 +446,24 @@ class Candidate:
         return columns
 
     def _link_row(self, link: Link) -> tuple:
-        """A link as numbers: its fluent's code, producer episode (-2: the initial state) and
-        event, begin, finish, consumer, whether a write of its breaking value breaks it (a
-        negated link) or a write of any other, that value's code, its own value's code, and
-        the row of its producer's write (-1: the initial state)."""
+        """A link as numbers (``_LinkColumns.row``), made once."""
         row = self._link_rows.get(id(link))
         if row is None:
             equal, _ = _breaking(link)
-            producer = -2 if link.producer is None else link.producer
-            row = self._link_rows[id(link)] = (
-                self._code(("fluent", str(link.fluent))), producer, link.producer_event,
-                link.begin, link.finish, link.consumer.id, equal,
-                self._code(link.forbidden if equal else link.value), self._code(link.value),
-                self._write_row.get((link.producer, link.producer_event, link.fluent), -1))
+            row = self._link_rows[id(link)] = _LinkColumns.row(
+                fluent=self._code(("fluent", str(link.fluent))),
+                producer=-2 if link.producer is None else link.producer,
+                producer_event=link.producer_event, begin=link.begin, finish=link.finish,
+                consumer=link.consumer.id, equal=equal,
+                breaking=self._code(link.forbidden if equal else link.value),
+                value=self._code(link.value),
+                write=self._write_row.get((link.producer, link.producer_event, link.fluent), -1))
         return row
 
-    def _link_matrix(self) -> np.ndarray:
-        """``_link_row`` of every link of ``self.links``, as a matrix kept from call to call:
-        links are only appended and cut back, so the rows of the links still in place stay."""
+    def _link_columns(self) -> _LinkColumns:
+        """Every link of ``self.links`` as columns, from a matrix of ``_link_row`` kept from call
+        to call: links are only appended and cut back, so the rows of the links still in place
+        stay."""
         ids = np.fromiter((id(link) for link in self.links), np.int64, len(self.links))
         cached_ids, matrix = self._link_cache
         common = min(len(ids), len(cached_ids))
@@ -433,11 +471,11 @@ class Candidate:
         keep = int(differ[0]) if len(differ) else common
         if keep < len(ids):
             fresh = np.array([self._link_row(link) for link in self.links[keep:]], np.int64)
-            matrix = np.concatenate([matrix[:keep], fresh.reshape(-1, matrix.shape[1])])
+            matrix = np.concatenate([matrix[:keep], fresh.reshape(-1, len(_LINK_NAMES))])
         else:
             matrix = matrix[:keep]
         self._link_cache = (ids, matrix)
-        return matrix
+        return _LinkColumns.of(matrix)
 
     def _threat(self, row: int) -> Threat:
         """The threat of a row of the threat table."""
@@ -492,11 +530,11 @@ class Candidate:
             episode, event, code, write_row = self._columns_of(fluent)
             if not len(episode):
                 continue
-            rows = np.array([self._link_row(links[i]) for i in indices], np.int64)
-            producer, producer_event, finish, consumer = rows[:, 1], rows[:, 2], rows[:, 4], \
-                rows[:, 5]
-            same = code[None, :] == rows[:, 7, None]
-            mask = np.where(rows[:, 6, None].astype(bool), same, ~same)
+            of = _LinkColumns.of(np.array([self._link_row(links[i]) for i in indices], np.int64))
+            producer, producer_event, finish, consumer = of.producer, of.producer_event, \
+                of.finish, of.consumer
+            same = code[None, :] == of.breaking[:, None]
+            mask = np.where(of.equal[:, None], same, ~same)
             mask &= ~((episode[None, :] == producer[:, None]) &
                       (event[None, :] == producer_event[:, None]))
             places = list(zip(episode.tolist(), event.tolist()))
@@ -556,15 +594,15 @@ class Candidate:
         (nearest in the current schedule first, each preferring the order the schedule has),
         as rows of the threat table."""
         potential = self.stn.schedule()
-        rows = self._link_matrix()
+        of = self._link_columns()
         fluent, producer, producer_event, begin, finish, consumer, equal, breaking, value, \
-            write = rows.T
-        equal = equal.astype(bool)
+            write = (of.fluent, of.producer, of.producer_event, of.begin, of.finish, of.consumer,
+                     of.equal, of.breaking, of.value, of.write)
         found = []
         first_new = len(self.links) - len(new)
         for k in range(len(new)):
             at = first_new + k
-            others = np.flatnonzero((fluent == fluent[at]) & (np.arange(len(rows)) != at))
+            others = np.flatnonzero((fluent == fluent[at]) & (np.arange(len(fluent)) != at))
             same_producer = (producer[others] == producer[at]) & \
                 (producer_event[others] == producer_event[at])
             # The other's producer against this link's check, then this producer against the
