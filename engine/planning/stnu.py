@@ -398,10 +398,33 @@ class _Reduced:
     tree: dict
 
 
+@dataclass(slots=True, eq=False)
+class _PathLabel:
+    """The shortest known path from an event to a propagation's source whose last edge is the
+    upper-case edge of contingent link ``origin``: its ``distance``, the event ``nxt`` after
+    the first, that edge's ``kind`` and ``ref``; ``settled`` once popped from the heap.
+
+    Mutable: a shorter path of the same origin overwrites it, and the heap items that carry it
+    then no longer match its distance (an evicted label's distance is set to INF for that).
+    """
+
+    distance: object
+    origin: int
+    nxt: int
+    kind: _Kind
+    ref: object
+    settled: bool = False
+
+    def __lt__(self, other: _PathLabel) -> bool:
+        # Heap items tie on (key, event, origin) only between a label and one it replaced;
+        # either order pops the same live label.
+        return (self.distance, self.origin, self.nxt) < (other.distance, other.origin, other.nxt)
+
+
 class _Frame:
     """One backward propagation towards an activation point ``source`` (Morris' DCbackprop).
 
-    ``labels[u]`` holds at most two labels ``[distance, origin, next, kind, ref]`` of distinct
+    ``labels[u]`` holds at most two ``_PathLabel`` of distinct
     origins: the shortest known path from ``u`` to the source whose last edge is the upper-case
     edge of contingent link ``origin``. Two are enough to know, for every link, the shortest
     path that does not end with that link's own upper-case edge -- the only kind its
@@ -413,46 +436,46 @@ class _Frame:
 
     def __init__(self, source: int, potential: list, version: int) -> None:
         self.source = source
-        self.labels: dict[int, list[list]] = {}
+        self.labels: dict[int, list[_PathLabel]] = {}
         self.heap: list[tuple] = []
         self.pending: tuple | None = None  # (event, origin, distance) to relax
         self.potential = potential
         self.version = version  # which schedule of the potential ``potential`` is
         self.frontier: dict[int, int] = {}  # u -> origin of the path that turned non-negative
 
-    def label(self, u: int, origin: int) -> list:
-        return next(entry for entry in self.labels[u] if entry[1] == origin)
+    def label(self, u: int, origin: int) -> _PathLabel:
+        return next(entry for entry in self.labels[u] if entry.origin == origin)
 
     def offer(self, u: int, distance, origin: int, nxt: int, kind: _Kind, ref) -> None:
         """Record the path ``u -> nxt ~> source`` if it is among ``u``'s two best of distinct
         origins (kept in order of distance)."""
         entries = self.labels.get(u)
         if entries is None:
-            entry = [distance, origin, nxt, kind, ref]
+            entry = _PathLabel(distance, origin, nxt, kind, ref)
             self.labels[u] = [entry]
         else:
             first = entries[0]
-            if first[1] == origin:
-                if distance >= first[0]:
+            if first.origin == origin:
+                if distance >= first.distance:
                     return
-                first[0], first[2], first[3], first[4] = distance, nxt, kind, ref
+                first.distance, first.nxt, first.kind, first.ref = distance, nxt, kind, ref
                 entry = first
             elif len(entries) == 1:
-                entry = [distance, origin, nxt, kind, ref]
+                entry = _PathLabel(distance, origin, nxt, kind, ref)
                 entries.append(entry)
             else:
                 entry = entries[1]
-                if entry[1] == origin:
-                    if distance >= entry[0]:
+                if entry.origin == origin:
+                    if distance >= entry.distance:
                         return
-                    entry[0], entry[2], entry[3], entry[4] = distance, nxt, kind, ref
-                elif distance < entry[0]:
-                    entry[0] = INF  # evicted: its heap items no longer match it
-                    entry = [distance, origin, nxt, kind, ref]
+                    entry.distance, entry.nxt, entry.kind, entry.ref = distance, nxt, kind, ref
+                elif distance < entry.distance:
+                    entry.distance = INF  # evicted: its heap items no longer match it
+                    entry = _PathLabel(distance, origin, nxt, kind, ref)
                     entries[1] = entry
                 else:
                     return
-            if len(entries) == 2 and entries[1][0] < entries[0][0]:
+            if len(entries) == 2 and entries[1].distance < entries[0].distance:
                 entries.reverse()
         heapq.heappush(self.heap, (distance + self.potential[u], u, origin, entry))
 
@@ -539,9 +562,9 @@ class _NegativeCycle(Exception):
 def _path_from(frame: _Frame, u: int, origin: int) -> list[tuple]:
     edges = []
     while u != frame.source:
-        _, _, nxt, kind, ref = frame.label(u, origin)[:5]
-        edges.append((u, nxt, kind, ref))
-        u = nxt
+        label = frame.label(u, origin)
+        edges.append((u, label.nxt, label.kind, label.ref))
+        u = label.nxt
     return edges
 
 
@@ -606,9 +629,9 @@ def _pop(frame: _Frame) -> tuple | None:
     potential, heap = frame.potential, frame.heap
     while heap:
         key, u, origin, entry = heapq.heappop(heap)
-        if len(entry) == 5 and entry[0] + potential[u] == key:
-            entry.append(True)  # settled
-            return entry[0], u, origin
+        if not entry.settled and entry.distance + potential[u] == key:
+            entry.settled = True
+            return entry.distance, u, origin
     return None
 
 
@@ -626,8 +649,9 @@ def _relax(graph: _LabelledGraph, frame: _Frame, u: int, origin: int, distance) 
             continue
         entries = labels.get(t)
         # Most offers lose to a label already known: reject those without a call.
-        if entries is not None and (reached >= entries[1][0] if len(entries) == 2
-                                    else entries[0][1] == origin and reached >= entries[0][0]):
+        if entries is not None and (reached >= entries[1].distance if len(entries) == 2
+                                    else entries[0].origin == origin
+                                    and reached >= entries[0].distance):
             continue
         frame.offer(t, reached, origin, u, _Kind.ORDINARY, why)
     lower = graph.lower[u]
@@ -647,7 +671,7 @@ def _finish(graph: _LabelledGraph, potential: STN, frame: _Frame) -> bool:
     source = frame.source
     moved = False
     for u, origin in frame.frontier.items():
-        distance = frame.label(u, origin)[0]
+        distance = frame.label(u, origin).distance
         why = _Derived(frame, origin)
         if not graph.add_ordinary(u, source, distance, why):
             continue
