@@ -154,27 +154,9 @@ def dynamically_controllable(events: int, requirements: Iterable[RequirementLink
     backwards from each node with a negative incoming edge, stops where the distance turns
     non-negative and adds an ordinary edge there; a negative node met on the way is processed
     first, and meeting one whose propagation is still under way closes a semi-reducible
-    negative cycle. Two changes keep it exact and make it fast on plans, where most nodes have
-    a negative incoming edge (a positive lower bound):
-
-    - the ordinary and lower-case edges get a feasible potential (a schedule with every
-      contingent duration at its lower bound; none: a negative cycle, not controllable), so
-      ordinary edges of any sign are traversed directly and only the activation points of
-      contingent links (the targets of upper-case edges) start propagations;
-    - the lower-case reductions whose moat ends at an ordinary node, which Morris' propagations
-      from those nodes would find, are found by a forward search from each contingent end,
-      kept and resumed as edges are added; a round of propagations (from scratch, so the last
-      one is a whole Morris pass over the final graph) and the searches repeat while the
-      searches add edges.
-
-    Each round is O(n^3) at worst. Their number is not proven bounded: every round but the
-    last tightens an edge, but Morris' one-pass argument orders the propagations by their
-    negative nodes, and the forward searches sit outside that order. A second round is
-    needed when a propagation's edge into a contingent start opens a new moat from another
-    contingent end (the two-round gadgets of tests/engine); no network in the tests, the
-    corpus or the benchmarks, nor a hill-climbing search for one, has needed a third. The
-    rounds are capped at ``max_rounds``; reaching the cap raises ControllabilityGaveUp
-    rather than answer.
+    negative cycle. Two changes keep it exact and make it fast on plans (``_potential``,
+    ``_rounds``); the rounds are capped at ``max_rounds``, and reaching the cap raises
+    ControllabilityGaveUp rather than answer.
 
     Decimal bounds are compared exactly (scaled to integers). Without contingent links the
     answer is plain consistency.
@@ -218,8 +200,20 @@ def dynamically_controllable(events: int, requirements: Iterable[RequirementLink
     """
     _check_contingents(events, contingents)
     graph = _LabelledGraph(events, list(requirements), contingents)
-    # The potential: a schedule of the ordinary and lower-case edges (every contingent
-    # duration at its lower bound). Their negative cycle is a semi-reducible one.
+    potential = _potential(graph, events)
+    limit = len(graph.contingents) + 2 if max_rounds is None else max_rounds
+    rounds, cycle = _rounds(graph, potential, events, limit)
+    if cycle is not None:
+        return _failure(graph, cycle, rounds)
+    return Controllability(Verdict.CONTROLLABLE, rounds=rounds)
+
+
+def _potential(graph: _LabelledGraph, events: int) -> STN:
+    """The ordinary and lower-case edges as an STN, whose schedule (every contingent duration
+    at its lower bound) is the feasible potential of the propagations: with it ordinary
+    edges of any sign are traversed directly, and only the activation points of contingent
+    links (the targets of upper-case edges) start propagations. Its negative cycle is a
+    semi-reducible one."""
     potential = STN(events)
     for v, into in enumerate(graph.ordinary):
         for u, (w, why) in into.items():
@@ -228,15 +222,39 @@ def dynamically_controllable(events: int, requirements: Iterable[RequirementLink
         if lower is not None:
             a, x, k = lower
             potential.add(c, a, x, (a, c, _Kind.LOWER, k))
+    return potential
+
+
+def _rounds(graph: _LabelledGraph, potential: STN, events: int,
+            limit: int) -> tuple[int, list[tuple] | None]:
+    """The lower-case reductions whose moat ends at an ordinary event, then a round of
+    propagations from every activation point, again while the new edges allow new
+    reductions: how many rounds began, and the edges of the semi-reducible negative cycle
+    found (None: there is none, the network is dynamically controllable).
+
+    The reductions, which Morris' propagations from those events would find, come from a
+    forward search from each contingent end, kept and resumed as edges are added; a round of
+    propagations starts from scratch, so the last one is a whole Morris pass over the final
+    graph.
+
+    Each round is O(n^3) at worst. Their number is not proven bounded: every round but the
+    last tightens an edge, but Morris' one-pass argument orders the propagations by their
+    negative nodes, and the forward searches sit outside that order. A second round is
+    needed when a propagation's edge into a contingent start opens a new moat from another
+    contingent end (the two-round gadgets of tests/engine); no network in the tests, the
+    corpus or the benchmarks, nor a hill-climbing search for one, has needed a third.
+
+    Raises
+    ------
+    ControllabilityGaveUp
+        When ``limit`` rounds did not reach a fixpoint.
+    """
+    cycle = potential.negative_cycle()
+    if cycle is not None:
+        return 0, cycle
     rounds = 0
     try:
-        cycle = potential.negative_cycle()
-        if cycle is not None:
-            raise _NegativeCycle(cycle)
-        # The lower-case reductions whose moat ends at an ordinary event, then a propagation
-        # from every activation point, again while the new edges allow new reductions.
         _reduce_lower_case(graph, potential.schedule())
-        limit = len(graph.contingents) + 2 if max_rounds is None else max_rounds
         while True:
             if rounds == limit:
                 raise ControllabilityGaveUp(rounds)
@@ -247,10 +265,9 @@ def dynamically_controllable(events: int, requirements: Iterable[RequirementLink
                 if graph.activation[root] and not done[root]:
                     _propagate(graph, potential, root, done, on_stack)
             if not _reduce_lower_case(graph, potential.schedule()):
-                break
+                return rounds, None
     except _NegativeCycle as cycle:
-        return _failure(graph, cycle.edges, rounds)
-    return Controllability(Verdict.CONTROLLABLE, rounds=rounds)
+        return rounds, cycle.edges
 
 
 def _reduce_lower_case(graph: _LabelledGraph, schedule: list) -> bool:
