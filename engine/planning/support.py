@@ -4,7 +4,9 @@ Owns the search that links every requirement of a candidate to a producer and or
 threat (the semantics of docs/rmpl.md, "What a plan means"), with the closure of the orderings
 made kept incrementally; threats are found, filtered and skipped in bulk (numpy columns, a
 fluent at a time), so that hundreds of activities on one attribute cost no quadratic loop in
-Python. The values it passes around are engine.planning.labels'. Explanations are engine.planning.explain's; the
+Python. A Candidate holds one choice assignment's state, an _Encoding its writes and links as
+numbers, _Threats finds and decides its threats, a _Search backtracks over its decisions. The
+values it passes around are engine.planning.labels'. Explanations are engine.planning.explain's; the
 choice search and relaxations are engine.planning.planner's and engine.planning.relax's. It never prints.
 """
 
@@ -121,7 +123,7 @@ class _ThreatTable:
         return rows
 
     def resolved(self, rows: np.ndarray, closure: _Closure) -> np.ndarray:
-        """``Candidate.resolved`` for many rows at once."""
+        """``_Threats.resolved`` for many rows at once."""
         c = self.columns
         return _resolved(c["finish"][rows], c["event"][rows], c["producer"][rows],
                          c["own"][rows], closure)
@@ -232,9 +234,10 @@ _LINK_NAMES = tuple(f.name for f in fields(_LinkColumns))
 # Beyond this many events the orderings are not kept closed (two n-by-n bit matrices).
 _CLOSURE_UP_TO = 6000
 
-
 class Candidate:
-    """One complete choice assignment being planned, in integer ticks."""
+    """One complete choice assignment being planned, in integer ticks: its episodes, network,
+    writes, the orderings and links decided so far and what they imply. Its threats are a
+    ``_Threats``', the search over its decisions a ``_Search``'s."""
 
     def __init__(self, tpn: TPN, assignment: frozenset[tuple[int, int]], timebase: Timebase,
                  max_attempts: int) -> None:
@@ -262,14 +265,8 @@ class Candidate:
         self._texts: dict[int, str] = {}
         self._closure: _Closure | None = None
         self._closed = 0  # how many of ``added`` the closure holds
-        self._threat_table = _ThreatTable()
-        written = [(f, w) for f, writes in self.writers.items() for w in writes]
-        self._all_writes = [w for _, w in written]
-        self._write_row = {(w.episode.id, w.event, f): i for i, (f, w) in enumerate(written)}
-        self._codes: dict[tuple, int] = {}
-        self._write_columns: dict[Fluent, tuple[np.ndarray, ...]] = {}
-        self._link_rows: dict[int, tuple] = {}
-        self._link_cache = (np.zeros(0, np.int64), np.zeros((0, len(_LINK_NAMES)), np.int64))
+        self.encoding = _Encoding(self.writers)
+        self.threats = _Threats(self)
 
     def add_constraint(self, stn: stnlib.STN, c: Constraint, lb: Fraction | None = None,
                        ub: Fraction | float | None = None) -> None:
@@ -417,8 +414,8 @@ class Candidate:
         support a check of ``episode`` at ``begin``, as positions in ``self.writers[fluent]``
         (-1: the initial state), the likeliest first: the nearest earlier activity, then the
         initial state, then later activities, nearest first (ties in the writers' order)."""
-        writer, event, code, _ = self._columns_of(fluent)
-        same = code == self._code(wanted)
+        writer, event, code, _ = self.encoding.columns_of(fluent)
+        same = code == self.encoding.code(wanted)
         mask = (same if equal else ~same) & ~((writer == episode) & (event == begin))
         found = np.flatnonzero(mask)
         later = writer[found] > episode
@@ -427,63 +424,6 @@ class Candidate:
                 (_value_key(self.tpn.initial[fluent]) == _value_key(wanted)) == equal:
             found.insert(len(found) - int(later.sum()), -1)
         return found
-
-    def _code(self, value: Value) -> int:
-        """A small integer per value, equal exactly when ``same_value`` says so."""
-        return self._codes.setdefault(_value_key(value), len(self._codes))
-
-    def _columns_of(self, fluent: Fluent) -> tuple[np.ndarray, ...]:
-        """The writes of ``fluent`` as arrays: episode, event, value code, row in _all_writes."""
-        columns = self._write_columns.get(fluent)
-        if columns is None:
-            writes = self.writers.get(fluent, ())
-            columns = self._write_columns[fluent] = (
-                np.array([w.episode.id for w in writes], np.int64),
-                np.array([w.event for w in writes], np.int64),
-                np.array([self._code(w.value) for w in writes], np.int64),
-                np.array([self._write_row[(w.episode.id, w.event, fluent)] for w in writes],
-                         np.int64))
-        return columns
-
-    def _link_row(self, link: Link) -> tuple:
-        """A link as numbers (``_LinkColumns.row``), made once."""
-        row = self._link_rows.get(id(link))
-        if row is None:
-            equal, _ = _breaking(link)
-            row = self._link_rows[id(link)] = _LinkColumns.row(
-                fluent=self._code(("fluent", str(link.fluent))),
-                producer=-2 if link.producer is None else link.producer,
-                producer_event=link.producer_event, begin=link.begin, finish=link.finish,
-                consumer=link.consumer.id, equal=equal,
-                breaking=self._code(link.forbidden if equal else link.value),
-                value=self._code(link.value),
-                write=self._write_row.get((link.producer, link.producer_event, link.fluent), -1))
-        return row
-
-    def _link_columns(self) -> _LinkColumns:
-        """Every link of ``self.links`` as columns, from a matrix of ``_link_row`` kept from call
-        to call: links are only appended and cut back, so the rows of the links still in place
-        stay."""
-        ids = np.fromiter((id(link) for link in self.links), np.int64, len(self.links))
-        cached_ids, matrix = self._link_cache
-        common = min(len(ids), len(cached_ids))
-        differ = np.flatnonzero(ids[:common] != cached_ids[:common])
-        keep = int(differ[0]) if len(differ) else common
-        if keep < len(ids):
-            fresh = np.array([self._link_row(link) for link in self.links[keep:]], np.int64)
-            matrix = np.concatenate([matrix[:keep], fresh.reshape(-1, len(_LINK_NAMES))])
-        else:
-            matrix = matrix[:keep]
-        self._link_cache = (ids, matrix)
-        return _LinkColumns.of(matrix)
-
-    def _threat(self, row: int) -> Threat:
-        """The threat of a row of the threat table."""
-        c = self._threat_table.columns
-        rank, writer_rank = self._threat_table.exact.get(
-            row, (float(c["rank"][row]), float(c["writer_rank"][row])))
-        return Threat(self.links[int(c["link"][row])], self._all_writes[int(c["write"][row])],
-                      rank, writer_rank)
 
     def requirements(self) -> list[Task]:
         """The support tasks; a requirement that can never hold fails the candidate at once."""
@@ -503,15 +443,181 @@ class Candidate:
                 tasks.append(self.support_task(episode, requirement, begin, finish, left, right))
         return tasks
 
-    # -------------------------------------------------------- threats
+    # -------------------------------------------------------- deciding
 
-    def threats(self, links: tuple[Link, ...], unlinked: bool = False) -> np.ndarray:
+    def check_network(self) -> None:
+        """Raise Failure when the candidate's own network is inconsistent."""
+        cycle = self.stn.negative_cycle()
+        if cycle is not None:
+            raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
+
+    def support(self, tasks: list[Task]) -> None:
+        """Link every requirement of ``tasks`` and order every threat, or raise Failure."""
+        # A requirement none of whose supports fits the candidate's own network fails whatever
+        # else is decided: found before any search, it names only what it involves.
+        for task in tasks:
+            cycles = []
+            for option in task.options:
+                mark = self.mark()
+                cycle = self.apply(option)
+                self.undo(mark)
+                if cycle is None:
+                    break
+                cycles.append(tuple(cycle))
+            else:
+                raise Failure(FailureKind.SEARCH, task=task, cycles=tuple(cycles),
+                              involved=(task,))
+        self._static = self.precedence()
+        _Search(self, *self.force(tasks)).run()
+
+    def force(self, tasks: list[Task]) -> tuple[list[Task], np.ndarray]:
+        """Take every support that is the only one, and every threat ordering that is the only
+        way left, at once (one consistency check, not one repair each); the tasks that remain,
+        and the threats to the links taken that are still to be decided (threat table rows)."""
+        remaining = []
+        for task in tasks:
+            if len(task.options) == 1:
+                self.added.extend(task.options[0])
+                self.links.extend(task.links[0])
+            else:
+                remaining.append(task)
+        rows = self.threats.of_links(tuple(self.links))
+        program = _Closure(*self._static)
+        c = self.threats.table.columns
+        finish, event, producer, own = (c["finish"][rows], c["event"][rows], c["producer"][rows],
+                                        c["own"][rows])
+        linked = producer >= 0
+        before = np.where(linked, producer, 0)
+        later = np.where(own, program.implies_many(finish, event, False),
+                         program.implies_many(finish, event, True))
+        earlier = linked & program.implies_many(event, before, True)
+        possible = linked & ~program.implies_many(before, event, False)
+        open_ = ~(later | earlier | own & (event == finish))  # not resolved already
+        # One that could still go before its producer is a decision; the others go after.
+        pending = rows[open_ & possible]
+        for row in rows[open_ & ~possible].tolist():
+            threat = self.threats.threat(row)
+            self.added.append(next(o for (o,) in self.threats.threat_task(threat).options
+                                   if o.start == threat.link.finish))
+        for o in self.added:
+            self.stn.add(o.start, o.end, -o.gap, o)
+        cycle = self.stn.negative_cycle()
+        if cycle is not None:
+            raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
+        return remaining, pending
+
+    def apply(self, orderings: tuple[Ordering, ...]) -> list[Hashable] | None:
+        """Add ``orderings`` until one closes a negative cycle (returned, with the orderings up
+        to it left in place for ``undo``)."""
+        for o in orderings:
+            self.added.append(o)
+            # end - start >= gap, i.e. start - end <= -gap.
+            cycle = self.stn.try_add(o.start, o.end, -o.gap, o)
+            if cycle is not None:
+                return cycle
+        return None
+
+    def meets(self, option: tuple[Ordering, ...]) -> bool:
+        """Whether the current schedule already has every ordering of ``option``."""
+        meets = self.stn.schedule_meets
+        return all(meets(o.start, o.end, -o.gap) for o in option)
+
+    def mark(self) -> tuple:
+        """A point to come back to with ``undo``: the STN's mark, how many orderings and links."""
+        return self.stn.mark(), len(self.added), len(self.links)
+
+    def undo(self, mark: tuple) -> None:
+        """Take back every ordering, link and edge made since ``mark``."""
+        stn_mark, added, links = mark
+        self.stn.undo(stn_mark)
+        del self.added[added:]
+        del self.links[links:]
+        if self._closed > added:
+            self._closure = None  # it holds orderings that are gone
+
+
+class _Encoding:
+    """The writes and links of one candidate as small integers and arrays, for the threat
+    search's bulk operations: a code per value (equal exactly when ``same_value`` says so), a
+    fluent's writes as columns, a link as a row of numbers. Each is made once and kept."""
+
+    def __init__(self, writers: dict[Fluent, list[Write]]) -> None:
+        self.writers = writers
+        written = [(f, w) for f, writes in writers.items() for w in writes]
+        self.writes = [w for _, w in written]
+        self.write_row = {(w.episode.id, w.event, f): i for i, (f, w) in enumerate(written)}
+        self._codes: dict[tuple, int] = {}
+        self._write_columns: dict[Fluent, tuple[np.ndarray, ...]] = {}
+        self._link_rows: dict[int, tuple] = {}
+        self._link_cache = (np.zeros(0, np.int64), np.zeros((0, len(_LINK_NAMES)), np.int64))
+
+    def code(self, value: Value) -> int:
+        """A small integer per value, equal exactly when ``same_value`` says so."""
+        return self._codes.setdefault(_value_key(value), len(self._codes))
+
+    def columns_of(self, fluent: Fluent) -> tuple[np.ndarray, ...]:
+        """The writes of ``fluent`` as arrays: episode, event, value code, row in ``writes``."""
+        columns = self._write_columns.get(fluent)
+        if columns is None:
+            writes = self.writers.get(fluent, ())
+            columns = self._write_columns[fluent] = (
+                np.array([w.episode.id for w in writes], np.int64),
+                np.array([w.event for w in writes], np.int64),
+                np.array([self.code(w.value) for w in writes], np.int64),
+                np.array([self.write_row[(w.episode.id, w.event, fluent)] for w in writes],
+                         np.int64))
+        return columns
+
+    def link_row(self, link: Link) -> tuple:
+        """A link as numbers (``_LinkColumns.row``), made once."""
+        row = self._link_rows.get(id(link))
+        if row is None:
+            equal, _ = _breaking(link)
+            row = self._link_rows[id(link)] = _LinkColumns.row(
+                fluent=self.code(("fluent", str(link.fluent))),
+                producer=-2 if link.producer is None else link.producer,
+                producer_event=link.producer_event, begin=link.begin, finish=link.finish,
+                consumer=link.consumer.id, equal=equal,
+                breaking=self.code(link.forbidden if equal else link.value),
+                value=self.code(link.value),
+                write=self.write_row.get((link.producer, link.producer_event, link.fluent), -1))
+        return row
+
+    def link_columns(self, links: list[Link]) -> _LinkColumns:
+        """``links`` (the candidate's, as they stand) as columns, from a matrix of ``_link_row`` kept from call
+        to call: links are only appended and cut back, so the rows of the links still in place
+        stay."""
+        ids = np.fromiter((id(link) for link in links), np.int64, len(links))
+        cached_ids, matrix = self._link_cache
+        common = min(len(ids), len(cached_ids))
+        differ = np.flatnonzero(ids[:common] != cached_ids[:common])
+        keep = int(differ[0]) if len(differ) else common
+        if keep < len(ids):
+            fresh = np.array([self.link_row(link) for link in links[keep:]], np.int64)
+            matrix = np.concatenate([matrix[:keep], fresh.reshape(-1, len(_LINK_NAMES))])
+        else:
+            matrix = matrix[:keep]
+        self._link_cache = (ids, matrix)
+        return _LinkColumns.of(matrix)
+
+
+class _Threats:
+    """The threats of one candidate: every write that could break a link, found in bulk into
+    the threat table (a fluent at a time, every link against every write at once), and the
+    decisions that order a threat or keep two writes apart. It decides nothing itself."""
+
+    def __init__(self, candidate: Candidate) -> None:
+        self.candidate = candidate
+        self.encoding = candidate.encoding
+        self.table = _ThreatTable()
+
+    def of_links(self, links: tuple[Link, ...], unlinked: bool = False) -> np.ndarray:
         """Every write that could break one of ``links`` (``unlinked``: only writes that produce
-        none of them), as rows of the threat table (``links`` are ``self.links``); a threat
+        none of them), as rows of the threat table (``links`` are ``self.candidate.links``); a threat
         between links that are neighbours in the current schedule first, so that ordering each
         link after its predecessor resolves the threats between links further apart through
         the closure. Found a fluent at a time, every link against every write at once."""
-        potential = self.stn.schedule()
+        potential = self.candidate.stn.schedule()
         order = sorted(range(len(links)), key=lambda i: (potential[links[i].begin], i))
         rank = np.empty(len(links), np.float64)
         rank[order] = np.arange(len(links))
@@ -527,10 +633,10 @@ class Candidate:
             by_fluent.setdefault(link.fluent, []).append(i)
         found = []
         for fluent, indices in by_fluent.items():
-            episode, event, code, write_row = self._columns_of(fluent)
+            episode, event, code, write_row = self.encoding.columns_of(fluent)
             if not len(episode):
                 continue
-            of = _LinkColumns.of(np.array([self._link_row(links[i]) for i in indices], np.int64))
+            of = _LinkColumns.of(np.array([self.encoding.link_row(links[i]) for i in indices], np.int64))
             producer, producer_event, finish, consumer = of.producer, of.producer_event, \
                 of.finish, of.consumer
             same = code[None, :] == of.breaking[:, None]
@@ -547,9 +653,9 @@ class Candidate:
                           event[wj], np.where(producer[li] == -2, -1, producer_event[li]),
                           episode[wj] == consumer[li], rank[np.asarray(indices)[li]],
                           writer_rank[wj]))
-        return self._table_rows(found, lambda link, write: (link, write), unresolved=unlinked)
+        return self._append(found, lambda link, write: (link, write), unresolved=unlinked)
 
-    def _table_rows(self, found: list[tuple[np.ndarray, ...]], order,
+    def _append(self, found: list[tuple[np.ndarray, ...]], order,
                     unresolved: bool = False, potential: list | None = None) -> np.ndarray:
         """Append ``found`` (columns: link, write position, write row, finish, event, producer
         event, own, rank, writer rank) to the threat table, nearest in the schedule first
@@ -561,7 +667,7 @@ class Candidate:
         if not found:
             return np.zeros(0, np.int64)
         columns = [np.concatenate(parts, axis=-1) for parts in zip(*found)]
-        closure = self.closure() if unresolved else None
+        closure = self.candidate.closure() if unresolved else None
         if closure is not None:
             keep = ~_resolved(columns[3], columns[4], columns[5], columns[6], closure)
             columns = [column[..., keep] for column in columns]
@@ -581,25 +687,25 @@ class Candidate:
             distance[np.isnan(distance)] = math.inf
             sort = _ordered(distance, *order(link, position))
             rank, writer_rank = rank[sort], writer_rank[sort]
-        rows = self._threat_table.extend(
+        rows = self.table.extend(
             link=link[sort], write=write[sort], finish=finish[sort], event=event[sort],
             producer=producer[sort], own=own[sort], rank=rank, writer_rank=writer_rank)
         if exact:
-            self._threat_table.exact.update(zip(rows, exact))
+            self.table.exact.update(zip(rows, exact))
         return np.arange(rows.start, rows.stop, dtype=np.int64)
 
     def link_threats(self, new: tuple[Link, ...]) -> np.ndarray:
-        """The threats between ``new`` links (the last of ``self.links``) and the links made
+        """The threats between ``new`` links (the last of ``self.candidate.links``) and the links made
         before them: each link's producer against the other's check, once both links exist
         (nearest in the current schedule first, each preferring the order the schedule has),
         as rows of the threat table."""
-        potential = self.stn.schedule()
-        of = self._link_columns()
+        potential = self.candidate.stn.schedule()
+        of = self.encoding.link_columns(self.candidate.links)
         fluent, producer, producer_event, begin, finish, consumer, equal, breaking, value, \
             write = (of.fluent, of.producer, of.producer_event, of.begin, of.finish, of.consumer,
                      of.equal, of.breaking, of.value, of.write)
         found = []
-        first_new = len(self.links) - len(new)
+        first_new = len(self.candidate.links) - len(new)
         for k in range(len(new)):
             at = first_new + k
             others = np.flatnonzero((fluent == fluent[at]) & (np.arange(len(fluent)) != at))
@@ -624,16 +730,22 @@ class Candidate:
         if not found:
             return np.zeros(0, np.int64)
         # The order of the pairs: new link, then the other link, then the direction.
-        return self._table_rows(found, lambda link, tie: (tie[0], tie[1], tie[2]),
+        return self._append(found, lambda link, tie: (tie[0], tie[1], tie[2]),
                                 unresolved=True, potential=potential)
+
+    def threat(self, row: int) -> Threat:
+        """The threat of a row of the threat table."""
+        c = self.table.columns
+        rank, writer_rank = self.table.exact.get(
+            row, (float(c["rank"][row]), float(c["writer_rank"][row])))
+        return Threat(self.candidate.links[int(c["link"][row])], self.encoding.writes[int(c["write"][row])],
+                      rank, writer_rank)
 
     def resolved(self, threat: Threat) -> bool:
         """Whether the orderings so far put the write after the check or before the producer."""
         link, write = threat.link, threat.write
-        closure = self._closure
-        if closure is None or self._closed != len(self.added):
-            closure = self.closure()
-        implied = self.implied if closure is None else closure.implies
+        closure = self.candidate.closure()
+        implied = self.candidate.implied if closure is None else closure.implies
         if write.episode.id == link.consumer.id:
             # An own write at the last instant of its check is not seen there.
             if write.event == link.finish or implied(link.finish, write.event, False):
@@ -647,13 +759,13 @@ class Candidate:
         producer (first the way that keeps the schedule's order of the links)."""
         link, write = threat.link, threat.write
         own = write.episode.id == link.consumer.id
-        text = (f"{self.text(write.episode)} sets {link.fluent} = {format_value(write.value)} "
-                f"while {self.text(link.consumer)} relies on {format_value(link.value)}")
+        text = (f"{self.candidate.text(write.episode)} sets {link.fluent} = {format_value(write.value)} "
+                f"while {self.candidate.text(link.consumer)} relies on {format_value(link.value)}")
         span = link.requirement.span
-        options = [(Ordering(link.finish, write.event, 0 if own else self.instant,
+        options = [(Ordering(link.finish, write.event, 0 if own else self.candidate.instant,
                              ConstraintKind.THREAT, text, span),)]
         if link.producer is not None:
-            demotion = (Ordering(write.event, link.producer_event, self.instant,
+            demotion = (Ordering(write.event, link.producer_event, self.candidate.instant,
                                  ConstraintKind.THREAT, text, span),)
             if threat.writer_rank == math.inf:
                 # A write that produces no link yet goes where the program puts it.
@@ -667,19 +779,19 @@ class Candidate:
     def mutex_tasks(self) -> list[Task]:
         """Writes of different values to one attribute that could still share an instant."""
         tasks = []
-        instant = self.instant
-        implied = self.implied
+        instant = self.candidate.instant
+        implied = self.candidate.implied
         # A write that produces a link of one value is kept strictly apart from every other
         # write of another value by the link's threats (but for its consumer's own writes).
         kept_apart: dict[tuple[int, int], set[int]] = {}
-        for link in self.links:
+        for link in self.candidate.links:
             if link.producer is not None and link.forbidden is None:
                 kept_apart.setdefault((link.producer, link.producer_event), set()).add(
                     link.consumer.id)
 
-        closure = self.closure()
-        for fluent, writes in self.writers.items():
-            episode, event, code, _ = self._columns_of(fluent)
+        closure = self.candidate.closure()
+        for fluent, writes in self.candidate.writers.items():
+            episode, event, code, _ = self.encoding.columns_of(fluent)
             # Every pair at once: ``open_[a, b]`` (a before b in the program's list) when
             # nothing keeps the two writes apart yet.
             open_ = np.triu((episode[:, None] != episode[None, :]) &
@@ -703,7 +815,7 @@ class Candidate:
                 a, b = writes[a], writes[b]
                 if implied(a.event, b.event, True) or implied(b.event, a.event, True):
                     continue
-                text = (f"{self.text(a.episode)} and {self.text(b.episode)} set {fluent} to "
+                text = (f"{self.candidate.text(a.episode)} and {self.candidate.text(b.episode)} set {fluent} to "
                         f"{format_value(a.value)} and {format_value(b.value)}")
                 span = a.episode.span
                 tasks.append(Task(text, span, fluent, (a.episode, b.episode), [
@@ -711,214 +823,176 @@ class Candidate:
                     (Ordering(b.event, a.event, instant, ConstraintKind.THREAT, text, span),)]))
         return tasks
 
-    # -------------------------------------------------------- the search
 
-    def check_network(self) -> None:
-        """Raise Failure when the candidate's own network is inconsistent."""
-        cycle = self.stn.negative_cycle()
-        if cycle is not None:
-            raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
+class _Search:
+    """Chronological backtracking over an agenda: the ``pending`` threats to the supports
+    taken at once, then a support for every other requirement, each followed by the threats
+    between its links and the links before it; then the threats of writes that produce no
+    link (neighbours in the current schedule first, so that a few orderings resolve the
+    rest through the closure); then writes that could still coincide. A threat stands on
+    the agenda as its row of the threat table (``rows`` says which, -1 for a task), so that
+    a run of threats the orderings so far resolve is skipped in one step.
 
-    def support(self, tasks: list[Task]) -> None:
-        """Link every requirement of ``tasks`` and order every threat, or raise Failure."""
-        # A requirement none of whose supports fits the candidate's own network fails whatever
-        # else is decided: found before any search, it names only what it involves.
-        for task in tasks:
-            cycles = []
-            for option in task.options:
-                mark = (self.stn.mark(), len(self.added), len(self.links))
-                cycle = self.apply(option)
-                self._undo(mark)
-                if cycle is None:
-                    break
-                cycles.append(tuple(cycle))
-            else:
-                raise Failure(FailureKind.SEARCH, task=task, cycles=tuple(cycles),
-                              involved=(task,))
-        self._static = self.precedence()
-        self.search(*self.force(tasks))
+    Owns the agenda and the trail; the decisions it takes go into its candidate."""
 
-    def force(self, tasks: list[Task]) -> tuple[list[Task], np.ndarray]:
-        """Take every support that is the only one, and every threat ordering that is the only
-        way left, at once (one consistency check, not one repair each); the tasks that remain,
-        and the threats to the links taken that are still to be decided (threat table rows)."""
-        remaining = []
-        for task in tasks:
-            if len(task.options) == 1:
-                self.added.extend(task.options[0])
-                self.links.extend(task.links[0])
-            else:
-                remaining.append(task)
-        rows = self.threats(tuple(self.links))
-        program = _Closure(*self._static)
-        c = self._threat_table.columns
-        finish, event, producer, own = (c["finish"][rows], c["event"][rows], c["producer"][rows],
-                                        c["own"][rows])
-        linked = producer >= 0
-        before = np.where(linked, producer, 0)
-        later = np.where(own, program.implies_many(finish, event, False),
-                         program.implies_many(finish, event, True))
-        earlier = linked & program.implies_many(event, before, True)
-        possible = linked & ~program.implies_many(before, event, False)
-        open_ = ~(later | earlier | own & (event == finish))  # not resolved already
-        # One that could still go before its producer is a decision; the others go after.
-        pending = rows[open_ & possible]
-        for row in rows[open_ & ~possible].tolist():
-            threat = self._threat(row)
-            self.added.append(next(o for (o,) in self.threat_task(threat).options
-                                   if o.start == threat.link.finish))
-        for o in self.added:
-            self.stn.add(o.start, o.end, -o.gap, o)
-        cycle = self.stn.negative_cycle()
-        if cycle is not None:
-            raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
-        return remaining, pending
+    def __init__(self, candidate: Candidate, tasks: list[Task], pending: np.ndarray) -> None:
+        self.candidate = candidate
+        self.threats = candidate.threats
+        self.tasks = tasks
+        self.agenda: list[Task | int] = []
+        self.rows = np.full(max(1024, 2 * len(pending)), -1, np.int64)
+        # A trail entry: where the agenda stood (position, requirements taken, length), the
+        # candidate's mark, and the option taken.
+        self.trail: list[tuple[tuple[int, int, int], tuple, int]] = []
+        self.position = self.requirement = self.option = 0
+        self.phases: list[int] = []  # where the agenda's threat and write-apart tasks begin
+        self.deepest: tuple[int, tuple, Task] | None = None
+        self.tried: list[tuple[Label, ...]] = []
+        self.push(pending)
 
-    def apply(self, orderings: tuple[Ordering, ...]) -> list[Hashable] | None:
-        for o in orderings:
-            self.added.append(o)
-            # end - start >= gap, i.e. start - end <= -gap.
-            cycle = self.stn.try_add(o.start, o.end, -o.gap, o)
-            if cycle is not None:
-                return cycle
-        return None
+    def push(self, entries: list[Task] | np.ndarray) -> None:
+        agenda = self.agenda
+        need = len(agenda) + len(entries)
+        if need > len(self.rows):
+            self.rows = np.concatenate([self.rows, np.full(max(need, len(self.rows)), -1,
+                                                           np.int64)])
+        if isinstance(entries, np.ndarray):
+            self.rows[len(agenda):need] = entries
+            agenda.extend(entries.tolist())
+        else:
+            self.rows[len(agenda):need] = -1
+            agenda.extend(entries)
 
-    def _meets(self, option: tuple[Ordering, ...]) -> bool:
-        meets = self.stn.schedule_meets
-        return all(meets(o.start, o.end, -o.gap) for o in option)
+    def run(self) -> None:
+        """Decide every entry of the agenda, or raise Failure (GaveUp past the budget)."""
+        while True:
+            base = (self.position, self.requirement, len(self.agenda))
+            if self.position == len(self.agenda) and not self._next_requirement():
+                if len(self.phases) == 2:
+                    return
+                self._next_phase()
+                continue
+            task = self._task_at(base)
+            if task is None or self.option == 0 and self._resolved_already(task, base):
+                continue
+            if self.option == 0:
+                self._begin(task)
+            if not self._place(task, base):
+                self._back_up(task)
 
-    def _undo(self, mark) -> None:
-        stn_mark, added, links = mark
-        self.stn.undo(stn_mark)
-        del self.added[added:]
-        del self.links[links:]
-        if self._closed > added:
-            self._closure = None  # it holds orderings that are gone
+    def _next_requirement(self) -> bool:
+        """Put the next requirement's support on the agenda; False when none is left."""
+        if self.requirement == len(self.tasks):
+            return False
+        self.push([self.tasks[self.requirement]])
+        self.requirement += 1
+        return True
 
-    def _resolved_run(self, rows: np.ndarray, start: int, end: int) -> int:
+    def _next_phase(self) -> None:
+        """Put the threats of writes that produce no link on the agenda, or (the second time)
+        the writes that could still coincide."""
+        self.phases.append(len(self.agenda))
+        candidate = self.candidate
+        self.push(self.threats.of_links(tuple(candidate.links), unlinked=True)
+                  if len(self.phases) == 1 else self.threats.mutex_tasks())
+
+    def _task_at(self, base: tuple[int, int, int]) -> Task | None:
+        """The task at the agenda's position, a threat made a decision when first reached; None
+        when a run of threats the orderings so far resolve was skipped instead."""
+        entry = self.agenda[self.position]
+        if not isinstance(entry, int):
+            return entry
+        run = self._resolved_run(self.position, len(self.agenda)) if self.option == 0 else 0
+        if run:
+            # The run is skipped as one step (backtracking into it goes on to the step
+            # before it).
+            self.position += run
+            self.trail.append((base, self.candidate.mark(), 2))
+            return None
+        task = self.agenda[self.position] = self.threats.threat_task(self.threats.threat(entry))
+        self.rows[self.position] = -1
+        return task
+
+    def _resolved_run(self, start: int, end: int) -> int:
         """How many agenda entries from ``start`` on are threats (``rows`` >= 0) that the
         orderings so far resolve, checked a chunk at a time in the closure."""
-        closure = self.closure()
+        rows = self.rows
+        closure = self.candidate.closure()
         count = 0
         if closure is None:
             while start + count < end and rows[start + count] >= 0 and \
-                    self.resolved(self._threat(int(rows[start + count]))):
+                    self.threats.resolved(self.threats.threat(int(rows[start + count]))):
                 count += 1
             return count
         chunk = 16
         while start + count < end:
             batch = rows[start + count:min(end, start + count + chunk)]
             done = batch >= 0
-            done[done] = self._threat_table.resolved(batch[done], closure)
+            done[done] = self.threats.table.resolved(batch[done], closure)
             if not done.all():
                 return count + int(np.argmin(done))
             count += len(batch)
             chunk *= 4
         return count
 
-    def search(self, tasks: list[Task], pending: np.ndarray) -> None:
-        """Chronological backtracking over an agenda: the ``pending`` threats to the supports
-        taken at once, then a support for every other requirement, each followed by the threats
-        between its links and the links before it; then the threats of writes that produce no
-        link (neighbours in the current schedule first, so that a few orderings resolve the
-        rest through the closure); then writes that could still coincide. A threat stands on
-        the agenda as its row of the threat table (``rows`` says which, -1 for a task), so that
-        a run of threats the orderings so far resolve is skipped in one step."""
-        agenda: list[Task | int] = []
-        rows = np.full(max(1024, 2 * len(pending)), -1, np.int64)
+    def _resolved_already(self, task: Task, base: tuple[int, int, int]) -> bool:
+        """Whether orderings made since ``task`` was raised resolve it (then it is passed)."""
+        candidate = self.candidate
+        implied, instant = candidate.implied, candidate.instant
+        if task.links or not any(all(implied(o.start, o.end, o.gap >= instant) for o in choice)
+                                 for choice in task.options):
+            return False
+        self.trail.append((base, candidate.mark(), len(task.options)))
+        self.position += 1
+        return True
 
-        def push(entries: list[Task] | np.ndarray) -> None:
-            nonlocal rows
-            need = len(agenda) + len(entries)
-            if need > len(rows):
-                rows = np.concatenate([rows, np.full(max(need, len(rows)), -1, np.int64)])
-            if isinstance(entries, np.ndarray):
-                rows[len(agenda):need] = entries
-                agenda.extend(entries.tolist())
-            else:
-                rows[len(agenda):need] = -1
-                agenda.extend(entries)
+    def _begin(self, task: Task) -> None:
+        """A task met for the first time: no option tried yet, the likeliest first."""
+        self.tried = []
+        meets = self.candidate.meets
+        if len(task.options) == 2 and not task.links and not task.preferred and \
+                meets(task.options[1]) and not meets(task.options[0]):
+            # Try first the ordering the current schedule already meets: it costs nothing,
+            # where the other would move events (and may fail after a long repair).
+            task.options.reverse()
 
-        push(pending)
-        # A trail entry: where the agenda stood (position, requirements taken, length), the
-        # marks of the STN, added and links, and the option taken.
-        trail: list[tuple[tuple[int, int, int], tuple, int]] = []
-        position = requirement = option = 0
-        phases: list[int] = []  # where the agenda's threat and write-apart tasks begin
-        deepest: tuple[int, tuple, Task] | None = None
-        tried: list[tuple[Label, ...]] = []
-        while True:
-            base = (position, requirement, len(agenda))
-            if position == len(agenda):
-                if requirement < len(tasks):
-                    push([tasks[requirement]])
-                    requirement += 1
-                elif len(phases) == 2:
-                    return
-                else:
-                    phases.append(len(agenda))
-                    push(self.threats(tuple(self.links), unlinked=True) if len(phases) == 1
-                         else self.mutex_tasks())
-                    continue
-            task = agenda[position]
-            if isinstance(task, int):
-                run = self._resolved_run(rows, position, len(agenda)) if option == 0 else 0
-                if run:
-                    # The run of threats the orderings so far resolve is skipped as one step
-                    # (backtracking into it goes on to the step before it).
-                    position += run
-                    trail.append((base, (self.stn.mark(), len(self.added), len(self.links)), 2))
-                    continue
-                task = agenda[position] = self.threat_task(self._threat(task))
-                rows[position] = -1
-            if option == 0 and not task.links and any(
-                    all(self.implied(o.start, o.end, o.gap >= self.instant) for o in choice)
-                    for choice in task.options):
-                # Orderings made since the task was raised resolve it already.
-                trail.append((base, (self.stn.mark(), len(self.added), len(self.links)),
-                              len(task.options)))
-                position += 1
-                continue
-            if option == 0:
-                tried = []
-                if len(task.options) == 2 and not task.links and not task.preferred and \
-                        self._meets(task.options[1]) and not self._meets(task.options[0]):
-                    # Try first the ordering the current schedule already meets: it costs
-                    # nothing, where the other would move events (and may fail after a long
-                    # repair).
-                    task.options.reverse()
-            placed = False
-            while option < len(task.options):
-                self.attempts += 1
-                if self.attempts > self.max_attempts:
-                    raise GaveUp(self.attempts, f"{self.max_attempts} orderings tried for one "
-                                 "choice assignment (max_attempts)")
-                mark = (self.stn.mark(), len(self.added), len(self.links))
-                cycle = self.apply(task.options[option])
-                if cycle is None:
-                    trail.append((base, mark, option))
-                    if task.links:
-                        self.links.extend(task.links[option])
-                        push(self.link_threats(task.links[option]))
-                    position += 1
-                    option = 0
-                    placed = True
-                    break
-                tried.append(tuple(cycle))
-                self._undo(mark)
-                option += 1
-            if placed:
-                continue
-            if deepest is None or len(trail) >= deepest[0]:
-                deepest = (len(trail), tuple(tried), task)
-            if not trail:
-                raise Failure(FailureKind.SEARCH, task=deepest[2], cycles=deepest[1],
-                              involved=tuple(self._threat(t) if isinstance(t, int) else t
-                                             for t in agenda))
-            (position, requirement, size), mark, last = trail.pop()
-            self._undo(mark)
-            del agenda[size:]
-            while phases and size <= phases[-1]:
-                phases.pop()
-            option = last + 1
-            tried = []  # the task backed into: its earlier options failed deeper, not here
+    def _place(self, task: Task, base: tuple[int, int, int]) -> bool:
+        """Take the first of ``task``'s options from the current one on that fits; whether
+        one did."""
+        candidate = self.candidate
+        while self.option < len(task.options):
+            candidate.attempts += 1
+            if candidate.attempts > candidate.max_attempts:
+                raise GaveUp(candidate.attempts, f"{candidate.max_attempts} orderings tried "
+                             "for one choice assignment (max_attempts)")
+            mark = candidate.mark()
+            cycle = candidate.apply(task.options[self.option])
+            if cycle is None:
+                self.trail.append((base, mark, self.option))
+                if task.links:
+                    candidate.links.extend(task.links[self.option])
+                    self.push(self.threats.link_threats(task.links[self.option]))
+                self.position += 1
+                self.option = 0
+                return True
+            self.tried.append(tuple(cycle))
+            candidate.undo(mark)
+            self.option += 1
+        return False
+
+    def _back_up(self, task: Task) -> None:
+        """Go back to the last decision and on to its next option; with none left, fail with
+        the deepest decision none of whose options fitted."""
+        if self.deepest is None or len(self.trail) >= self.deepest[0]:
+            self.deepest = (len(self.trail), tuple(self.tried), task)
+        if not self.trail:
+            raise Failure(FailureKind.SEARCH, task=self.deepest[2], cycles=self.deepest[1],
+                          involved=tuple(self.threats.threat(t) if isinstance(t, int) else t
+                                         for t in self.agenda))
+        (self.position, self.requirement, size), mark, last = self.trail.pop()
+        self.candidate.undo(mark)
+        del self.agenda[size:]
+        while self.phases and size <= self.phases[-1]:
+            self.phases.pop()
+        self.option = last + 1
+        self.tried = []  # the task backed into: its earlier options failed deeper, not here
