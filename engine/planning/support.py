@@ -6,8 +6,9 @@ made kept incrementally; threats are found, filtered and skipped in bulk (numpy 
 fluent at a time), so that hundreds of activities on one attribute cost no quadratic loop in
 Python. A Candidate holds one choice assignment's state, an _Encoding its writes and links as
 numbers, _Threats finds and decides its threats, a _Search backtracks over its decisions. The
-values it passes around are engine.planning.labels'. Explanations are engine.planning.explain's; the
-choice search and relaxations are engine.planning.planner's and engine.planning.relax's. It never prints.
+values it passes around are engine.planning.labels'. Explanations are engine.planning.explain's;
+the choice search and relaxations are engine.planning.planner's and engine.planning.relax's. It
+never prints.
 """
 
 from __future__ import annotations
@@ -584,9 +585,9 @@ class _Encoding:
         return row
 
     def link_columns(self, links: list[Link]) -> _LinkColumns:
-        """``links`` (the candidate's, as they stand) as columns, from a matrix of ``_link_row`` kept from call
-        to call: links are only appended and cut back, so the rows of the links still in place
-        stay."""
+        """``links`` (the candidate's, as they stand) as columns, from a matrix of ``link_row``
+        kept from call to call: links are only appended and cut back, so the rows of the links
+        still in place stay."""
         ids = np.fromiter((id(link) for link in links), np.int64, len(links))
         cached_ids, matrix = self._link_cache
         common = min(len(ids), len(cached_ids))
@@ -604,7 +605,7 @@ class _Encoding:
 class _Threats:
     """The threats of one candidate: every write that could break a link, found in bulk into
     the threat table (a fluent at a time, every link against every write at once), and the
-    decisions that order a threat or keep two writes apart. It decides nothing itself."""
+    decisions that order a threat or keep two writes apart. It takes no decision itself."""
 
     def __init__(self, candidate: Candidate) -> None:
         self.candidate = candidate
@@ -613,7 +614,7 @@ class _Threats:
 
     def of_links(self, links: tuple[Link, ...], unlinked: bool = False) -> np.ndarray:
         """Every write that could break one of ``links`` (``unlinked``: only writes that produce
-        none of them), as rows of the threat table (``links`` are ``self.candidate.links``); a threat
+        none of them), as rows of the threat table (``links`` are the candidate's); a threat
         between links that are neighbours in the current schedule first, so that ordering each
         link after its predecessor resolves the threats between links further apart through
         the closure. Found a fluent at a time, every link against every write at once."""
@@ -636,7 +637,8 @@ class _Threats:
             episode, event, code, write_row = self.encoding.columns_of(fluent)
             if not len(episode):
                 continue
-            of = _LinkColumns.of(np.array([self.encoding.link_row(links[i]) for i in indices], np.int64))
+            of = _LinkColumns.of(np.array([self.encoding.link_row(links[i]) for i in indices],
+                                          np.int64))
             producer, producer_event, finish, consumer = of.producer, of.producer_event, \
                 of.finish, of.consumer
             same = code[None, :] == of.breaking[:, None]
@@ -695,7 +697,7 @@ class _Threats:
         return np.arange(rows.start, rows.stop, dtype=np.int64)
 
     def link_threats(self, new: tuple[Link, ...]) -> np.ndarray:
-        """The threats between ``new`` links (the last of ``self.candidate.links``) and the links made
+        """The threats between ``new`` links (the candidate's last) and the links made
         before them: each link's producer against the other's check, once both links exist
         (nearest in the current schedule first, each preferring the order the schedule has),
         as rows of the threat table."""
@@ -738,8 +740,8 @@ class _Threats:
         c = self.table.columns
         rank, writer_rank = self.table.exact.get(
             row, (float(c["rank"][row]), float(c["writer_rank"][row])))
-        return Threat(self.candidate.links[int(c["link"][row])], self.encoding.writes[int(c["write"][row])],
-                      rank, writer_rank)
+        return Threat(self.candidate.links[int(c["link"][row])],
+                      self.encoding.writes[int(c["write"][row])], rank, writer_rank)
 
     def resolved(self, threat: Threat) -> bool:
         """Whether the orderings so far put the write after the check or before the producer."""
@@ -759,8 +761,9 @@ class _Threats:
         producer (first the way that keeps the schedule's order of the links)."""
         link, write = threat.link, threat.write
         own = write.episode.id == link.consumer.id
-        text = (f"{self.candidate.text(write.episode)} sets {link.fluent} = {format_value(write.value)} "
-                f"while {self.candidate.text(link.consumer)} relies on {format_value(link.value)}")
+        name = self.candidate.text
+        text = (f"{name(write.episode)} sets {link.fluent} = {format_value(write.value)} "
+                f"while {name(link.consumer)} relies on {format_value(link.value)}")
         span = link.requirement.span
         options = [(Ordering(link.finish, write.event, 0 if own else self.candidate.instant,
                              ConstraintKind.THREAT, text, span),)]
@@ -781,6 +784,7 @@ class _Threats:
         tasks = []
         instant = self.candidate.instant
         implied = self.candidate.implied
+        name = self.candidate.text
         # A write that produces a link of one value is kept strictly apart from every other
         # write of another value by the link's threats (but for its consumer's own writes).
         kept_apart: dict[tuple[int, int], set[int]] = {}
@@ -815,7 +819,7 @@ class _Threats:
                 a, b = writes[a], writes[b]
                 if implied(a.event, b.event, True) or implied(b.event, a.event, True):
                     continue
-                text = (f"{self.candidate.text(a.episode)} and {self.candidate.text(b.episode)} set {fluent} to "
+                text = (f"{name(a.episode)} and {name(b.episode)} set {fluent} to "
                         f"{format_value(a.value)} and {format_value(b.value)}")
                 span = a.episode.span
                 tasks.append(Task(text, span, fluent, (a.episode, b.episode), [
