@@ -154,27 +154,9 @@ def dynamically_controllable(events: int, requirements: Iterable[RequirementLink
     backwards from each node with a negative incoming edge, stops where the distance turns
     non-negative and adds an ordinary edge there; a negative node met on the way is processed
     first, and meeting one whose propagation is still under way closes a semi-reducible
-    negative cycle. Two changes keep it exact and make it fast on plans, where most nodes have
-    a negative incoming edge (a positive lower bound):
-
-    - the ordinary and lower-case edges get a feasible potential (a schedule with every
-      contingent duration at its lower bound; none: a negative cycle, not controllable), so
-      ordinary edges of any sign are traversed directly and only the activation points of
-      contingent links (the targets of upper-case edges) start propagations;
-    - the lower-case reductions whose moat ends at an ordinary node, which Morris' propagations
-      from those nodes would find, are found by a forward search from each contingent end,
-      kept and resumed as edges are added; a round of propagations (from scratch, so the last
-      one is a whole Morris pass over the final graph) and the searches repeat while the
-      searches add edges.
-
-    Each round is O(n^3) at worst. Their number is not proven bounded: every round but the
-    last tightens an edge, but Morris' one-pass argument orders the propagations by their
-    negative nodes, and the forward searches sit outside that order. A second round is
-    needed when a propagation's edge into a contingent start opens a new moat from another
-    contingent end (the two-round gadgets of tests/engine); no network in the tests, the
-    corpus or the benchmarks, nor a hill-climbing search for one, has needed a third. The
-    rounds are capped at ``max_rounds``; reaching the cap raises ControllabilityGaveUp
-    rather than answer.
+    negative cycle. Two changes keep it exact and make it fast on plans (``_potential``,
+    ``_rounds``); the rounds are capped at ``max_rounds``, and reaching the cap raises
+    ControllabilityGaveUp rather than answer.
 
     Decimal bounds are compared exactly (scaled to integers). Without contingent links the
     answer is plain consistency.
@@ -218,8 +200,20 @@ def dynamically_controllable(events: int, requirements: Iterable[RequirementLink
     """
     _check_contingents(events, contingents)
     graph = _LabelledGraph(events, list(requirements), contingents)
-    # The potential: a schedule of the ordinary and lower-case edges (every contingent
-    # duration at its lower bound). Their negative cycle is a semi-reducible one.
+    potential = _potential(graph, events)
+    limit = len(graph.contingents) + 2 if max_rounds is None else max_rounds
+    rounds, cycle = _rounds(graph, potential, events, limit)
+    if cycle is not None:
+        return _failure(graph, cycle, rounds)
+    return Controllability(Verdict.CONTROLLABLE, rounds=rounds)
+
+
+def _potential(graph: _LabelledGraph, events: int) -> STN:
+    """The ordinary and lower-case edges as an STN, whose schedule (every contingent duration
+    at its lower bound) is the feasible potential of the propagations: with it ordinary
+    edges of any sign are traversed directly, and only the activation points of contingent
+    links (the targets of upper-case edges) start propagations. Its negative cycle is a
+    semi-reducible one."""
     potential = STN(events)
     for v, into in enumerate(graph.ordinary):
         for u, (w, why) in into.items():
@@ -228,15 +222,39 @@ def dynamically_controllable(events: int, requirements: Iterable[RequirementLink
         if lower is not None:
             a, x, k = lower
             potential.add(c, a, x, (a, c, _Kind.LOWER, k))
+    return potential
+
+
+def _rounds(graph: _LabelledGraph, potential: STN, events: int,
+            limit: int) -> tuple[int, list[tuple] | None]:
+    """The lower-case reductions whose moat ends at an ordinary event, then a round of
+    propagations from every activation point, again while the new edges allow new
+    reductions: how many rounds began, and the edges of the semi-reducible negative cycle
+    found (None: there is none, the network is dynamically controllable).
+
+    The reductions, which Morris' propagations from those events would find, come from a
+    forward search from each contingent end, kept and resumed as edges are added; a round of
+    propagations starts from scratch, so the last one is a whole Morris pass over the final
+    graph.
+
+    Each round is O(n^3) at worst. Their number is not proven bounded: every round but the
+    last tightens an edge, but Morris' one-pass argument orders the propagations by their
+    negative nodes, and the forward searches sit outside that order. A second round is
+    needed when a propagation's edge into a contingent start opens a new moat from another
+    contingent end (the two-round gadgets of tests/engine); no network in the tests, the
+    corpus or the benchmarks, nor a hill-climbing search for one, has needed a third.
+
+    Raises
+    ------
+    ControllabilityGaveUp
+        When ``limit`` rounds did not reach a fixpoint.
+    """
+    cycle = potential.negative_cycle()
+    if cycle is not None:
+        return 0, cycle
     rounds = 0
     try:
-        cycle = potential.negative_cycle()
-        if cycle is not None:
-            raise _NegativeCycle(cycle)
-        # The lower-case reductions whose moat ends at an ordinary event, then a propagation
-        # from every activation point, again while the new edges allow new reductions.
         _reduce_lower_case(graph, potential.schedule())
-        limit = len(graph.contingents) + 2 if max_rounds is None else max_rounds
         while True:
             if rounds == limit:
                 raise ControllabilityGaveUp(rounds)
@@ -247,10 +265,9 @@ def dynamically_controllable(events: int, requirements: Iterable[RequirementLink
                 if graph.activation[root] and not done[root]:
                     _propagate(graph, potential, root, done, on_stack)
             if not _reduce_lower_case(graph, potential.schedule()):
-                break
+                return rounds, None
     except _NegativeCycle as cycle:
-        return _failure(graph, cycle.edges, rounds)
-    return Controllability(Verdict.CONTROLLABLE, rounds=rounds)
+        return rounds, cycle.edges
 
 
 def _reduce_lower_case(graph: _LabelledGraph, schedule: list) -> bool:
@@ -398,10 +415,33 @@ class _Reduced:
     tree: dict
 
 
+@dataclass(slots=True, eq=False)
+class _PathLabel:
+    """The shortest known path from an event to a propagation's source whose last edge is the
+    upper-case edge of contingent link ``origin``: its ``distance``, the event ``nxt`` after
+    the first, that edge's ``kind`` and ``ref``; ``settled`` once popped from the heap.
+
+    Mutable: a shorter path of the same origin overwrites it, and the heap items that carry it
+    then no longer match its distance (an evicted label's distance is set to INF for that).
+    """
+
+    distance: object
+    origin: int
+    nxt: int
+    kind: _Kind
+    ref: object
+    settled: bool = False
+
+    def __lt__(self, other: _PathLabel) -> bool:
+        # Heap items tie on (key, event, origin) only between a label and one it replaced;
+        # either order pops the same live label.
+        return (self.distance, self.origin, self.nxt) < (other.distance, other.origin, other.nxt)
+
+
 class _Frame:
     """One backward propagation towards an activation point ``source`` (Morris' DCbackprop).
 
-    ``labels[u]`` holds at most two labels ``[distance, origin, next, kind, ref]`` of distinct
+    ``labels[u]`` holds at most two ``_PathLabel`` of distinct
     origins: the shortest known path from ``u`` to the source whose last edge is the upper-case
     edge of contingent link ``origin``. Two are enough to know, for every link, the shortest
     path that does not end with that link's own upper-case edge -- the only kind its
@@ -413,46 +453,46 @@ class _Frame:
 
     def __init__(self, source: int, potential: list, version: int) -> None:
         self.source = source
-        self.labels: dict[int, list[list]] = {}
+        self.labels: dict[int, list[_PathLabel]] = {}
         self.heap: list[tuple] = []
         self.pending: tuple | None = None  # (event, origin, distance) to relax
         self.potential = potential
         self.version = version  # which schedule of the potential ``potential`` is
         self.frontier: dict[int, int] = {}  # u -> origin of the path that turned non-negative
 
-    def label(self, u: int, origin: int) -> list:
-        return next(entry for entry in self.labels[u] if entry[1] == origin)
+    def label(self, u: int, origin: int) -> _PathLabel:
+        return next(entry for entry in self.labels[u] if entry.origin == origin)
 
     def offer(self, u: int, distance, origin: int, nxt: int, kind: _Kind, ref) -> None:
         """Record the path ``u -> nxt ~> source`` if it is among ``u``'s two best of distinct
         origins (kept in order of distance)."""
         entries = self.labels.get(u)
         if entries is None:
-            entry = [distance, origin, nxt, kind, ref]
+            entry = _PathLabel(distance, origin, nxt, kind, ref)
             self.labels[u] = [entry]
         else:
             first = entries[0]
-            if first[1] == origin:
-                if distance >= first[0]:
+            if first.origin == origin:
+                if distance >= first.distance:
                     return
-                first[0], first[2], first[3], first[4] = distance, nxt, kind, ref
+                first.distance, first.nxt, first.kind, first.ref = distance, nxt, kind, ref
                 entry = first
             elif len(entries) == 1:
-                entry = [distance, origin, nxt, kind, ref]
+                entry = _PathLabel(distance, origin, nxt, kind, ref)
                 entries.append(entry)
             else:
                 entry = entries[1]
-                if entry[1] == origin:
-                    if distance >= entry[0]:
+                if entry.origin == origin:
+                    if distance >= entry.distance:
                         return
-                    entry[0], entry[2], entry[3], entry[4] = distance, nxt, kind, ref
-                elif distance < entry[0]:
-                    entry[0] = INF  # evicted: its heap items no longer match it
-                    entry = [distance, origin, nxt, kind, ref]
+                    entry.distance, entry.nxt, entry.kind, entry.ref = distance, nxt, kind, ref
+                elif distance < entry.distance:
+                    entry.distance = INF  # evicted: its heap items no longer match it
+                    entry = _PathLabel(distance, origin, nxt, kind, ref)
                     entries[1] = entry
                 else:
                     return
-            if len(entries) == 2 and entries[1][0] < entries[0][0]:
+            if len(entries) == 2 and entries[1].distance < entries[0].distance:
                 entries.reverse()
         heapq.heappush(self.heap, (distance + self.potential[u], u, origin, entry))
 
@@ -539,9 +579,9 @@ class _NegativeCycle(Exception):
 def _path_from(frame: _Frame, u: int, origin: int) -> list[tuple]:
     edges = []
     while u != frame.source:
-        _, _, nxt, kind, ref = frame.label(u, origin)[:5]
-        edges.append((u, nxt, kind, ref))
-        u = nxt
+        label = frame.label(u, origin)
+        edges.append((u, label.nxt, label.kind, label.ref))
+        u = label.nxt
     return edges
 
 
@@ -606,9 +646,9 @@ def _pop(frame: _Frame) -> tuple | None:
     potential, heap = frame.potential, frame.heap
     while heap:
         key, u, origin, entry = heapq.heappop(heap)
-        if len(entry) == 5 and entry[0] + potential[u] == key:
-            entry.append(True)  # settled
-            return entry[0], u, origin
+        if not entry.settled and entry.distance + potential[u] == key:
+            entry.settled = True
+            return entry.distance, u, origin
     return None
 
 
@@ -626,8 +666,9 @@ def _relax(graph: _LabelledGraph, frame: _Frame, u: int, origin: int, distance) 
             continue
         entries = labels.get(t)
         # Most offers lose to a label already known: reject those without a call.
-        if entries is not None and (reached >= entries[1][0] if len(entries) == 2
-                                    else entries[0][1] == origin and reached >= entries[0][0]):
+        if entries is not None and (reached >= entries[1].distance if len(entries) == 2
+                                    else entries[0].origin == origin
+                                    and reached >= entries[0].distance):
             continue
         frame.offer(t, reached, origin, u, _Kind.ORDINARY, why)
     lower = graph.lower[u]
@@ -647,7 +688,7 @@ def _finish(graph: _LabelledGraph, potential: STN, frame: _Frame) -> bool:
     source = frame.source
     moved = False
     for u, origin in frame.frontier.items():
-        distance = frame.label(u, origin)[0]
+        distance = frame.label(u, origin).distance
         why = _Derived(frame, origin)
         if not graph.add_ordinary(u, source, distance, why):
             continue
