@@ -38,9 +38,9 @@ from engine.grounding.ground import (PlannerProblem, TourOrder, generated_commen
                            move_bounds)
 from engine.mapfigure import write_map
 from engine.planning.planner import plan
-from engine.planning.qsp import PlannedEpisode, PlanResult, PlanStatus
+from engine.planning.qsp import PlanResult, PlanStatus
 from engine.scene.query import SceneIndex
-from engine.planning.tpn import TPN, expand
+from engine.planning.tpn import TPN, Episode, expand
 from engine.motion.vehicles import Vehicle
 from engine.grounding.verify import VerifiedMission, verify
 
@@ -318,7 +318,7 @@ def _regions(setup: MissionSetup, run: MissionRun) -> MissionRun:
 # ------------------------------------------------------------ trajectory (engine.motion.trajectory)
 
 
-def _tour_moves(run: MissionRun) -> list[tuple[PlannedEpisode, float, float]]:
+def _tour_moves(run: MissionRun) -> list[tuple[Episode, float, float]]:
     """The plan's move episodes in the tour's order, each with the least duration of the
     activity after it (the dwell at its target) and the least pause the plan puts between the
     end of the activity before it and its start."""

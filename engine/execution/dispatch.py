@@ -18,9 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from grammar import ast
+
 from engine.planning import stn as stnlib
 from engine.planning.qsp import QSP
-from engine.execution.simulation import effect_target
+from engine.planning.tpn import Effect, Episode, Fluent
 from engine.planning.values import Value
 from engine.motion.vehicles import Vehicle
 
@@ -71,7 +73,7 @@ class PlanActivity:
     lb: float
     ub: float
     contingent: bool
-    effects: tuple[str, ...]
+    effects: tuple[Effect, ...]
     destination: int | None
 
 
@@ -109,29 +111,32 @@ class PlanView:
 def plan_view(qsp: QSP, vehicle: Vehicle) -> PlanView:
     """Read a QSP: events by index, each activity's events, and which activities are moves.
 
-    A move is an activity with an ``at :end`` effect on the vehicle's location variable (its
-    ``rmpl_vars``, e.g. ``robot1.location``); its destination is the place id it writes.
+    A move is an activity with an ``at :end`` effect on the vehicle's location
+    (``Vehicle.location``, e.g. ``(location robot1)``); its destination is the place id it writes.
     """
     index = {e.id: i for i, e in enumerate(qsp.events)}
     events = tuple(PlanEvent(i, e.label, e.name, float(e.earliest), float(e.latest))
                    for i, e in enumerate(qsp.events))
-    location = tuple(vehicle.rmpl_vars[0].split(".", 1)) if vehicle.rmpl_vars else ()
-    activities = []
-    for ep in qsp.episodes:
-        destination = None
-        for effect in ep.effects:
-            target = effect_target(effect) if ":end" in effect else None
-            if target is not None and (target[0], target[1]) == location and isinstance(
-                    target[2], int) and not isinstance(target[2], bool):
-                destination = target[2]
-        activities.append(PlanActivity(ep.label, ep.activity, ep.text, tuple(ep.args),
-                                       index[ep.start], index[ep.end], float(ep.lb), float(ep.ub),
-                                       bool(ep.contingent), tuple(ep.effects), destination))
+    activities = tuple(PlanActivity(ep.label, ep.activity, ep.text, tuple(ep.args),
+                                    index[ep.start], index[ep.end], float(ep.lb), float(ep.ub),
+                                    bool(ep.contingent), tuple(ep.effects),
+                                    _destination(ep, vehicle.location))
+                       for ep in qsp.episodes)
     constraints = tuple(PlanConstraint(index[c.source_event], index[c.target_event], float(c.lb),
                                        float(c.ub), f"{c.text} ({c.source})")
                         for c in qsp.constraints)
-    return PlanView(events, tuple(activities), constraints, index[qsp.start], index[qsp.end],
+    return PlanView(events, activities, constraints, index[qsp.start], index[qsp.end],
                     qsp.dispatchable)
+
+
+def _destination(episode: Episode, location: Fluent | None) -> int | None:
+    """The place id the episode's last ``at :end`` effect on ``location`` writes, if any."""
+    destination = None
+    for effect in episode.effects:
+        if effect.when is ast.When.AT_END and effect.fluent == location and \
+                isinstance(effect.value, int) and not isinstance(effect.value, bool):
+            destination = effect.value
+    return destination
 
 
 # ------------------------------------------------------------------ dispatching

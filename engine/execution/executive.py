@@ -155,10 +155,9 @@ class Executive(Monitoring):
         self.pushes_left = sum(d.kind is DisturbanceKind.PUSH for d in self.disturbances)
         self.programs, self.domain = tuple(programs), domain
         self.world = WorldState(initial_state)
-        # The vehicle's location attribute (object, accessor), and its value when the move under
-        # way began: a schedule replan plans that move again from there.
-        self.location = (tuple(vehicle.rmpl_vars[0].split(".", 1))
-                         if vehicle.rmpl_vars and "." in vehicle.rmpl_vars[0] else None)
+        # The vehicle's location's value when the move under way began: a schedule replan plans
+        # that move again from there.
+        self.location = vehicle.location
         self.move_origin: Value | None = None
         self.plan_index = 0
         self.rescheduled: list[QSP] = []
@@ -395,9 +394,9 @@ class Executive(Monitoring):
         self._step_started.append(activity.text)
         continuing = self._carried is not None and self._carried[0] == activity.destination
         if activity.destination is not None and self.location is not None and not continuing:
-            self.move_origin = self.world.get(*self.location)
+            self.move_origin = self.world.get(self.location.obj, self.location.accessor)
         for effect in activity.effects:
-            self.world.apply(effect, "start")
+            self.world.apply(effect, ast.When.AT_START)
         if activity.destination is not None:
             self._begin_leg(activity)
         elif (activity.activity, activity.args) in self._carried_done:
@@ -411,7 +410,7 @@ class Executive(Monitoring):
         self.finished.add(activity.id)
         self._step_finished.append(activity.text)
         for effect in activity.effects:
-            self.world.apply(effect, "end")
+            self.world.apply(effect, ast.When.AT_END)
         if self.leg_move is not None and self.leg_move.id == activity.id:
             self.leg, self.leg_move = None, None
 

@@ -284,7 +284,7 @@ class Monitoring:
                 self.move_origin is not None:
             # The move under way is planned again from where it began: in the plan's terms the
             # vehicle is still there (a move may require that it is not in transit).
-            world.setdefault(self.location[0], {})[self.location[1]] = self.move_origin
+            world.setdefault(self.location.obj, {})[self.location.accessor] = self.move_origin
         outcome = reschedule(self.programs, self.domain, world, steps, horizon,
                              f"replan-{self.plan_index + 1}.rmpl")
         result = outcome.result

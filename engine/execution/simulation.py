@@ -10,7 +10,6 @@ control step at a time, and engine.execution.tracking keeps the safe regions a c
 from __future__ import annotations
 
 import enum
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -18,8 +17,10 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from grammar import ast
 from grammar.errors import GroundplanError
 
+from engine.planning.tpn import Effect
 from engine.planning.values import Symbol, Value, format_value
 from engine.scene.dsg import Layer, SceneGraph
 
@@ -30,9 +31,9 @@ __all__ = [
     "parse_disturbance",
     "VehicleState",
     "SimulatedVehicle",
+    "EffectError",
     "WorldState",
     "door_blocker",
-    "effect_target",
 ]
 
 
@@ -218,30 +219,17 @@ class SimulatedVehicle:
 # ------------------------------------------------------------------ the objects
 
 
-_EFFECT = re.compile(r"^\(at :(?P<when>start|end) \(= \((?P<accessor>\S+) (?P<obj>\S+)\) "
-                     r"(?P<value>.+)\)\)$")
-
-
-def _value(text: str) -> Value:
-    if text == "t":
-        return True
-    if text == "nil":
-        return False
-    if len(text) >= 2 and text[0] == '"' == text[-1]:
-        return text[1:-1]
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return Symbol(text)
+class EffectError(GroundplanError, ValueError):
+    """An effect the simulation cannot apply: one that is not at an instant of its activity."""
 
 
 class WorldState:
     """The RMPL objects' attributes (object -> accessor -> value), changed by effects.
 
+    >>> from engine.planning.tpn import Fluent
     >>> w = WorldState({"plant-1": {"watered": False}})
-    >>> w.apply("(at :end (= (watered plant-1) t))", "end")
+    >>> w.apply(Effect(ast.When.AT_END, Fluent("watered", "plant-1"), True, ast.NO_SPAN),
+    ...         ast.When.AT_END)
     True
     >>> w.to_json()
     {'plant-1': {'watered': True}}
@@ -250,13 +238,22 @@ class WorldState:
     def __init__(self, values: Mapping[str, Mapping[str, Value]]) -> None:
         self.values: dict[str, dict[str, Value]] = {o: dict(a) for o, a in values.items()}
 
-    def apply(self, effect: str, when: str) -> bool:
-        """Apply one effect written as the planner prints it, if it happens ``when`` (start or
-        end); returns whether it applied."""
-        match = _EFFECT.match(effect.strip())
-        if match is None or match["when"] != when:
+    def apply(self, effect: Effect, at: ast.When) -> bool:
+        """Apply ``effect`` if it happens ``at`` this end of its activity (start or end);
+        returns whether it did (False: it happens at the other end).
+
+        Raises
+        ------
+        EffectError
+            When ``at`` or the effect's own time is not an instant (``over :all``).
+        """
+        for when in (at, effect.when):
+            if when is ast.When.OVER_ALL:
+                raise EffectError(f"{effect}: an effect happens at the start or the end of its "
+                                  f"activity, not {when.value}")
+        if effect.when is not at:
             return False
-        self.values.setdefault(match["obj"], {})[match["accessor"]] = _value(match["value"])
+        self.values.setdefault(effect.fluent.obj, {})[effect.fluent.accessor] = effect.value
         return True
 
     def get(self, obj: str, accessor: str) -> Value | None:
@@ -272,11 +269,3 @@ class WorldState:
     def describe(self, obj: str, accessor: str) -> str:
         value = self.get(obj, accessor)
         return "unset" if value is None else format_value(value)
-
-
-def effect_target(effect: str) -> tuple[str, str, Value] | None:
-    """``(object, accessor, value)`` an effect writes, or None when it is not an assignment."""
-    match = _EFFECT.match(effect.strip())
-    if match is None:
-        return None
-    return match["obj"], match["accessor"], _value(match["value"])

@@ -1,7 +1,8 @@
 """Vehicles: the dynamics and size of each agent, read from the Magellan vehicles file.
 
 Owns the Vehicle type and the reading and writing of the ``vehicles:`` mapping (thesis 6.1.1,
-plus ``height``). It does not plan or simulate anything.
+plus ``height``); ``rmpl_vars`` are read once here into the planner's fluents. It does not plan or
+simulate anything.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import yaml
 from grammar.errors import GroundplanError
 
 from engine.motion.geometry import Z_OFFSET
+from engine.planning.tpn import Fluent
 
 __all__ = ["Vehicle", "VehiclesError", "load_vehicles", "vehicles_to_data"]
 
@@ -46,7 +48,8 @@ class Vehicle:
     height
         The vehicle's height in metres: faces above it are not obstacles.
     rmpl_vars
-        The RMPL attributes this vehicle's position stands for, such as ``robot1.location``.
+        The RMPL attributes this vehicle's position stands for, such as ``(location robot1)``
+        (``robot1.location`` in the file); the first is its location.
     start
         Where the vehicle starts, (x, y) in metres, when the file says; a scene graph without an
         agent layer needs it.
@@ -57,8 +60,14 @@ class Vehicle:
     velocity_bounds: np.ndarray
     radius: float
     height: float
-    rmpl_vars: tuple[str, ...]
+    rmpl_vars: tuple[Fluent, ...]
     start: tuple[float, float] | None = None
+
+    @property
+    def location(self) -> Fluent | None:
+        """The attribute a move's effect sets to the place it drives to (the first of
+        ``rmpl_vars``), None when the file names none."""
+        return self.rmpl_vars[0] if self.rmpl_vars else None
 
     @property
     def top_speed(self) -> float:
@@ -94,6 +103,19 @@ def _height(value: Any, where: str) -> float:
         raise VehiclesError(f"{where} is {height:g} m: below the obstacle filter's floor offset "
                             f"of {Z_OFFSET:g} m, nothing could be an obstacle to it")
     return height
+
+
+def _state_variables(value: Any, where: str) -> tuple[Fluent, ...]:
+    """``robot1.location`` (or a list of such) as the fluents ``(location robot1)``."""
+    texts = (value,) if isinstance(value, str) else tuple(map(str, value))
+    variables = []
+    for text in texts:
+        obj, dot, accessor = text.partition(".")
+        if not (obj and dot and accessor):
+            raise VehiclesError(f"{where}: rmpl_vars names an attribute as OBJECT.ATTRIBUTE, "
+                                f"e.g. robot1.location, not {text!r}")
+        variables.append(Fluent(accessor, obj))
+    return tuple(variables)
 
 
 def load_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
@@ -135,8 +157,6 @@ def _read(path: Path) -> tuple[Vehicle, ...]:
                    if k not in entry]
         if missing:
             raise VehiclesError(f"{where} lacks {', '.join(missing)}")
-        rmpl_vars = entry.get("rmpl_vars", ())
-        rmpl_vars = (rmpl_vars,) if isinstance(rmpl_vars, str) else tuple(map(str, rmpl_vars))
         start = entry.get("start")
         if start is not None:
             array = np.asarray(start, dtype=float) if isinstance(start, list) else None
@@ -149,7 +169,7 @@ def _read(path: Path) -> tuple[Vehicle, ...]:
             velocity_bounds=_bounds(entry["velocity_bounds"], f"{where}: velocity_bounds"),
             radius=_positive(entry["bounding_box"], f"{where}: bounding_box"),
             height=_height(entry["height"], f"{where}: height"),
-            rmpl_vars=rmpl_vars,
+            rmpl_vars=_state_variables(entry.get("rmpl_vars", ()), f"{where}: rmpl_vars"),
             start=start,
         ))
     if not vehicles:
@@ -157,11 +177,17 @@ def _read(path: Path) -> tuple[Vehicle, ...]:
     return tuple(vehicles)
 
 
+def _rmpl_vars_data(variables: tuple[Fluent, ...]) -> str | list[str]:
+    """As the file writes them: one ``robot1.location``, or a list."""
+    names = [f"{f.obj}.{f.accessor}" for f in variables]
+    return names[0] if len(names) == 1 else names
+
+
 def vehicles_to_data(vehicles: tuple[Vehicle, ...]) -> dict[str, Any]:
     """The ``vehicles:`` mapping as plain data, in the thesis' layout, ready for YAML.
 
     >>> v = Vehicle("r", np.array([[-2, 2], [-2, 2]]), np.array([[-1, 1], [-1, 1]]), 0.45, 1.0,
-    ...             ("r.location",))
+    ...             (Fluent("location", "r"),))
     >>> vehicles_to_data((v,))["vehicles"]["r"]["velocity_bounds"]
     [[-1.0, 1.0], [-1.0, 1.0]]
     """
@@ -170,7 +196,7 @@ def vehicles_to_data(vehicles: tuple[Vehicle, ...]) -> dict[str, Any]:
         "bounding_box": v.radius,
         "height": v.height,
         "name": v.name,
-        "rmpl_vars": v.rmpl_vars[0] if len(v.rmpl_vars) == 1 else list(v.rmpl_vars),
+        "rmpl_vars": _rmpl_vars_data(v.rmpl_vars),
         "velocity_bounds": v.velocity_bounds.astype(float).tolist(),
         **({"start": list(v.start)} if v.start is not None else {}),
     } for v in vehicles}}

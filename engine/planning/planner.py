@@ -22,7 +22,7 @@ from engine.planning import stn as stnlib
 from engine.planning import stnu
 from engine.planning.explain import SourceBound, analyse, conflict_of, excluded_writers
 from engine.planning.qsp import (QSP, CausalLink, ChosenBranch, Conflict, ConflictItem, EventWindow,
-                        PlanResult, PlanStatus, PlannedConstraint, PlannedEpisode)
+                        PlanResult, PlanStatus, PlannedConstraint)
 from engine.planning.relax import KIND_RANK, Judge, Outcome, bound_set, relaxation
 from engine.planning.resource import unary_overload
 from engine.planning.labels import INSTANT, Failure, FailureKind, GaveUp, Side, Timebase
@@ -362,16 +362,13 @@ def build_qsp(candidate: Candidate, reward: Fraction) -> QSP:
     events = tuple(EventWindow(e.id, e.name, float(seconds(-earliest[e.id])) + 0.0,
                                float(seconds(latest[e.id])) + 0.0)
                    for e in tpn.events if e.id in active)
-    episodes = tuple(PlannedEpisode(
-        e.id, e.activity, e.args, e.start, e.end, e.lb, e.ub, e.contingent,
-        tuple(str(r) for r in e.requirements), tuple(str(x) for x in e.effects), _where(e.span),
-        e.text) for e in candidate.episodes)
+    episodes = tuple(candidate.episodes)
     constraints = [PlannedConstraint(c.start, c.end, c.lb, c.ub, c.kind,
                                      c.source(upper=bool(c.upper_reason)), c.text)
                    for c in candidate.constraints]
     constraints += [PlannedConstraint(o.start, o.end, seconds(o.gap), math.inf, o.kind,
                                       _where(o.span), o.text) for o in candidate.added]
-    links = tuple(CausalLink(link.producer, link.consumer.id, str(link.requirement))
+    links = tuple(CausalLink(link.producer, link.consumer.id, link.requirement)
                   for link in candidate.links)
     chosen = tuple(ChosenBranch(c, a, _where(tpn.choices[c].alternatives[a].span))
                    for c, a in sorted(candidate.assignment))

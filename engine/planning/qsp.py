@@ -15,14 +15,13 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 from engine.planning import stnu
-from engine.planning.values import Symbol, Value, format_value
+from engine.planning.values import Symbol, Value
 from engine.planning.stn import STN, DispatchableNetwork, minimal_dispatchable
-from engine.planning.tpn import ConstraintKind
+from engine.planning.tpn import ConstraintKind, Episode, Requirement
 
 __all__ = [
     "PlanStatus",
     "EventWindow",
-    "PlannedEpisode",
     "PlannedConstraint",
     "CausalLink",
     "ChosenBranch",
@@ -82,35 +81,6 @@ class EventWindow:
 
 
 @dataclass(frozen=True, slots=True)
-class PlannedEpisode:
-    """An activity of the plan between two events, with its state constraints and source."""
-
-    id: int
-    activity: str
-    args: tuple[Value, ...]
-    start: int
-    end: int
-    lb: Fraction
-    ub: Fraction | float
-    contingent: bool
-    requirements: tuple[str, ...]
-    effects: tuple[str, ...]
-    source: str
-    named: str = ""
-
-    @property
-    def text(self) -> str:
-        """The activity as the plan names it, ``(move robot1 (location plant-1))`` (``named``,
-        from the TPN), else as its values."""
-        return self.named or "(" + " ".join([self.activity, *map(format_value, self.args)]) + ")"
-
-    @property
-    def label(self) -> str:
-        """``ep3``: the episode as JSON names it."""
-        return _episode(self.id)
-
-
-@dataclass(frozen=True, slots=True)
 class PlannedConstraint:
     """``lb <= t_to - t_from <= ub`` with its kind (program, episode, causal-link, threat, ...)."""
 
@@ -126,11 +96,11 @@ class PlannedConstraint:
 @dataclass(frozen=True, slots=True)
 class CausalLink:
     """``producer`` (an episode id, or None for the initial state) gives ``consumer`` its
-    ``condition``; the value is protected from the production until the consumer is done."""
+    ``requirement``; the value is protected from the production until the consumer is done."""
 
     producer: int | None
     consumer: int
-    condition: str
+    requirement: Requirement
 
     @property
     def producer_label(self) -> str:
@@ -151,6 +121,9 @@ class ChosenBranch:
 class QSP:
     """A qualitative state plan: windows, episodes, every constraint, causal links, choices.
 
+    ``episodes`` are the TPN's episodes of the chosen branches, with the bounds planning gave
+    them; their requirements and effects stay typed (engine.planning.tpn), text only in JSON.
+
     ``dispatchable`` is the minimal dispatchable network of the plan when it is small enough to
     compute all-pairs bounds, else None. The controllability verdicts are None when no episode
     is contingent.
@@ -160,7 +133,7 @@ class QSP:
     start: int
     end: int
     events: tuple[EventWindow, ...]
-    episodes: tuple[PlannedEpisode, ...]
+    episodes: tuple[Episode, ...]
     constraints: tuple[PlannedConstraint, ...]
     causal_links: tuple[CausalLink, ...]
     choices: tuple[ChosenBranch, ...]
@@ -186,7 +159,8 @@ class QSP:
                           "start": _event(e.start),
                           "end": _event(e.end),
                           "lb": _number(e.lb), "ub": _number(e.ub), "contingent": e.contingent,
-                          "requirements": list(e.requirements), "effects": list(e.effects),
+                          "requirements": [str(r) for r in e.requirements],
+                          "effects": [str(x) for x in e.effects],
                           "source": e.source} for e in self.episodes],
             "constraints": [{"from": _event(c.source_event), "to": _event(c.target_event),
                              "lb": _number(c.lb), "ub": _number(c.ub), "kind": c.kind.value,
@@ -194,7 +168,8 @@ class QSP:
                              "text": c.text} for c in self.constraints],
             "causal_links": [{"producer": link.producer_label,
                               "consumer": _episode(link.consumer),
-                              "condition": link.condition} for link in self.causal_links],
+                              "condition": str(link.requirement)}
+                             for link in self.causal_links],
             "choices": [{"choice": c.choice, "alternative": c.alternative, "source": c.source}
                         for c in self.choices],
         }

@@ -158,6 +158,11 @@ class Episode:
         """``ep3``: how the episode is named in JSON."""
         return f"ep{self.id}"
 
+    @property
+    def source(self) -> str:
+        """``file:line`` of the call, as JSON and explanations name it."""
+        return f"{self.span.file}:{self.span.line}"
+
 
 @dataclass(frozen=True, slots=True)
 class EpisodeBounds:

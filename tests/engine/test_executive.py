@@ -24,7 +24,9 @@ from engine.execution.executive import (Executive, ExecutionStatus, IncrementalD
                               Settings, plan_view, plot_execution)
 from engine.grounding.model import ExecutiveModel
 from engine.mission import Stage
-from engine.planning.qsp import QSP, EventWindow, PlannedConstraint, PlannedEpisode
+from engine.planning.qsp import QSP, EventWindow, PlannedConstraint
+from engine.planning.tpn import Episode
+from grammar import ast
 from engine.session import ExecutionError, Session
 from engine.execution.simulation import DisturbanceError, door_blocker
 from engine.motion.vehicles import load_vehicles
@@ -386,8 +388,8 @@ def random_plans(draw):
                    for i in range(n))
     for k, (a, b, low, high, activity) in enumerate(constraints):
         if activity:
-            episodes.append(PlannedEpisode(f"ep{k}", "wait", (), f"e{a}", f"e{b}", low, high,
-                                           draw(st.booleans()), (), (), "test"))
+            episodes.append(Episode(f"ep{k}", "wait", (), f"e{a}", f"e{b}", low, high,
+                                    draw(st.booleans()), (), (), ast.NO_SPAN, ast.NO_SPAN, "test"))
     planned = tuple(PlannedConstraint(f"e{a}", f"e{b}", low, high, "program", "test", f"c{k}")
                     for k, (a, b, low, high, _) in enumerate(constraints))
     dispatchable = stnlib.minimal_dispatchable(network) if draw(st.booleans()) else None

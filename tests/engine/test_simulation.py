@@ -10,8 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from engine.execution.simulation import (Disturbance, DisturbanceError, DisturbanceKind,
-                               SimulatedVehicle, WorldState, door_blocker, effect_target,
-                               parse_disturbance)
+                                         EffectError, SimulatedVehicle, WorldState, door_blocker,
+                                         parse_disturbance)
+from engine.planning.tpn import Effect, Fluent
+from engine.planning.values import Symbol
+from grammar import ast
 
 BOUNDS = np.array([[-2.0, 2.0], [-2.0, 2.0]])
 
@@ -87,15 +90,24 @@ def test_noise_is_seeded():
 # ------------------------------------------------------------------ the objects
 
 
+def _at_end(accessor, obj, value):
+    return Effect(ast.When.AT_END, Fluent(accessor, obj), value, ast.NO_SPAN)
+
+
 def test_effects_change_the_world_when_they_happen():
     world = WorldState({"plant-1": {"watered": False}, "robot1": {"location": 5}})
-    assert not world.apply("(at :end (= (watered plant-1) t))", "start")
+    assert not world.apply(_at_end("watered", "plant-1", True), ast.When.AT_START)
     assert world.get("plant-1", "watered") is False
-    assert world.apply("(at :end (= (watered plant-1) t))", "end")
-    assert world.apply("(at :end (= (location robot1) 8070450532247929064))", "end")
-    assert world.apply("(at :end (= (arrangement chair-1) :tidy))", "end")
+    assert world.apply(_at_end("watered", "plant-1", True), ast.When.AT_END)
+    assert world.apply(_at_end("location", "robot1", 8070450532247929064), ast.When.AT_END)
+    assert world.apply(_at_end("arrangement", "chair-1", Symbol(":tidy")), ast.When.AT_END)
     assert world.to_json() == {"chair-1": {"arrangement": ":tidy"},
                                "plant-1": {"watered": True},
                                "robot1": {"location": 8070450532247929064}}
-    assert effect_target("(at :end (= (watered plant-1) nil))") == ("plant-1", "watered", False)
-    assert effect_target("not an effect") is None
+    # What the planner prints is what the world applies.
+    assert str(_at_end("watered", "plant-1", False)) == "(at :end (= (watered plant-1) nil))"
+    # An effect that is not at an instant is a typed error, not an effect quietly skipped.
+    lasting = Effect(ast.When.OVER_ALL, Fluent("watered", "plant-1"), False, ast.NO_SPAN)
+    with pytest.raises(EffectError, match="not over :all"):
+        world.apply(lasting, ast.When.AT_END)
+    assert world.get("plant-1", "watered") is True

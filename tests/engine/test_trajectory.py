@@ -17,10 +17,11 @@ from engine.motion import iris
 from engine.motion import trajectory as tr
 from engine.motion.trajectory import Method, State, Status, Waypoint
 from engine.motion.vehicles import Vehicle
+from engine.planning.tpn import Fluent
 
 RADIUS = 0.2
 VEHICLE = Vehicle("robot", np.array([[-2.0, 2.0], [-1.5, 1.5]]), np.array([[-1.0, 1.0], [-0.8, 0.8]]),
-                  RADIUS, 1.0, ("robot.location",))
+                  RADIUS, 1.0, (Fluent("location", "robot"),))
 
 
 def _check(result: tr.TrajectoryResult, regions, obstacles, vehicle: Vehicle = VEHICLE,
@@ -305,6 +306,7 @@ def test_solving_a_milp_prints_nothing() -> None:
 import numpy as np, shapely
 from engine.motion import iris, trajectory as tr
 from engine.motion.vehicles import Vehicle
+from engine.planning.tpn import Fluent
 vehicle = Vehicle("r", np.array([[-2, 2], [-2, 2.0]]), np.array([[-1, 1], [-1, 1.0]]), 0.2, 1.0, ())
 region = iris.iris_region(np.zeros((0, 2, 2)), np.array([1.0, 1.0]), (0, 0, 4, 4))
 solution = tr.milp_leg([region], iris.region_graph([region]), tr.State(np.array([1.0, 1.0])),

@@ -10,13 +10,14 @@ import pytest
 import yaml
 
 from engine.motion.vehicles import VehiclesError, load_vehicles, vehicles_to_data
+from engine.planning.tpn import Fluent
 
 OFFICE = Path(__file__).parents[2] / "engine/scene/worlds/office/vehicles.yaml"
 
 
 def test_the_office_ships_the_thesis_robot():
     (robot,) = load_vehicles(OFFICE)
-    assert robot.name == "robot1" and robot.rmpl_vars == ("robot1.location",)
+    assert robot.name == "robot1" and robot.rmpl_vars == (Fluent("location", "robot1"),)
     np.testing.assert_array_equal(robot.velocity_bounds, [[-2, 2], [-2, 2]])
     assert robot.radius == 0.45 and robot.height == 1.0
     assert robot.top_speed == pytest.approx(2 * math.sqrt(2))
