@@ -45,7 +45,8 @@ from engine.motion.vehicles import Vehicle
 from engine.grounding.verify import VerifiedMission, verify
 
 if TYPE_CHECKING:
-    from engine.execution.executive import Execution, Executive, StepReport
+    from engine.execution.executive import Executive
+    from engine.execution.record import Execution, StepReport
     import networkx as nx
 
     from engine.motion.iris import RegionCover
@@ -445,7 +446,8 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
         For a ``block`` that names no door of the scene.
     """
     # The execution stack is imported only by a run that executes.
-    from engine.execution.executive import Executive, plan_view
+    from engine.execution.dispatch import plan_view
+    from engine.execution.executive import Executive
     from engine.execution.simulation import DisturbanceKind, door_blocker
 
     generated = [parse_file(run.files[name]) for name in ("initial-state.rmpl", "main.rmpl")]
@@ -469,7 +471,7 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
 def write_execution_files(setup: MissionSetup, run: MissionRun,
                           execution: Execution) -> MissionRun:
     """execution.json, executed.csv and map.png with the planned and executed paths."""
-    from engine.execution.executive import write_execution
+    from engine.execution.record import write_execution
 
     files = dict(run.files)
     files.update(write_execution(execution, setup.out))
@@ -477,7 +479,7 @@ def write_execution_files(setup: MissionSetup, run: MissionRun,
 
 
 def _execute(setup: MissionSetup, run: MissionRun) -> MissionRun:
-    from engine.execution.executive import ExecutionStatus, write_execution
+    from engine.execution.record import ExecutionStatus, write_execution
 
     executive = prepare_execution(setup, run)
     while executive.status is ExecutionStatus.RUNNING:
@@ -540,7 +542,7 @@ def _draw_map(setup: MissionSetup, run: MissionRun) -> MissionRun:
     flown = run.trajectory.trajectory if run.trajectory is not None else None
     overlay = None
     if run.execution is not None:
-        from engine.execution.executive import plot_execution
+        from engine.execution.record import plot_execution
 
         overlay = functools.partial(plot_execution, execution=run.execution, colour="#9467bd",
                                     first_plan=flown is None)

@@ -32,7 +32,8 @@ if TYPE_CHECKING:
     from engine.planning.tpn import ConstraintKind
     from engine.mission import MissionRun, SafeRegions, Stage
     from engine.planning.networks import NetworkReport
-    from engine.execution.executive import Execution, ExecutionStatus, Executive, StepReport
+    from engine.execution.executive import Executive
+    from engine.execution.record import Execution, ExecutionStatus, StepReport
     from engine.execution.simulation import Disturbance
     from engine.scene.query import Answer, Description, SceneIndex
     from engine.planning.tpn import TPN
@@ -49,8 +50,8 @@ __all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "To
 _REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "SafeRegions": "mission",
                "TourOrder": "grounding.ground",
                "symbol": "scene.dsg", "PlanStatus": "planning.qsp", "PlanResult": "planning.qsp",
-               "ExecutionStatus": "execution.executive", "StepReport": "execution.executive",
-               "Execution": "execution.executive", "ConstraintKind": "planning.tpn",
+               "ExecutionStatus": "execution.record", "StepReport": "execution.record",
+               "Execution": "execution.record", "ConstraintKind": "planning.tpn",
                "ExecutiveModel": "grounding.model", "Control": "planning.planner"}
 
 
@@ -464,7 +465,7 @@ class Session:
 
     def _write_if_done(self) -> None:
         executive = self._executive()
-        if executive.status is _engine("execution.executive").ExecutionStatus.RUNNING:
+        if executive.status is _engine("execution.record").ExecutionStatus.RUNNING:
             return
         self.last_run = _engine("mission").write_execution_files(self.last_setup, self.last_run,
                                                                  executive.execution())

@@ -5,7 +5,7 @@ activities under way, the monitor and its replans, the stepping interface ``step
 ``pause``, ``resume``, ``abort``); engine.mission.prepare_execution builds one for a mission.
 The plan as read and the dispatchers are engine.execution.dispatch's; the legs, the reference and the safe
 regions engine.execution.tracking's; the tracking QP engine.motion.mpc's; the planner's replans
-engine.execution.replanning's; the record engine.execution.record's (re-exported here); the vehicle, disturbances and
+engine.execution.replanning's; the record engine.execution.record's; the vehicle, disturbances and
 objects' state engine.execution.simulation's. Nothing here prints.
 
 Dispatching semantics (docs/formats.md, "Execution"): the start event happens at time 0. An event
@@ -33,40 +33,21 @@ from shapely.geometry import Polygon
 
 from grammar import ast
 
-from engine.execution.dispatch import (EPSILON, FastDispatcher, IncrementalDispatcher, PlanActivity,
-                             PlanConstraint, PlanEvent, PlanView, plan_view)
+from engine.execution.dispatch import (EPSILON, FastDispatcher, IncrementalDispatcher,
+                                       PlanActivity, PlanView)
 from engine.planning.domain import Domain
 from engine.grounding.model import ExecutiveModel
 from engine.execution.monitoring import Monitoring
 from engine.motion.mpc import Tracker
 from engine.planning.qsp import QSP
-from engine.execution.record import (DispatchedEvent, Execution, ExecutionStatus, Replan, ReplanKind,
-                           StepReport, plot_execution, write_execution)
+from engine.execution.record import DispatchedEvent, Execution, ExecutionStatus, Replan, StepReport
 from engine.execution.simulation import (Disturbance, DisturbanceKind, SimulatedVehicle, VehicleState,
                                WorldState)
 from engine.execution.tracking import Leg, MoveTarget, RegionMap, cut_legs
 from engine.motion.trajectory import Trajectory
 from engine.planning.values import Value
 
-__all__ = [
-    "PlanEvent",
-    "PlanActivity",
-    "PlanConstraint",
-    "PlanView",
-    "plan_view",
-    "FastDispatcher",
-    "IncrementalDispatcher",
-    "ExecutionStatus",
-    "ReplanKind",
-    "Replan",
-    "DispatchedEvent",
-    "StepReport",
-    "Execution",
-    "Settings",
-    "Executive",
-    "write_execution",
-    "plot_execution",
-]
+__all__ = ["Settings", "Executive"]
 
 
 @dataclass(frozen=True)
@@ -88,6 +69,19 @@ class Settings:
     lead: float = 0.5
     solve_every: int = 2
     max_time: float | None = None
+
+
+@dataclass(slots=True)
+class _HeldPlan:
+    """The tracker's plan between solves: the leg it was solved on, when (``due``) and where
+    (``expected``) it puts the vehicle next, the accelerations still to apply and the position
+    after each."""
+
+    leg: Leg
+    due: float
+    expected: np.ndarray
+    commands: list[np.ndarray]
+    positions: list[np.ndarray]
 
 
 class Executive(Monitoring):
@@ -172,9 +166,7 @@ class Executive(Monitoring):
         # When an activity other than a move that was under way is done, by (program, args):
         # the new plan of a schedule replan takes it over.
         self._carried_done: dict[tuple, float] = {}
-        # The tracker's plan between solves: leg, when and where it expects the vehicle next,
-        # the accelerations still to apply, the positions after them.
-        self._held: tuple | None = None
+        self._held: _HeldPlan | None = None
         self.time = 0.0
         self.status = ExecutionStatus.RUNNING
         self.reason = ""
@@ -539,12 +531,11 @@ class Executive(Monitoring):
         between, its plan's next acceleration is applied while the vehicle is where the plan
         put it (within 2 cm), on the same leg, at a full control step."""
         held = self._held
-        if held is not None and held[0] is self.leg and dt == self.settings.dt and \
-                abs(held[1] - self.time) < EPSILON and \
-                float(np.linalg.norm(held[2] - s.position)) <= 0.02 and held[3]:
-            command = held[3].pop(0)
-            self._held = (held[0], self.time + dt, held[4].pop(0), held[3], held[4])
-            return command
+        if held is not None and held.leg is self.leg and dt == self.settings.dt and \
+                abs(held.due - self.time) < EPSILON and \
+                float(np.linalg.norm(held.expected - s.position)) <= 0.02 and held.commands:
+            held.due, held.expected = self.time + dt, held.positions.pop(0)
+            return held.commands.pop(0)
         reference, velocity, normals, offsets = self._reference()
         solved = self.tracker.solve(s.position, s.velocity, reference, velocity, normals,
                                     offsets)
@@ -553,8 +544,8 @@ class Executive(Monitoring):
             return self._brake(s.velocity, dt)
         every = self.settings.solve_every
         predicted = list(self.tracker.predicted()[1:every + 1])
-        self._held = (self.leg, self.time + dt, predicted.pop(0),
-                      list(self.tracker.planned()[1:every]), predicted)
+        self._held = _HeldPlan(self.leg, self.time + dt, predicted.pop(0),
+                               list(self.tracker.planned()[1:every]), predicted)
         return solved
 
     def _brake(self, velocity: np.ndarray, dt: float) -> np.ndarray:

@@ -20,8 +20,9 @@ from hypothesis import strategies as st
 from shapely.geometry import LineString
 
 from engine.planning import stn as stnlib
-from engine.execution.executive import (Executive, ExecutionStatus, IncrementalDispatcher, ReplanKind,
-                              Settings, plan_view, plot_execution)
+from engine.execution.dispatch import IncrementalDispatcher, plan_view
+from engine.execution.executive import Executive, Settings
+from engine.execution.record import ExecutionStatus, ReplanKind, plot_execution
 from engine.grounding.model import ExecutiveModel
 from engine.mission import Stage
 from engine.planning.qsp import QSP, EventWindow, PlannedConstraint
@@ -301,7 +302,7 @@ def test_execution_needs_a_mission_first(tmp_path):
 
 def test_the_mission_stage_runs_and_writes_the_execution(coarse_office_file, tmp_path,
                                                          monkeypatch):
-    import engine.execution.executive
+    import engine.execution.record
 
     drawn = []
 
@@ -310,7 +311,7 @@ def test_the_mission_stage_runs_and_writes_the_execution(coarse_office_file, tmp
         drawn.append((execution, artists))
         return artists
 
-    monkeypatch.setattr(engine.execution.executive, "plot_execution", recording)
+    monkeypatch.setattr(engine.execution.record, "plot_execution", recording)
     seen = []
     run = Session(coarse_office_file).mission(WATER_ALL, out=tmp_path, until=Stage.EXECUTION,
                                               on_step=seen.append)
