@@ -1,12 +1,15 @@
 """The executive: run a plan in simulation one event at a time, monitor it, replan, step.
 
-Owns the ``Executive`` (the clock, the dispatch loop over engine.execution.dispatch's dispatchers, the
-activities under way, the monitor and its replans, the stepping interface ``step``, ``run``,
-``pause``, ``resume``, ``abort``); engine.mission.prepare_execution builds one for a mission.
-The plan as read and the dispatchers are engine.execution.dispatch's; the legs, the reference and the safe
-regions engine.execution.tracking's; the tracking QP engine.motion.mpc's; the planner's replans
-engine.execution.replanning's; the record engine.execution.record's; the vehicle, disturbances and
-objects' state engine.execution.simulation's. Nothing here prints.
+Owns the ``Executive`` (the clock, the dispatch loop over engine.execution.dispatch's
+dispatchers, the activities under way, the legs flown, what is done about the monitor's
+findings: trajectory and schedule replans; the stepping interface ``step``, ``run``, ``pause``,
+``resume``, ``abort``); engine.mission.prepare_execution builds one for a mission. The plan as
+read and the dispatchers are engine.execution.dispatch's; what is seen and found wrong
+engine.execution.monitoring's (the executive's ``Monitor``); the legs, the reference and the
+safe regions engine.execution.tracking's; the tracking QP engine.motion.mpc's; the schedule
+check and the planner's replans engine.execution.replanning's; the record
+engine.execution.record's; the vehicle, disturbances and objects' state
+engine.execution.simulation's. Nothing here prints.
 
 Dispatching semantics (docs/formats.md, "Execution"): the start event happens at time 0. An event
 happens at the first instant when it is enabled (every event that must precede it has happened),
@@ -14,8 +17,8 @@ the clock is inside its window (propagated from the events that happened), and, 
 activity, the activity is done in the world. The windows are propagated after each event.
 
 Replanning: a vehicle off its path by more than the tolerance, an actuator found weaker or a door
-found closed on the way replans the trajectory (engine.motion.trajectory's region-graph planner, from
-the vehicle's position and velocity through every move still to make); then the schedule is
+found closed on the way replans the trajectory (engine.motion.trajectory's region-graph planner,
+from the vehicle's position and velocity through every move still to make); then the schedule is
 checked against the legs' durations. When it no longer holds, or the change lasts (a weaker
 actuator, a closed door), or a window can no longer be met, the activity planner plans what is
 left from now (``what: plan``); when it finds no plan the execution fails with its explanation.
@@ -29,21 +32,25 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import Polygon
+from shapely.geometry import LineString, Polygon
 
 from grammar import ast
 
 from engine.execution.dispatch import (EPSILON, FastDispatcher, IncrementalDispatcher,
-                                       PlanActivity, PlanView)
+                                       PlanActivity, PlanView, plan_view)
 from engine.planning.domain import Domain
 from engine.grounding.model import ExecutiveModel
-from engine.execution.monitoring import Monitoring
+from engine.execution.monitoring import ClosedDoor, Concern, Monitor
 from engine.motion.mpc import Tracker
-from engine.planning.qsp import QSP
-from engine.execution.record import DispatchedEvent, Execution, ExecutionStatus, Replan, StepReport
+from engine.planning.qsp import QSP, PlanStatus
+from engine.execution.record import (DispatchedEvent, Execution, ExecutionStatus, Replan,
+                                     ReplanKind, StepReport)
+from engine.execution.replanning import (MoveEstimate, RemainingStep, impossible,
+                                         remaining_network, reschedule, travel_time)
 from engine.execution.simulation import (Disturbance, DisturbanceKind, SimulatedVehicle, VehicleState,
                                WorldState)
-from engine.execution.tracking import Leg, MoveTarget, RegionMap, cut_legs
+from engine.execution.tracking import (Leg, MoveTarget, RegionMap, brake_point, braked, cut_legs,
+                                       replan_legs, scaled)
 from engine.motion.trajectory import Trajectory
 from engine.planning.values import Value
 
@@ -84,7 +91,17 @@ class _HeldPlan:
     positions: list[np.ndarray]
 
 
-class Executive(Monitoring):
+@dataclass(frozen=True, slots=True)
+class _CarriedLeg:
+    """The leg of the move under way when a schedule replan came: the new plan's move to the
+    same ``destination`` takes it over, its clock as it was (``began``)."""
+
+    destination: int
+    leg: Leg
+    began: float
+
+
+class Executive:
     """Runs one plan in simulation, one event at a time.
 
     Parameters
@@ -141,11 +158,9 @@ class Executive(Monitoring):
                                  vehicle.radius + settings.margin)
         space = model.configuration_spaces.get(vehicle.name)
         self.free = space.free if space is not None else None
-        self.closed_doors = dict(doors)
-        self.sensed: set[str] = set()
-        self.believed_fraction = 1.0
+        self.monitor = Monitor(settings.tolerance, settings.sensing, self.top_speed,
+                               self.top_accel, doors)
         self.tracker = self._new_tracker()
-        self._ratios: list[float] = []
         self.pushes_left = sum(d.kind is DisturbanceKind.PUSH for d in self.disturbances)
         self.programs, self.domain = tuple(programs), domain
         self.world = WorldState(initial_state)
@@ -159,7 +174,7 @@ class Executive(Monitoring):
         self.leg: Leg | None = None            # the motion of the move under way
         self.leg_move: PlanActivity | None = None
         self.leg_began = 0.0                   # when the leg's clock read 0
-        self._carried: tuple[int, Leg, float] | None = None   # a leg a new plan takes over
+        self._carried: _CarriedLeg | None = None
         self.legs: list[Leg] = list(cut_legs(trajectory)) if trajectory is not None else []
         self.planned: list[np.ndarray] = ([trajectory.positions.copy()]
                                           if trajectory is not None else [])
@@ -204,7 +219,7 @@ class Executive(Monitoring):
         self.pending_rigid: dict[int, float] = {}
 
     def _new_tracker(self) -> Tracker:
-        bounds = self.believed_fraction
+        bounds = self.monitor.believed_fraction
         return Tracker(self.vehicle.velocity_bounds * bounds, self.vehicle.accel_bounds * bounds,
                        self.settings.dt, self.settings.horizon,
                        rows=2 * (self.regions.max_rows + 2) if self.regions.regions else 1)
@@ -384,7 +399,8 @@ class Executive(Monitoring):
     def _start(self, activity: PlanActivity) -> None:
         self.running[activity.id] = self.time
         self._step_started.append(activity.text)
-        continuing = self._carried is not None and self._carried[0] == activity.destination
+        carried = self._carried
+        continuing = carried is not None and carried.destination == activity.destination
         if activity.destination is not None and self.location is not None and not continuing:
             self.move_origin = self.world.get(self.location.obj, self.location.accessor)
         for effect in activity.effects:
@@ -471,8 +487,8 @@ class Executive(Monitoring):
         if activity.destination not in self.places and activity.destination not in self.standing:
             self._fail(f"{activity.text}: the scene graph has no place {activity.destination}")
             return
-        if self._carried is not None and self._carried[0] == activity.destination:
-            _, self.leg, self.leg_began = self._carried
+        if self._carried is not None and self._carried.destination == activity.destination:
+            self.leg, self.leg_began = self._carried.leg, self._carried.began
             self._carried = None
             self.leg_move = activity
             return
@@ -522,8 +538,8 @@ class Executive(Monitoring):
         before = s.velocity
         state = self.plant.advance(command, dt)
         self.time = state.time
-        self._observe_actuator(command, (state.velocity - before) / dt if dt > 0 else command,
-                               state.velocity)
+        self.monitor.observe_actuator(command, (state.velocity - before) / dt if dt > 0
+                                      else command, state.velocity)
         self._record()
 
     def _track(self, s: VehicleState, dt: float) -> np.ndarray:
@@ -551,17 +567,6 @@ class Executive(Monitoring):
     def _brake(self, velocity: np.ndarray, dt: float) -> np.ndarray:
         return np.clip(-velocity / max(dt, 1e-9), -self.top_accel, self.top_accel)
 
-    def _observe_actuator(self, command: np.ndarray, achieved: np.ndarray,
-                          velocity: np.ndarray) -> None:
-        # Only a step well below the believed speed limit says what the actuator delivers: at
-        # the limit, an acceleration asked for is rightly not given.
-        asked = float(np.linalg.norm(command))
-        if asked < 0.3 * self.top_accel or float(np.abs(velocity).max()) > \
-                0.5 * self.top_speed * self.believed_fraction:
-            return
-        self._ratios.append(min(1.0, float(np.linalg.norm(achieved)) / asked))
-        del self._ratios[:-10]
-
     def _record(self) -> None:
         s = self.plant.state
         self._samples.append((s.time, *s.position, *s.velocity, *s.acceleration))
@@ -578,6 +583,243 @@ class Executive(Monitoring):
             if int(owner[0]) in holding:
                 return str(int(owner[0]))
         return str(holding[0])
+
+    # ------------------------------------------------------------ monitoring
+
+    def _monitor(self) -> None:
+        """After a control step: the doors in sight, a push, and what the monitor finds."""
+        if self.status is not ExecutionStatus.RUNNING:
+            return
+        door = self.monitor.door_in_sight(self.plant.state.position)
+        while door is not None:
+            self._close_door(door)
+            if self.status is not ExecutionStatus.RUNNING:
+                return
+            door = self.monitor.door_in_sight(self.plant.state.position)
+        if self.leg is None:
+            return
+        self._maybe_push()
+        _, latest = self.dispatcher.window(self.leg_move.end)
+        finding = self.monitor.check(self.leg, self.leg_move.text, self.plant.state.position,
+                                     self.time, latest)
+        if finding is None:
+            return
+        if finding.concern is Concern.OFF_PATH:
+            self._replan_trajectory(finding.reason)
+        elif finding.concern is Concern.WEAKER_ACTUATOR:
+            self.tracker = self._new_tracker()
+            self._replan_trajectory(finding.reason, lasting=True)
+        else:
+            self._reschedule(finding.reason)
+
+    def _close_door(self, door: ClosedDoor) -> None:
+        """A door seen closed: the safe regions it cuts, and every leg through them replanned."""
+        changed = set(self.regions.close(door.polygon))
+        if len(self.regions.regions) and self.regions.max_rows + 2 > self.tracker.rows // 2:
+            self.tracker = self._new_tracker()
+        legs = ([self.leg] if self.leg is not None else []) + self.legs
+        if any(changed & set(leg.sequence()) for leg in legs):
+            self._replan_trajectory(f"the door {door.name} is closed", lasting=True)
+
+    def _maybe_push(self) -> None:
+        """A ``push`` disturbance: past half of a long enough leg, a shove sideways."""
+        leg = self.leg
+        if self.pushes_left <= 0 or leg.duration < 3.0 or self.free is None:
+            return
+        along, _ = leg.progress(self.plant.state.position)
+        if along < leg.duration / 2:
+            return
+        _, velocity, _ = leg.at(np.array([along]))
+        heading = velocity[0] / max(float(np.linalg.norm(velocity[0])), 1e-9)
+        normal = np.array([-heading[1], heading[0]])
+        here = self.plant.state.position
+        for size in (self.settings.push, 0.8 * self.settings.push, 0.6 * self.settings.push):
+            for side in (1.0, -1.0):
+                there = here + side * size * normal
+                # A shove the vehicle's body survives, to a spot a safe region holds.
+                if self.regions.holding(there) and self.free.covers(LineString([here, there])):
+                    self.pushes_left -= 1
+                    self.plant.push(there - here)
+                    self._record()
+                    return
+
+    # ------------------------------------------------------------ trajectory replans
+
+    def _replan_trajectory(self, reason: str | None, lasting: bool = False) -> None:
+        """A new trajectory from the vehicle's state; then the schedule checked against it.
+
+        After a passing upset (a push, a drift off the path) only the leg under way is
+        replanned, back to the goal it had, so that the rest of the route still begins where
+        it ends. After a lasting change (a weaker actuator, a closed door) the move under way
+        and every move not begun are. ``reason`` None: the first plan of the legs (no
+        trajectory was given), not a replan.
+        """
+        only_this = not lasting and self.leg is not None
+        moves = ([self.leg_move] if self.leg_move is not None else []) + (
+            [] if only_this else self._pending_moves())
+        targets = [self._target(m) for m in moves]
+        if only_this:
+            x, y = self.leg.goal
+            targets = [MoveTarget(moves[0].text, shapely.box(x - 0.05, y - 0.05, x + 0.05,
+                                                             y + 0.05))]
+        s = self.plant.state
+        # The new route starts at rest where a full brake along the velocity leaves the
+        # vehicle, and the leg under way brakes there first: a route that must turn back (from
+        # a closed door, a push toward a wall) may have no start at full speed. When no region
+        # holds that point, the route starts at rest where the vehicle is (the tracker brakes).
+        fraction = self.monitor.believed_fraction
+        accel = self.top_accel * fraction
+        stop = brake_point(s.position, s.velocity, accel)
+        stopping = self.regions.holding(stop) if float(np.linalg.norm(s.velocity)) > 1e-9 else []
+        start = stop if stopping else s.position
+        result = replan_legs(self.regions, start, np.zeros(2), targets,
+                             scaled(self.vehicle, fraction), self.model.bounds)
+        if not result.status.solved or result.trajectory is None:
+            self._fail(f"{reason + ': ' if reason else ''}no trajectory from "
+                       f"({s.position[0]:.2f}, {s.position[1]:.2f}): {result.message}"
+                       + self.monitor.closed_text())
+            return
+        legs = list(cut_legs(result.trajectory))
+        if stopping:
+            common = [r for r in self.regions.holding(s.position) if r in stopping]
+            legs[0] = braked(legs[0], s.position, s.velocity, accel, (common or stopping)[0])
+        if self.leg_move is not None:
+            self.leg, self.leg_began = legs.pop(0), self.time
+        if not only_this:
+            self.legs = legs
+        self.planned.append(result.trajectory.positions.copy())
+        if reason is not None:
+            self._replan(f"{reason}: {len(moves)} leg{'s' if len(moves) != 1 else ''} replanned "
+                         f"by {result.method.value} from ({s.position[0]:.2f}, "
+                         f"{s.position[1]:.2f})", ReplanKind.TRAJECTORY)
+            if lasting:
+                self._reschedule(reason)
+            else:
+                self._check_schedule(reason)
+
+    def _replan(self, reason: str, what: ReplanKind) -> None:
+        replan = Replan(float(self.time), reason, what)
+        self.replans.append(replan)
+        self._step_replans.append(replan)
+
+    # ------------------------------------------------------------ schedule replans
+
+    def _leg_estimates(self) -> dict[str, MoveEstimate]:
+        """The least time each move still to finish needs (its leg's duration), and how that
+        was found."""
+        estimates = {}
+        speed = self.top_speed * self.monitor.believed_fraction
+        accel = self.top_accel * self.monitor.believed_fraction
+        if self.leg is not None:
+            along, _ = self.leg.progress(self.plant.state.position)
+            left = self.leg.duration - along
+            estimates[self.leg_move.id] = MoveEstimate(
+                self.time - self.running[self.leg_move.id] + left,
+                f"{self.leg_move.text} has {left:.1f} s to go")
+        position = self.leg.goal if self.leg is not None else self.plant.state.position
+        for k, activity in enumerate(self._pending_moves()):
+            if k < len(self.legs):
+                leg = self.legs[k]
+                estimates[activity.id] = MoveEstimate(leg.duration, f"the leg of {activity.text} "
+                                                                    f"takes {leg.duration:.1f} s")
+                position = leg.goal
+            else:
+                goal = self._target(activity).target.centroid.coords[0]
+                distance = float(np.linalg.norm(np.asarray(goal) - position))
+                estimates[activity.id] = MoveEstimate(
+                    travel_time(distance, speed, accel),
+                    f"{activity.text} is {distance:.1f} m in a straight line")
+                position = np.asarray(goal)
+        return estimates
+
+    def _check_schedule(self, cause: str) -> None:
+        """Whether the schedule still holds what the moves need; when it does not, the planner
+        plans what is left."""
+        if self.status is not ExecutionStatus.RUNNING:
+            return
+        network = remaining_network(self.view, self.dispatcher.executed, self._leg_estimates(),
+                                    self.time)
+        if network.negative_cycle() is not None:
+            self._reschedule(cause)
+
+    def _reschedule(self, cause: str) -> None:
+        """Plan what is left from now with the activity planner and dispatch the new plan; fail
+        with the planner's explanation when there is none. The activities under way come first
+        in the new plan, each needing at least the time it has left (the new plan takes them
+        over as they are); the finished ones are not planned again."""
+        if self.status is not ExecutionStatus.RUNNING:
+            return
+        estimates = self._leg_estimates()
+        if self.domain is None:
+            self._recompute_schedule(cause, estimates)
+            return
+        events = self.view.events
+        left = sorted((a for a in self.view.activities if a.id not in self.finished),
+                      key=lambda a: (a.id not in self.running, events[a.start].earliest,
+                                     events[a.end].earliest))
+        steps = [RemainingStep(a.activity, a.args, self._need(a, estimates)) for a in left]
+        horizon = self.deadline - self.time
+        if horizon < 0:
+            self._fail(f"{cause}: the deadline at {self.deadline:g} s has passed")
+            return
+        outcome = reschedule(self.programs, self.domain, self._planning_world(), steps, horizon,
+                             f"replan-{self.plan_index + 1}.rmpl")
+        result = outcome.result
+        if result.status is not PlanStatus.OK:
+            explanation = result.conflict.explanation if result.conflict else result.status.value
+            self._fail(f"{cause}: the planner finds no plan for what is left from "
+                       f"{self.time:.1f} s: {explanation}")
+            return
+        self._adopt_replan(result.qsp, left)
+        end = self.view.events[self.view.end]
+        self._replan(f"{cause}: the planner planned the {len(self.view.activities)} activities "
+                     f"left from {self.time:.1f} s (the mission can end from "
+                     f"{self.time + end.earliest:.1f} s)", ReplanKind.PLAN)
+
+    def _recompute_schedule(self, cause: str, estimates: dict[str, MoveEstimate]) -> None:
+        """No planner to ask: the schedule of what is left recomputed over the plan's own STN,
+        with the past pinned and the moves' needs."""
+        network = remaining_network(self.view, self.dispatcher.executed, estimates, self.time)
+        cycle = network.negative_cycle()
+        if cycle is not None:
+            self._fail(impossible(cause, cycle))
+            return
+        executed = dict(self.dispatcher.executed)
+        self.dispatcher = IncrementalDispatcher(network, self.view.start)
+        self.dispatcher.executed = executed
+        self._replan(f"{cause}: the schedule of what is left was recomputed from "
+                     f"{self.time:.1f} s", ReplanKind.PLAN)
+
+    def _need(self, activity: PlanActivity, estimates: dict[str, MoveEstimate]) -> float | None:
+        """The least seconds an activity still to do needs from now (None: its own bounds)."""
+        if activity.id in self.running and activity.destination is None:
+            return max(0.0, self.done_at[activity.id] - self.time)
+        if self.leg_move is not None and activity.id == self.leg_move.id:
+            # The move under way goes on from here: the time its leg has left.
+            along, _ = self.leg.progress(self.plant.state.position)
+            return self.leg.duration - along
+        return estimates[activity.id].seconds if activity.id in estimates else None
+
+    def _planning_world(self) -> dict[str, dict[str, Value]]:
+        """The objects' attributes as the planner is to see them now."""
+        world = {name: dict(values) for name, values in self.world.values.items()}
+        if self.leg_move is not None and self.location is not None and \
+                self.move_origin is not None:
+            # The move under way is planned again from where it began: in the plan's terms the
+            # vehicle is still there (a move may require that it is not in transit).
+            world.setdefault(self.location.obj, {})[self.location.accessor] = self.move_origin
+        return world
+
+    def _adopt_replan(self, qsp: QSP, left: list[PlanActivity]) -> None:
+        """Make the planner's new plan the one in force, taking over what is under way."""
+        if self.leg is not None:
+            self._carried = _CarriedLeg(self.leg_move.destination, self.leg, self.leg_began)
+        self._carried_done = {(a.activity, a.args): self.done_at[a.id] for a in left
+                              if a.id in self.running and a.destination is None}
+        self.leg, self.leg_move = None, None
+        self.plan_index += 1
+        self.rescheduled.append(qsp)
+        self._adopt_view(plan_view(qsp, self.vehicle))
 
     # ------------------------------------------------------------ ending
 

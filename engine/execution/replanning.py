@@ -1,30 +1,79 @@
-"""Schedule replans: the activity planner run again from where an execution stands.
+"""Schedule replans: whether the schedule still holds, and the activity planner run again from
+where an execution stands.
 
-Owns the remaining problem, written as RMPL (through grammar.emit, so that a conflict names
-lines of the text planned): the objects' attributes now as the initial state, the activities
-not finished as ``main``'s steps in their planned order (each move bounded below by the time its
-new leg needs), and the time left until the mission's deadline as ``main``'s upper bound. The
-planner (engine.planning.planner) plans it as it plans a mission. It decides nothing about when to replan
-(engine.execution.executive does) and dispatches nothing.
+Owns the check (``remaining_network``: the plan's STN with the past pinned, the moves' least
+times and the clock) and the remaining problem, written as RMPL (through grammar.emit, so that
+a conflict names lines of the text planned): the objects' attributes now as the initial state,
+the activities not finished as ``main``'s steps in their planned order (each move bounded below
+by the time its new leg needs), and the time left until the mission's deadline as ``main``'s
+upper bound. engine.planning.planner plans it as it plans a mission. It decides nothing about
+when to replan (engine.execution.executive does) and dispatches nothing.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 
 from grammar import ast
 from grammar.emit import emit
 from grammar.parse import parse
 
+from engine.execution.dispatch import PIN, PlanView
+from engine.planning import stn as stnlib
 from engine.planning.domain import Domain, build_domain
 from engine.planning.planner import plan
 from engine.planning.qsp import PlanResult
 from engine.planning.tpn import expand
 from engine.planning.values import Symbol, Value
 
-__all__ = ["RemainingStep", "Reschedule", "reschedule"]
+__all__ = ["MoveEstimate", "travel_time", "remaining_network", "impossible", "RemainingStep",
+           "Reschedule", "reschedule"]
+
+
+@dataclass(frozen=True, slots=True)
+class MoveEstimate:
+    """The least seconds a move still to finish needs, and how that was found."""
+
+    seconds: float
+    how: str
+
+
+def travel_time(distance: float, speed: float, accel: float) -> float:
+    """Least time to cover ``distance`` from rest to rest at top ``speed`` and ``accel``."""
+    if distance <= 0:
+        return 0.0
+    if distance >= speed * speed / accel:
+        return distance / speed + speed / accel
+    return 2.0 * math.sqrt(distance / accel)
+
+
+def remaining_network(view: PlanView, executed: Mapping[int, float],
+                      estimates: Mapping[str, MoveEstimate], now: float) -> stnlib.STN:
+    """The plan's STN with the events that happened pinned to their times, each move held to
+    its estimate (by activity id) and every event still to happen held after ``now``."""
+    network = view.stn()
+    start = view.start
+    for event, at in executed.items():
+        if event != start:
+            network.add_interval(start, event, at - PIN, at + PIN,
+                                 label=f"{view.events[event].name} happened at {at:.2f} s")
+    for activity in view.activities:
+        if activity.id in estimates:
+            need = estimates[activity.id]
+            network.add_interval(activity.start, activity.end, need.seconds, None,
+                                 label=f"{need.how}: at least {need.seconds:.1f} s")
+    for event in range(len(view.events)):
+        if event not in executed:
+            network.add_interval(start, event, now, None, label=f"it is now {now:.1f} s")
+    return network
+
+
+def impossible(cause: str, cycle: Sequence[Hashable]) -> str:
+    """Why no schedule fits, without a planner: the constraints on the cycle that fails."""
+    reasons = "; ".join(str(label) for label in dict.fromkeys(cycle))
+    return f"{cause}: no schedule fits (the constraints that conflict: {reasons})"
 
 
 @dataclass(frozen=True)
