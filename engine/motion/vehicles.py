@@ -112,7 +112,7 @@ def _state_variables(value: Any, where: str) -> tuple[Fluent, ...]:
     for text in texts:
         obj, dot, accessor = text.partition(".")
         if not (obj and dot and accessor):
-            raise VehiclesError(f"{where}: rmpl_vars names an attribute as OBJECT.ATTRIBUTE, "
+            raise VehiclesError(f"{where} names an attribute as OBJECT.ATTRIBUTE, "
                                 f"e.g. robot1.location, not {text!r}")
         variables.append(Fluent(accessor, obj))
     return tuple(variables)

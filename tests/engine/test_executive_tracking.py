@@ -15,9 +15,10 @@ from engine.planning.domain import build_domain
 from engine.motion.iris import SafeRegion, halfspaces, region_graph
 from engine.motion.mpc import Tracker
 from engine.planning.qsp import PlanStatus
+from engine.execution.monitoring import Concern, Monitor
 from engine.execution.replanning import RemainingStep, reschedule
 from engine.execution.simulation import SimulatedVehicle
-from engine.execution.tracking import MoveTarget, RegionMap, cut_legs, replan_legs
+from engine.execution.tracking import Leg, MoveTarget, RegionMap, cut_legs, replan_legs
 from engine.motion.trajectory import region_path
 from engine.planning.values import Symbol
 from engine.motion.vehicles import load_vehicles
@@ -156,3 +157,28 @@ def test_a_schedule_replan_with_too_little_time_left_fails_with_the_planners_rea
     outcome = reschedule(programs, domain, world, steps, 6.0, "replan-1.rmpl")
     assert outcome.result.status is PlanStatus.INFEASIBLE
     assert "at most 6 s" in outcome.result.conflict.explanation
+
+
+def test_the_monitor_finds_a_drift_a_weaker_actuator_and_a_late_move_and_sees_a_door_once():
+    # A straight leg east at 1 m/s: 4 m in 4 s.
+    times = np.arange(5.0)
+    leg = Leg(times, np.column_stack([times, np.zeros(5)]),
+              np.array([[1.0, 0.0]] * 4 + [[0.0, 0.0]]), np.zeros((5, 2)), np.zeros(5, dtype=int))
+    monitor = Monitor(0.5, 3.0, 2.0, 2.0, {"a/b": box(10, -1, 11, 1)})
+    on_time = (1.0, 10.0)
+    assert monitor.check(leg, "(move)", np.array([1.0, 0.2]), *on_time) is None
+    off = monitor.check(leg, "(move)", np.array([1.0, 0.8]), *on_time)
+    assert off.concern is Concern.OFF_PATH and off.reason.startswith("0.80 m off the path of")
+    # At 1 s with 3 s of leg left, a window that closes at 3.5 s is overrun.
+    late = monitor.check(leg, "(move)", np.array([1.0, 0.0]), 1.0, 3.5)
+    assert late.concern is Concern.LATE and "needs 3.0 s more" in late.reason
+    for _ in range(5):
+        monitor.observe_actuator(np.array([1.0, 0.0]), np.array([0.5, 0.0]), np.zeros(2))
+    weaker = monitor.check(leg, "(move)", np.array([1.0, 0.0]), *on_time)
+    assert weaker.concern is Concern.WEAKER_ACTUATOR and monitor.believed_fraction == 0.5
+    assert monitor.check(leg, "(move)", np.array([1.0, 0.0]), *on_time) is None
+    assert monitor.closed_text() == ""
+    assert monitor.door_in_sight(np.zeros(2)) is None
+    assert monitor.door_in_sight(np.array([8.0, 0.0])).name == "a/b"
+    assert monitor.door_in_sight(np.array([8.0, 0.0])) is None
+    assert monitor.closed_text() == " (closed: the door a/b)"

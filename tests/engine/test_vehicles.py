@@ -30,6 +30,7 @@ def test_a_vehicles_file_round_trips_through_its_data(tmp_path):
     (again,) = load_vehicles(path)
     (robot,) = vehicles
     assert again.name == robot.name and again.height == robot.height
+    assert again.rmpl_vars == robot.rmpl_vars
     np.testing.assert_array_equal(again.accel_bounds, robot.accel_bounds)
 
 
@@ -53,6 +54,9 @@ def test_a_vehicles_file_round_trips_through_its_data(tmp_path):
      "bounding_box: 1, height: 1}}", "velocity_bounds must be two [lower, upper] pairs"),
     ("vehicles: {r: {accel_bounds: [[-1, 1], [-1, 1]], velocity_bounds: [[-1, 1], [-1, 1]], "
      "bounding_box: -1, height: 1}}", "bounding_box must be a positive number"),
+    ("vehicles: {r: {accel_bounds: [[-1, 1], [-1, 1]], velocity_bounds: [[-1, 1], [-1, 1]], "
+     "bounding_box: 1, height: 1, rmpl_vars: location}}",
+     "vehicle r: rmpl_vars names an attribute as OBJECT.ATTRIBUTE"),
 ])
 def test_a_bad_vehicles_file_says_what_is_wrong(tmp_path, text, complaint):
     path = tmp_path / "v.yaml"
