@@ -20,11 +20,14 @@ from hypothesis import strategies as st
 from shapely.geometry import LineString
 
 from engine.planning import stn as stnlib
-from engine.execution.executive import (Executive, ExecutionStatus, IncrementalDispatcher, ReplanKind,
-                              Settings, plan_view, plot_execution)
+from engine.execution.dispatch import IncrementalDispatcher, plan_view
+from engine.execution.executive import Executive, Settings
+from engine.execution.record import ExecutionStatus, ReplanKind, plot_execution
 from engine.grounding.model import ExecutiveModel
 from engine.mission import Stage
-from engine.planning.qsp import QSP, EventWindow, PlannedConstraint, PlannedEpisode
+from engine.planning.qsp import QSP, EventWindow, PlannedConstraint
+from engine.planning.tpn import Episode
+from grammar import ast
 from engine.session import ExecutionError, Session
 from engine.execution.simulation import DisturbanceError, door_blocker
 from engine.motion.vehicles import load_vehicles
@@ -299,7 +302,7 @@ def test_execution_needs_a_mission_first(tmp_path):
 
 def test_the_mission_stage_runs_and_writes_the_execution(coarse_office_file, tmp_path,
                                                          monkeypatch):
-    import engine.execution.executive
+    import engine.execution.record
 
     drawn = []
 
@@ -308,7 +311,7 @@ def test_the_mission_stage_runs_and_writes_the_execution(coarse_office_file, tmp
         drawn.append((execution, artists))
         return artists
 
-    monkeypatch.setattr(engine.execution.executive, "plot_execution", recording)
+    monkeypatch.setattr(engine.execution.record, "plot_execution", recording)
     seen = []
     run = Session(coarse_office_file).mission(WATER_ALL, out=tmp_path, until=Stage.EXECUTION,
                                               on_step=seen.append)
@@ -386,8 +389,8 @@ def random_plans(draw):
                    for i in range(n))
     for k, (a, b, low, high, activity) in enumerate(constraints):
         if activity:
-            episodes.append(PlannedEpisode(f"ep{k}", "wait", (), f"e{a}", f"e{b}", low, high,
-                                           draw(st.booleans()), (), (), "test"))
+            episodes.append(Episode(f"ep{k}", "wait", (), f"e{a}", f"e{b}", low, high,
+                                    draw(st.booleans()), (), (), ast.NO_SPAN, ast.NO_SPAN, "test"))
     planned = tuple(PlannedConstraint(f"e{a}", f"e{b}", low, high, "program", "test", f"c{k}")
                     for k, (a, b, low, high, _) in enumerate(constraints))
     dispatchable = stnlib.minimal_dispatchable(network) if draw(st.booleans()) else None
