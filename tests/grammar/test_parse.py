@@ -240,13 +240,18 @@ def test_the_parser_lexes_with_the_one_token_table():
         assert terminals[terminal_name(word)].pattern.value == word.value
 
 
-@pytest.mark.parametrize("text", [
-    "(define-control-program p (duration sequence)\n  (move duration sequence))",
-    "(defclass thing () ((simple :initform 5) defclass))",
+@pytest.mark.parametrize("text, forms", [
+    # ``duration`` and ``sequence`` as a parameter and an argument, not forms
+    ("(define-control-program p (duration sequence)\n  (move duration sequence))",
+     (ast.ControlProgram("p", ("duration", "sequence"), ast.Call(
+         "move", (ast.Variable("duration"), ast.Variable("sequence")))),)),
+    # ``defclass`` as a slot without options, beside one with an initform
+    ("(defclass thing () ((simple :initform 5) defclass))",
+     (ast.DefClass("thing", (), (ast.Slot("simple", initform=ast.Integer(5)),
+                                 ast.Slot("defclass"))),)),
 ])
-def test_form_words_stay_names_where_the_parser_cannot_take_them(text):
-    program = parse(text)
-    assert program.forms
+def test_form_words_stay_names_where_the_parser_cannot_take_them(text, forms):
+    assert parse(text).forms == forms
 
 
 def test_a_form_word_is_a_whole_token():

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from grammar import ast
 from grammar.errors import RMPLSyntaxError
 from grammar.parse import parse_file
 
@@ -38,10 +39,60 @@ def test_the_printed_listing_without_a_slip_parses():
         "move-and-water")
 
 
-@pytest.mark.parametrize("path", sorted((THESIS / "corrected").glob("*.rmpl")),
-                         ids=lambda p: p.stem)
-def test_every_corrected_listing_parses(path: Path):
-    assert parse_file(path).forms
+def _location(name: str) -> ast.Application:
+    return ast.Application("location", (ast.Variable(name),))
+
+
+def _integer_slot(documentation: str | None = None) -> ast.Slot:
+    return ast.Slot("location", initarg="location", type=ast.SymbolType("integer"),
+                    accessor="location", documentation=documentation)
+
+
+# Each corrected listing's forms, read off its text by hand: nil and t are the booleans, a
+# keyword's colon is dropped, a slot's unset options are None.
+CORRECTED = {
+    "listing-3.1": (ast.DefClass("plant", (), (
+        ast.Slot("watered", initform=ast.Boolean(False), type=ast.SymbolType("boolean"),
+                 accessor="watered",
+                 documentation="A boolean stating if the plant has been watered."),
+        _integer_slot("The graph location of the plant as an integer."))),),
+    "listing-3.2": (ast.ControlProgram("water", ("robot", "plant"), ast.Primitive(
+        requires=ast.Conjunction((ast.Timed(ast.When.OVER_ALL, ast.Equality(
+            _location("robot"), _location("plant"))),)),
+        effect=ast.Timed(ast.When.AT_END, ast.Equality(
+            ast.Application("watered", (ast.Variable("plant"),)), ast.Boolean(True))),
+        duration=ast.Duration(lower=2, upper=5))),),
+    "listing-3.3": (ast.ControlProgram("move-and-water", ("robot", "plant"), ast.Sequence((
+        ast.Call("move", (ast.Variable("robot"), _location("plant"))),
+        ast.Call("water", (ast.Variable("robot"), ast.Variable("plant")))), slack=True)),),
+    "listing-3.4": (ast.InitialState("start-state", (), (
+        ast.ObjectDefinition("plant-1", "plant", (
+            ast.InitArg("location", ast.Integer(8070450532247991688)),)),
+        ast.ObjectDefinition("plant-2", "plant", (
+            ast.InitArg("location", ast.Integer(8070450532247997291)),)),
+        ast.ObjectDefinition("plant-3", "plant", (
+            ast.InitArg("location", ast.Integer(8070450532247954865)),)),
+        ast.ObjectDefinition("robot-1", "robot", (
+            ast.InitArg("id", ast.Integer(1)),
+            ast.InitArg("location", ast.Integer(5774839202384754346)))))),),
+    "listing-3.5": (ast.ControlProgram(
+        "main", ("robot-1", "plant-1", "plant-2", "plant-3"), ast.WithTemporalConstraint(
+            ast.Sequence(tuple(ast.Call("move-and-water", (ast.Variable("robot-1"),
+                                                           ast.Variable(f"plant-{k}")))
+                               for k in (1, 2, 3)), slack=True), lower=5, upper=100)),),
+    "listing-6.2.2": (ast.DefClass("class1", (), (_integer_slot(),)),
+                      ast.DefClass("class2", (), (_integer_slot(
+                          "The graph location of the object."),))),
+}
+
+
+def test_every_corrected_listing_is_checked():
+    assert sorted(p.stem for p in (THESIS / "corrected").glob("*.rmpl")) == sorted(CORRECTED)
+
+
+@pytest.mark.parametrize("name", sorted(CORRECTED))
+def test_every_corrected_listing_parses(name: str):
+    assert parse_file(THESIS / "corrected" / f"{name}.rmpl").forms == CORRECTED[name]
 
 
 def test_the_corrected_mission_reads_as_the_thesis_means_it():
