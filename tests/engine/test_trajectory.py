@@ -4,6 +4,7 @@ the dynamics from the samples themselves."""
 from __future__ import annotations
 
 import csv
+import math
 
 import numpy as np
 import pytest
@@ -146,7 +147,11 @@ def test_both_formulations_agree_on_a_leg_of_the_same_duration(two_rooms) -> Non
     start, target = State(np.array([1.0, 1.0])), shapely.box(8, 6, 9, 7)
     sequence, lengths, _ = tr.region_path(regions, graph, start.position, target)
     convex = tr.convex_leg(regions, sequence, lengths, start, target, 20, 1.1, VEHICLE, bounds)
-    milp = tr.milp_leg(regions, graph, start, target, 20, 1.1, VEHICLE, bounds)
+    # The MILP gets the shortest path's regions only (the convex leg's), a problem HiGHS solves
+    # to optimality in well under a second, and no time limit: its verdict is the optimum's on
+    # any machine, however loaded. The whole cover's MILP hit 10 s on a busy machine.
+    milp = tr.milp_leg(tr.milp_regions(regions, graph, sequence, len(sequence)), graph, start,
+                       target, 20, 1.1, VEHICLE, bounds, time_limit=math.inf)
     assert convex.status is Status.OPTIMAL and milp.status is Status.OPTIMAL
     assert milp.mip_gap is not None and milp.mip_gap <= 1e-3
     # The MILP also chooses the regions and the switching steps, so it is never worse.
@@ -164,7 +169,8 @@ def test_both_formulations_plan_the_same_tour_round_a_corner(corner) -> None:
     regions, graph, wall = corner
     waypoints = [Waypoint("top", shapely.box(3.2, 3.2, 3.8, 3.8), 0, 60, 2.0)]
     results = [tr.plan_trajectory(regions, graph, State(np.array([0.5, 0.5])), waypoints, VEHICLE,
-                                  bounds=(0, 0, 4, 4), method=method) for method in Method]
+                                  bounds=(0, 0, 4, 4), method=method, time_limit=math.inf)
+               for method in Method]
     undilated = wall.buffer(-RADIUS, join_style="mitre")   # the wall the robot's disc grew
     for result, method in zip(results, Method):
         assert result.method is method and result.trajectory.method is method
@@ -189,16 +195,17 @@ def test_the_corner_rule_forbids_cutting_the_corner(corner) -> None:
     regions, graph, wall = corner
     start, target = State(np.array([0.5, 0.5])), shapely.box(3.2, 3.2, 3.8, 3.8)
     args = (regions, graph, start, target, 5, 6.0 / 5, VEHICLE, (0, 0, 4, 4))
-    loose = tr.milp_leg(*args, corner_rule=False)
+    loose = tr.milp_leg(*args, corner_rule=False, time_limit=math.inf)
     assert loose.status is Status.OPTIMAL
     assert all(any(r.contains(p, 1e-7).all() for r in regions)
                for p in loose.positions)              # every sample is in a region ...
     crossings = [LineString(loose.positions[i:i + 2]).intersection(wall).length
                  for i in range(5)]
     assert max(crossings) > 0.05                          # ... but a segment crosses the wall
-    assert tr.milp_leg(*args).status is Status.INFEASIBLE
+    assert tr.milp_leg(*args, time_limit=math.inf).status is Status.INFEASIBLE
 
-    slower = tr.milp_leg(regions, graph, start, target, 8, 8.0 / 8, VEHICLE, (0, 0, 4, 4))
+    slower = tr.milp_leg(regions, graph, start, target, 8, 8.0 / 8, VEHICLE, (0, 0, 4, 4),
+                         time_limit=math.inf)
     assert slower.status is Status.OPTIMAL
     for i in range(8):
         assert LineString(slower.positions[i:i + 2]).intersection(wall).length < 1e-7
@@ -320,8 +327,10 @@ assert solution.status is tr.Status.OPTIMAL, solution.status
 def test_the_milp_time_limit_is_reported_not_raised(two_rooms) -> None:
     regions, graph, _, bounds = two_rooms
     start, target = State(np.array([1.0, 1.0])), shapely.box(8, 6, 9, 7)
+    # No time at all: HiGHS stops before it can prove an optimum on any machine (0.01 s was
+    # enough for a fast one to finish).
     solution = tr.milp_leg(regions, graph, start, target, 30, 0.8, VEHICLE, bounds,
-                           time_limit=0.01)
+                           time_limit=0.0)
     assert solution.status in (Status.TIMEOUT, Status.FEASIBLE)
     if solution.status is Status.TIMEOUT:
         assert solution.positions is None
