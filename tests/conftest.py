@@ -1,15 +1,24 @@
-"""Shared test fixtures: the corpus of real files, the repository's own fixtures, the office.
+"""Shared test fixtures: the corpus of real files, the repository's own fixtures, the office;
+and what keeps a test from depending on the machine: its own cache folder, no time limits.
 
 The office is built coarsely (1 m floor and wall cells) once per test run: the same floor plan,
 rooms, objects and places as the built-in world, with a mesh small enough to build in a second.
+
+Each test process (each pytest-xdist worker) gets a fresh ``GROUNDPLAN_CACHE``, which the
+console scripts it starts inherit: two workers never write one cache at once, and an entry left
+by another build or an earlier run never changes a result. Hypothesis runs without its per-example
+deadline and its too-slow health check, which a loaded machine would trip.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from engine.scene import worlds
 from engine.scene.dsg import SceneGraph, save_scene_graph
@@ -18,6 +27,23 @@ from engine.scene.worlds import builder
 
 FIXTURES = Path(__file__).parent / "fixtures"
 REPOSITORY = Path(__file__).parent.parent
+
+settings.register_profile("groundplan", deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("groundplan")
+
+_CACHE = pytest.StashKey[str]()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    folder = tempfile.mkdtemp(prefix="groundplan-cache-")
+    config.stash[_CACHE] = folder
+    os.environ["GROUNDPLAN_CACHE"] = folder
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if _CACHE in config.stash:
+        shutil.rmtree(config.stash[_CACHE], ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
