@@ -4,10 +4,11 @@ and what keeps a test from depending on the machine: its own cache folder, no ti
 The office is built coarsely (1 m floor and wall cells) once per test run: the same floor plan,
 rooms, objects and places as the built-in world, with a mesh small enough to build in a second.
 
-Each test process (each pytest-xdist worker) gets a fresh ``GROUNDPLAN_CACHE``, which the
-console scripts it starts inherit: two workers never write one cache at once, and an entry left
-by another build or an earlier run never changes a result. Hypothesis runs without its per-example
-deadline and its too-slow health check, which a loaded machine would trip.
+Each test run gets a fresh ``GROUNDPLAN_CACHE``, shared by its pytest-xdist workers and the
+console scripts they start (the cache's writes are atomic, so two workers may fill one entry at
+once): an entry left by another build or an earlier run never changes a result, and every run
+starts as a newcomer's first one does. Hypothesis runs without its per-example deadline and its
+too-slow health check, which a loaded machine would trip.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ _CACHE = pytest.StashKey[str]()
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    if hasattr(config, "workerinput"):
+        return   # an xdist worker: its environment is its controller's, the folder made below
     folder = tempfile.mkdtemp(prefix="groundplan-cache-")
     config.stash[_CACHE] = folder
     os.environ["GROUNDPLAN_CACHE"] = folder
