@@ -1,11 +1,17 @@
 """The TUI through Textual's Pilot (behaviour) and SVG snapshots (layout), on the coarse office.
 
-Snapshots use a fixed terminal size, the cursor not blinking, and a runs folder relative to the
-test's own folder, so that nothing in them varies between machines.
+Snapshots use a fixed terminal size, the cursor not blinking, a runs folder relative to the
+test's own folder, and a fixed engine result for the safe regions, so that nothing in them varies
+between machines and a snapshot changes only when the screen does: the regions stage returns the
+60 regions of tests/fixtures/office-hallway-regions.json (recorded once from a fresh IRIS cover of
+the coarse office, the 60 of its 146 regions seeded in the lobby and the hallways, the mission's
+ground; ``engine.motion.iris.to_json`` with 6 digits), never a live cover or the cache's state.
+The trajectory stage runs on them: a convex problem per leg, the same on every run.
 """
 
 from __future__ import annotations
 
+import json
 import threading
 from pathlib import Path
 
@@ -13,6 +19,8 @@ import pytest
 
 from console.commands import Console, Outcome, OutcomeKind
 from console.tui import GroundplanApp, MapPane
+from engine.mission import SafeRegions
+from engine.motion import iris
 from engine.session import Session
 
 MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
@@ -152,7 +160,7 @@ class _SlowConsole(Console):
 
     def run(self, text: str) -> Outcome:
         if text == "slow":
-            self.release.wait(10)
+            self.release.wait()   # no timeout: a loaded machine must not finish it early
             return Outcome(text, OutcomeKind.OK, "slow finished")
         return super().run(text)
 
@@ -162,15 +170,17 @@ async def test_a_cancelled_worker_leaves_a_usable_screen(coarse_office_file, tmp
     console = _SlowConsole(Session(str(coarse_office_file)), runs=tmp_path / "runs")
     app = GroundplanApp(console, load_world=False)
     async with app.run_test(size=SIZE) as pilot:
-        app.query_one("#command").value = "slow"
-        await pilot.press("enter")
-        await pilot.pause()
-        assert app.busy == "slow" and "running: slow" in _status_line(app)
-        await pilot.press("escape")
-        await pilot.pause()
-        assert app.busy == "" and _status_line(app) == "ready"
-        assert "cancelled: slow" in _log(app)
-        console.release.set()
+        try:
+            app.query_one("#command").value = "slow"
+            await pilot.press("enter")
+            await pilot.pause()
+            assert app.busy == "slow" and "running: slow" in _status_line(app)
+            await pilot.press("escape")
+            await pilot.pause()
+            assert app.busy == "" and _status_line(app) == "ready"
+            assert "cancelled: slow" in _log(app)
+        finally:
+            console.release.set()   # a failed assertion must not leave the worker waiting
         await _settle(pilot)
         assert "slow finished" not in _log(app)   # the cancelled result is dropped
         await _type(pilot, "help quit")
@@ -210,8 +220,17 @@ async def test_the_command_line_suggests_completions(app):
 
 # ---------------------------------------------------------------- snapshots
 
-def _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch):
+@pytest.fixture(scope="module")
+def recorded_cover(fixtures) -> iris.RegionCover:
+    return iris.cover_from_json(json.loads(
+        (fixtures / "office-hallway-regions.json").read_text(encoding="utf-8")))
+
+
+def _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch,
+                  recorded_cover: iris.RegionCover) -> GroundplanApp:
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr("engine.mission.safe_regions", lambda scene, space, start: SafeRegions(
+        space.vehicle.name, recorded_cover, iris.region_graph(recorded_cover.regions)))
     return GroundplanApp(_console(coarse_office_file, coarse_office_index, Path("runs")))
 
 
@@ -221,14 +240,16 @@ async def _steady(pilot) -> None:
 
 
 def test_snapshot_first_screen(snap_compare, coarse_office_file, coarse_office_index, tmp_path,
-                               monkeypatch):
-    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch)
+                               monkeypatch, recorded_cover):
+    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch,
+                        recorded_cover)
     assert snap_compare(app, terminal_size=SIZE, run_before=_steady)
 
 
 def test_snapshot_after_a_mission(snap_compare, coarse_office_file, coarse_office_index,
-                                  tmp_path, monkeypatch):
-    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch)
+                                  tmp_path, monkeypatch, recorded_cover):
+    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch,
+                        recorded_cover)
 
     async def mission(pilot) -> None:
         await _steady(pilot)
@@ -238,8 +259,9 @@ def test_snapshot_after_a_mission(snap_compare, coarse_office_file, coarse_offic
 
 
 def test_snapshot_of_an_error(snap_compare, coarse_office_file, coarse_office_index, tmp_path,
-                              monkeypatch):
-    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch)
+                              monkeypatch, recorded_cover):
+    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch,
+                        recorded_cover)
 
     async def error(pilot) -> None:
         await _steady(pilot)
@@ -293,8 +315,9 @@ async def test_run_steps_to_the_end_and_pause_stops_it(app):
 
 
 def test_snapshot_while_stepping(snap_compare, coarse_office_file, coarse_office_index, tmp_path,
-                                 monkeypatch):
-    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch)
+                                 monkeypatch, recorded_cover):
+    app = _snapshot_app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch,
+                        recorded_cover)
 
     async def stepped(pilot) -> None:
         await _steady(pilot)
