@@ -16,6 +16,7 @@ import shapely
 
 from bench.harness import Case, register
 from engine.motion import iris
+from engine.motion.iris_region import iris_region, obstacle_edges
 from engine.scene import worlds
 from engine.scene.dsg import Layer
 from engine.motion.geometry import fill_narrow_holes, obstacle_polygons, project_triangles, relevant_faces
@@ -97,7 +98,7 @@ def _random_free_seeds(free, count: int, clearance: float = 0.05) -> np.ndarray:
 
 def _against_drake(edges: np.ndarray, bounds, seeds: np.ndarray, label: str) -> Case:
     def run() -> list[float]:
-        return [iris.iris_region(edges, seed, bounds).area for seed in seeds]
+        return [iris_region(edges, seed, bounds).area for seed in seeds]
 
     ours = np.array(run())
     size = f"{len(edges):,} obstacle segments, {len(seeds)} {label} (one region each)"
@@ -113,14 +114,14 @@ def _against_drake(edges: np.ndarray, bounds, seeds: np.ndarray, label: str) -> 
 @register("regions-iris-office", repeat=3)
 def one_region() -> Case:
     free, _, bounds, _, _, _ = office_configuration_space()
-    return _against_drake(iris.obstacle_edges(free), bounds, OFFICE_SEEDS, "seeds")
+    return _against_drake(obstacle_edges(free), bounds, OFFICE_SEEDS, "seeds")
 
 
 @register("regions-iris-office-random", repeat=1)
 def random_regions() -> Case:
     """The area check on seeds nobody chose: six random points of the office's free space."""
     free, _, bounds, _, _, _ = office_configuration_space()
-    return _against_drake(iris.obstacle_edges(free), bounds, _random_free_seeds(free, 6),
+    return _against_drake(obstacle_edges(free), bounds, _random_free_seeds(free, 6),
                           "random seeds")
 
 

@@ -17,6 +17,8 @@ from bench.harness import Case, register
 from bench.regions import office_configuration_space
 from engine.motion import iris
 from engine.motion import trajectory as tr
+import engine.motion.legs
+from engine.motion.legs import ConvexLeg, LegSolution, State
 from engine.motion.geometry import interest_region
 from engine.scene.query import SceneIndex, ask
 from engine.motion.vehicles import load_vehicles
@@ -37,7 +39,7 @@ def _office_tour():
                                                                  np.array(box.max), 0.5),
                                      0.0, 3600.0, 10.0))
     vehicle = load_vehicles(vehicles_path("office"))[0]
-    return cover.regions, graph, tr.State(start), tuple(waypoints), vehicle, bounds
+    return cover.regions, graph, State(start), tuple(waypoints), vehicle, bounds
 
 
 def _legs(trajectory: tr.Trajectory) -> list[tuple[np.ndarray, np.ndarray, float]]:
@@ -121,14 +123,14 @@ def milp_leg() -> Case:
     duration = convex.legs[0].duration * 1.1
     steps = 30
 
-    def run() -> tr.LegSolution:
-        return tr.milp_leg(chosen, graph, start, target, steps, duration / steps, vehicle, bounds,
-                           time_limit=10.0)
+    def run() -> LegSolution:
+        return engine.motion.legs.milp_leg(chosen, graph, start, target, steps, duration / steps,
+                                           vehicle, bounds, time_limit=10.0)
 
     solution = run()
     gap = "n/a" if solution.mip_gap is None else f"{solution.mip_gap:.2%}"
     size = (f"{len(chosen)} regions, {steps} steps, {duration:.1f} s leg, "
             f"{solution.status.value}, objective {solution.objective:.3f}, MIP gap {gap}")
-    leg = tr.ConvexLeg(regions, sequence, start, target, steps, vehicle, bounds)
+    leg = ConvexLeg(regions, sequence, start, target, steps, vehicle, bounds)
     return Case(size=size, run=run, baseline_name="region-graph LP, same leg",
                 baseline=lambda: leg.best(duration, leg.allocation(lengths)))

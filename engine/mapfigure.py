@@ -110,7 +110,7 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
         axes.add_patch(PathPatch(PlotPath(vertices, codes), facecolor="black",
                                  edgecolor="black", linewidth=0.2))
     if model.safe_regions:
-        from engine.motion.iris import draw_regions
+        from engine.motion.iris_region import draw_regions
 
         draw_regions(axes, model.safe_regions)
     labels = _Labels(axes, char_width=(x1 - x0) / 150, height=(y1 - y0) / 60)

@@ -366,7 +366,7 @@ def _flown_plan(run: MissionRun, result: TrajectoryResult) -> tuple[PlanResult |
     """
     from engine.planning.qsp import PlannedConstraint, tighten
     from engine.planning.tpn import ConstraintKind
-    from engine.motion.trajectory import Status
+    from engine.motion.legs import Status
 
     moves = _tour_moves(run)
     added = [PlannedConstraint(move.start, move.end, Fraction(leg.duration), math.inf,
@@ -389,7 +389,8 @@ def _flown_plan(run: MissionRun, result: TrajectoryResult) -> tuple[PlanResult |
 def _trajectory(setup: MissionSetup, run: MissionRun) -> MissionRun:
     """A trajectory through the safe regions that meets every target in its window; the plan
     the executive receives (and qsp.json) is tightened by its timing."""
-    from engine.motion.trajectory import Method, State, plan_trajectory, write_csv
+    from engine.motion.legs import State
+    from engine.motion.trajectory import Method, plan_trajectory, write_csv
 
     model = run.model
     result = plan_trajectory(model.safe_regions, model.region_graph,

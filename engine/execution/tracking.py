@@ -22,9 +22,10 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from engine.motion.iris import SafeRegion, chebyshev_ball, halfspaces
-from engine.motion.trajectory import (Method, State, Status, Trajectory, TrajectoryResult, Waypoint,
-                               plan_trajectory)
+from engine.motion.iris_region import SafeRegion, chebyshev_ball, halfspaces
+from engine.motion.legs import State, Status
+from engine.motion.trajectory import (Method, Trajectory, TrajectoryResult, Waypoint,
+                                      plan_trajectory)
 from engine.motion.vehicles import Vehicle
 
 __all__ = ["Leg", "cut_legs", "braked", "brake_point", "RegionMap", "MoveTarget", "replan_legs",

@@ -30,7 +30,7 @@ from engine.scene.query import SceneIndex
 if TYPE_CHECKING:
     import networkx as nx
 
-    from engine.motion.iris import SafeRegion
+    from engine.motion.iris_region import SafeRegion
 
 __all__ = ["ExecutiveModel", "build_model", "model_to_data", "write_model"]
 

@@ -3,8 +3,7 @@
 Owns RegionCover, the greedy cover (seeded at the vehicle's start, then the scene graph's places,
 then the centre of the largest uncovered disc), the region graph (Marcucci et al.'s graph of
 convex sets, one edge per usable overlap), the regions JSON document (docs/formats.md) and its
-on-disk cache. One region's growth is engine.motion.iris_region's, re-exported here for callers of the
-whole. It takes shapely geometry and numpy arrays already in configuration space (obstacles
+on-disk cache. One region's growth is engine.motion.iris_region's. It takes shapely geometry and numpy arrays already in configuration space (obstacles
 dilated by the vehicle's radius); it knows nothing of scene graphs, vehicles files or missions.
 """
 
@@ -27,27 +26,18 @@ from shapely.geometry import MultiPolygon, Polygon
 
 import engine.motion.iris_region
 from engine.files import write_atomic
-from engine.motion.iris_region import (Bounds, SafeRegion, SeedError, chebyshev_ball, polygon_parts,
-                                draw_regions, halfspaces, inscribed_ellipse, iris_region,
-                                obstacle_edges)
+from engine.motion.iris_region import (Bounds, SafeRegion, SeedError, chebyshev_ball, halfspaces,
+                                       iris_region, obstacle_edges, polygon_parts)
 
 __all__ = [
-    "SeedError",
-    "SafeRegion",
     "RegionCover",
-    "obstacle_edges",
-    "inscribed_ellipse",
-    "iris_region",
     "cover",
     "region_graph",
     "unreachable_targets",
-    "halfspaces",
-    "chebyshev_ball",
     "to_json",
     "cover_from_json",
     "cover_key",
     "cached_cover",
-    "draw_regions",
 ]
 
 

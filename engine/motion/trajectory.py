@@ -3,8 +3,9 @@
 Owns the timing of a tour (arrive inside each window, stay for the dwell, each leg's duration
 grown until its problem is feasible), the shortest path over the region graph that picks a
 leg's regions, the Trajectory type, trajectory.csv and the figure 6.2 drawing onto a given
-matplotlib Axes. The leg problems themselves (the thesis' MILP, the convex problem) are
-engine.motion.legs', re-exported here. It computes no regions (engine.motion.iris does) and reads no files.
+matplotlib Axes. The leg problems themselves (the thesis' MILP, the convex problem) and the State
+and Status they exchange are engine.motion.legs'. It computes no regions (engine.motion.iris does)
+and reads no files.
 """
 
 from __future__ import annotations
@@ -23,8 +24,8 @@ from shapely.geometry import Polygon
 
 from engine.files import write_atomic
 from engine.motion.iris_region import SafeRegion
-from engine.motion.legs import (ConvexLeg, LegSolution, State, Status, convex_leg, convex_part,
-                         milp_leg, target_piece)
+from engine.motion.legs import (ConvexLeg, LegSolution, State, Status, convex_part, milp_leg,
+                                target_piece)
 from engine.motion.vehicles import Vehicle
 from grammar.errors import GroundplanError
 
@@ -32,18 +33,12 @@ from grammar.errors import GroundplanError
 __all__ = [
     "TrajectoryInputError",
     "Method",
-    "Status",
-    "State",
     "Waypoint",
     "LegReport",
     "Trajectory",
     "TrajectoryResult",
-    "LegSolution",
     "region_path",
     "milp_regions",
-    "ConvexLeg",
-    "convex_leg",
-    "milp_leg",
     "plan_trajectory",
     "write_csv",
     "plot",

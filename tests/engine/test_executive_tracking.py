@@ -12,7 +12,8 @@ from grammar.parse import parse, parse_file
 
 from engine.scene import worlds
 from engine.planning.domain import build_domain
-from engine.motion.iris import SafeRegion, halfspaces, region_graph
+from engine.motion.iris import region_graph
+from engine.motion.iris_region import SafeRegion, halfspaces
 from engine.motion.mpc import Tracker
 from engine.planning.qsp import PlanStatus
 from engine.execution.replanning import RemainingStep, reschedule

@@ -14,12 +14,13 @@ from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
 
 from engine.motion import iris
-from engine.motion.iris import SeedError
+from engine.motion.iris_region import (SafeRegion, SeedError, chebyshev_ball, draw_regions,
+                                       halfspaces, inscribed_ellipse, iris_region, obstacle_edges)
 
 BOUNDS = (0.0, 0.0, 10.0, 8.0)
 
 
-def _assert_safe(region: iris.SafeRegion, obstacles) -> None:
+def _assert_safe(region: SafeRegion, obstacles) -> None:
     """The region is convex, counter-clockwise, matches A x <= b, and holds no obstacle point."""
     polygon = region.polygon
     assert polygon.is_valid and polygon.area == pytest.approx(region.area)
@@ -51,7 +52,7 @@ def test_random_regions_hold_their_seed_and_no_obstacle(seed: int, count: int) -
     union = shapely.union_all(obstacles) if obstacles else Polygon()
     free = shapely.box(*BOUNDS).difference(union)
     start = np.asarray(free.representative_point().coords[0])
-    region = iris.iris_region(obstacles, start, BOUNDS)
+    region = iris_region(obstacles, start, BOUNDS)
     _assert_safe(region, obstacles)
     assert region.contains(start).all()
     # The ellipse lies inside the polygon: points on its rim satisfy every row.
@@ -66,8 +67,8 @@ def test_inscribed_ellipse_agrees_with_a_log_det_cone_program() -> None:
         angles = np.sort(rng.uniform(0, 2 * np.pi, 9))
         points = np.stack([3 * np.cos(angles), np.sin(angles)], axis=1) * rng.uniform(1, 2, (9, 1))
         hull = shapely.geometry.polygon.orient(shapely.MultiPoint(points).convex_hull, 1.0)
-        A, b = iris.halfspaces(np.asarray(hull.exterior.coords)[:-1])
-        C, d = iris.inscribed_ellipse(A, b, 0.05 * np.eye(2), np.asarray(hull.centroid.coords[0]))
+        A, b = halfspaces(np.asarray(hull.exterior.coords)[:-1])
+        C, d = inscribed_ellipse(A, b, 0.05 * np.eye(2), np.asarray(hull.centroid.coords[0]))
         Cv, dv = cp.Variable((2, 2), PSD=True), cp.Variable(2)
         problem = cp.Problem(cp.Maximize(cp.log_det(Cv)),
                              [cp.norm(Cv @ A[i]) + A[i] @ dv <= b[i] for i in range(len(b))])
@@ -78,8 +79,8 @@ def test_inscribed_ellipse_agrees_with_a_log_det_cone_program() -> None:
 
 def test_inscribed_ellipse_of_a_fixed_polygon_matches_log_det_to_1e6() -> None:
     corners = np.array([[0.0, 0.0], [4.0, -0.5], [5.5, 1.5], [4.5, 3.2], [1.0, 3.0], [-0.8, 1.4]])
-    A, b = iris.halfspaces(corners)
-    C, d = iris.inscribed_ellipse(A, b, 0.05 * np.eye(2), np.array([2.0, 1.0]), gap=1e-9)
+    A, b = halfspaces(corners)
+    C, d = inscribed_ellipse(A, b, 0.05 * np.eye(2), np.array([2.0, 1.0]), gap=1e-9)
     Cv, dv = cp.Variable((2, 2), PSD=True), cp.Variable(2)
     problem = cp.Problem(cp.Maximize(cp.log_det(Cv)),
                          [cp.norm(Cv @ A[i]) + A[i] @ dv <= b[i] for i in range(len(b))])
@@ -129,12 +130,12 @@ def test_the_first_two_rounds_match_iris_written_from_its_definition(seed: int, 
     union = shapely.union_all(_round_obstacles(rng, count))
     free = shapely.box(*BOUNDS).difference(union)
     start = np.asarray(free.representative_point().coords[0])
-    segments = iris.obstacle_edges(union)
+    segments = obstacle_edges(union)
     first = _tangent_step(segments, np.eye(2), start, BOUNDS)
-    one = iris.iris_region(segments, start, BOUNDS, max_iterations=1)
+    one = iris_region(segments, start, BOUNDS, max_iterations=1)
     assert one.polygon.symmetric_difference(first).area < 1e-9 * first.area
     # Its ellipse is the largest in it (a cone program's log det, to the solver's gap)...
-    A, b = iris.halfspaces(one.vertices)
+    A, b = halfspaces(one.vertices)
     Cv, dv = cp.Variable((2, 2), PSD=True), cp.Variable(2)
     problem = cp.Problem(cp.Maximize(cp.log_det(Cv)),
                          [cp.norm(Cv @ A[i]) + A[i] @ dv <= b[i] for i in range(len(b))])
@@ -143,7 +144,7 @@ def test_the_first_two_rounds_match_iris_written_from_its_definition(seed: int, 
     # ...and the second round's polygon is the step from that ellipse, or the first polygon when
     # that step cuts the seed off.
     second = _tangent_step(segments, one.C, one.d, BOUNDS)
-    region = iris.iris_region(segments, start, BOUNDS, max_iterations=2)
+    region = iris_region(segments, start, BOUNDS, max_iterations=2)
     expected = second if second.covers(Point(start)) else first
     assert region.polygon.symmetric_difference(expected).area < 1e-9 * expected.area
     _assert_safe(region, [union])
@@ -157,7 +158,7 @@ def test_a_segment_touching_the_polygon_gets_its_own_tangent() -> None:
     angles = -np.pi / 2 + np.pi / 24 + 2 * np.pi * np.arange(24) / 24
     gon = Polygon(np.stack([5 + np.cos(angles), 6 + np.sin(angles)], axis=1))
     seed = np.array([5.0, 3.0])
-    region = iris.iris_region([gon], seed, BOUNDS, max_iterations=1)
+    region = iris_region([gon], seed, BOUNDS, max_iterations=1)
     ends = np.array([[5 + np.sin(np.pi / 24), 6 - np.cos(np.pi / 24)],
                      [5 - np.sin(np.pi / 24), 6 - np.cos(np.pi / 24)]])
     for end in ends:
@@ -175,7 +176,7 @@ def test_an_obstacle_outside_the_bounds_cuts_nothing() -> None:
     # Just beyond the right side, near the bottom corner: a tangent there, seen from the upper
     # left, would cut the corner (10, 0) off; Drake skips obstacles outside its domain.
     outside = shapely.box(10.05, 0.2, 10.6, 0.6)
-    region = iris.iris_region([outside], np.array([5.0, 7.5]), BOUNDS)
+    region = iris_region([outside], np.array([5.0, 7.5]), BOUNDS)
     assert region.polygon.symmetric_difference(shapely.box(*BOUNDS)).area < 1e-9
 
 
@@ -184,14 +185,14 @@ def test_the_stopping_rule_is_drakes() -> None:
     # most 1e-3 of itself; each round's ellipse is read off the region cut short at that round.
     walls, _ = _two_rooms()
     seed = np.array([1.0, 1.0])
-    rounds = [iris.iris_region([walls], seed, BOUNDS, max_iterations=k) for k in range(1, 30)]
+    rounds = [iris_region([walls], seed, BOUNDS, max_iterations=k) for k in range(1, 30)]
     areas = [np.pi * 1e-4] + [np.pi * np.linalg.det(r.C) for r in rounds]
     stop = next(k for k in range(1, len(areas))
                 if areas[k] - areas[k - 1] <= 2e-2 or areas[k] / areas[k - 1] - 1 <= 1e-3)
     assert stop >= 2
-    region = iris.iris_region([walls], seed, BOUNDS)
+    region = iris_region([walls], seed, BOUNDS)
     assert region.polygon.symmetric_difference(rounds[stop - 1].polygon).area < 1e-12
-    assert iris.iris_region([walls], seed, BOUNDS, absolute_tolerance=np.inf).polygon.equals(
+    assert iris_region([walls], seed, BOUNDS, absolute_tolerance=np.inf).polygon.equals(
         rounds[0].polygon)
 
 
@@ -202,7 +203,7 @@ def test_thousands_of_tiny_edges_and_slivers() -> None:
                      np.stack([xs[1:], np.full(20_000, 4.0)], axis=1)], axis=1)
     degenerate = np.array([[[3.0, 6.0], [3.0, 6.0]], [[7.0, 1.0], [7.0 + 1e-9, 1.0]]])
     edges = np.concatenate([wall, degenerate])
-    region = iris.iris_region(edges, np.array([5.0, 2.0]), BOUNDS)
+    region = iris_region(edges, np.array([5.0, 2.0]), BOUNDS)
     assert region.vertices[:, 1].max() <= 4.0 + 1e-9
     assert not region.polygon.buffer(-1e-9).contains(Point(7.0, 1.0))
     assert region.contains(np.array([5.0, 2.0])).all()
@@ -211,11 +212,11 @@ def test_thousands_of_tiny_edges_and_slivers() -> None:
 def test_a_seed_in_an_obstacle_or_outside_the_map_is_refused() -> None:
     block = shapely.box(4, 4, 6, 6)
     with pytest.raises(SeedError, match="inside an obstacle"):
-        iris.iris_region([block], np.array([5.0, 5.0]), BOUNDS)
+        iris_region([block], np.array([5.0, 5.0]), BOUNDS)
     with pytest.raises(SeedError, match="outside the map bounds"):
-        iris.iris_region([block], np.array([50.0, 5.0]), BOUNDS)
+        iris_region([block], np.array([50.0, 5.0]), BOUNDS)
     with pytest.raises(SeedError, match="boundary"):
-        iris.iris_region(iris.obstacle_edges(block), np.array([4.0, 5.0]), BOUNDS)
+        iris_region(obstacle_edges(block), np.array([4.0, 5.0]), BOUNDS)
 
 
 def _two_rooms() -> tuple[Polygon, Polygon]:
@@ -275,10 +276,10 @@ def test_chebyshev_ball_agrees_with_a_linear_program(seed: int, corners: int, re
     hull = shapely.MultiPoint(rng.normal(size=(corners, 2)) * rng.uniform(0.05, 5, 2)).convex_hull
     if not isinstance(hull, Polygon):
         return
-    A, b = iris.halfspaces(np.asarray(shapely.geometry.polygon.orient(hull, 1.0).exterior.coords)[:-1])
+    A, b = halfspaces(np.asarray(shapely.geometry.polygon.orient(hull, 1.0).exterior.coords)[:-1])
     if redundant:   # unnormalised copies, one of them loose
         A, b = np.vstack([A, 3 * A[:2]]), np.concatenate([b, 3 * b[:2] + [0.0, 1.0]])
-    centre, radius = iris.chebyshev_ball(A, b)
+    centre, radius = chebyshev_ball(A, b)
     norms = np.linalg.norm(A, axis=1)
     oracle = linprog([0, 0, -1], A_ub=np.hstack([A, norms[:, None]]), b_ub=b,
                      bounds=[(None, None)] * 3, method="highs")
@@ -351,7 +352,7 @@ def test_regions_are_drawn_as_blue_patches() -> None:
     _, free = _two_rooms()
     result = iris.cover(free, np.array([[1.0, 1.0]]), BOUNDS, target_fraction=0.5)
     axes = Figure().add_subplot()
-    patches = iris.draw_regions(axes, result.regions)
+    patches = draw_regions(axes, result.regions)
     assert len(patches) == len(result.regions) == len(axes.patches)
     assert np.allclose(patches[0].get_xy()[:-1], result.regions[0].vertices)
 
@@ -365,7 +366,7 @@ def test_office_cover(office_space) -> None:
     for region in result.regions:
         assert region.polygon.intersection(dilated).area < 1e-7
         assert region.contains(region.seed).all()
-    one = iris.iris_region(iris.obstacle_edges(free), start, bounds)
+    one = iris_region(obstacle_edges(free), start, bounds)
     assert one.contains(start).all() and one.polygon.intersection(dilated).area < 1e-7
 
 

@@ -15,7 +15,9 @@ from shapely.geometry import LineString, Point
 
 from engine.motion import iris
 from engine.motion import trajectory as tr
-from engine.motion.trajectory import Method, State, Status, Waypoint
+from engine.motion.iris_region import iris_region
+from engine.motion.legs import State, Status, convex_leg, milp_leg
+from engine.motion.trajectory import Method, Waypoint
 from engine.motion.vehicles import Vehicle
 
 RADIUS = 0.2
@@ -145,8 +147,8 @@ def test_both_formulations_agree_on_a_leg_of_the_same_duration(two_rooms) -> Non
     regions, graph, walls, bounds = two_rooms
     start, target = State(np.array([1.0, 1.0])), shapely.box(8, 6, 9, 7)
     sequence, lengths, _ = tr.region_path(regions, graph, start.position, target)
-    convex = tr.convex_leg(regions, sequence, lengths, start, target, 20, 1.1, VEHICLE, bounds)
-    milp = tr.milp_leg(regions, graph, start, target, 20, 1.1, VEHICLE, bounds)
+    convex = convex_leg(regions, sequence, lengths, start, target, 20, 1.1, VEHICLE, bounds)
+    milp = milp_leg(regions, graph, start, target, 20, 1.1, VEHICLE, bounds)
     assert convex.status is Status.OPTIMAL and milp.status is Status.OPTIMAL
     assert milp.mip_gap is not None and milp.mip_gap <= 1e-3
     # The MILP also chooses the regions and the switching steps, so it is never worse.
@@ -178,9 +180,9 @@ def test_both_formulations_plan_the_same_tour_round_a_corner(corner) -> None:
 @pytest.fixture(scope="module")
 def corner():
     """An L-shaped corridor round a wall corner at (3, 1): regions are its two arms."""
-    arms = [iris.iris_region(np.zeros((0, 2, 2)), np.array([1.0, 0.5]), (0, 0, 4, 1)),
-            iris.iris_region(np.zeros((0, 2, 2)), np.array([3.5, 2.0]), (3, 0, 4, 4),
-                             region_id=1)]
+    arms = [iris_region(np.zeros((0, 2, 2)), np.array([1.0, 0.5]), (0, 0, 4, 1)),
+            iris_region(np.zeros((0, 2, 2)), np.array([3.5, 2.0]), (3, 0, 4, 4),
+                        region_id=1)]
     return arms, iris.region_graph(arms), shapely.box(0, 1, 3, 4)
 
 
@@ -189,16 +191,16 @@ def test_the_corner_rule_forbids_cutting_the_corner(corner) -> None:
     regions, graph, wall = corner
     start, target = State(np.array([0.5, 0.5])), shapely.box(3.2, 3.2, 3.8, 3.8)
     args = (regions, graph, start, target, 5, 6.0 / 5, VEHICLE, (0, 0, 4, 4))
-    loose = tr.milp_leg(*args, corner_rule=False)
+    loose = milp_leg(*args, corner_rule=False)
     assert loose.status is Status.OPTIMAL
     assert all(any(r.contains(p, 1e-7).all() for r in regions)
                for p in loose.positions)              # every sample is in a region ...
     crossings = [LineString(loose.positions[i:i + 2]).intersection(wall).length
                  for i in range(5)]
     assert max(crossings) > 0.05                          # ... but a segment crosses the wall
-    assert tr.milp_leg(*args).status is Status.INFEASIBLE
+    assert milp_leg(*args).status is Status.INFEASIBLE
 
-    slower = tr.milp_leg(regions, graph, start, target, 8, 8.0 / 8, VEHICLE, (0, 0, 4, 4))
+    slower = milp_leg(regions, graph, start, target, 8, 8.0 / 8, VEHICLE, (0, 0, 4, 4))
     assert slower.status is Status.OPTIMAL
     for i in range(8):
         assert LineString(slower.positions[i:i + 2]).intersection(wall).length < 1e-7
@@ -303,13 +305,15 @@ def test_solving_a_milp_prints_nothing() -> None:
 
     program = """
 import numpy as np, shapely
-from engine.motion import iris, trajectory as tr
+from engine.motion import iris
+from engine.motion.iris_region import iris_region
+from engine.motion.legs import State, Status, milp_leg
 from engine.motion.vehicles import Vehicle
 vehicle = Vehicle("r", np.array([[-2, 2], [-2, 2.0]]), np.array([[-1, 1], [-1, 1.0]]), 0.2, 1.0, ())
-region = iris.iris_region(np.zeros((0, 2, 2)), np.array([1.0, 1.0]), (0, 0, 4, 4))
-solution = tr.milp_leg([region], iris.region_graph([region]), tr.State(np.array([1.0, 1.0])),
-                       shapely.box(3, 3, 3.5, 3.5), 10, 0.6, vehicle, (0, 0, 4, 4))
-assert solution.status is tr.Status.OPTIMAL, solution.status
+region = iris_region(np.zeros((0, 2, 2)), np.array([1.0, 1.0]), (0, 0, 4, 4))
+solution = milp_leg([region], iris.region_graph([region]), State(np.array([1.0, 1.0])),
+                    shapely.box(3, 3, 3.5, 3.5), 10, 0.6, vehicle, (0, 0, 4, 4))
+assert solution.status is Status.OPTIMAL, solution.status
 """
     done = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True,
                           timeout=120)
@@ -320,8 +324,8 @@ assert solution.status is tr.Status.OPTIMAL, solution.status
 def test_the_milp_time_limit_is_reported_not_raised(two_rooms) -> None:
     regions, graph, _, bounds = two_rooms
     start, target = State(np.array([1.0, 1.0])), shapely.box(8, 6, 9, 7)
-    solution = tr.milp_leg(regions, graph, start, target, 30, 0.8, VEHICLE, bounds,
-                           time_limit=0.01)
+    solution = milp_leg(regions, graph, start, target, 30, 0.8, VEHICLE, bounds,
+                        time_limit=0.01)
     assert solution.status in (Status.TIMEOUT, Status.FEASIBLE)
     if solution.status is Status.TIMEOUT:
         assert solution.positions is None
