@@ -28,6 +28,7 @@ __all__ = [
     "floor_height",
     "interest_region",
     "polygons",
+    "ccw_vertices",
     "VisibilityGraph",
     "visibility_graph",
 ]
@@ -177,14 +178,21 @@ def obstacle_polygons(triangles: np.ndarray, thickness: float = 0.02,
 
 
 def polygons(geometry, min_area: float = 1e-9) -> tuple[Polygon, ...]:
-    """The polygons of a shapely geometry (of any kind) larger than ``min_area``, largest first.
+    """The polygons of a shapely geometry (of any kind, or None) larger than ``min_area``,
+    largest first.
 
     Obstacles keep every piece (``min_area=0``): a speck grows into a disc the robot's size once
     dilated. Free space drops the slivers that cutting leaves along edges.
     """
-    parts = [g for g in getattr(geometry, "geoms", [geometry])
+    parts = [g for g in shapely.get_parts(geometry)
              if isinstance(g, Polygon) and not g.is_empty and g.area > min_area]
     return tuple(sorted(parts, key=lambda p: -p.area))
+
+
+def ccw_vertices(polygon: Polygon) -> np.ndarray:
+    """A polygon's exterior as k x 2 counter-clockwise vertices, the closing one left out."""
+    ring = shapely.geometry.polygon.orient(polygon, 1.0).exterior
+    return np.asarray(ring.coords, dtype=float)[:-1, :2]
 
 
 def fill_narrow_holes(obstacles: tuple[Polygon, ...], radius: float) -> tuple[Polygon, ...]:

@@ -26,8 +26,9 @@ from shapely.geometry import MultiPolygon, Polygon
 
 import engine.motion.iris_region
 from engine.files import write_atomic
+from engine.motion.geometry import ccw_vertices, polygons
 from engine.motion.iris_region import (Bounds, SafeRegion, SeedError, chebyshev_ball, halfspaces,
-                                       iris_region, obstacle_edges, polygon_parts)
+                                       iris_region, obstacle_edges)
 
 __all__ = [
     "RegionCover",
@@ -57,13 +58,8 @@ class RegionCover:
     bounds: Bounds
 
 
-def _ccw_vertices(polygon: Polygon) -> np.ndarray:
-    ring = shapely.geometry.polygon.orient(polygon, 1.0).exterior
-    return np.asarray(ring.coords, dtype=float)[:-1, :2]
-
-
 def _reachable(free, seeds: np.ndarray) -> Polygon | MultiPolygon:
-    parts = polygon_parts(free)
+    parts = polygons(free, min_area=0.0)
     points = shapely.points(np.atleast_2d(seeds))
     kept = [p for p in parts if shapely.contains(p, points).any()]
     return shapely.union_all(kept) if kept else Polygon()
@@ -376,7 +372,7 @@ def _overlap(first: SafeRegion, second: SafeRegion, min_radius: float) -> dict |
     # A convex polygon's inradius is at most twice its area over its perimeter.
     if 2 * overlap.area / overlap.length <= min_radius:
         return None
-    vertices = _ccw_vertices(overlap)
+    vertices = ccw_vertices(overlap)
     A, b = halfspaces(vertices)
     centre, radius = chebyshev_ball(A, b)
     if radius <= min_radius:

@@ -1,5 +1,5 @@
 """One IRIS region in 2D (Deits and Tedrake, 2014): the separating hyperplanes, the largest
-inscribed ellipse, and the polygon helpers they share.
+inscribed ellipse, and the polytope helpers they share (half-planes, obstacle segments).
 
 Owns SafeRegion, SeedError, iris_region and the exact small solvers it rests on (the inscribed
 ellipse, the Chebyshev disc), and drawing regions onto a given matplotlib Axes. It takes numpy
@@ -21,6 +21,8 @@ from scipy.spatial import ConvexHull, HalfspaceIntersection
 from shapely.geometry import Point, Polygon
 
 from grammar.errors import GroundplanError
+
+from engine.motion.geometry import polygons
 
 __all__ = [
     "Bounds",
@@ -84,15 +86,6 @@ class SafeRegion:
 # ---------------------------------------------------------------- geometry helpers
 
 
-def polygon_parts(geometry) -> list[Polygon]:
-    """The non-empty polygons of a geometry, in its order (a None or empty one has none)."""
-    if geometry is None or geometry.is_empty:
-        return []
-    if isinstance(geometry, Polygon):
-        return [geometry]
-    return [g for g in getattr(geometry, "geoms", []) if isinstance(g, Polygon) and not g.is_empty]
-
-
 def obstacle_edges(geometry) -> np.ndarray:
     """Every boundary segment of a (Multi)Polygon or a sequence of polygons: an E x 2 x 2 array.
 
@@ -100,11 +93,11 @@ def obstacle_edges(geometry) -> np.ndarray:
     (4, 2, 2)
     """
     if isinstance(geometry, (list, tuple)):
-        polygons = [p for g in geometry for p in polygon_parts(g)]
+        parts = [p for g in geometry for p in polygons(g, min_area=0.0)]
     else:
-        polygons = polygon_parts(geometry)
+        parts = polygons(geometry, min_area=0.0)
     chunks = []
-    for polygon in polygons:
+    for polygon in parts:
         for ring in (polygon.exterior, *polygon.interiors):
             coordinates = np.asarray(ring.coords, dtype=float)[:, :2]
             chunks.append(np.stack([coordinates[:-1], coordinates[1:]], axis=1))
@@ -125,11 +118,6 @@ def halfspaces(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     keep = lengths > 1e-12
     normals = normals[keep] / lengths[keep, None]
     return normals, np.einsum("ij,ij->i", normals, vertices[keep])
-
-
-def _ccw_vertices(polygon: Polygon) -> np.ndarray:
-    ring = shapely.geometry.polygon.orient(polygon, 1.0).exterior
-    return np.asarray(ring.coords, dtype=float)[:-1, :2]
 
 
 def _bounds_rows(bounds: Bounds) -> tuple[np.ndarray, np.ndarray]:
@@ -445,13 +433,13 @@ def iris_region(obstacles, seed: np.ndarray, bounds: Bounds, *, region_id: int =
     if isinstance(obstacles, np.ndarray):
         edges = obstacles.reshape(-1, 2, 2).astype(float, copy=False)
     else:
-        polygons = [p for g in (obstacles if isinstance(obstacles, (list, tuple)) else [obstacles])
-                    for p in polygon_parts(g)]
+        parts = [p for g in (obstacles if isinstance(obstacles, (list, tuple)) else [obstacles])
+                 for p in polygons(g, min_area=0.0)]
         point = Point(seed)
-        if any(p.covers(point) for p in polygons):
+        if any(p.covers(point) for p in parts):
             raise SeedError(f"the seed ({seed[0]:.3f}, {seed[1]:.3f}) is inside an obstacle; "
                             f"seeds must be in free space")
-        edges = obstacle_edges(polygons)
+        edges = obstacle_edges(parts)
     box_A, box_b = _bounds_rows(bounds)
 
     clearance = float((box_b - box_A @ seed).min())

@@ -22,6 +22,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from engine.motion.geometry import ccw_vertices
 from engine.motion.iris_region import SafeRegion, chebyshev_ball, halfspaces
 from engine.motion.vehicles import Vehicle
 
@@ -115,8 +116,7 @@ def target_piece(region: SafeRegion, target: Polygon
     overlap = region.polygon.intersection(target)
     if not isinstance(overlap, Polygon) or overlap.area <= 1e-9:
         return None
-    vertices = np.asarray(shapely.geometry.polygon.orient(overlap, 1.0).exterior.coords)[:-1]
-    A, b = halfspaces(vertices)
+    A, b = halfspaces(ccw_vertices(overlap))
     centre, radius = chebyshev_ball(A, b)
     return (A, b, centre) if radius > 1e-6 else None
 
@@ -352,8 +352,7 @@ def milp_leg(regions: Sequence[SafeRegion], graph: nx.Graph, start: State, targe
             constraints.append(control @ region.A.T <= region.b[None] + cp.multiply(
                 1 - p[n, 1:][:, None], big[None]))
     convex = convex_part(target)
-    target_A, target_b = halfspaces(
-        np.asarray(shapely.geometry.polygon.orient(convex, 1.0).exterior.coords)[:-1])
+    target_A, target_b = halfspaces(ccw_vertices(convex))
     constraints.append(target_A @ x[-1] <= target_b)
     problem = cp.Problem(cp.Minimize(cp.sum(cp.abs(a)) * dt), constraints)
     try:
