@@ -85,35 +85,66 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
 
     matplotlib.use("Agg", force=True)
     from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch, PathPatch
-    from matplotlib.path import Path as PlotPath
 
     problem = model.problem
-    paths = problem.paths if problem is not None else ()
-    targets = problem.targets if problem is not None else ()
-    lost_targets = problem.unreachable if problem is not None else ()
-    space = model.configuration_spaces.get(model.vehicles[0].name)
     x0, y0, x1, y1 = model.bounds
     width = 11.5
     aspect = (y1 - y0) / max(x1 - x0, 1e-6)
     figure = Figure(figsize=(width, min(max(3.0, width * 0.7 * aspect), 14.0) + 0.8), dpi=110)
     axes = figure.add_axes((0.05, 0.07, 0.7, 0.86))
+    _draw_space(axes, model)
+    labels = _Labels(axes, char_width=(x1 - x0) / 150, height=(y1 - y0) / 60)
+    _draw_rooms(axes, labels, model)
+    _draw_tour(axes, labels, problem.paths if problem is not None else ())
+    _draw_interest_regions(axes, labels, model)
+    _list_tour(figure, model)
+    if trajectory is not None:
+        from engine.motion.trajectory import plot
+
+        plot(axes, trajectory)
+    overlaid = overlay(axes) if overlay is not None else []
+    axes.plot(*model.start, marker="o", markersize=9, color="#ff69b4", markeredgecolor="black",
+              linestyle="none")
+    _scale_bar(axes, model.bounds)
+    axes.set_xlim(x0, x1)
+    axes.set_ylim(y0, y1)
+    axes.set_aspect("equal", adjustable="box")
+    axes.set_xlabel("x (m)")
+    axes.set_ylabel("y (m)")
+    axes.set_title(title or f"{len(model.obstacles)} obstacles from the {model.obstacle_source}, "
+                            f"{len(model.interest_regions)} interest regions", fontsize=9)
+    _legend(figure, model, trajectory, overlaid)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    return write_atomic(path, buffer.getvalue())
+
+
+def _fill(axes, shapes, **style) -> None:
+    """Fill many polygons (with holes) as one patch; none when they have no ring to draw."""
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as PlotPath
+
+    vertices, codes = _compound(shapes)
+    if len(vertices):
+        axes.add_patch(PathPatch(PlotPath(vertices, codes), **style))
+
+
+def _draw_space(axes, model: ExecutiveModel) -> None:
+    """The free space the start cannot reach (grey), the obstacles (black), the safe regions."""
+    space = model.configuration_spaces.get(model.vehicles[0].name)
     home = space.component_of(model.start) if space is not None else None
     elsewhere = [c for i, c in enumerate(space.components) if i != home] if space else []
     if elsewhere:
-        vertices, codes = _compound(elsewhere)
-        axes.add_patch(PathPatch(PlotPath(vertices, codes), facecolor="#d0d0d0",
-                                 edgecolor="none"))
-    vertices, codes = _compound(model.obstacles)
-    if len(vertices):
-        axes.add_patch(PathPatch(PlotPath(vertices, codes), facecolor="black",
-                                 edgecolor="black", linewidth=0.2))
+        _fill(axes, elsewhere, facecolor="#d0d0d0", edgecolor="none")
+    _fill(axes, model.obstacles, facecolor="black", edgecolor="black", linewidth=0.2)
     if model.safe_regions:
         from engine.motion.iris_region import draw_regions
 
         draw_regions(axes, model.safe_regions)
-    labels = _Labels(axes, char_width=(x1 - x0) / 150, height=(y1 - y0) / 60)
+
+
+def _draw_rooms(axes, labels: _Labels, model: ExecutiveModel) -> None:
+    """Each room's name; its outline too where no mesh draws the walls."""
     for name, outline in model.rooms:
         if outline.is_empty:
             continue
@@ -122,8 +153,10 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
                       linestyle="--")
         cx, cy = outline.centroid.coords[0]
         labels.put(cx, cy, name, fontsize=7, color="#4444aa", style="italic")
-    unreachable = {u.object_id for u in lost_targets}
-    # Each leg ends at its target with its number: the numbers claim their room first.
+
+
+def _draw_tour(axes, labels: _Labels, paths) -> None:
+    """Each leg's free path, numbered at its target; the numbers claim their room first."""
     for number, leg in enumerate(paths, start=1):
         if leg is None:
             continue
@@ -133,6 +166,12 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
                       va="center", bbox={"boxstyle": "circle,pad=0.2", "facecolor": "#1f77b4",
                                          "edgecolor": "none"})
         labels.claim(x, y, 2)
+
+
+def _draw_interest_regions(axes, labels: _Labels, model: ExecutiveModel) -> None:
+    """Each interest region's box and where to stand in it; an unreachable one red, crossed."""
+    lost_targets = model.problem.unreachable if model.problem is not None else ()
+    unreachable = {u.object_id for u in lost_targets}
     for region in model.interest_regions:
         lost = region.object_id in unreachable
         colour = "#d62728" if lost else "#1a6e1a"
@@ -140,27 +179,30 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
                   linestyle=":" if lost else "-")
         standing = polygons(region.polygon)
         if standing:
-            vertices, codes = _compound(standing)
-            axes.add_patch(PathPatch(PlotPath(vertices, codes), facecolor="#2ca02c", alpha=0.6,
-                                     edgecolor="none"))
+            _fill(axes, standing, facecolor="#2ca02c", alpha=0.6, edgecolor="none")
         cx, cy = region.box.centroid.coords[0]
         if lost:
             axes.plot(cx, cy, marker="x", markersize=9, color=colour, markeredgewidth=2)
         labels.put(cx, cy, region.name + (" (unreachable)" if lost else ""), fontsize=6.5,
                    color=colour)
+
+
+def _list_tour(figure, model: ExecutiveModel) -> None:
+    """The tour's targets in order, then the unreachable ones, beside the map."""
+    problem = model.problem
+    targets = problem.targets if problem is not None else ()
+    lost_targets = problem.unreachable if problem is not None else ()
     order = [f"{n}  {t.name}" for n, t in enumerate(targets, start=1)]
     order += [f"x  {u.name}: unreachable" for u in lost_targets]
     if order:
         shown = order[:24] + ([f"... and {len(order) - 24} more"] if len(order) > 24 else [])
         figure.text(0.775, 0.52, "tour\n" + "\n".join(shown), fontsize=7, va="top",
                     family="monospace")
-    if trajectory is not None:
-        from engine.motion.trajectory import plot
 
-        plot(axes, trajectory)
-    overlaid = overlay(axes) if overlay is not None else []
-    axes.plot(*model.start, marker="o", markersize=9, color="#ff69b4", markeredgecolor="black",
-              linestyle="none")
+
+def _scale_bar(axes, bounds: tuple[float, float, float, float]) -> None:
+    """A bar of 1, 2 or 5 times a power of ten metres, at most an eighth of the map's width."""
+    x0, y0, x1, y1 = bounds
     rough = max((x1 - x0) / 8, 1e-3)
     bar = max(n * 10 ** math.floor(math.log10(rough)) for n in (1, 2, 5)
               if n * 10 ** math.floor(math.log10(rough)) <= rough)
@@ -168,13 +210,13 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
     axes.plot([bx, bx + bar], [by, by], color="black", linewidth=3, solid_capstyle="butt")
     axes.text(bx + bar / 2, by + (y1 - y0) * 0.012, f"{bar:g} m", ha="center", va="bottom",
               fontsize=7)
-    axes.set_xlim(x0, x1)
-    axes.set_ylim(y0, y1)
-    axes.set_aspect("equal", adjustable="box")
-    axes.set_xlabel("x (m)")
-    axes.set_ylabel("y (m)")
-    axes.set_title(title or f"{len(model.obstacles)} obstacles from the {model.obstacle_source}, "
-                            f"{len(model.interest_regions)} interest regions", fontsize=9)
+
+
+def _legend(figure, model: ExecutiveModel, trajectory: Trajectory | None, overlaid: list) -> None:
+    """What each colour and line stands for, beside the map, with the overlay's labelled artists."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     handles = [Patch(facecolor="black", label="obstacles"),
                Patch(facecolor="#d0d0d0", label="free, not reachable from the start"),
                Patch(facecolor="none", edgecolor="#1a6e1a", label=f"interest region (δ = "
@@ -194,6 +236,3 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
                              label=f"{len(model.safe_regions)} safe regions (IRIS)"))
     figure.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.76, 0.93), fontsize=7,
                   frameon=False)
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png")
-    return write_atomic(path, buffer.getvalue())

@@ -344,92 +344,172 @@ def plan_trajectory(regions: Sequence[SafeRegion], graph: nx.Graph, start: State
     if bounds is None:
         corners = np.vstack([r.vertices for r in regions])
         bounds = (*corners.min(axis=0), *corners.max(axis=0))
-    now = 0.0
-    state = State(np.asarray(start.position, float), np.asarray(start.velocity, float))
-    times, positions, velocities, accelerations, owners = [], [], [], [], []
-    arrivals, departures, reports = [], [], []
-
-    def fail(status: Status, message: str, leg: int | None = None,
-             shortfall: float | None = None) -> TrajectoryResult:
-        return TrajectoryResult(status, method, None, tuple(reports), message, leg, shortfall,
-                                time.perf_counter() - started)
-
-    for index, waypoint in enumerate(waypoints):
-        found = region_path(regions, graph, state.position, waypoint.target)
-        if found is None:
-            return fail(Status.NO_PATH, f"leg {index + 1} to {waypoint.name}: no chain of safe "
-                                        f"regions joins {_where(state.position)} to its target",
-                        index)
-        sequence, lengths, total = found
-        duration = max(_min_time(total, vehicle), step)
-        if method is Method.MILP:
-            solution, duration, steps, dt = _milp_duration(
-                milp_regions(regions, graph, sequence, max_milp_regions), graph, state,
-                waypoint.target, vehicle, bounds, duration, len(sequence), step=step,
-                time_limit=time_limit, max_stretch=max_stretch)
-        else:
-            solution, duration, steps, dt = _convex_duration(
-                regions, sequence, lengths, state, waypoint.target, vehicle, bounds, duration,
-                step=step, max_stretch=max_stretch)
-        reports.append(LegReport(index, waypoint.name, solution.status, duration, steps,
-                                 solution.objective, solution.mip_gap, solution.seconds,
-                                 tuple(dict.fromkeys(int(o) for o in solution.owners))
-                                 if solution.owners is not None else tuple(sequence)))
-        if not solution.status.solved:
-            return fail(solution.status,
-                        f"leg {index + 1} to {waypoint.name}: no trajectory within "
-                        f"{duration:.1f} s ({solution.status.value})", index)
-        leave = max(now + waypoint.after, waypoint.ready, waypoint.earliest - duration)
-        arrive = leave + duration
-        if arrive > waypoint.latest + 1e-9:
-            short = arrive - waypoint.latest
-            return fail(Status.INFEASIBLE,
-                        f"leg {index + 1} to {waypoint.name} needs {duration:.1f} s from "
-                        f"t = {now:.1f} s: it arrives at {arrive:.1f} s, {short:.1f} s after its "
-                        f"window [{waypoint.earliest:g}, {waypoint.latest:g}] closes", index, short)
-        if leave > now:   # wait where the leg starts, at rest
-            times.append(now)
-            positions.append(state.position)
-            velocities.append(np.zeros(2))
-            accelerations.append(np.zeros(2))
-            owners.append(int(solution.owners[0]))
-        leg_times = leave + np.arange(steps + 1) * dt
-        times.extend(leg_times[:-1])
-        positions.extend(solution.positions[:-1])
-        velocities.extend(solution.velocities[:-1])
-        accelerations.extend(solution.accelerations)
-        owners.extend(int(o) for o in solution.owners)
-        arrivals.append(arrive)
-        now = arrive + waypoint.dwell
-        departures.append(now)
-        state = State(solution.positions[-1], np.zeros(2))
-        if now > arrive:   # a dwell too short to move the clock adds no row
-            times.append(arrive)
-            positions.append(state.position)
-            velocities.append(np.zeros(2))
-            accelerations.append(np.zeros(2))
-            owners.append(int(solution.owners[-1]))
-    end = max(now, end_window[0])
-    if end > end_window[1] + 1e-9:
-        short = end - end_window[1]
-        return fail(Status.INFEASIBLE, f"the tour ends at {end:.1f} s, {short:.1f} s after the "
-                                       f"mission's latest end {end_window[1]:g} s",
-                    len(waypoints) - 1 if waypoints else None, short)
-    last_owner = owners[-1] if owners else next(
-        (r.id for r in regions if r.contains(state.position, 1e-7).all()), regions[0].id)
-    times.append(end)
-    positions.append(state.position)
-    velocities.append(np.zeros(2))
-    accelerations.append(np.zeros(2))
-    owners.append(int(last_owner))
-    trajectory = Trajectory(np.asarray(times, float), np.asarray(positions, float),
-                            np.asarray(velocities, float), np.asarray(accelerations, float),
-                            np.asarray(owners, int), np.asarray(arrivals, float),
-                            np.asarray(departures, float), method)
-    worst = Status.FEASIBLE if any(r.status is Status.FEASIBLE for r in reports) else Status.OPTIMAL
-    return TrajectoryResult(worst, method, trajectory, tuple(reports),
+    legs = _LegSolver(regions, graph, vehicle, bounds, method, step=step, time_limit=time_limit,
+                      max_milp_regions=max_milp_regions, max_stretch=max_stretch)
+    tour = _Tour(State(np.asarray(start.position, float), np.asarray(start.velocity, float)))
+    failure = _fly(legs, tour, waypoints)
+    end = max(tour.now, end_window[0])
+    if failure is None:
+        failure = _late_end(end, end_window, len(waypoints))
+    if failure is not None:
+        return TrajectoryResult(failure.status, method, None, tuple(tour.reports), failure.message,
+                                failure.leg, failure.shortfall, time.perf_counter() - started)
+    trajectory = tour.finish(end, regions, method)
+    worst = (Status.FEASIBLE if any(r.status is Status.FEASIBLE for r in tour.reports)
+             else Status.OPTIMAL)
+    return TrajectoryResult(worst, method, trajectory, tuple(tour.reports),
                             f"{len(waypoints)} legs by {method.value}, {end:.1f} s",
                             seconds=time.perf_counter() - started)
+
+
+@dataclass(frozen=True)
+class _Failure:
+    """Why a tour cannot be flown: the status, in words, the leg at fault and its shortfall."""
+
+    status: Status
+    message: str
+    leg: int | None = None
+    shortfall: float | None = None
+
+
+def _fly(legs: _LegSolver, tour: _Tour, waypoints: Sequence[Waypoint]) -> _Failure | None:
+    """Solve and fly each leg in turn, leaving each as early as its window and the pause after
+    the previous departure allow; the first leg that cannot be flown in time stops the tour."""
+    for index, waypoint in enumerate(waypoints):
+        leg = legs.solve(index, waypoint, tour.state)
+        if leg is None:
+            return _Failure(Status.NO_PATH, f"leg {index + 1} to {waypoint.name}: no chain of "
+                                            f"safe regions joins {_where(tour.state.position)} "
+                                            f"to its target", index)
+        tour.reports.append(leg.report)
+        if not leg.solution.status.solved:
+            return _Failure(leg.solution.status,
+                            f"leg {index + 1} to {waypoint.name}: no trajectory within "
+                            f"{leg.duration:.1f} s ({leg.solution.status.value})", index)
+        leave = max(tour.now + waypoint.after, waypoint.ready, waypoint.earliest - leg.duration)
+        arrive = leave + leg.duration
+        if arrive > waypoint.latest + 1e-9:
+            short = arrive - waypoint.latest
+            return _Failure(Status.INFEASIBLE,
+                            f"leg {index + 1} to {waypoint.name} needs {leg.duration:.1f} s from "
+                            f"t = {tour.now:.1f} s: it arrives at {arrive:.1f} s, {short:.1f} s "
+                            f"after its window [{waypoint.earliest:g}, {waypoint.latest:g}] "
+                            f"closes", index, short)
+        tour.fly(leg, leave, arrive, waypoint.dwell)
+    return None
+
+
+def _late_end(end: float, end_window: tuple[float, float], legs: int) -> _Failure | None:
+    """The failure of a tour that ends at ``end``, after the mission's latest end."""
+    if end <= end_window[1] + 1e-9:
+        return None
+    short = end - end_window[1]
+    return _Failure(Status.INFEASIBLE, f"the tour ends at {end:.1f} s, {short:.1f} s after the "
+                                       f"mission's latest end {end_window[1]:g} s",
+                    legs - 1 if legs else None, short)
+
+
+@dataclass(frozen=True)
+class _Leg:
+    """One leg solved at the duration its problem first became feasible (or the last tried)."""
+
+    solution: LegSolution
+    duration: float
+    steps: int
+    dt: float
+    report: LegReport
+
+
+@dataclass(frozen=True)
+class _LegSolver:
+    """Each leg's region path, its least duration and the formulation's problem at it."""
+
+    regions: list[SafeRegion]
+    graph: nx.Graph
+    vehicle: Vehicle
+    bounds: tuple
+    method: Method
+    step: float
+    time_limit: float
+    max_milp_regions: int
+    max_stretch: int
+
+    def solve(self, index: int, waypoint: Waypoint, state: State) -> _Leg | None:
+        """The leg from ``state`` into ``waypoint``'s target; None when no region path joins
+        them."""
+        found = region_path(self.regions, self.graph, state.position, waypoint.target)
+        if found is None:
+            return None
+        sequence, lengths, total = found
+        duration = max(_min_time(total, self.vehicle), self.step)
+        if self.method is Method.MILP:
+            solution, duration, steps, dt = _milp_duration(
+                milp_regions(self.regions, self.graph, sequence, self.max_milp_regions),
+                self.graph, state, waypoint.target, self.vehicle, self.bounds, duration,
+                len(sequence), step=self.step, time_limit=self.time_limit,
+                max_stretch=self.max_stretch)
+        else:
+            solution, duration, steps, dt = _convex_duration(
+                self.regions, sequence, lengths, state, waypoint.target, self.vehicle,
+                self.bounds, duration, step=self.step, max_stretch=self.max_stretch)
+        report = LegReport(index, waypoint.name, solution.status, duration, steps,
+                           solution.objective, solution.mip_gap, solution.seconds,
+                           tuple(dict.fromkeys(int(o) for o in solution.owners))
+                           if solution.owners is not None else tuple(sequence))
+        return _Leg(solution, duration, steps, dt, report)
+
+
+class _Tour:
+    """The samples of a tour as its legs are flown: each leg's, and a row at rest wherever the
+    vehicle waits (before a leg whose window opens later, during a dwell, at the end)."""
+
+    def __init__(self, state: State) -> None:
+        self.state = state
+        self.now = 0.0
+        self.times: list[float] = []
+        self.positions: list[np.ndarray] = []
+        self.velocities: list[np.ndarray] = []
+        self.accelerations: list[np.ndarray] = []
+        self.owners: list[int] = []
+        self.arrivals: list[float] = []
+        self.departures: list[float] = []
+        self.reports: list[LegReport] = []
+
+    def rest(self, time: float, owner: int) -> None:
+        self.times.append(time)
+        self.positions.append(self.state.position)
+        self.velocities.append(np.zeros(2))
+        self.accelerations.append(np.zeros(2))
+        self.owners.append(int(owner))
+
+    def fly(self, leg: _Leg, leave: float, arrive: float, dwell: float) -> None:
+        """Wait until ``leave``, fly ``leg`` to arrive at ``arrive``, stay ``dwell`` seconds."""
+        solution = leg.solution
+        if leave > self.now:   # wait where the leg starts, at rest
+            self.rest(self.now, solution.owners[0])
+        leg_times = leave + np.arange(leg.steps + 1) * leg.dt
+        self.times.extend(leg_times[:-1])
+        self.positions.extend(solution.positions[:-1])
+        self.velocities.extend(solution.velocities[:-1])
+        self.accelerations.extend(solution.accelerations)
+        self.owners.extend(int(o) for o in solution.owners)
+        self.arrivals.append(arrive)
+        self.now = arrive + dwell
+        self.departures.append(self.now)
+        self.state = State(solution.positions[-1], np.zeros(2))
+        if self.now > arrive:   # a dwell too short to move the clock adds no row
+            self.rest(arrive, solution.owners[-1])
+
+    def finish(self, end: float, regions: Sequence[SafeRegion], method: Method) -> Trajectory:
+        """The trajectory, at rest from the last departure until ``end``."""
+        last_owner = self.owners[-1] if self.owners else next(
+            (r.id for r in regions if r.contains(self.state.position, 1e-7).all()), regions[0].id)
+        self.rest(end, last_owner)
+        return Trajectory(np.asarray(self.times, float), np.asarray(self.positions, float),
+                          np.asarray(self.velocities, float),
+                          np.asarray(self.accelerations, float), np.asarray(self.owners, int),
+                          np.asarray(self.arrivals, float), np.asarray(self.departures, float),
+                          method)
 
 
 def _validate(regions: list[SafeRegion], waypoints: Sequence[Waypoint],
