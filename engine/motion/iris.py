@@ -58,11 +58,21 @@ class RegionCover:
     bounds: Bounds
 
 
-def _reachable(free, seeds: np.ndarray) -> Polygon | MultiPolygon:
+def _reachable(free, seeds: np.ndarray, origin: np.ndarray | None) -> Polygon | MultiPolygon:
+    """The parts of ``free`` that hold ``origin``, or without one those that hold a seed.
+
+    Raises SeedError when that is nothing.
+    """
     parts = polygons(free, min_area=0.0)
-    points = shapely.points(np.atleast_2d(seeds))
+    points = shapely.points(np.atleast_2d(seeds if origin is None else origin))
     kept = [p for p in parts if shapely.contains(p, points).any()]
-    return shapely.union_all(kept) if kept else Polygon()
+    reachable = shapely.union_all(kept) if kept else Polygon()
+    if origin is not None and reachable.area <= 0:
+        raise SeedError(f"the start ({origin[0]:.3f}, {origin[1]:.3f}) is not in free space: "
+                        f"the vehicle is inside or against an obstacle")
+    if reachable.area <= 0:
+        raise SeedError(f"none of the {len(seeds)} seeds lies in free space: nothing is reachable")
+    return reachable
 
 
 # ---------------------------------------------------------------- the cover
@@ -137,9 +147,8 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
     the dilated obstacles), so every region lies in free space. The reachable free space is the
     part of ``free`` that holds ``origin`` (the vehicle's start), or without one the union of the
     parts that hold a seed. The first region is grown from ``origin``, so a region always holds
-    the start. Each next seed is the place (of ``seeds``) farthest from what is covered or
-    blocked, unless the largest uncovered disc is more than twice as wide: then that disc's
-    centre. Coverage is followed on a grid of samples (see ``resolution``) and checked exactly
+    the start. Each next seed is a place (of ``seeds``) or the centre of the largest uncovered
+    disc (see _Growth.fill). Coverage is followed on a grid of samples (see ``resolution``) and checked exactly
     with shapely at the end; a shortfall found then resumes the greedy loop. Where the regions
     fall apart into pieces the region graph does not join, regions are added between them
     (seeded nearest both sides) until it is connected.
@@ -179,58 +188,24 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
     """
     started = time.perf_counter()
     seeds = np.atleast_2d(np.asarray(seeds, dtype=float)).reshape(-1, 2)
-    if origin is not None:
-        origin = np.asarray(origin, dtype=float).reshape(2)
-        reachable = _reachable(free, origin)
-        if reachable.area <= 0:
-            raise SeedError(f"the start ({origin[0]:.3f}, {origin[1]:.3f}) is not in free space: "
-                            f"the vehicle is inside or against an obstacle")
-    else:
-        reachable = _reachable(free, seeds)
-    total = reachable.area
-    if total <= 0:
-        raise SeedError(f"none of the {len(seeds)} seeds lies in free space: nothing is reachable")
+    origin = None if origin is None else np.asarray(origin, dtype=float).reshape(2)
+    reachable = _reachable(free, seeds, origin)
     edges = obstacle_edges(free)
     samples = _Uncovered(reachable, resolution, max_cells)
     places = seeds[shapely.contains_xy(reachable, seeds[:, 0], seeds[:, 1])]
-    place_gap = shapely.distance(shapely.points(places), reachable.boundary)
-    regions: list[SafeRegion] = []
-
-    def add(region: SafeRegion) -> None:
-        nonlocal place_gap
-        regions.append(region)
-        samples.add(region)
-        place_gap = np.minimum(place_gap, _excess(places[:, 0], places[:, 1], region))
-
+    growth = _Growth(edges, bounds, tolerance, reachable, samples, places)
     if origin is not None:
-        try:
-            add(iris_region(edges, origin, bounds, region_id=0, tolerance=tolerance))
-        except SeedError as error:
-            raise SeedError(f"the start ({origin[0]:.3f}, {origin[1]:.3f}) is where no safe "
-                            f"region can grow: {error}") from None
+        growth.start(origin)
     goal = target_fraction
     graph = nx.Graph()
     while True:
-        while len(regions) < max_regions and samples.covered_share < goal:
-            centre, widest = samples.largest_gap()
-            if widest < min_clearance:
-                break
-            best = int(np.argmax(place_gap)) if len(places) else -1
-            use_place = best >= 0 and place_gap[best] >= max(min_clearance, PLACE_SHARE * widest)
-            seed = places[best] if use_place else centre
-            try:
-                add(iris_region(edges, seed, bounds, region_id=len(regions),
-                                tolerance=tolerance))
-            except SeedError:
-                if use_place:
-                    place_gap[best] = -1.0
-                else:
-                    samples.refuse(centre)
+        growth.fill(goal, max_regions, min_clearance)
+        regions = growth.regions
         _extend_graph(graph, regions, min_radius)
         for region in _connect(regions, graph, edges, reachable, samples, places, bounds,
                                max_regions - len(regions), min_radius=min_radius,
                                min_clearance=min_clearance, tolerance=tolerance):
-            add(region)
+            growth.add(region)
         _extend_graph(graph, regions, min_radius)
         covered = _covered_fraction(reachable, regions)
         stuck = samples.largest_gap()[1] < min_clearance or len(regions) >= max_regions
@@ -238,8 +213,66 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
             break
         # The samples overrate the coverage (uncovered slivers along walls fall between them).
         goal = min(1.0, goal + (target_fraction - covered) + 1e-3)
-    return RegionCover(tuple(regions), covered, float(total), time.perf_counter() - started,
-                       tuple(float(v) for v in bounds))
+    return RegionCover(tuple(regions), covered, float(reachable.area),
+                       time.perf_counter() - started, tuple(float(v) for v in bounds))
+
+
+class _Growth:
+    """The regions of a cover as it grows by area, and how far each place is from them.
+
+    A place's gap starts as its distance to the reachable space's boundary and shrinks with each
+    region as the samples' gaps do (see _Uncovered).
+    """
+
+    def __init__(self, edges: np.ndarray, bounds: Bounds, tolerance: float, reachable,
+                 samples: _Uncovered, places: np.ndarray) -> None:
+        self.edges, self.bounds, self.tolerance = edges, bounds, tolerance
+        self.samples, self.places = samples, places
+        self.place_gap = shapely.distance(shapely.points(places), reachable.boundary)
+        self.regions: list[SafeRegion] = []
+
+    def add(self, region: SafeRegion) -> None:
+        self.regions.append(region)
+        self.samples.add(region)
+        self.place_gap = np.minimum(self.place_gap,
+                                    _excess(self.places[:, 0], self.places[:, 1], region))
+
+    def start(self, origin: np.ndarray) -> None:
+        """The first region, grown from the vehicle's start; SeedError when none can be."""
+        try:
+            self.grow(origin)
+        except SeedError as error:
+            raise SeedError(f"the start ({origin[0]:.3f}, {origin[1]:.3f}) is where no safe "
+                            f"region can grow: {error}") from None
+
+    def grow(self, seed: np.ndarray) -> None:
+        """Add the region IRIS grows from ``seed``; SeedError when it cannot."""
+        self.add(iris_region(self.edges, seed, self.bounds, region_id=len(self.regions),
+                             tolerance=self.tolerance))
+
+    def fill(self, goal: float, max_regions: int, min_clearance: float) -> None:
+        """Grow regions until the samples say ``goal`` is covered, ``max_regions`` are grown or
+        no uncovered disc is wider than ``min_clearance``.
+
+        Each seed is the place farthest from what is covered or blocked when its disc is at
+        least PLACE_SHARE of the largest uncovered disc, else that disc's centre. A seed IRIS
+        cannot grow from is not offered again.
+        """
+        while len(self.regions) < max_regions and self.samples.covered_share < goal:
+            centre, widest = self.samples.largest_gap()
+            if widest < min_clearance:
+                break
+            best = int(np.argmax(self.place_gap)) if len(self.places) else -1
+            use_place = best >= 0 and self.place_gap[best] >= max(min_clearance,
+                                                                  PLACE_SHARE * widest)
+            seed = self.places[best] if use_place else centre
+            try:
+                self.grow(seed)
+            except SeedError:
+                if use_place:
+                    self.place_gap[best] = -1.0
+                else:
+                    self.samples.refuse(centre)
 
 
 def _covered_fraction(reachable, regions: Sequence[SafeRegion]) -> float:

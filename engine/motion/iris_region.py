@@ -233,63 +233,85 @@ def inscribed_ellipse(A: np.ndarray, b: np.ndarray, C: np.ndarray, d: np.ndarray
     A = np.asarray(A, dtype=float)
     b = np.asarray(b, dtype=float)
     m = len(A)
-    a1, a2 = A[:, 0].copy(), A[:, 1].copy()
-    zeros = np.zeros(m)
+    barrier = _EllipseBarrier(A, b)
     x = np.array([C[0, 0], C[0, 1], C[1, 1], d[0], d[1]], dtype=float)
+    # Starting the central path at a duality gap of one (not m) saves a centring stage.
+    t = float(m)
+    while True:
+        x = barrier.centre(x, t)
+        if m / t < gap:
+            break
+        t *= 50.0
+    return np.array([[x[0], x[1]], [x[1], x[2]]]), x[3:].copy()
 
-    def rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+
+class _EllipseBarrier:
+    """The inscribed-ellipse problem's barrier ``-t log det C - sum_i log s_i`` in the five
+    unknowns x = (c11, c12, c22, d1, d2), where ``s_i = b_i - a_i . d - |C a_i|`` is row i's
+    slack, and its damped Newton centring."""
+
+    def __init__(self, A: np.ndarray, b: np.ndarray) -> None:
+        self.a1, self.a2 = A[:, 0].copy(), A[:, 1].copy()
+        self.b = b
+        self.zeros = np.zeros(len(A))
+
+    def rows(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Each row's slack, ``C a_i`` (two components) and its norm."""
+        a1, a2 = self.a1, self.a2
         g1 = x[0] * a1 + x[1] * a2            # C a_i
         g2 = x[1] * a1 + x[2] * a2
         norm = np.hypot(g1, g2)
-        return b - x[3] * a1 - x[4] * a2 - norm, g1, g2, norm
+        return self.b - x[3] * a1 - x[4] * a2 - norm, g1, g2, norm
 
-    def value(x: np.ndarray, t: float) -> float:
+    def value(self, x: np.ndarray, t: float) -> float:
         det = x[0] * x[2] - x[1] * x[1]
         if det <= 0 or x[0] <= 0:
             return math.inf
-        s = rows(x)[0]
+        s = self.rows(x)[0]
         if s.min() <= 0:
             return math.inf
         return -t * math.log(det) - float(np.log(s).sum())
 
-    # Starting the central path at a duality gap of one (not m) saves a centring stage.
-    t = float(m)
-    while True:
+    def newton(self, x: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The Newton step at ``x`` and the barrier's gradient there."""
+        a1, a2, zeros = self.a1, self.a2, self.zeros
+        s, g1, g2, norm = self.rows(x)
+        u1, u2 = g1 / norm, g2 / norm
+        # The gradient of s_i in (c11, c12, c22, d1, d2), and the curvature direction of
+        # |C a_i| in c: its Hessian is w w^T / |C a_i| with w = M_i^T (-u2, u1).
+        grad_s = np.stack([-u1 * a1, -(u1 * a2 + u2 * a1), -u2 * a2, -a1, -a2], axis=1)
+        bend = np.stack([-u2 * a1, u1 * a1 - u2 * a2, u1 * a2, zeros, zeros], axis=1)
+        scaled = grad_s / s[:, None]
+        curved = bend / np.sqrt(norm * s)[:, None]
+        gradient = -scaled.sum(axis=0)
+        hessian = scaled.T @ scaled + curved.T @ curved
+        det = x[0] * x[2] - x[1] * x[1]
+        grad_det = np.array([x[2], -2 * x[1], x[0]])
+        gradient[:3] -= t * grad_det / det
+        hessian[:3, :3] += t * (np.outer(grad_det, grad_det) / det ** 2 - _HESS_DET / det)
+        try:
+            return -np.linalg.solve(hessian, gradient), gradient
+        except np.linalg.LinAlgError:
+            return -gradient, gradient
+
+    def centre(self, x: np.ndarray, t: float) -> np.ndarray:
+        """The barrier's minimiser for ``t``, from ``x``: at most 50 damped Newton steps, with
+        a backtracking line search."""
         for _ in range(50):
-            s, g1, g2, norm = rows(x)
-            u1, u2 = g1 / norm, g2 / norm
-            # The gradient of s_i in (c11, c12, c22, d1, d2), and the curvature direction of
-            # |C a_i| in c: its Hessian is w w^T / |C a_i| with w = M_i^T (-u2, u1).
-            grad_s = np.stack([-u1 * a1, -(u1 * a2 + u2 * a1), -u2 * a2, -a1, -a2], axis=1)
-            bend = np.stack([-u2 * a1, u1 * a1 - u2 * a2, u1 * a2, zeros, zeros], axis=1)
-            scaled = grad_s / s[:, None]
-            curved = bend / np.sqrt(norm * s)[:, None]
-            gradient = -scaled.sum(axis=0)
-            hessian = scaled.T @ scaled + curved.T @ curved
-            det = x[0] * x[2] - x[1] * x[1]
-            grad_det = np.array([x[2], -2 * x[1], x[0]])
-            gradient[:3] -= t * grad_det / det
-            hessian[:3, :3] += t * (np.outer(grad_det, grad_det) / det ** 2 - _HESS_DET / det)
-            try:
-                step = -np.linalg.solve(hessian, gradient)
-            except np.linalg.LinAlgError:
-                step = -gradient
+            step, gradient = self.newton(x, t)
             decrement = float(-gradient @ step)
             if decrement / 2 <= 1e-9:
                 break
-            current = value(x, t)
+            current = self.value(x, t)
             length = 1.0
-            while value(x + length * step, t) > current - 0.25 * length * decrement:
+            while self.value(x + length * step, t) > current - 0.25 * length * decrement:
                 length *= 0.5
                 if length < 1e-12:
                     break
             if length < 1e-12:
                 break
             x = x + length * step
-        if m / t < gap:
-            break
-        t *= 50.0
-    return np.array([[x[0], x[1]], [x[1], x[2]]]), x[3:].copy()
+        return x
 
 
 _HESS_DET = np.array([[0.0, 0.0, 1.0], [0.0, -2.0, 0.0], [1.0, 0.0, 0.0]])
@@ -329,10 +351,7 @@ def _separating_halfspaces(edges: np.ndarray, C: np.ndarray, d: np.ndarray,
     inverse = np.linalg.inv(C)
     p = (edges[:, 0] - d) @ inverse.T
     u = (edges[:, 1] - d) @ inverse.T - p
-    length2 = np.einsum("ij,ij->i", u, u)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.where(length2 > 0, -np.einsum("ij,ij->i", p, u) / length2, 0.0)
-    nearest = p + np.clip(t, 0.0, 1.0)[:, None] * u
+    nearest = _nearest_on_segments(p, u)
     distance = np.linalg.norm(nearest, axis=1)
     order = np.argsort(distance, kind="stable")
     p, u, nearest, distance = p[order], u[order], nearest[order], distance[order]
@@ -430,32 +449,42 @@ def iris_region(obstacles, seed: np.ndarray, bounds: Bounds, *, region_id: int =
     if not (x0 < seed[0] < x1 and y0 < seed[1] < y1):
         raise SeedError(f"the seed ({seed[0]:.3f}, {seed[1]:.3f}) is outside the map bounds "
                         f"{tuple(round(v, 3) for v in bounds)}")
-    if isinstance(obstacles, np.ndarray):
-        edges = obstacles.reshape(-1, 2, 2).astype(float, copy=False)
-    else:
-        parts = [p for g in (obstacles if isinstance(obstacles, (list, tuple)) else [obstacles])
-                 for p in polygons(g, min_area=0.0)]
-        point = Point(seed)
-        if any(p.covers(point) for p in parts):
-            raise SeedError(f"the seed ({seed[0]:.3f}, {seed[1]:.3f}) is inside an obstacle; "
-                            f"seeds must be in free space")
-        edges = obstacle_edges(parts)
+    edges = _segments(obstacles, seed)
     box_A, box_b = _bounds_rows(bounds)
-
     clearance = float((box_b - box_A @ seed).min())
     if len(edges):
         p, q = edges[:, 0] - seed, edges[:, 1] - seed
-        u = q - p
-        length2 = np.einsum("ij,ij->i", u, u)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t = np.where(length2 > 0, -np.einsum("ij,ij->i", p, u) / length2, 0.0)
-        clearance = min(clearance, float(np.linalg.norm(
-            p + np.clip(t, 0, 1)[:, None] * u, axis=1).min()))
+        nearest = _nearest_on_segments(p, q - p)
+        clearance = min(clearance, float(np.linalg.norm(nearest, axis=1).min()))
     if clearance <= 1e-9:
         raise SeedError(f"the seed ({seed[0]:.3f}, {seed[1]:.3f}) lies on an obstacle's boundary")
     C = np.eye(2) * min(initial_radius, clearance / 2)
-    d = seed.copy()
+    A, b, C, d = _grow(edges, seed, box_A, box_b, C, tolerance=tolerance,
+                       absolute_tolerance=absolute_tolerance, max_iterations=max_iterations)
+    vertices = _vertices(A, b, d)
+    A, b = halfspaces(vertices)
+    return SafeRegion(region_id, A, b, vertices, float(Polygon(vertices).area), seed, C, d)
 
+
+def _segments(obstacles, seed: np.ndarray) -> np.ndarray:
+    """iris_region's obstacles as E x 2 x 2 segments; SeedError when a polygon covers ``seed``."""
+    if isinstance(obstacles, np.ndarray):
+        return obstacles.reshape(-1, 2, 2).astype(float, copy=False)
+    parts = [p for g in (obstacles if isinstance(obstacles, (list, tuple)) else [obstacles])
+             for p in polygons(g, min_area=0.0)]
+    point = Point(seed)
+    if any(p.covers(point) for p in parts):
+        raise SeedError(f"the seed ({seed[0]:.3f}, {seed[1]:.3f}) is inside an obstacle; "
+                        f"seeds must be in free space")
+    return obstacle_edges(parts)
+
+
+def _grow(edges: np.ndarray, seed: np.ndarray, box_A: np.ndarray, box_b: np.ndarray,
+          C: np.ndarray, *, tolerance: float, absolute_tolerance: float, max_iterations: int
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """IRIS' rounds from the disc ``C`` at ``seed``: the last polygon ``A x <= b`` that holds the
+    seed, and its inscribed ellipse ``C``, ``d`` (see iris_region for the stopping rule)."""
+    d = seed.copy()
     area = math.pi * np.linalg.det(C)
     A = b = None
     for iteration in range(1, max_iterations + 1):
@@ -475,9 +504,15 @@ def iris_region(obstacles, seed: np.ndarray, bounds: Bounds, *, region_id: int =
                 or (grown - area) / area <= tolerance):
             break
         area = grown
-    vertices = _vertices(A, b, d)
-    A, b = halfspaces(vertices)
-    return SafeRegion(region_id, A, b, vertices, float(Polygon(vertices).area), seed, C, d)
+    return A, b, C, d
+
+
+def _nearest_on_segments(p: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The point of each segment ``p + t u`` (t in [0, 1]) nearest the origin: n x 2."""
+    length2 = np.einsum("ij,ij->i", u, u)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(length2 > 0, -np.einsum("ij,ij->i", p, u) / length2, 0.0)
+    return p + np.clip(t, 0.0, 1.0)[:, None] * u
 
 
 def draw_regions(axes, regions: Sequence[SafeRegion], *, colour: str = "#1f77b4",
