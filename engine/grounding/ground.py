@@ -235,7 +235,51 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
     GroundingError
         No start for the vehicle, a start inside an obstacle or off the map, or no places.
     """
-    command, scene = verified.command, index.scene
+    scene = index.scene
+    found = _find_targets(verified, index)
+    start, start_source = vehicle_start(scene, vehicle)
+    places = [node.id for node in scene.layer(Layer.PLACES)]
+    if not places:
+        raise GroundingError("the scene graph has no places: targets cannot be mapped to "
+                             "locations the planner can use")
+    space = space if space is not None else configuration_space(scene, vehicle)
+    start = (float(start[0]), float(start[1]))
+    start_component = _start_component(space, vehicle, start, start_source)
+    start_place = _nearest_place(scene, places, np.asarray(start, dtype=float))
+    warnings = []
+    gap = float(np.linalg.norm(np.asarray(scene.nodes[start_place].position[:2])
+                               - np.asarray(start)))
+    if gap > _START_TOLERANCE:
+        warnings.append(f"{vehicle.name}'s start {start}, from {start_source}, is {gap:.1f} m "
+                        f"from the nearest place {symbol(start_place)}: is it for this scene?")
+    targets, unreachable, notes = _ground_targets(space, index, places, found, vehicle.name,
+                                                  delta, start, start_component)
+    warnings += notes
+    distances, paths = space.distances([start, *(t.stand for t in targets)])
+    sequence = _tour(distances) if order is TourOrder.SHORTEST else list(range(len(targets) + 1))
+    ordered = [targets[i - 1] for i in sequence[1:]]
+    legs = tuple(Leg(float(distances[a, b]), paths[a][b]) for a, b in zip(sequence, sequence[1:]))
+    speed = vehicle.top_speed
+    # Rounded down to the hundredth, so that a bound stays below what any robot can do.
+    move_seconds = tuple(math.floor(leg.length / speed * 100) / 100 for leg in legs)
+    lower_bounds = tuple(math.floor(_shortest_call(domain, verified.program, move) * 100) / 100
+                         for move in move_seconds)
+
+    initial_state = _initial_state(verified, domain, vehicle, start_place,
+                                   ordered + [_placeholder(u, scene) for u in unreachable])
+    main = _main(verified, vehicle.name, ordered)
+    return PlannerProblem(initial_state, main, vehicle.name, start_place, tuple(ordered), order,
+                          tuple(leg.length for leg in legs), lower_bounds, start,
+                          start_source, tuple(warnings), move_seconds,
+                          tuple(leg.path for leg in legs), tuple(unreachable), delta)
+
+
+def _find_targets(verified: VerifiedMission, index: SceneIndex) -> tuple[int, ...]:
+    """The scene's objects of the mission's class, in rooms of its room type if it names one.
+
+    Raises NoTargetsError for a room type the scene lacks or no such object.
+    """
+    command = verified.command
     room_type = None
     rooms: tuple[int, ...] | None = None
     if command.room is not None:
@@ -256,32 +300,32 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
             NoTargetsError, command, command.target,
             f"no {verified.target_class}{where} in this scene",
             _no_targets(verified, index, room_type))
-    start, start_source = vehicle_start(scene, vehicle)
-    places = [node.id for node in scene.layer(Layer.PLACES)]
-    if not places:
-        raise GroundingError("the scene graph has no places: targets cannot be mapped to "
-                             "locations the planner can use")
-    space = space if space is not None else configuration_space(scene, vehicle)
-    start = (float(start[0]), float(start[1]))
-    start_component = space.component_of(start)
-    if start_component is None:
-        x, y = space.nearest_free(start)
-        inside = space.footprint.covers(shapely.Point(start))
-        raise GroundingError(
-            f"{vehicle.name}'s start ({start[0]:g}, {start[1]:g}), from {start_source}, is "
-            + ("inside an obstacle (for its radius of {:g} m)".format(vehicle.radius) if inside
-               else "off the map") + f"; the nearest free point is ({x:.2f}, {y:.2f}): move the "
-            f"start there in the vehicles file")
-    start_place = _nearest_place(scene, places, np.asarray(start, dtype=float))
-    warnings = []
-    gap = float(np.linalg.norm(np.asarray(scene.nodes[start_place].position[:2])
-                               - np.asarray(start)))
-    if gap > _START_TOLERANCE:
-        warnings.append(f"{vehicle.name}'s start {start}, from {start_source}, is {gap:.1f} m "
-                        f"from the nearest place {symbol(start_place)}: is it for this scene?")
+    return found
 
-    taken = {vehicle.name}
-    targets, unreachable, stands = [], [], []
+
+def _start_component(space: ConfigurationSpace, vehicle: Vehicle, start: tuple[float, float],
+                     start_source: str) -> int:
+    """The part of the free space the vehicle starts in; GroundingError when it is in none."""
+    component = space.component_of(start)
+    if component is not None:
+        return component
+    x, y = space.nearest_free(start)
+    inside = space.footprint.covers(shapely.Point(start))
+    raise GroundingError(
+        f"{vehicle.name}'s start ({start[0]:g}, {start[1]:g}), from {start_source}, is "
+        + ("inside an obstacle (for its radius of {:g} m)".format(vehicle.radius) if inside
+           else "off the map") + f"; the nearest free point is ({x:.2f}, {y:.2f}): move the "
+        f"start there in the vehicles file")
+
+
+def _ground_targets(space: ConfigurationSpace, index: SceneIndex, places: list[int],
+                    found: tuple[int, ...], agent: str, delta: float, start: tuple[float, float],
+                    start_component: int) -> tuple[list[Target], list[Unreachable], list[str]]:
+    """Each found object as a Target with its place and standing point, or as Unreachable with
+    the cause; and the notes of targets with no place where the vehicle can stand."""
+    scene = index.scene
+    taken = {agent}
+    targets, unreachable, notes = [], [], []
     gaps: dict[int, float] = {}
     for node in found:
         name = _rmpl_name(scene.nodes[node].name, taken)
@@ -292,27 +336,10 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
                 space, scene, node, name, room, delta, start, gaps)))
             continue
         place, stand, note = _standing_place(scene, places, node, region.polygon)
-        warnings += [note] if note else []
+        notes += [note] if note else []
         targets.append(Target(node, name, scene.nodes[node].name, place, room,
                               scene.nodes[node].position, stand))
-        stands.append(stand)
-    distances, paths = space.distances([start, *stands])
-    sequence = _tour(distances) if order is TourOrder.SHORTEST else list(range(len(stands) + 1))
-    ordered = [targets[i - 1] for i in sequence[1:]]
-    legs = tuple(Leg(float(distances[a, b]), paths[a][b]) for a, b in zip(sequence, sequence[1:]))
-    speed = vehicle.top_speed
-    # Rounded down to the hundredth, so that a bound stays below what any robot can do.
-    move_seconds = tuple(math.floor(leg.length / speed * 100) / 100 for leg in legs)
-    lower_bounds = tuple(math.floor(_shortest_call(domain, verified.program, move) * 100) / 100
-                         for move in move_seconds)
-
-    initial_state = _initial_state(verified, domain, vehicle, start_place,
-                                   ordered + [_placeholder(u, scene) for u in unreachable])
-    main = _main(verified, vehicle.name, ordered)
-    return PlannerProblem(initial_state, main, vehicle.name, start_place, tuple(ordered), order,
-                          tuple(leg.length for leg in legs), lower_bounds, start,
-                          start_source, tuple(warnings), move_seconds,
-                          tuple(leg.path for leg in legs), tuple(unreachable), delta)
+    return targets, unreachable, notes
 
 
 @dataclass(frozen=True)

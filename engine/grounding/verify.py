@@ -265,18 +265,10 @@ def verify(command: MissionCommand, domain: Domain, lexicon: Lexicon = DEFAULT
             UnknownActionError, command, command.action,
             f"the action {action} is not defined in the domain",
             suggest(action, domain.programs, shown="{}", what="control program", listed=10))
-    agent_class = _resolve_class(domain, command.agent, lexicon)
-    if agent_class is None:
-        raise mission_error(
-            UnknownAgentTypeError, command, command.agent,
-            f"the agent type {command.agent.text} does not exist in the domain",
-            suggest(command.agent.text, domain.classes, shown="{}", what="class", listed=10))
-    target_class = _resolve_class(domain, command.target, lexicon)
-    if target_class is None:
-        raise mission_error(
-            UnknownObjectTypeError, command, command.target,
-            f"the object type {command.target.text} does not exist in the domain",
-            suggest(command.target.text, domain.classes, shown="{}", what="class", listed=10))
+    agent_class = _class_named(domain, command, command.agent, lexicon, UnknownAgentTypeError,
+                               "agent")
+    target_class = _class_named(domain, command, command.target, lexicon,
+                                UnknownObjectTypeError, "object")
     typing = parameter_types(domain, program)
     signature = f"{action} ({' '.join(program.parameters)})"
     if len(program.parameters) != 2:
@@ -298,26 +290,47 @@ def verify(command: MissionCommand, domain: Domain, lexicon: Lexicon = DEFAULT
         if destination is not None and target_info.slot_for_accessor("location") is not None:
             return VerifiedMission(command, program, agent_class, target_class,
                                    agent_parameter, destination, typing, by_location=True)
+    raise _no_fit(command, agent_class, target_class, typing, agent_slots, target_slots,
+                  signature)
 
-    def takes(t: ParameterType) -> str:
-        return " or ".join(_a(c) for c in t.classes) or "a value, not an object"
 
-    if not agent_slots:
+def _class_named(domain: Domain, command: MissionCommand, words: Words, lexicon: Lexicon,
+                 kind: type[MissionError], role: str) -> str:
+    """The domain class ``words`` name; a ``kind`` of failure, with a did-you-mean, if none."""
+    name = _resolve_class(domain, words, lexicon)
+    if name is None:
         raise mission_error(
+            kind, command, words, f"the {role} type {words.text} does not exist in the domain",
+            suggest(words.text, domain.classes, shown="{}", what="class", listed=10))
+    return name
+
+
+def _takes(t: ParameterType) -> str:
+    return " or ".join(_a(c) for c in t.classes) or "a value, not an object"
+
+
+def _no_fit(command: MissionCommand, agent_class: str, target_class: str,
+            typing: tuple[ParameterType, ...], agent_slots: list[int], target_slots: list[int],
+            signature: str) -> MissionError:
+    """Why no two parameters of the action take the agent and the target: the agent fits none,
+    or only the parameter the target needs, or the target fits none."""
+    action = command.action.text
+    if not agent_slots:
+        return mission_error(
             AgentCannotActError, command, command.agent,
             f"{_a(agent_class)} cannot carry out {action}: {signature} takes "
-            f"{' and '.join(takes(t) for t in typing)}",
+            f"{' and '.join(_takes(t) for t in typing)}",
             "decided because " + "; ".join(t.reason for t in typing))
     # Both fit only one and the same parameter: by convention the first is the agent's.
     shared = agent_slots[0] if agent_slots == target_slots else None
     if shared == 1:
-        raise mission_error(
+        return mission_error(
             AgentCannotActError, command, command.agent,
             f"{_a(agent_class)} cannot carry out {action}: its agent parameter "
-            f"{typing[0].parameter} takes {takes(typing[0])}",
+            f"{typing[0].parameter} takes {_takes(typing[0])}",
             f"decided because {typing[0].reason}")
     target_typing = typing[1 - agent_slots[0]]
-    raise mission_error(
+    return mission_error(
         ActionNotApplicableError, command, command.target,
         f"{_a(target_class)} cannot be {_participle(action)}: {action} takes "
-        f"{takes(target_typing)}", f"decided because {target_typing.reason}")
+        f"{_takes(target_typing)}", f"decided because {target_typing.reason}")
