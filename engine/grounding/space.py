@@ -66,7 +66,7 @@ class ConfigurationSpace:
         A slightly larger free space: the footprint minus the obstacles dilated with one chord
         per quarter circle (that dilation lies inside the exact one).
 
-    Shortest paths (``distances``, ``shortest_path``) run through a visibility graph of the
+    Shortest paths (``distances``) run through a visibility graph of the
     reflex corners of ``relaxed_free``: their lengths are therefore never longer than any path
     a vehicle of this radius can drive, so they are true lower bounds; a path may cut a corner
     by at most the chord's depth (0.29 of the radius), a few centimetres of length a corner.
@@ -118,12 +118,6 @@ class ConfigurationSpace:
         see all the same: the length is then a lower bound only.
         """
         return self._graph.shortest_paths(points)
-
-    def shortest_path(self, a, b) -> tuple[float, np.ndarray | None]:
-        """The shortest free path from ``a`` to ``b``: its length (a true lower bound on any
-        drivable path, inf when none) and its polyline."""
-        table, paths = self.distances([a, b])
-        return float(table[0, 1]), paths[0][1]
 
     def narrowest_gap(self, a, b) -> float:
         """The widest vehicle (diameter, m) whose free space still joins ``a`` and ``b``.

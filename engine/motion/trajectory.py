@@ -108,12 +108,6 @@ class Trajectory:
     departures: np.ndarray
     method: Method
 
-    def bezier_points(self) -> np.ndarray:
-        """The middle control point of each step's parabola (n - 1 x 2): with the two samples
-        it spans a triangle that holds the whole arc."""
-        steps = np.diff(self.times)[:, None]
-        return self.positions[:-1] + self.velocities[:-1] * steps / 2
-
 
 @dataclass(frozen=True)
 class TrajectoryResult:

@@ -51,7 +51,9 @@ def _check(result: tr.TrajectoryResult, regions, obstacles, vehicle: Vehicle = V
         if t.regions[i] != t.regions[i + 1]:   # a change of region happens in the intersection
             assert by_id[t.regions[i]].contains(t.positions[i + 1], tolerance=1e-6).all()
             assert by_id[t.regions[i + 1]].contains(t.positions[i + 1], tolerance=1e-6).all()
-    middles = t.bezier_points()
+    # Each step's middle Bezier control point: with the step's two samples it spans a triangle
+    # that holds the whole parabola.
+    middles = t.positions[:-1] + t.velocities[:-1] * steps[:, None] / 2
     for i, middle in enumerate(middles):   # the parabola's hull: both samples and this point
         assert by_id[t.regions[i]].contains(middle, tolerance=1e-6).all()
     assert (t.velocities >= vehicle.velocity_bounds[:, 0] - 1e-6).all()
