@@ -1,9 +1,10 @@
 """The executive's 2D geometry: which mesh faces are obstacles, their merged polygons, regions, paths.
 
 Algorithm 3 of the thesis, vectorised over whole face arrays, the interest regions around
-targets, and shortest paths through a polygonal free space (its visibility graph). Inputs are
-numpy arrays (vertices N x 3, faces M x 3, boxes K x 3) and shapely polygons; outputs are numpy
-arrays and shapely polygons. It knows nothing of scene graphs, files or missions.
+targets, shortest paths through a polygonal free space (its visibility graph), and the polygon
+helpers the rest of engine.motion and engine.grounding share (``polygons``, ``ccw_vertices``).
+Inputs are numpy arrays (vertices N x 3, faces M x 3, boxes K x 3) and shapely polygons; outputs
+are numpy arrays and shapely polygons. It knows nothing of scene graphs, files or missions.
 """
 
 from __future__ import annotations

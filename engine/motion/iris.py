@@ -3,8 +3,9 @@
 Owns RegionCover, the greedy cover (seeded at the vehicle's start, then the scene graph's places,
 then the centre of the largest uncovered disc), the region graph (Marcucci et al.'s graph of
 convex sets, one edge per usable overlap), the regions JSON document (docs/formats.md) and its
-on-disk cache. One region's growth is engine.motion.iris_region's. It takes shapely geometry and numpy arrays already in configuration space (obstacles
-dilated by the vehicle's radius); it knows nothing of scene graphs, vehicles files or missions.
+on-disk cache. One region's growth is engine.motion.iris_region's. It takes shapely geometry
+and numpy arrays already in configuration space (obstacles dilated by the vehicle's radius); it
+knows nothing of scene graphs, vehicles files or missions.
 """
 
 from __future__ import annotations
@@ -148,8 +149,8 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
     part of ``free`` that holds ``origin`` (the vehicle's start), or without one the union of the
     parts that hold a seed. The first region is grown from ``origin``, so a region always holds
     the start. Each next seed is a place (of ``seeds``) or the centre of the largest uncovered
-    disc (see _Growth.fill). Coverage is followed on a grid of samples (see ``resolution``) and checked exactly
-    with shapely at the end; a shortfall found then resumes the greedy loop. Where the regions
+    disc (see _Growth.fill). Coverage is followed on a grid of samples (see ``resolution``) and
+    checked exactly with shapely at the end; a shortfall found then resumes the greedy loop. Where the regions
     fall apart into pieces the region graph does not join, regions are added between them
     (seeded nearest both sides) until it is connected.
 

@@ -124,16 +124,22 @@ def target_piece(region: SafeRegion, target: Polygon
 # ---------------------------------------------------------------- the leg problems
 
 
-def _dynamics(steps: int, dt: float, start: State, vehicle: Vehicle, bounds
+def _dynamics(steps: int, dt, half, square, start: State, vehicle: Vehicle, bounds
               ) -> tuple[cp.Variable, cp.Variable, cp.Variable, cp.Expression, list]:
+    """Positions, velocities, accelerations and each step's middle Bezier point of a double
+    integrator from ``start`` to rest, inside the vehicle's bounds and the map's.
+
+    ``dt``, ``half`` and ``square`` are the step, half of it and half its square: numbers, or
+    cvxpy Parameters when one problem is solved at several durations.
+    """
     x = cp.Variable((steps + 1, 2))
     v = cp.Variable((steps + 1, 2))
     a = cp.Variable((steps, 2))
-    control = x[:-1] + v[:-1] * (dt / 2)
+    control = x[:-1] + v[:-1] * half
     low_v, high_v = vehicle.velocity_bounds[:, 0], vehicle.velocity_bounds[:, 1]
     low_a, high_a = vehicle.accel_bounds[:, 0], vehicle.accel_bounds[:, 1]
     constraints = [
-        x[1:] == x[:-1] + v[:-1] * dt + a * (dt ** 2 / 2),
+        x[1:] == x[:-1] + v[:-1] * dt + a * square,
         v[1:] == v[:-1] + a * dt,
         x[0] == np.asarray(start.position, float), v[0] == np.asarray(start.velocity, float),
         v[-1] == 0,
@@ -195,23 +201,8 @@ class ConvexLeg:
         self.half = cp.Parameter(nonneg=True, value=0.5)
         self.square = cp.Parameter(nonneg=True, value=0.5)
         self.own = cp.Parameter((len(self.sequence), steps), nonneg=True)
-        x = cp.Variable((steps + 1, 2))
-        v = cp.Variable((steps + 1, 2))
-        a = cp.Variable((steps, 2))
-        control = x[:-1] + v[:-1] * self.half
-        low_v, high_v = vehicle.velocity_bounds[:, 0], vehicle.velocity_bounds[:, 1]
-        low_a, high_a = vehicle.accel_bounds[:, 0], vehicle.accel_bounds[:, 1]
-        x0, y0, x1, y1 = bounds
-        constraints = [
-            x[1:] == x[:-1] + v[:-1] * self.dt + a * self.square,
-            v[1:] == v[:-1] + a * self.dt,
-            x[0] == np.asarray(start.position, float), v[0] == np.asarray(start.velocity, float),
-            v[-1] == 0,
-            v >= low_v[None], v <= high_v[None], a >= low_a[None], a <= high_a[None],
-        ]
-        for points in (x, control):
-            constraints += [points[:, 0] >= x0, points[:, 0] <= x1,
-                            points[:, 1] >= y0, points[:, 1] <= y1]
+        x, v, a, control, constraints = _dynamics(steps, self.dt, self.half, self.square, start,
+                                                  vehicle, bounds)
         for j, region_id in enumerate(self.sequence):
             region = by_id[region_id]
             slack = cp.multiply(1 - self.own[j][:, None], _big_m(region.A, region.b, bounds)[None])
@@ -320,7 +311,8 @@ def milp_leg(regions: Sequence[SafeRegion], graph: nx.Graph, start: State, targe
     regions = list(regions)
     count = len(regions)
     index = {r.id: k for k, r in enumerate(regions)}
-    x, v, a, control, constraints = _dynamics(steps, dt, start, vehicle, bounds)
+    x, v, a, control, constraints = _dynamics(steps, dt, dt / 2, dt ** 2 / 2, start, vehicle,
+                                              bounds)
     p = cp.Variable((count, steps + 1), boolean=True)
     constraints.append(cp.sum(p, axis=0) == 1)
     for n, region in enumerate(regions):
