@@ -25,6 +25,7 @@ import shapely.ops
 from scipy import ndimage
 from shapely.geometry import MultiPolygon, Polygon
 
+import engine.motion.geometry
 import engine.motion.iris_region
 from engine.files import write_atomic
 from engine.motion.geometry import ccw_vertices, polygons
@@ -150,9 +151,9 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
     parts that hold a seed. The first region is grown from ``origin``, so a region always holds
     the start. Each next seed is a place (of ``seeds``) or the centre of the largest uncovered
     disc (see _Growth.fill). Coverage is followed on a grid of samples (see ``resolution``) and
-    checked exactly with shapely at the end; a shortfall found then resumes the greedy loop. Where the regions
-    fall apart into pieces the region graph does not join, regions are added between them
-    (seeded nearest both sides) until it is connected.
+    checked exactly with shapely at the end; a shortfall found then resumes the greedy loop.
+    Where the regions fall apart into pieces the region graph does not join, regions are added
+    between them (seeded nearest both sides) until it is connected.
 
     Parameters
     ----------
@@ -534,15 +535,16 @@ def cover_from_json(document: dict) -> RegionCover:
 
 def cover_key(free, seeds: np.ndarray, bounds: Bounds, radius: float, **parameters) -> str:
     """A digest of everything a cover depends on: the free space, the seeds, the bounds, the
-    vehicle's radius, the parameters and the source of this module and of engine.motion.iris_region (as
-    the world cache keys on the builder's)."""
+    vehicle's radius, the parameters and the source of this module, of engine.motion.iris_region
+    and of the polygon helpers of engine.motion.geometry (as the world cache keys on the
+    builder's)."""
     digest = hashlib.sha256()
     digest.update(shapely.to_wkb(shapely.normalize(free), hex=False))
     digest.update(np.ascontiguousarray(np.asarray(seeds, dtype=float)).tobytes())
     digest.update(np.asarray(bounds, dtype=float).tobytes())
     digest.update(repr(float(radius)).encode())
     digest.update(repr(sorted(parameters.items())).encode())
-    for source in (__file__, engine.motion.iris_region.__file__):
+    for source in (__file__, engine.motion.iris_region.__file__, engine.motion.geometry.__file__):
         digest.update(Path(source).read_bytes())
     return digest.hexdigest()[:16]
 
