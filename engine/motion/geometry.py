@@ -1,9 +1,10 @@
 """The executive's 2D geometry: which mesh faces are obstacles, their merged polygons, regions, paths.
 
 Algorithm 3 of the thesis, vectorised over whole face arrays, the interest regions around
-targets, and shortest paths through a polygonal free space (its visibility graph). Inputs are
-numpy arrays (vertices N x 3, faces M x 3, boxes K x 3) and shapely polygons; outputs are numpy
-arrays and shapely polygons. It knows nothing of scene graphs, files or missions.
+targets, shortest paths through a polygonal free space (its visibility graph), and the polygon
+helpers the rest of engine.motion and engine.grounding share (``polygons``, ``ccw_vertices``).
+Inputs are numpy arrays (vertices N x 3, faces M x 3, boxes K x 3) and shapely polygons; outputs
+are numpy arrays and shapely polygons. It knows nothing of scene graphs, files or missions.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ __all__ = [
     "floor_height",
     "interest_region",
     "polygons",
+    "ccw_vertices",
     "VisibilityGraph",
     "visibility_graph",
 ]
@@ -177,14 +179,21 @@ def obstacle_polygons(triangles: np.ndarray, thickness: float = 0.02,
 
 
 def polygons(geometry, min_area: float = 1e-9) -> tuple[Polygon, ...]:
-    """The polygons of a shapely geometry (of any kind) larger than ``min_area``, largest first.
+    """The polygons of a shapely geometry (of any kind, or None) larger than ``min_area``,
+    largest first.
 
     Obstacles keep every piece (``min_area=0``): a speck grows into a disc the robot's size once
     dilated. Free space drops the slivers that cutting leaves along edges.
     """
-    parts = [g for g in getattr(geometry, "geoms", [geometry])
+    parts = [g for g in shapely.get_parts(geometry)
              if isinstance(g, Polygon) and not g.is_empty and g.area > min_area]
     return tuple(sorted(parts, key=lambda p: -p.area))
+
+
+def ccw_vertices(polygon: Polygon) -> np.ndarray:
+    """A polygon's exterior as k x 2 counter-clockwise vertices, the closing one left out."""
+    ring = shapely.geometry.polygon.orient(polygon, 1.0).exterior
+    return np.asarray(ring.coords, dtype=float)[:-1, :2]
 
 
 def fill_narrow_holes(obstacles: tuple[Polygon, ...], radius: float) -> tuple[Polygon, ...]:

@@ -3,9 +3,9 @@
 Owns RegionCover, the greedy cover (seeded at the vehicle's start, then the scene graph's places,
 then the centre of the largest uncovered disc), the region graph (Marcucci et al.'s graph of
 convex sets, one edge per usable overlap), the regions JSON document (docs/formats.md) and its
-on-disk cache. One region's growth is engine.motion.iris_region's, re-exported here for callers of the
-whole. It takes shapely geometry and numpy arrays already in configuration space (obstacles
-dilated by the vehicle's radius); it knows nothing of scene graphs, vehicles files or missions.
+on-disk cache. One region's growth is engine.motion.iris_region's. It takes shapely geometry
+and numpy arrays already in configuration space (obstacles dilated by the vehicle's radius); it
+knows nothing of scene graphs, vehicles files or missions.
 """
 
 from __future__ import annotations
@@ -25,29 +25,22 @@ import shapely.ops
 from scipy import ndimage
 from shapely.geometry import MultiPolygon, Polygon
 
+import engine.motion.geometry
 import engine.motion.iris_region
 from engine.files import write_atomic
-from engine.motion.iris_region import (Bounds, SafeRegion, SeedError, chebyshev_ball, polygon_parts,
-                                draw_regions, halfspaces, inscribed_ellipse, iris_region,
-                                obstacle_edges)
+from engine.motion.geometry import ccw_vertices, polygons
+from engine.motion.iris_region import (Bounds, SafeRegion, SeedError, chebyshev_ball, halfspaces,
+                                       iris_region, obstacle_edges)
 
 __all__ = [
-    "SeedError",
-    "SafeRegion",
     "RegionCover",
-    "obstacle_edges",
-    "inscribed_ellipse",
-    "iris_region",
     "cover",
     "region_graph",
     "unreachable_targets",
-    "halfspaces",
-    "chebyshev_ball",
     "to_json",
     "cover_from_json",
     "cover_key",
     "cached_cover",
-    "draw_regions",
 ]
 
 
@@ -67,16 +60,21 @@ class RegionCover:
     bounds: Bounds
 
 
-def _ccw_vertices(polygon: Polygon) -> np.ndarray:
-    ring = shapely.geometry.polygon.orient(polygon, 1.0).exterior
-    return np.asarray(ring.coords, dtype=float)[:-1, :2]
+def _reachable(free, seeds: np.ndarray, origin: np.ndarray | None) -> Polygon | MultiPolygon:
+    """The parts of ``free`` that hold ``origin``, or without one those that hold a seed.
 
-
-def _reachable(free, seeds: np.ndarray) -> Polygon | MultiPolygon:
-    parts = polygon_parts(free)
-    points = shapely.points(np.atleast_2d(seeds))
+    Raises SeedError when that is nothing.
+    """
+    parts = polygons(free, min_area=0.0)
+    points = shapely.points(np.atleast_2d(seeds if origin is None else origin))
     kept = [p for p in parts if shapely.contains(p, points).any()]
-    return shapely.union_all(kept) if kept else Polygon()
+    reachable = shapely.union_all(kept) if kept else Polygon()
+    if origin is not None and reachable.area <= 0:
+        raise SeedError(f"the start ({origin[0]:.3f}, {origin[1]:.3f}) is not in free space: "
+                        f"the vehicle is inside or against an obstacle")
+    if reachable.area <= 0:
+        raise SeedError(f"none of the {len(seeds)} seeds lies in free space: nothing is reachable")
+    return reachable
 
 
 # ---------------------------------------------------------------- the cover
@@ -151,12 +149,11 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
     the dilated obstacles), so every region lies in free space. The reachable free space is the
     part of ``free`` that holds ``origin`` (the vehicle's start), or without one the union of the
     parts that hold a seed. The first region is grown from ``origin``, so a region always holds
-    the start. Each next seed is the place (of ``seeds``) farthest from what is covered or
-    blocked, unless the largest uncovered disc is more than twice as wide: then that disc's
-    centre. Coverage is followed on a grid of samples (see ``resolution``) and checked exactly
-    with shapely at the end; a shortfall found then resumes the greedy loop. Where the regions
-    fall apart into pieces the region graph does not join, regions are added between them
-    (seeded nearest both sides) until it is connected.
+    the start. Each next seed is a place (of ``seeds``) or the centre of the largest uncovered
+    disc (see _Growth.fill). Coverage is followed on a grid of samples (see ``resolution``) and
+    checked exactly with shapely at the end; a shortfall found then resumes the greedy loop.
+    Where the regions fall apart into pieces the region graph does not join, regions are added
+    between them (seeded nearest both sides) until it is connected.
 
     Parameters
     ----------
@@ -193,58 +190,24 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
     """
     started = time.perf_counter()
     seeds = np.atleast_2d(np.asarray(seeds, dtype=float)).reshape(-1, 2)
-    if origin is not None:
-        origin = np.asarray(origin, dtype=float).reshape(2)
-        reachable = _reachable(free, origin)
-        if reachable.area <= 0:
-            raise SeedError(f"the start ({origin[0]:.3f}, {origin[1]:.3f}) is not in free space: "
-                            f"the vehicle is inside or against an obstacle")
-    else:
-        reachable = _reachable(free, seeds)
-    total = reachable.area
-    if total <= 0:
-        raise SeedError(f"none of the {len(seeds)} seeds lies in free space: nothing is reachable")
+    origin = None if origin is None else np.asarray(origin, dtype=float).reshape(2)
+    reachable = _reachable(free, seeds, origin)
     edges = obstacle_edges(free)
     samples = _Uncovered(reachable, resolution, max_cells)
     places = seeds[shapely.contains_xy(reachable, seeds[:, 0], seeds[:, 1])]
-    place_gap = shapely.distance(shapely.points(places), reachable.boundary)
-    regions: list[SafeRegion] = []
-
-    def add(region: SafeRegion) -> None:
-        nonlocal place_gap
-        regions.append(region)
-        samples.add(region)
-        place_gap = np.minimum(place_gap, _excess(places[:, 0], places[:, 1], region))
-
+    growth = _Growth(edges, bounds, tolerance, reachable, samples, places)
     if origin is not None:
-        try:
-            add(iris_region(edges, origin, bounds, region_id=0, tolerance=tolerance))
-        except SeedError as error:
-            raise SeedError(f"the start ({origin[0]:.3f}, {origin[1]:.3f}) is where no safe "
-                            f"region can grow: {error}") from None
+        growth.start(origin)
     goal = target_fraction
     graph = nx.Graph()
     while True:
-        while len(regions) < max_regions and samples.covered_share < goal:
-            centre, widest = samples.largest_gap()
-            if widest < min_clearance:
-                break
-            best = int(np.argmax(place_gap)) if len(places) else -1
-            use_place = best >= 0 and place_gap[best] >= max(min_clearance, PLACE_SHARE * widest)
-            seed = places[best] if use_place else centre
-            try:
-                add(iris_region(edges, seed, bounds, region_id=len(regions),
-                                tolerance=tolerance))
-            except SeedError:
-                if use_place:
-                    place_gap[best] = -1.0
-                else:
-                    samples.refuse(centre)
+        growth.fill(goal, max_regions, min_clearance)
+        regions = growth.regions
         _extend_graph(graph, regions, min_radius)
         for region in _connect(regions, graph, edges, reachable, samples, places, bounds,
                                max_regions - len(regions), min_radius=min_radius,
                                min_clearance=min_clearance, tolerance=tolerance):
-            add(region)
+            growth.add(region)
         _extend_graph(graph, regions, min_radius)
         covered = _covered_fraction(reachable, regions)
         stuck = samples.largest_gap()[1] < min_clearance or len(regions) >= max_regions
@@ -252,8 +215,66 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
             break
         # The samples overrate the coverage (uncovered slivers along walls fall between them).
         goal = min(1.0, goal + (target_fraction - covered) + 1e-3)
-    return RegionCover(tuple(regions), covered, float(total), time.perf_counter() - started,
-                       tuple(float(v) for v in bounds))
+    return RegionCover(tuple(regions), covered, float(reachable.area),
+                       time.perf_counter() - started, tuple(float(v) for v in bounds))
+
+
+class _Growth:
+    """The regions of a cover as it grows by area, and how far each place is from them.
+
+    A place's gap starts as its distance to the reachable space's boundary and shrinks with each
+    region as the samples' gaps do (see _Uncovered).
+    """
+
+    def __init__(self, edges: np.ndarray, bounds: Bounds, tolerance: float, reachable,
+                 samples: _Uncovered, places: np.ndarray) -> None:
+        self.edges, self.bounds, self.tolerance = edges, bounds, tolerance
+        self.samples, self.places = samples, places
+        self.place_gap = shapely.distance(shapely.points(places), reachable.boundary)
+        self.regions: list[SafeRegion] = []
+
+    def add(self, region: SafeRegion) -> None:
+        self.regions.append(region)
+        self.samples.add(region)
+        self.place_gap = np.minimum(self.place_gap,
+                                    _excess(self.places[:, 0], self.places[:, 1], region))
+
+    def start(self, origin: np.ndarray) -> None:
+        """The first region, grown from the vehicle's start; SeedError when none can be."""
+        try:
+            self.grow(origin)
+        except SeedError as error:
+            raise SeedError(f"the start ({origin[0]:.3f}, {origin[1]:.3f}) is where no safe "
+                            f"region can grow: {error}") from None
+
+    def grow(self, seed: np.ndarray) -> None:
+        """Add the region IRIS grows from ``seed``; SeedError when it cannot."""
+        self.add(iris_region(self.edges, seed, self.bounds, region_id=len(self.regions),
+                             tolerance=self.tolerance))
+
+    def fill(self, goal: float, max_regions: int, min_clearance: float) -> None:
+        """Grow regions until the samples say ``goal`` is covered, ``max_regions`` are grown or
+        no uncovered disc is wider than ``min_clearance``.
+
+        Each seed is the place farthest from what is covered or blocked when its disc is at
+        least PLACE_SHARE of the largest uncovered disc, else that disc's centre. A seed IRIS
+        cannot grow from is not offered again.
+        """
+        while len(self.regions) < max_regions and self.samples.covered_share < goal:
+            centre, widest = self.samples.largest_gap()
+            if widest < min_clearance:
+                break
+            best = int(np.argmax(self.place_gap)) if len(self.places) else -1
+            use_place = best >= 0 and self.place_gap[best] >= max(min_clearance,
+                                                                  PLACE_SHARE * widest)
+            seed = self.places[best] if use_place else centre
+            try:
+                self.grow(seed)
+            except SeedError:
+                if use_place:
+                    self.place_gap[best] = -1.0
+                else:
+                    self.samples.refuse(centre)
 
 
 def _covered_fraction(reachable, regions: Sequence[SafeRegion]) -> float:
@@ -386,7 +407,7 @@ def _overlap(first: SafeRegion, second: SafeRegion, min_radius: float) -> dict |
     # A convex polygon's inradius is at most twice its area over its perimeter.
     if 2 * overlap.area / overlap.length <= min_radius:
         return None
-    vertices = _ccw_vertices(overlap)
+    vertices = ccw_vertices(overlap)
     A, b = halfspaces(vertices)
     centre, radius = chebyshev_ball(A, b)
     if radius <= min_radius:
@@ -514,15 +535,16 @@ def cover_from_json(document: dict) -> RegionCover:
 
 def cover_key(free, seeds: np.ndarray, bounds: Bounds, radius: float, **parameters) -> str:
     """A digest of everything a cover depends on: the free space, the seeds, the bounds, the
-    vehicle's radius, the parameters and the source of this module and of engine.motion.iris_region (as
-    the world cache keys on the builder's)."""
+    vehicle's radius, the parameters and the source of this module, of engine.motion.iris_region
+    and of the polygon helpers of engine.motion.geometry (as the world cache keys on the
+    builder's)."""
     digest = hashlib.sha256()
     digest.update(shapely.to_wkb(shapely.normalize(free), hex=False))
     digest.update(np.ascontiguousarray(np.asarray(seeds, dtype=float)).tobytes())
     digest.update(np.asarray(bounds, dtype=float).tobytes())
     digest.update(repr(float(radius)).encode())
     digest.update(repr(sorted(parameters.items())).encode())
-    for source in (__file__, engine.motion.iris_region.__file__):
+    for source in (__file__, engine.motion.iris_region.__file__, engine.motion.geometry.__file__):
         digest.update(Path(source).read_bytes())
     return digest.hexdigest()[:16]
 
