@@ -20,6 +20,7 @@ from lark import UnexpectedInput, UnexpectedToken, v_args
 from lark.exceptions import VisitError
 
 from grammar.errors import GroundplanError, tail_lines
+from grammar.symbols import MISSION_EXAMPLE
 from grammar.words import did_you_mean
 
 __all__ = [
@@ -360,7 +361,6 @@ _MISSION_ELEMENTS = (
     ("room type", '"hallway" (or "any")'),
     ("time bounds", "(0,3600), seconds from the start"),
 )
-_MISSION_EXAMPLE = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 
 
 @dataclass(frozen=True, slots=True)
@@ -381,7 +381,7 @@ class _ToMission(Transformer):
 
     def _fail(self, message: str, column: int, end_column: int, hint: str = "") -> None:
         raise CommandSyntaxError(message, self.source, column, end_column - column,
-                                 expected=f"a mission such as {_MISSION_EXAMPLE}", hint=hint)
+                                 expected=f"a mission such as {MISSION_EXAMPLE}", hint=hint)
 
     def quoted(self, meta, children):
         (token,) = children
@@ -478,7 +478,7 @@ def parse_mission(text: str) -> MissionCommand:
     source = text.strip()
     if not source:
         raise CommandSyntaxError("empty mission", text, 1,
-                                 expected=f"a mission such as {_MISSION_EXAMPLE}")
+                                 expected=f"a mission such as {MISSION_EXAMPLE}")
     try:
         tree: Tree = _parser().parse(_normalise(source), start="mission")
     except UnexpectedInput as error:

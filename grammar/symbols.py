@@ -33,6 +33,7 @@ __all__ = [
     "float_to_text",
     "string_from_text",
     "string_to_text",
+    "MISSION_EXAMPLE",
 ]
 
 
@@ -203,3 +204,7 @@ def string_from_text(text: str) -> str:
 def string_to_text(value: str) -> str:
     """Quote a string, escaping backslashes and double quotes."""
     return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+MISSION_EXAMPLE = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+"""The thesis' one-line mission, in its list form: what every example and hint shows."""
