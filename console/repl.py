@@ -26,9 +26,10 @@ from prompt_toolkit.lexers import Lexer
 from prompt_toolkit.shortcuts import print_formatted_text
 from prompt_toolkit.styles import Style
 
-from console.commands import (Console, OutcomeKind, Vocabulary, open_parentheses,
-                              split_commands)
+from console.commands import Console, OutcomeKind, open_parentheses, split_commands
+from console.show import Vocabulary
 from grammar.command import next_words
+from grammar.symbols import Word
 
 __all__ = ["history_path", "ConsoleCompleter", "ConsoleLexer", "make_prompt", "loop",
            "run_piped", "main"]
@@ -40,11 +41,8 @@ STYLE = Style.from_dict({
     "prompt": "bold",
 })
 
-_RMPL_WORDS = ("define-control-program", "defclass", "define-initial-state", "sequence",
-               "parallel", "choose", "with-temporal-constraint", "declare", "primitive",
-               "duration", "simple", "requires", "effect", "over", "at", "make-instance",
-               "in-package", "defpackage", "if", "unless", "when", "loop", "mission", "within",
-               "any")
+# RMPL's form words (grammar.symbols, the parser's own), and the list form's words of a mission.
+_KEYWORDS = frozenset({str(word).lstrip(":") for word in Word} | {"mission", "within", "any"})
 _TOKENS = re.compile(r"""
     (?P<comment>;[^\n]*|\#[^\n]*)
   | (?P<string>"[^"\n]*"?|'[^'\n]*'?)
@@ -81,7 +79,7 @@ class ConsoleLexer(Lexer):
                 if kind == "word":
                     first = number == 0 and not text[:match.start()].strip()
                     kind = ("command" if first and word in self.commands
-                            else "keyword" if word.lstrip(":") in _RMPL_WORDS or
+                            else "keyword" if word.lstrip(":") in _KEYWORDS or
                             word.startswith(":") else "")
                 fragments.append((f"class:{kind}" if kind else "", word))
                 at = match.end()
