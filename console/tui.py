@@ -32,9 +32,12 @@ from textual.strip import Strip
 from textual.worker import get_current_worker
 
 from console import mapview
-from console.commands import COMMANDS, Console, Outcome, OutcomeKind, SceneOutline
+from console.commands import COMMANDS, Console, Outcome, OutcomeKind
 from console.repl import ConsoleCompleter
+from console.show import SceneOutline
 from engine.session import ExecutionStatus, MissionRun, Stage
+from grammar.command import CommandSyntaxError, Verb, parse_command
+from grammar.symbols import MISSION_EXAMPLE
 
 __all__ = ["GroundplanApp", "MapPane", "CommandSuggester", "main"]
 
@@ -65,11 +68,20 @@ class _MapRow(Strip):
         strip = cls(segments, len(row))
         strip.row, strip.layer_bytes = row, layers.tobytes()
         return strip
-MISSION_EXAMPLE = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 _STAGE_LABELS = {Stage.REGIONS: "safe regions (stage 1 of 2)",
                  Stage.TRAJECTORY: "trajectory (stage 2 of 2)"}
 _SPINNER = "⠋⠙⠹⠸⠼⠴⠦⠧⠇⠏"
 _IDLE = "ready"
+_OUTLINE_CHANGES = frozenset({Verb.WORLD, Verb.LOAD, Verb.RESET})   # the scene tree follows
+
+
+def _verb(text: str) -> Verb | None:
+    """What a command line asks for; None for a line the grammar does not read (the console
+    says why when it runs it)."""
+    try:
+        return parse_command(text).verb
+    except CommandSyntaxError:
+        return None
 
 
 class MapPane(Widget, can_focus=True):
@@ -267,18 +279,18 @@ class GroundplanApp(App):
         """
         if echo:
             self.query_one("#log", RichLog).write(Text(f"> {text}", style="bold"))
-        verb = text.split(" ")[0].lower()
-        if verb == "pause":
+        verb = _verb(text)
+        if verb is Verb.PAUSE:
             self._pause_requested = True
             outcome = self.commands.run(text)   # a flag: it never waits for the engine's lock
             self.post_message(CommandDone(outcome))
             return
         self.busy = text
-        if verb in ("run", "resume") and text.strip().lower() == verb:
+        if verb in (Verb.RUN, Verb.RESUME):
             self._pause_requested = False
             self._run_steps()
         else:
-            self._work(text)
+            self._work(text, verb)
 
     @work(thread=True, exclusive=True, group="command")
     def _run_steps(self) -> None:
@@ -295,15 +307,14 @@ class GroundplanApp(App):
                 return
 
     @work(thread=True, exclusive=True, group="command")
-    def _work(self, text: str) -> None:
+    def _work(self, text: str, verb: Verb | None) -> None:
         worker = get_current_worker()
         with self._engine_lock:
             if worker.is_cancelled:
                 return
             outcome = self.commands.run(text)
             outline = (self.commands.scene_outline()
-                       if outcome.ok and text.split(" ")[0] in ("world", "load", "reset")
-                       else None)
+                       if outcome.ok and verb in _OUTLINE_CHANGES else None)
         if not worker.is_cancelled:
             self.post_message(CommandDone(outcome))
             if outline is not None:
