@@ -15,11 +15,13 @@ import tempfile
 from pathlib import Path
 
 from bench.harness import Case, register
+from grammar.command import parse_mission
+from grammar.symbols import MISSION_EXAMPLE
 from engine.scene import worlds
 from engine.mission import Stage, prepare_execution
 from engine.session import Session
 
-_MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+_MISSION = parse_mission(MISSION_EXAMPLE)
 
 
 @functools.cache

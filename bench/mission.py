@@ -16,6 +16,8 @@ import tempfile
 from pathlib import Path
 
 from bench.harness import Case, register
+from grammar.command import parse_mission
+from grammar.symbols import MISSION_EXAMPLE
 from engine.scene import worlds
 from engine.scene.dsg import SceneGraph
 from engine.motion.geometry import (obstacle_polygons, project_triangles, relevant_faces,
@@ -24,7 +26,7 @@ from engine.mission import Stage
 from engine.session import Session
 from engine.motion.vehicles import load_vehicles
 
-_MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+_MISSION = parse_mission(MISSION_EXAMPLE)
 
 
 @functools.cache

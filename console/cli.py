@@ -15,13 +15,18 @@ import sys
 import tempfile
 import traceback
 from collections.abc import Callable, Sequence
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from console import render
-from engine import session as engine
-from engine.session import Session
 from grammar import ast
+from grammar.command import parse_mission, parse_query
+from grammar.emit import emit
+from grammar.parse import parse_file
+from grammar.symbols import MISSION_EXAMPLE
 from grammar.errors import GroundplanError
+
+if TYPE_CHECKING:
+    from engine.session import Session, StepReport
 
 __all__ = ["main", "error_document", "UsageError", "EXIT_OK", "EXIT_INFEASIBLE",
            "EXIT_BAD_INPUT", "EXIT_INTERNAL"]
@@ -112,7 +117,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
     mission = commands.add_parser("mission", help="the whole pipeline for a one-line mission")
     mission.add_argument("command", metavar="COMMAND",
-                         help='e.g. \'["robot", "move-and-water", "plant", "hallway", (0,3600)]\'')
+                         help=f"e.g. '{MISSION_EXAMPLE}'")
     _world_option(mission)
     mission.add_argument("--domain", metavar="FILE", help="the RMPL domain (default: the office's)")
     mission.add_argument("--vehicles", metavar="FILE",
@@ -159,19 +164,19 @@ def _add_console_commands(commands) -> None:
     replay.set_defaults(handler=_replay)
 
 
-def _repl(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+def _repl(args: argparse.Namespace, out: TextIO) -> int:
     from console import repl
 
     return repl.main(world=args.world)
 
 
-def _tui(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+def _tui(args: argparse.Namespace, out: TextIO) -> int:
     from console import tui
 
     return tui.main(world=args.world)
 
 
-def _replay(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+def _replay(args: argparse.Namespace, out: TextIO) -> int:
     from console import replay
 
     return replay.run_file(args.file, out, check=args.check, update=args.update)
@@ -197,6 +202,13 @@ def _write_json(document: object, out: TextIO) -> None:
     out.write("\n")
 
 
+def _session() -> Session:
+    """A new Session; the engine is imported here, by the commands that use it."""
+    from engine.session import Session
+
+    return Session()
+
+
 def _show(result, args: argparse.Namespace, out: TextIO, text: Callable[[], str]) -> None:
     """The result as its JSON document under --json, else as the text ``text`` renders."""
     if args.json:
@@ -205,20 +217,20 @@ def _show(result, args: argparse.Namespace, out: TextIO, text: Callable[[], str]
         out.write(text())
 
 
-def _parse(args: argparse.Namespace, session: Session, out: TextIO) -> int:
-    programs = session.parse_rmpl(args.files)
+def _parse(args: argparse.Namespace, out: TextIO) -> int:
+    programs = [parse_file(path) for path in args.files]   # RMPL alone: no engine
     if args.json:
         _write_json([{"file": name, "ast": ast.to_data(program)}
                      for name, program in zip(args.files, programs)], out)
     elif args.emit:
-        out.write("\n".join(session.canonical_text(p) for p in programs))
+        out.write("\n".join(emit(p) for p in programs))
     else:
         for name, program in zip(args.files, programs):
-            out.write(render.summary(session.summarise(os.path.basename(name), program)))
+            out.write(render.summary(render.ProgramSummary.of(os.path.basename(name), program)))
     return EXIT_OK
 
 
-def _bench(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+def _bench(args: argparse.Namespace, out: TextIO) -> int:
     from bench import harness   # the benchmarks import everything; only `bench` pays for it
 
     if args.list:
@@ -235,24 +247,26 @@ def _bench(args: argparse.Namespace, session: Session, out: TextIO) -> int:
     return EXIT_OK
 
 
-def _plan(args: argparse.Namespace, session: Session, out: TextIO) -> int:
-    result = session.plan(args.files, args.program,
-                          controllability=engine.Control(args.controllability))
+def _plan(args: argparse.Namespace, out: TextIO) -> int:
+    from engine.session import Control, PlanStatus
+
+    result = _session().plan(args.files, args.program,
+                             controllability=Control(args.controllability))
     if args.json:
         _write_json(result.to_json(), out)
     else:
         out.write(render.plan_result(result, args.program))
-    return EXIT_OK if result.status is engine.PlanStatus.OK else EXIT_INFEASIBLE
+    return EXIT_OK if result.status is PlanStatus.OK else EXIT_INFEASIBLE
 
 
-def _network(args: argparse.Namespace, session: Session, out: TextIO) -> int:
-    report = session.check_network(args.file)
+def _network(args: argparse.Namespace, out: TextIO) -> int:
+    report = _session().check_network(args.file)
     _show(report, args, out, lambda: render.network_report(report))
     return EXIT_OK
 
 
-def _world(args: argparse.Namespace, session: Session, out: TextIO) -> int:
-    target = args.target
+def _world(args: argparse.Namespace, out: TextIO) -> int:
+    target, session = args.target, _session()
     if target[:1] == ["export"]:
         if len(target) != 3 or args.json:
             raise UsageError("groundplan world: usage: groundplan world export NAME FILE")
@@ -270,28 +284,31 @@ def _world(args: argparse.Namespace, session: Session, out: TextIO) -> int:
     return EXIT_OK
 
 
-def _query(args: argparse.Namespace, session: Session, out: TextIO) -> int:
-    found = session.ask(args.text, args.world)
+def _query(args: argparse.Namespace, out: TextIO) -> int:
+    found = _session().ask(parse_query(args.text), args.world)
     _show(found, args, out, lambda: render.answer(found))
     return EXIT_OK
 
 
-def _regions(args: argparse.Namespace, session: Session, out: TextIO) -> int:
-    found = session.regions(args.world, args.vehicles)
+def _regions(args: argparse.Namespace, out: TextIO) -> int:
+    found = _session().regions(args.world, args.vehicles)
     _show(found, args, out, lambda: render.region_cover(found))
     return EXIT_OK
 
 
-def _mission(args: argparse.Namespace, session: Session, out: TextIO) -> int:
+def _mission(args: argparse.Namespace, out: TextIO) -> int:
     if args.out is not None and not args.out.strip():
         raise UsageError("groundplan mission: --out is empty text",
                          "name a folder, or leave --out out for a new one under ./runs/")
+    from engine.session import Stage, TourOrder
+
+    command = parse_mission(args.command)
     progress = None if args.json else _Progress(out)
-    run = session.mission(args.command, world=args.world, domain=args.domain,
-                          vehicles=args.vehicles, out=args.out, until=engine.Stage(args.until),
-                          order=engine.TourOrder(args.order), delta=args.delta, seed=args.seed,
-                          disturbances=tuple(args.disturbance),
-                          on_step=None if progress is None else progress.show)
+    run = _session().mission(command, world=args.world, domain=args.domain,
+                             vehicles=args.vehicles, out=args.out, until=Stage(args.until),
+                             order=TourOrder(args.order), delta=args.delta, seed=args.seed,
+                             disturbances=tuple(args.disturbance),
+                             on_step=None if progress is None else progress.show)
     if args.json:
         _write_json(run.to_json(), out)
     else:
@@ -315,13 +332,15 @@ class _Progress:
         self.events = 0
         self.bar = False
 
-    def show(self, report) -> None:
+    def show(self, report: StepReport) -> None:
+        from engine.session import ExecutionStatus
+
         text = render.execution_step(report)
         self.events += len(report.events)
         if self.terminal and self.bar:
             self.out.write("\r\x1b[K")
         self.out.write(text)
-        if self.terminal and report.status is engine.ExecutionStatus.RUNNING:
+        if self.terminal and report.status is ExecutionStatus.RUNNING:
             total = self.events + report.remaining
             filled = 30 * self.events // max(total, 1)
             self.out.write(f"[{'#' * filled}{'.' * (30 - filled)}] {self.events}/{total} events, "
@@ -389,7 +408,7 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
         args = _build_parser().parse_args(argv)
         if args.command is None:   # `groundplan` alone opens the TUI on the built-in office
             args = _build_parser().parse_args(["tui"])
-        return args.handler(args, Session(), out)
+        return args.handler(args, out)
     except SystemExit as exit_:   # --help, --version: argparse has printed what was asked
         return int(exit_.code or 0)
     except GroundplanError as error:

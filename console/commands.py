@@ -22,17 +22,18 @@ from pathlib import Path
 
 from console import mapview, render, show
 from console.render import ConsoleState
-from console.show import MISSION_EXAMPLE, SceneOutline, Vocabulary
-from engine import session as engine
-from engine.session import Session
-from grammar.command import (Command, CommandError, CommandSyntaxError, Verb, parse_command,
-                             parse_mission)
+from console.show import SceneOutline, Vocabulary
+from engine.session import (Execution, ExecutionStatus, PlanStatus, Session, SessionStateError,
+                            Stage, StepReport)
+from grammar.command import (Command, CommandError, CommandSyntaxError, MissionCommand, Verb,
+                             parse_command, parse_mission, parse_query)
 from grammar.errors import GroundplanError
 from grammar.parse import parse
+from grammar.symbols import MISSION_EXAMPLE
 from grammar.words import did_you_mean
 
-__all__ = ["OutcomeKind", "Outcome", "CommandInfo", "COMMANDS", "Vocabulary", "ConsoleState",
-           "SceneOutline", "Console", "open_parentheses", "split_commands", "prompt_lines"]
+__all__ = ["OutcomeKind", "Outcome", "CommandInfo", "COMMANDS", "Console", "open_parentheses",
+           "split_commands", "prompt_lines"]
 
 
 class OutcomeKind(enum.Enum):
@@ -176,7 +177,7 @@ class _State:
     last_plan_name: str = "main"
     vehicles: Path | None = None
     mission_count: int = 0
-    execution: object = None           # the executive's last report, once it has started
+    execution: StepReport | Execution | None = None   # the last report, once it has started
     dispatched: dict[str, float] = field(default_factory=dict)   # event id -> when it happened
     trail: list = field(default_factory=list)   # the vehicle's positions as sampled, so far
 
@@ -219,7 +220,7 @@ class Console:
         self.runs = runs
         self.base = base or Path.cwd()
         self.width = width
-        self.mission_stage = engine.Stage.TRAJECTORY
+        self.mission_stage = Stage.TRAJECTORY
         self.state = _State()
         self._verbs: dict[Verb, Callable[[Command], Outcome]] = {
             Verb.HELP: self._help, Verb.ASK: self._ask, Verb.RMPL: self._define,
@@ -287,7 +288,7 @@ class Console:
     def _ask(self, command: Command) -> Outcome:
         text = command.text
         try:
-            answer = self.session.ask(text)
+            answer = self.session.ask(parse_query(text))
         except CommandError as error:
             verb = text.split(" ")[0]
             # A sentence the grammar could only read as one long class name, or not at all
@@ -311,16 +312,16 @@ class Console:
 
     # ------------------------------------------------------------ missions and plans
 
-    def _mission_folder(self, text: str) -> Path | None:
+    def _mission_folder(self, mission: MissionCommand) -> Path | None:
         if self.runs is None:
             return None
         self.state.mission_count += 1
-        mission = parse_mission(text)
         name = f"{self.state.mission_count}-{mission.action.text}-{mission.target.text}"
         return self.runs / name.replace(" ", "-")
 
-    def _run_mission(self, source: str, text: str, until) -> Outcome:
-        run = self.session.mission(text, out=self._mission_folder(text), until=until,
+    def _run_mission(self, source: str, text: str, until: Stage) -> Outcome:
+        mission = parse_mission(text)
+        run = self.session.mission(mission, out=self._mission_folder(mission), until=until,
                                    vehicles=self.state.vehicles)
         self.state.last_plan, self.state.last_plan_name = run.plan, "main"
         self._forget_execution()
@@ -330,7 +331,7 @@ class Console:
     def _mission(self, command: Command) -> Outcome:
         return self._run_mission(command.source, command.text, self.mission_stage)
 
-    def finish_mission(self, *, on_stage: Callable[[engine.Stage], None] | None = None,
+    def finish_mission(self, *, on_stage: Callable[[Stage], None] | None = None,
                        cancelled: Callable[[], bool] | None = None) -> Outcome | None:
         """Run the last mission on from where its command stopped to its trajectory.
 
@@ -343,7 +344,7 @@ class Console:
         if run is None or not run.feasible or run.trajectory is not None:
             return None
         ran = False
-        for stage in (engine.Stage.REGIONS, engine.Stage.TRAJECTORY):
+        for stage in (Stage.REGIONS, Stage.TRAJECTORY):
             if cancelled is not None and cancelled():
                 break
             if on_stage is not None:
@@ -357,29 +358,28 @@ class Console:
         return Outcome("mission", kind, render.later_stages(run), run)
 
     def _verify(self, command: Command) -> Outcome:
-        verified = self.session.verify(command.text)
+        verified = self.session.verify(parse_mission(command.text))
         return Outcome(command.source, OutcomeKind.OK, render.verified(verified), verified)
 
     def _plan(self, command: Command) -> Outcome:
         if command.text:
-            return self._run_mission(command.source, command.text, engine.Stage.PLAN)
+            return self._run_mission(command.source, command.text, Stage.PLAN)
         if command.paths:
             result = self.session.plan([self._path(p) for p in command.paths])
             self.state.last_plan, self.state.last_plan_name = result, "main"
         result = self.state.last_plan
         if result is None:
-            raise engine.SessionStateError(
+            raise SessionStateError(
                 f"no plan yet: give a mission first, such as {MISSION_EXAMPLE}, or "
                 "'plan FILE...'")
-        kind = (OutcomeKind.OK if result.status is engine.PlanStatus.OK
-                else OutcomeKind.INFEASIBLE)
+        kind = OutcomeKind.OK if result.status is PlanStatus.OK else OutcomeKind.INFEASIBLE
         return Outcome(command.source, kind,
                        render.plan_result(result, self.state.last_plan_name), result)
 
     def _explain(self, command: Command) -> Outcome:
         result = self.state.last_plan
         if result is None:
-            raise engine.SessionStateError("nothing to explain: no plan yet")
+            raise SessionStateError("nothing to explain: no plan yet")
         if result.conflict is None:
             return Outcome(command.source, OutcomeKind.OK,
                            "the last plan is feasible: there is no conflict to explain\n")
@@ -402,27 +402,27 @@ class Console:
         self.state.dispatched = {}
         self.state.trail = []
 
-    def _record(self, report) -> None:
+    def _record(self, report: StepReport | Execution) -> None:
         """Keep what the map and the plan table show of an execution: events and the path."""
         self.state.execution = report
-        if hasattr(report, "samples"):   # a whole Execution: every event, the executed path
+        if isinstance(report, Execution):   # every event, the executed path
             self.state.dispatched = {e.id: e.time for e in report.events}
             samples = report.samples
         else:
             self.state.dispatched.update({e.id: e.time for e in report.events})
-            samples = self.session.executive.execution().samples   # the record so far
+            samples = self.session.execution_record().samples   # the record so far
         self.state.trail = [row[1:3] for row in samples]
-        if not self.state.trail and hasattr(report, "state"):
+        if not self.state.trail and isinstance(report, StepReport):
             self.state.trail = [report.state.position[:2]]
 
     def _started(self) -> None:
-        if self.session.executive is None:
+        if self.session.execution_state() is None:
             self._execute(parse_command("execute"))
 
     def _ended(self, text: str) -> tuple[OutcomeKind, str]:
         """The outcome's kind, and the summary and files once the execution is over."""
-        run, executive = self.session.last_run, self.session.executive
-        if executive is None or executive.status is engine.ExecutionStatus.RUNNING:
+        run, state = self.session.last_run, self.session.execution_state()
+        if state is None or state.status is ExecutionStatus.RUNNING:
             return OutcomeKind.OK, text
         execution = run.execution
         written = [n for n in ("execution.json", "executed.csv") if n in run.files]
@@ -432,7 +432,7 @@ class Console:
 
     def _execute(self, command: Command) -> Outcome:
         seed, disturbances = command.number or 0, command.disturbances
-        show.model_of(self.session)
+        self.session.mission_model()
         report = self.session.execute(seed, disturbances)
         self._forget_execution()
         self._record(report)
@@ -454,18 +454,18 @@ class Console:
         self._started()
         execution = self.session.run_execution()
         self._record(execution)
-        if execution.status is engine.ExecutionStatus.RUNNING:
+        if execution.status is ExecutionStatus.RUNNING:
+            paused = self.session.execution_state()
             return Outcome(command.source, OutcomeKind.OK,
-                           f"paused at t = {self.session.executive.time:.2f} s: 'resume' goes "
-                           "on\n", execution)
+                           f"paused at t = {paused.time:.2f} s: 'resume' goes on\n", execution)
         kind, text = self._ended("")
         return Outcome(command.source, kind, text, execution)
 
     def _pause(self, command: Command) -> Outcome:
-        self.session.pause()
+        paused = self.session.pause()
         return Outcome(command.source, OutcomeKind.OK,
-                       f"paused at t = {self.session.executive.time:.2f} s: a run stops after "
-                       "its current step; 'step' still works, 'resume' runs on\n")
+                       f"paused at t = {paused.time:.2f} s: a run stops after its current step; "
+                       "'step' still works, 'resume' runs on\n", paused)
 
     def _resume(self, command: Command) -> Outcome:
         execution = self.session.resume()
@@ -554,7 +554,7 @@ class Console:
         info = _BY_NAME.get(name)
         if info is None:
             close = did_you_mean(name, [c.name for c in COMMANDS if c.name.isalpha()])
-            raise engine.SessionStateError(
+            raise SessionStateError(
                 f"no command '{command.topic}'"
                 + (f" (did you mean '{close}'?)" if close else "") + "; 'help' lists them")
         return Outcome(command.source, OutcomeKind.OK, render.command_help(info))

@@ -12,18 +12,45 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from engine import session
+from grammar import ast
 
 if TYPE_CHECKING:
     from engine.session import (TPN, Answer, Description, Domain, Execution, ExecutiveModel,
-                                MissionRun, NetworkReport, PlanResult, ProgramSummary,
-                                SafeRegions, StepReport, VerifiedMission)
+                                MissionRun, NetworkReport, PlanResult, SafeRegions, StepReport,
+                                VerifiedMission)
 
-__all__ = ["ConsoleState", "table", "seconds", "summary", "plan_result", "network_report", "description",
+# The engine's names are imported in the functions that show its results: `groundplan parse`
+# shows a ProgramSummary and imports no engine at all.
+
+__all__ = ["ConsoleState", "ProgramSummary", "table", "seconds", "summary", "plan_result", "network_report", "description",
            "answer", "mission_run", "later_stages", "bench_results", "execution_step",
            "execution_summary", "command_list", "command_help", "defined", "domain_summary",
            "fleet", "verified", "explanation", "tpn", "executive_model", "region_cover",
            "console_state"]
+
+
+@dataclass(frozen=True, slots=True)
+class ProgramSummary:
+    """What one RMPL file holds: counts of its forms, and whether it defines ``main``."""
+
+    name: str
+    classes: int
+    control_programs: int
+    primitives: int
+    initial_states: int
+    has_main: bool
+
+    @classmethod
+    def of(cls, name: str, program: ast.Program) -> ProgramSummary:
+        programs = program.control_programs
+        return cls(name, len(program.classes), len(programs),
+                   sum(p.is_primitive for p in programs), len(program.initial_states),
+                   any(p.name == "main" for p in programs))
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "classes": self.classes,
+                "control_programs": self.control_programs, "primitives": self.primitives,
+                "initial_states": self.initial_states, "main": self.has_main}
 
 
 @dataclass(frozen=True)
@@ -67,7 +94,6 @@ def _count(n: int, word: str, plural: str | None = None) -> str:
 def summary(s: ProgramSummary) -> str:
     """One line on what a file holds.
 
-    >>> from engine.session import ProgramSummary
     >>> from grammar.parse import parse
     >>> program = parse("(defclass r () ()) (define-control-program main () (f))")
     >>> print(summary(ProgramSummary.of("a.rmpl", program)), end="")
@@ -97,8 +123,10 @@ def _conflict(conflict, heading: str = "") -> str:
 
 def plan_result(result: PlanResult, program: str) -> str:
     """A plan's events in time order with their windows, or why there is none."""
-    if result.status is not session.PlanStatus.OK:
-        verdict = ("infeasible" if result.status is session.PlanStatus.INFEASIBLE
+    from engine.session import ConstraintKind, PlanStatus
+
+    if result.status is not PlanStatus.OK:
+        verdict = ("infeasible" if result.status is PlanStatus.INFEASIBLE
                    else "gave up before finding a plan")
         text = f"{program}: {verdict}\n"
         if result.conflict is not None:
@@ -109,7 +137,7 @@ def plan_result(result: PlanResult, program: str) -> str:
     for episode in qsp.episodes:
         episodes_at.setdefault(episode.start, []).append(f"starts {episode.text}")
         episodes_at.setdefault(episode.end, []).append(f"ends {episode.text}")
-    threats = sum(c.kind is session.ConstraintKind.THREAT for c in qsp.constraints)
+    threats = sum(c.kind is ConstraintKind.THREAT for c in qsp.constraints)
     text = (f"{qsp.program}: planned, {len(qsp.episodes)} activities, "
             f"{len(qsp.causal_links)} causal links, {threats} threat orderings\n")
     rows = [("event", "earliest", "latest", "activities")]
@@ -156,6 +184,8 @@ def description(d: Description, name: str) -> str:
 
 def answer(a: Answer) -> str:
     """The answer's sentence, then a table of the objects it is about."""
+    from engine.session import symbol
+
     text = a.sentence + "\n"
     if a.objects:
         near = any(f.distance is not None for f in a.objects)
@@ -163,8 +193,8 @@ def answer(a: Answer) -> str:
                 + (("distance",) if near else ())]
         for f in a.objects:
             x, y, z = f.position
-            room = "-" if f.room is None else session.symbol(f.room)
-            place = "-" if f.place is None else session.symbol(f.place)
+            room = "-" if f.room is None else symbol(f.room)
+            place = "-" if f.place is None else symbol(f.place)
             rows.append((f.symbol, f.name, f.cls, room, f.room_type or "-", place,
                          f"({x:.2f}, {y:.2f}, {z:.2f})")
                         + ((f"{f.distance:.2f} m",) if near else ()))
@@ -174,6 +204,8 @@ def answer(a: Answer) -> str:
 
 def mission_run(run: MissionRun) -> str:
     """A mission, stage by stage: what was verified, the targets and tour, the plan, the model."""
+    from engine.session import symbol
+
     verified, problem, result, model = run.verified, run.problem, run.plan, run.model
     program = verified.program
     text = (f"verified: {program.name} ({' '.join(program.parameters)}) for "
@@ -184,12 +216,12 @@ def mission_run(run: MissionRun) -> str:
     else:
         text += f"targets: {len(problem.targets)}"
     text += (f", in the {problem.order.value} order, {problem.tour_length:.1f} m from the start "
-             f"{session.symbol(problem.start_place)}\n")
+             f"{symbol(problem.start_place)}\n")
     rows = [("name", "object", "place", "room", "leg", "drive at least", "call at least")]
     for target, leg, move, lower in zip(problem.targets, problem.legs, problem.move_seconds,
                                         problem.move_lower_bounds):
-        room = "-" if target.room is None else session.symbol(target.room)
-        rows.append((target.name, session.symbol(target.id), session.symbol(target.place), room,
+        room = "-" if target.room is None else symbol(target.room)
+        rows.append((target.name, symbol(target.id), symbol(target.place), room,
                      f"{leg:.1f} m", f"{move:g} s", f"{lower:g} s"))
     text += table(rows) if problem.targets else ""
     text += "".join(f"warning: {warning}\n" for warning in problem.warnings)
@@ -210,7 +242,7 @@ def mission_run(run: MissionRun) -> str:
         text += (f"infeasible: {len(problem.unreachable)} of "
                  f"{len(problem.unreachable) + len(problem.targets)} targets cannot be reached "
                  f"by {run.vehicles[0].name}; nothing was planned\n")
-        text += "".join(f"  {u.name} ({session.symbol(u.object_id)}): {u.cause}\n"
+        text += "".join(f"  {u.name} ({symbol(u.object_id)}): {u.cause}\n"
                         for u in problem.unreachable)
     elif result is not None:
         if run.beyond_deadline:
@@ -243,6 +275,8 @@ def mission_run(run: MissionRun) -> str:
 
 def later_stages(run: MissionRun) -> str:
     """A mission's safe regions and trajectory (the stages after its model) and its files."""
+    from engine.session import symbol
+
     text = ""
     if run.cover is not None:
         text += (f"regions: {_count(len(run.cover.regions), 'safe region')} covering "
@@ -250,7 +284,7 @@ def later_stages(run: MissionRun) -> str:
     if run.unsafe_targets:
         text += (f"infeasible: {len(run.unsafe_targets)} of {len(run.problem.targets)} targets "
                  f"cannot be reached safely: no safe region meets their interest region\n")
-        text += "".join(f"  {t.name} ({session.symbol(t.object_id)})\n"
+        text += "".join(f"  {t.name} ({symbol(t.object_id)})\n"
                         for t in run.unsafe_targets)
     if run.trajectory is not None:
         result = run.trajectory
@@ -353,13 +387,15 @@ def tpn(network: TPN) -> str:
 
 def executive_model(model: ExecutiveModel) -> str:
     """``show model``: the vehicles, obstacles, interest regions and bounds of the model."""
+    from engine.session import symbol
+
     x0, y0, x1, y1 = model.bounds
     text = (f"model: {len(model.obstacles)} obstacles from the {model.obstacle_source}, "
             f"{len(model.interest_regions)} interest regions (delta {model.delta:g} m)\n"
             f"start: ({model.start[0]:.2f}, {model.start[1]:.2f}); map "
             f"[{x0:.1f}, {x1:.1f}] x [{y0:.1f}, {y1:.1f}] m\n")
     text += table([("interest region", "object", "standing area")]
-                  + [(r.name, session.symbol(r.object_id), f"{r.standing_area:.2f} m2")
+                  + [(r.name, symbol(r.object_id), f"{r.standing_area:.2f} m2")
                      for r in model.interest_regions])
     return text + "".join(f"warning: {w}\n" for w in model.warnings)
 
@@ -396,18 +432,22 @@ def console_state(state: ConsoleState) -> str:
 def execution_step(report: StepReport) -> str:
     """One step of an execution: a line per event dispatched and per replan, then how it ended
     when this step ended it."""
+    from engine.session import ExecutionStatus
+
     timed = [(event.time, 0, f"{event.time:9.2f} s  {event.id:<5} {event.name}")
              for event in report.events]
     timed += [(replan.time, 1, f"{replan.time:9.2f} s  replan ({replan.what.value}): "
                                f"{replan.reason}") for replan in report.replans]
     lines = [line for _, _, line in sorted(timed, key=lambda item: item[:2])]
-    if report.status is not session.ExecutionStatus.RUNNING:
+    if report.status is not ExecutionStatus.RUNNING:
         lines.append(f"execution {report.status.value}: {report.reason}")
     return "".join(line + "\n" for line in lines)
 
 
 def execution_summary(execution: Execution) -> str:
     """An execution's outcome: status and why, events and replans, the objects' final state."""
+    from engine.session import symbol
+
     duration = float(execution.samples[-1, 0]) if len(execution.samples) else 0.0
     text = (f"execution: {execution.status.value} after {duration:.1f} s, "
             f"{_count(len(execution.events), 'event')}, "
@@ -421,6 +461,6 @@ def execution_summary(execution: Execution) -> str:
             shown = {True: "t", False: "nil"}.get(value, value) if isinstance(value, bool) \
                 else value
             if isinstance(shown, int) and abs(shown) >= 2 ** 32:
-                shown = session.symbol(shown)
+                shown = symbol(shown)
             rows.append((obj, attribute, str(shown)))
     return text + table(rows)

@@ -9,19 +9,16 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from console import mapview, render
-from engine import session as engine
-from engine.session import Session
+from engine.session import Execution, PlanResult, Session, StepReport, symbol
 from grammar.errors import GroundplanError
 
-__all__ = ["MISSION_EXAMPLE", "OutlineObject", "OutlineRoom", "OutlineBuilding",
-           "SceneOutline", "Vocabulary", "model_of", "state_of", "topic", "map_scene",
-           "scene_outline", "vocabulary"]
-
-MISSION_EXAMPLE = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+__all__ = ["OutlineObject", "OutlineRoom", "OutlineBuilding", "SceneOutline", "Vocabulary",
+           "state_of", "topic", "map_scene", "scene_outline", "vocabulary"]
 
 
 @dataclass(frozen=True)
@@ -63,22 +60,8 @@ class SceneOutline:
     elsewhere: tuple[OutlineObject, ...]
 
 
-def model_of(session: Session) -> engine.ExecutiveModel:
-    """The last mission's executive model.
-
-    Raises
-    ------
-    engine.session.SessionStateError
-        No mission with a model yet.
-    """
-    run = session.last_run
-    if run is None or run.model is None:
-        raise engine.SessionStateError(
-            f"no executive model yet: give a feasible mission first, such as {MISSION_EXAMPLE}")
-    return run.model
-
-
-def state_of(session: Session, vehicles, last_plan, execution) -> render.ConsoleState:
+def state_of(session: Session, vehicles: Path | None, last_plan: PlanResult | None,
+             execution: StepReport | Execution | None) -> render.ConsoleState:
     """What the session holds now, in words (``vehicles`` the file loaded, if any)."""
     run = session.last_run
     programs = session.domain_programs
@@ -107,7 +90,7 @@ def topic(session: Session, name: str) -> tuple[str, object]:
     if name == "tpn":
         tpn = session.mission_tpn()
         return render.tpn(tpn), tpn
-    model = model_of(session)
+    model = session.mission_model()
     if name == "model":
         return render.executive_model(model), model
     regions = session.mission_regions()
@@ -123,11 +106,11 @@ def map_scene(session: Session, trail: list, *, regions: bool = True) -> mapview
     engine.session.SessionStateError
         No mission with a model yet.
     """
-    model = model_of(session)
-    run, executive = session.last_run, session.executive
+    model = session.mission_model()
+    run = session.last_run
     optimised = run.trajectory.trajectory if run.trajectory is not None else None
     planned = (() if optimised is None else (optimised.positions,)) + (
-        tuple(executive.planned) if executive is not None else ())
+        session.execution_record().planned if session.execution_state() is not None else ())
     return mapview.scene_of(
         model, planned=planned, executed=np.array(trail) if trail else None,
         vehicle=trail[-1] if trail else None, regions=regions)
@@ -140,7 +123,7 @@ def scene_outline(session: Session) -> SceneOutline:
 
     def item(node: int) -> OutlineObject:
         f = index.found(node)
-        return OutlineObject(node, engine.symbol(node), f.name, f.cls, f.position[:2])
+        return OutlineObject(node, symbol(node), f.name, f.cls, f.position[:2])
 
     by_building: dict[str, list[OutlineRoom]] = {}
     placed: set[int] = set()
@@ -151,7 +134,7 @@ def scene_outline(session: Session) -> SceneOutline:
         building = (scene.nodes[parent].name if parent is not None
                     else os.path.basename(str(session.world)))
         by_building.setdefault(building, []).append(OutlineRoom(
-            room, engine.symbol(room), scene.nodes[room].name, classification.type, objects))
+            room, symbol(room), scene.nodes[room].name, classification.type, objects))
     elsewhere = tuple(item(int(o)) for o in index.object_ids if int(o) not in placed)
     return SceneOutline(str(session.world),
                         tuple(OutlineBuilding(b, tuple(r)) for b, r in by_building.items()),
@@ -189,5 +172,5 @@ def vocabulary(session: Session, commands: tuple[str, ...]) -> Vocabulary:
         room_types=tuple(sorted(index.rooms_by_type)),
         rooms=tuple(sorted(index.room_by_name)),
         objects=tuple(sorted(index.by_name)),
-        ids=tuple(engine.symbol(int(i)) for i in index.object_ids)
-        + tuple(engine.symbol(r) for r in sorted(index.classification)))
+        ids=tuple(symbol(int(i)) for i in index.object_ids)
+        + tuple(symbol(r) for r in sorted(index.classification)))

@@ -1,67 +1,51 @@
 """One operator's working state: the console's only door into the engine.
 
-Every console command, from the command line or a face, is one method here; each returns typed
-values (each with ``to_json()``) and raises GroundplanError subclasses on bad input. The Session
-keeps the operator's domain, the scenes opened, the vehicles and the last mission; nothing here
-prints or formats text. The few engine names a face needs are re-exported here.
+Every console command, from the command line or a face, is one method here; each takes parsed
+values (grammar.command's MissionCommand and Query) and returns typed values (each with
+``to_json()``), and raises GroundplanError subclasses on bad input. The Session keeps the
+operator's domain, the scenes opened, the vehicles, the last mission and its execution, which it
+answers for and never hands out; nothing here prints or formats text.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
 from typing import TYPE_CHECKING
 
 from grammar import ast
-from grammar.command import parse_mission
+from grammar.command import MissionCommand, Query
 from grammar.errors import GroundplanError
-from grammar.emit import emit
 from grammar.parse import parse, parse_file
+from grammar.symbols import MISSION_EXAMPLE
+
+# The door's imports are the engine's whole graph: the faces' names come from here. `groundplan
+# parse` (grammar alone) never imports this module; the executive's own (cvxpy, MPC) wait for
+# engine.mission.prepare_execution.
+from engine.execution.record import Execution, ExecutionStatus, StepReport
+from engine.execution.simulation import Disturbance, parse_disturbance
+from engine.files import new_run_folder, refuse_inputs, remove_stale, write_atomic
+from engine.grounding.ground import TourOrder, vehicle_start
+from engine.grounding.model import ExecutiveModel
+from engine.grounding.space import configuration_space
+from engine.grounding.verify import VerifiedMission, verify
+from engine.mission import (MissionRun, MissionSetup, OUTPUT_FILES, STAGES, SafeRegions, Stage,
+                            prepare_execution, ready_for_execution, run_mission, safe_regions,
+                            write_execution_files)
+from engine.motion.vehicles import Vehicle, load_vehicles
+from engine.planning.domain import Domain, build_domain
+from engine.planning.networks import NetworkReport, analyse, read_network
+from engine.planning.planner import Control, plan
+from engine.planning.qsp import PlanResult, PlanStatus
+from engine.planning.tpn import TPN, ConstraintKind, expand
+from engine.scene.dsg import save_scene_graph, symbol
+from engine.scene.query import Answer, Description, SceneIndex, answer, describe
+from engine.scene.worlds import domain_path, open_scene, vehicles_path
 
 if TYPE_CHECKING:
-    from engine.planning.domain import Domain
-    from engine.scene.dsg import symbol
-    from engine.grounding.model import ExecutiveModel
-    from engine.grounding.ground import TourOrder
-    from engine.planning.qsp import PlanResult, PlanStatus
-    from engine.planning.planner import Control
-    from engine.planning.tpn import ConstraintKind
-    from engine.mission import MissionRun, SafeRegions, Stage
-    from engine.planning.networks import NetworkReport
-    from engine.execution.executive import Execution, ExecutionStatus, Executive, StepReport
-    from engine.execution.simulation import Disturbance
-    from engine.scene.query import Answer, Description, SceneIndex
-    from engine.planning.tpn import TPN
-    from engine.motion.vehicles import Vehicle
-    from engine.grounding.verify import VerifiedMission
-
-__all__ = ["Session", "ProgramSummary", "PlanStatus", "PlanResult", "Stage", "TourOrder",
-           "MissionRun", "SafeRegions", "symbol", "ExecutionError", "ExecutionStatus",
-           "StepReport", "Execution", "ConstraintKind", "SessionStateError", "ExecutiveModel"]
-
-# The engine's modules are imported on first use, here and only here (``_engine``): the scene,
-# geometry and drawing stacks (spark-dsg, shapely, scipy, matplotlib) take most of a second, the
-# planner's numpy a tenth, and `groundplan parse` needs neither.
-_REEXPORTED = {"Stage": "mission", "MissionRun": "mission", "SafeRegions": "mission",
-               "TourOrder": "grounding.ground",
-               "symbol": "scene.dsg", "PlanStatus": "planning.qsp", "PlanResult": "planning.qsp",
-               "ExecutionStatus": "execution.executive", "StepReport": "execution.executive",
-               "Execution": "execution.executive", "ConstraintKind": "planning.tpn",
-               "ExecutiveModel": "grounding.model", "Control": "planning.planner"}
-
-
-def _engine(name: str) -> ModuleType:
-    return importlib.import_module(f"engine.{name}")
-
-
-def __getattr__(name: str) -> object:
-    if name in _REEXPORTED:
-        return getattr(_engine(_REEXPORTED[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    from engine.execution.executive import Executive
 
 
 class ExecutionError(GroundplanError, RuntimeError):
@@ -78,27 +62,11 @@ def _shown(path: Path) -> Path:
 
 
 @dataclass(frozen=True, slots=True)
-class ProgramSummary:
-    """What one RMPL file holds: counts of its forms, and whether it defines ``main``."""
+class ExecutionState:
+    """Where the execution under way stands: its status and its clock, in seconds."""
 
-    name: str
-    classes: int
-    control_programs: int
-    primitives: int
-    initial_states: int
-    has_main: bool
-
-    @classmethod
-    def of(cls, name: str, program: ast.Program) -> ProgramSummary:
-        programs = program.control_programs
-        return cls(name, len(program.classes), len(programs),
-                   sum(p.is_primitive for p in programs), len(program.initial_states),
-                   any(p.name == "main" for p in programs))
-
-    def to_json(self) -> dict:
-        return {"name": self.name, "classes": self.classes,
-                "control_programs": self.control_programs, "primitives": self.primitives,
-                "initial_states": self.initial_states, "main": self.has_main}
+    status: ExecutionStatus
+    time: float
 
 
 class Session:
@@ -116,7 +84,7 @@ class Session:
         self.domain_programs: tuple[ast.Program, ...] = ()   # () means: the world's own domain
         self.last_run: MissionRun | None = None
         self.last_setup = None                    # the MissionSetup of last_run
-        self.executive: Executive | None = None   # the execution under way, if any
+        self._executive: Executive | None = None   # the execution under way, if any
 
     # ------------------------------------------------------------ RMPL
 
@@ -133,16 +101,6 @@ class Session:
         """
         return [parse_file(path) for path in paths]
 
-    @staticmethod
-    def canonical_text(program: ast.Program) -> str:
-        """The program as canonical RMPL text."""
-        return emit(program)
-
-    @staticmethod
-    def summarise(name: str, program: ast.Program) -> ProgramSummary:
-        """What one parsed file holds."""
-        return ProgramSummary.of(name, program)
-
     def load_domain(self, paths: list[str | Path]) -> Domain:
         """Make the RMPL files the session's domain for the missions that follow.
 
@@ -152,8 +110,9 @@ class Session:
             When a file does not parse or the files do not make a usable domain (then the
             session keeps the domain it had).
         """
+
         programs = tuple(self.parse_rmpl(paths))
-        domain = _engine("planning.domain").build_domain(list(programs))
+        domain = build_domain(list(programs))
         self.domain_programs = programs
         return domain
 
@@ -168,6 +127,7 @@ class Session:
             When the text does not parse or the domain it makes is unusable (then the session
             keeps the domain it had).
         """
+
         added = parse(text, source)
         names = {form.name for form in added.forms if hasattr(form, "name")}
         kept = tuple(ast.Program(tuple(form for form in program.forms
@@ -175,13 +135,14 @@ class Session:
                                  program.file)
                      for program in self._domain_programs())
         programs = (*kept, added)
-        domain = _engine("planning.domain").build_domain(list(programs))
+        domain = build_domain(list(programs))
         self.domain_programs = programs
         return domain
 
     def _domain_programs(self) -> tuple[ast.Program, ...]:
         if not self.domain_programs:
-            self.domain_programs = (parse_file(_shown(_engine("scene.worlds").domain_path())),)
+
+            self.domain_programs = (parse_file(_shown(domain_path())),)
         return self.domain_programs
 
     def plan(self, paths: list[str | Path], program: str = "main", *,
@@ -200,10 +161,8 @@ class Session:
         engine.planning.domain.DomainError
             For RMPL that parses but that the planner cannot use (each problem at file:line).
         """
-        planner = _engine("planning.planner")
-        domain = _engine("planning.domain").build_domain(self.parse_rmpl(paths))
-        return planner.plan(_engine("planning.tpn").expand(domain, program),
-                            controllability=controllability or planner.Control.DYNAMIC)
+        domain = build_domain(self.parse_rmpl(paths))
+        return plan(expand(domain, program), controllability=controllability or Control.DYNAMIC)
 
     def check_network(self, path: str | Path) -> NetworkReport:
         """Consistency and controllability of a temporal-network file (``engine.planning.networks``).
@@ -213,8 +172,8 @@ class Session:
         engine.planning.networks.NetworkFormatError
             For a file that is not MERS TPN XML, CCTP XML or HEATlab STNU JSON.
         """
-        networks = _engine("planning.networks")
-        return networks.analyse(networks.read_network(path))
+
+        return analyse(read_network(path))
 
     # ------------------------------------------------------------ scenes
 
@@ -231,12 +190,13 @@ class Session:
         """
         key = str(self.world if world is None else world)
         if key not in self.scenes:
-            self.scenes[key] = _engine("scene.query").SceneIndex(_engine("scene.worlds").open_scene(key))
+            self.scenes[key] = SceneIndex(open_scene(key))
         return self.scenes[key]
 
     def describe_world(self, world: str | Path | None = None) -> Description:
         """What a scene graph holds (``engine.scene.query.Description``): layers, rooms, classes."""
-        return _engine("scene.query").describe(self.scene(world))
+
+        return describe(self.scene(world))
 
     def export_world(self, world: str | Path, path: str | Path) -> Path:
         """Write a world or file as a spark-dsg file (JSON for ``.json``, else binary).
@@ -246,21 +206,23 @@ class Session:
         engine.scene.dsg.SceneGraphError
             When ``path`` is the file the scene graph was read from.
         """
-        return _engine("scene.dsg").save_scene_graph(self.scene(world).scene, path)
 
-    def ask(self, text: str, world: str | Path | None = None) -> Answer:
-        """Answer a question about a scene graph (``engine.scene.query.Answer``).
+        return save_scene_graph(self.scene(world).scene, path)
+
+    def ask(self, query: Query, world: str | Path | None = None) -> Answer:
+        """Answer a parsed question about a scene graph (``engine.scene.query.Answer``).
 
         Raises
         ------
-        grammar.command.CommandError
-            For a sentence the grammar does not accept or a word the scene does not know.
+        engine.scene.query.UnknownWordError
+            For a word the scene does not know (a grammar.command.CommandError).
         """
-        return _engine("scene.query").ask(self.scene(world), text)
+
+        return answer(self.scene(world), query)
 
     # ------------------------------------------------------------ missions
 
-    def mission(self, text: str, *, world: str | Path | None = None,
+    def mission(self, command: MissionCommand, *, world: str | Path | None = None,
                 domain: str | Path | None = None, vehicles: str | Path | None = None,
                 out: str | Path | None = None, until: Stage | None = None,
                 order: TourOrder | None = None, delta: float = 1.0, seed: int = 0,
@@ -278,31 +240,29 @@ class Session:
         Raises
         ------
         grammar.command.CommandError
-            A malformed command, or one the domain or the scene cannot carry out
-            (engine.grounding.verify's typed errors).
+            A command the domain or the scene cannot carry out (engine.grounding.verify's
+            typed errors).
         grammar.errors.GroundplanError
             Bad domain, vehicles or scene-graph files; an output that would replace an input.
         """
-        mission, worlds = _engine("mission"), _engine("scene.worlds")
-        command = parse_mission(text)
         world = self.world if world is None else world
         domain_programs = (tuple(self.parse_rmpl([domain])) if domain is not None
                            else self._domain_programs())
-        vehicles_file = Path(vehicles) if vehicles is not None else worlds.vehicles_path()
-        fleet = _engine("motion.vehicles").load_vehicles(vehicles_file)
+        vehicles_file = Path(vehicles) if vehicles is not None else vehicles_path()
+        fleet = load_vehicles(vehicles_file)
         scene = self.scene(world)
-        folder = (Path(out) if out is not None else _engine("files").new_run_folder(
+        folder = (Path(out) if out is not None else new_run_folder(
             Path("runs"), f"{command.action.text}-{command.target.text}"))
         inputs = tuple(Path(p.file) for p in domain_programs if Path(p.file).is_file())
         world_file = (Path(world),) if Path(world).is_file() else ()
-        setup = mission.MissionSetup(
+        setup = MissionSetup(
             command, domain_programs, scene, fleet, folder,
             inputs=(*inputs, vehicles_file, *world_file),
-            order=order or mission.TourOrder.SHORTEST, delta=delta, seed=seed,
+            order=order or TourOrder.SHORTEST, delta=delta, seed=seed,
             disturbances=self._disturbances(disturbances), on_step=on_step)
-        self.executive = None
+        self._executive = None
         self.last_setup = setup
-        self.last_run = mission.run_mission(setup, until or mission.Stage.MODEL)
+        self.last_run = run_mission(setup, until or Stage.MODEL)
         return self.last_run
 
     def advance_mission(self, until: Stage) -> MissionRun:
@@ -317,19 +277,17 @@ class Session:
         SessionStateError
             No mission yet.
         """
-        mission = _engine("mission")
         run, setup = self._last_run(), self.last_setup
-        ran = {mission.Stage.PLAN: run.plan, mission.Stage.MODEL: run.model,
-               mission.Stage.REGIONS: run.cover, mission.Stage.TRAJECTORY: run.trajectory,
-               mission.Stage.EXECUTION: run.execution}
-        for stage, step in mission.STAGES:
+        ran = {Stage.PLAN: run.plan, Stage.MODEL: run.model, Stage.REGIONS: run.cover,
+               Stage.TRAJECTORY: run.trajectory, Stage.EXECUTION: run.execution}
+        for stage, step in STAGES:
             if not run.feasible:
                 break
             if ran[stage] is None:
                 run = step(setup, run)
             if stage is until:
                 break
-        _engine("files").remove_stale(setup.out, mission.OUTPUT_FILES, run.files)
+        remove_stale(setup.out, OUTPUT_FILES, run.files)
         self.last_run = run
         return run
 
@@ -345,13 +303,26 @@ class Session:
         grammar.errors.GroundplanError
             Bad vehicles or scene-graph files.
         """
-        worlds = _engine("scene.worlds")
-        vehicles_file = Path(vehicles) if vehicles is not None else worlds.vehicles_path()
-        vehicle = _engine("motion.vehicles").load_vehicles(vehicles_file)[0]
+        vehicles_file = Path(vehicles) if vehicles is not None else vehicles_path()
+        vehicle = load_vehicles(vehicles_file)[0]
         scene = self.scene(world).scene
-        start, _ = _engine("grounding.ground").vehicle_start(scene, vehicle)
-        space = _engine("grounding.model").configuration_space(scene, vehicle)
-        return _engine("mission").safe_regions(scene, space, (float(start[0]), float(start[1])))
+        start, _ = vehicle_start(scene, vehicle)
+        space = configuration_space(scene, vehicle)
+        return safe_regions(scene, space, (float(start[0]), float(start[1])))
+
+    def mission_model(self) -> ExecutiveModel:
+        """The last mission's executive model.
+
+        Raises
+        ------
+        SessionStateError
+            No mission with a model yet.
+        """
+        run = self.last_run
+        if run is None or run.model is None:
+            raise SessionStateError("no executive model yet: give a feasible mission first, "
+                                    f"such as {MISSION_EXAMPLE}")
+        return run.model
 
     def mission_regions(self) -> SafeRegions:
         """The last mission's safe regions: its regions stage's when it ran that far, else those
@@ -362,15 +333,13 @@ class Session:
         SessionStateError
             No mission yet, or one that stopped before its executive model.
         """
-        run = self._last_run()
-        if run.model is None:
-            raise SessionStateError("no executive model yet: give a feasible mission first, such "
-                                    'as ["robot", "move-and-water", "plant", "hallway", (0,3600)]')
-        mission, model = _engine("mission"), run.model
+
+        model = self.mission_model()
+        run = self.last_run
         vehicle = model.vehicles[0]
         if run.cover is not None and model.region_graph is not None:
-            return mission.SafeRegions(vehicle.name, run.cover, model.region_graph)
-        return mission.safe_regions(self.last_setup.scene.scene,
+            return SafeRegions(vehicle.name, run.cover, model.region_graph)
+        return safe_regions(self.last_setup.scene.scene,
                                     model.configuration_spaces[vehicle.name], model.start)
 
     # ------------------------------------------------------------ execution
@@ -379,8 +348,8 @@ class Session:
     def _disturbances(items: tuple[str | Disturbance, ...]) -> tuple[Disturbance, ...]:
         if not items:
             return ()   # the simulation (and scipy) are not imported for a mission without any
-        parse = _engine("execution.simulation").parse_disturbance
-        return tuple(parse(item) if isinstance(item, str) else item for item in items)
+
+        return tuple(parse_disturbance(item) if isinstance(item, str) else item for item in items)
 
     def execute(self, seed: int = 0, disturbances: tuple[str | Disturbance, ...] = ()
                 ) -> StepReport:
@@ -404,8 +373,8 @@ class Session:
                                  "model first (mission ... --until model)")
         setup = dataclasses.replace(setup, seed=int(seed),
                                     disturbances=self._disturbances(disturbances))
-        mission = _engine("mission")
-        run = self.last_run = mission.ready_for_execution(setup, run)
+
+        run = self.last_run = ready_for_execution(setup, run)
         if not run.feasible:
             why = (run.trajectory.message if run.trajectory is not None
                    and not run.trajectory.status.solved else
@@ -413,13 +382,29 @@ class Session:
                    + ", ".join(t.name for t in run.unsafe_targets))
             raise ExecutionError(f"nothing to execute: {why}")
         self.last_setup = setup
-        self.executive = mission.prepare_execution(setup, run)
-        return self.executive.current()
+        self._executive = prepare_execution(setup, run)
+        return self._executive.current()
 
-    def _executive(self) -> Executive:
-        if self.executive is None:
+    def _under_way(self) -> Executive:
+        if self._executive is None:
             raise ExecutionError("no execution under way: start one with execute")
-        return self.executive
+        return self._executive
+
+    def execution_state(self) -> ExecutionState | None:
+        """Where the execution under way stands (None when none has started)."""
+        if self._executive is None:
+            return None
+        return ExecutionState(self._executive.status, self._executive.time)
+
+    def execution_record(self) -> Execution:
+        """The record of the execution under way so far: its events, samples, routes planned.
+
+        Raises
+        ------
+        ExecutionError
+            When no execution is under way.
+        """
+        return self._under_way().execution()
 
     def step(self, n: int = 1) -> StepReport:
         """Run the execution to its next ``n`` event instants; what happened.
@@ -429,7 +414,7 @@ class Session:
         ExecutionError
             When no execution is under way.
         """
-        report = self._executive().step(n)
+        report = self._under_way().step(n)
         self._write_if_done()
         return report
 
@@ -442,48 +427,59 @@ class Session:
         ExecutionError
             When no execution is under way.
         """
-        execution = self._executive().run()
+        execution = self._under_way().run()
         self._write_if_done()
         return execution
 
-    def pause(self) -> None:
-        """Make a running ``run_execution`` stop after its current step."""
-        self._executive().pause()
+    def pause(self) -> ExecutionState:
+        """Make a running ``run_execution`` stop after its current step; where it stands.
+
+        Raises
+        ------
+        ExecutionError
+            When no execution is under way.
+        """
+        executive = self._under_way()
+        executive.pause()
+        return ExecutionState(executive.status, executive.time)
 
     def resume(self) -> Execution:
         """Clear a pause and run the execution on to its end."""
-        execution = self._executive().resume()
+        execution = self._under_way().resume()
         self._write_if_done()
         return execution
 
     def abort(self) -> StepReport:
         """Stop the vehicle safely and end the execution as failed."""
-        report = self._executive().abort()
+        report = self._under_way().abort()
         self._write_if_done()
         return report
 
     def _write_if_done(self) -> None:
-        executive = self._executive()
-        if executive.status is _engine("execution.executive").ExecutionStatus.RUNNING:
+
+        executive = self._under_way()
+        if executive.status is ExecutionStatus.RUNNING:
             return
-        self.last_run = _engine("mission").write_execution_files(self.last_setup, self.last_run,
-                                                                 executive.execution())
+        self.last_run = write_execution_files(self.last_setup, self.last_run,
+                                              executive.execution())
 
     # ------------------------------------------------------------ for the console's commands
 
     def domain(self) -> Domain:
         """The domain missions use now: the session's files and definitions, else the world's."""
-        return _engine("planning.domain").build_domain(list(self._domain_programs()))
 
-    def verify(self, text: str) -> VerifiedMission:
+        return build_domain(list(self._domain_programs()))
+
+    def verify(self, command: MissionCommand) -> VerifiedMission:
         """Algorithm 1 alone: check a mission command against the session's domain.
 
         Raises
         ------
-        grammar.command.CommandError
-            A malformed command, or one the domain cannot carry out.
+        engine.grounding.verify.MissionError
+            A command the domain cannot carry out (a grammar.command.CommandError).
         """
-        return _engine("grounding.verify").verify(parse_mission(text), self.domain())
+
+        return verify(command, self.domain())
 
     @staticmethod
     def read_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
@@ -494,7 +490,8 @@ class Session:
         engine.motion.vehicles.VehiclesError
             For a file that is not a usable vehicles file.
         """
-        return _engine("motion.vehicles").load_vehicles(path)
+
+        return load_vehicles(path)
 
     def mission_tpn(self) -> TPN:
         """The temporal plan network the last mission planned (``engine.planning.tpn.TPN``).
@@ -532,12 +529,12 @@ class Session:
         engine.files.OverwriteError
             When a copy would replace one of the mission's inputs or its own source.
         """
+
         run = self._last_run()
-        files = _engine("files")
         folder = Path(folder)
         targets = {name: folder / Path(path).name for name, path in run.files.items()}
-        files.refuse_inputs(targets.values(), [*run.files.values(), *self._input_files()])
-        return tuple(files.write_atomic(targets[name], Path(path).read_bytes())
+        refuse_inputs(targets.values(), [*run.files.values(), *self._input_files()])
+        return tuple(write_atomic(targets[name], Path(path).read_bytes())
                      for name, path in run.files.items())
 
     def reset(self) -> None:
@@ -545,18 +542,18 @@ class Session:
         (they are caches)."""
         self.last_run = None
         self.last_setup = None
-        self.executive = None
+        self._executive = None
         self.domain_programs = ()
 
     @staticmethod
     def write_text(path: str | Path, text: str) -> Path:
         """Write a text file atomically (``engine.files``), such as a rewritten transcript."""
-        return _engine("files").write_atomic(Path(path), text.encode("utf-8"))
+
+        return write_atomic(Path(path), text.encode("utf-8"))
 
     def _last_run(self) -> MissionRun:
         if self.last_run is None:
-            raise SessionStateError("no mission yet: give one first, such as "
-                                    '["robot", "move-and-water", "plant", "hallway", (0,3600)]')
+            raise SessionStateError(f"no mission yet: give one first, such as {MISSION_EXAMPLE}")
         return self.last_run
 
     def _input_files(self) -> list[Path]:

@@ -19,6 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString
 
+import office_case
 from engine.planning import stn as stnlib
 from engine.execution.executive import (Executive, ExecutionStatus, IncrementalDispatcher, ReplanKind,
                               Settings, plan_view, plot_execution)
@@ -30,9 +31,9 @@ from engine.execution.simulation import DisturbanceError, door_blocker
 from engine.motion.vehicles import load_vehicles
 from engine.scene import worlds
 
-WATER_ALL = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
-TIGHT = '["robot", "move-and-water", "plant", "hallway", (0,120)]'
-CONFERENCE = '["robot", "move-and-water", "plant", "conference room", (0,600)]'
+WATER_ALL = office_case.mission()
+TIGHT = office_case.mission(upper=120)
+CONFERENCE = office_case.mission(room="conference room", upper=600)
 SLACK = 1e-6
 
 
@@ -415,9 +416,9 @@ def test_both_dispatchers_carry_out_the_office_plan_alike(office):
     must then give the same run as fast dispatching does on the small plan."""
     fast = execute(office, seed=2)
     office.execute(seed=2)
-    view = office.executive.view
+    view = office._executive.view
     assert view.dispatchable is not None
-    office.executive.dispatcher = IncrementalDispatcher(view.stn(), view.start)
+    office._executive.dispatcher = IncrementalDispatcher(view.stn(), view.start)
     incremental = office.run_execution()
     assert incremental.status is ExecutionStatus.SUCCEEDED, incremental.reason
     assert [e.id for e in incremental.events] == [e.id for e in fast.events]
@@ -472,8 +473,8 @@ def test_schedule_replans_asked_for_twice_mid_move_still_succeed(office):
     office.step()                                   # the first move begins
     for _ in range(2):
         for _ in range(5):
-            office.executive.tick()
-        report = office.executive.replan("asked for by the test", schedule=True)
+            office._executive.tick()
+        report = office._executive.replan("asked for by the test", schedule=True)
         assert [r.what for r in report.replans][-1] is ReplanKind.PLAN
     execution = office.run_execution()
     assert execution.status is ExecutionStatus.SUCCEEDED, execution.reason

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 import shapely
 
+import office_case
 from engine.scene.dsg import SceneGraphError
 from engine.session import Session
 from engine.grounding.verify import NoTargetsError
@@ -32,7 +33,7 @@ def _b45_vehicles(corpus: Path, folder: Path) -> Path:
 
 def test_b45_trash_in_hallways_runs_to_a_model_built_from_boxes(corpus: Path, tmp_path):
     vehicles = _b45_vehicles(corpus, tmp_path)
-    run = Session().mission('["robot", "move-and-empty", "trashcan", "hallway", (0,3600)]',
+    run = Session().mission(office_case.mission("trashcan", action="move-and-empty"),
                             world=corpus / "dsg" / B45, vehicles=vehicles, out=tmp_path / "run")
     # The file says "trash"; the domain's class is trashcan: the synonym joins them. trash-4
     # stands below z = 0: the obstacle filter is measured from b45's floor, not from zero.
@@ -62,7 +63,7 @@ def test_b45_with_the_office_start_is_an_error_naming_the_nearest_free_point(cor
     from engine.grounding.ground import GroundingError
 
     with pytest.raises(GroundingError, match=r"start \(2\.5, 15\).*off the map.*nearest free"):
-        Session().mission('["robot", "move-and-empty", "trashcan", "hallway", (0,3600)]',
+        Session().mission(office_case.mission("trashcan", action="move-and-empty"),
                           world=corpus / "dsg" / B45, out=tmp_path)
 
 
@@ -70,14 +71,14 @@ def test_b45_with_the_office_start_is_an_error_naming_the_nearest_free_point(cor
                                   "spark_dsg_apartment_dsg.json"])
 def test_graphs_whose_classes_are_label_numbers_say_so(corpus: Path, tmp_path, name):
     with pytest.raises(NoTargetsError, match="no plant in this scene") as caught:
-        Session().mission('["robot", "move-and-water", "plant", "any", (0,3600)]',
+        Session().mission(office_case.mission(room="any"),
                           world=corpus / "dsg" / name, out=tmp_path)
     assert "its classes: label-" in caught.value.hint
 
 
 def test_the_unreadable_graph_is_a_clear_error(corpus: Path, tmp_path):
     with pytest.raises(SceneGraphError, match="no node p\\(8928\\)"):
-        Session().mission('["robot", "move-and-water", "plant", "any", (0,3600)]',
+        Session().mission(office_case.mission(room="any"),
                           world=corpus / "dsg" / "spark_dsg_apartment_igx_dsg.json",
                           out=tmp_path)
 

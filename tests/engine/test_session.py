@@ -6,12 +6,15 @@ import json
 
 import pytest
 
+from console.render import ProgramSummary
+from grammar.command import parse_mission, parse_query
+from grammar.emit import emit
 from grammar.errors import RMPLSyntaxError
+from grammar.symbols import MISSION_EXAMPLE as THESIS
 from engine import session as engine
+from engine.grounding.verify import UnknownActionError
 from engine.planning.domain import DomainError
-from engine.session import ProgramSummary, Session
-
-THESIS = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+from engine.session import Session
 
 VISIT = """
 (define-control-program move-and-look (robot plant)
@@ -34,13 +37,13 @@ def session(coarse_office_file) -> Session:
 def test_parse_and_summarise_a_file(office_domain_file):
     session = Session()
     (program,) = session.parse_rmpl([office_domain_file])
-    summary = session.summarise("domain.rmpl", program)
+    summary = ProgramSummary.of("domain.rmpl", program)
     assert summary == ProgramSummary("domain.rmpl", 5, 9, 5, 0, False)
     assert summary.to_json()["control_programs"] == 9
-    assert session.canonical_text(program).startswith("(defpackage #:office)")
+    assert emit(program).startswith("(defpackage #:office)")
 
 
-def test_the_faces_names_are_re_exported_on_first_use():
+def test_the_faces_names_are_named_by_the_session():
     assert engine.PlanStatus.OK.value == "ok"
     assert engine.Stage("plan") is engine.Stage.PLAN
     assert engine.TourOrder("as-found") is engine.TourOrder.AS_FOUND
@@ -51,7 +54,7 @@ def test_the_faces_names_are_re_exported_on_first_use():
 
 def test_a_scene_is_opened_once_and_asked(session):
     assert session.scene() is session.scene()
-    answer = session.ask("plants in hallways?")
+    answer = session.ask(parse_query("plants in hallways?"))
     assert len(answer.objects) == 6 and answer.sentence.startswith("6 plants")
     assert json.loads(json.dumps(answer.to_json()))["answer"] == answer.sentence
     described = session.describe_world()
@@ -60,7 +63,7 @@ def test_a_scene_is_opened_once_and_asked(session):
 
 
 def test_a_mission_is_kept_as_the_last_run(session, tmp_path):
-    run = session.mission(THESIS, out=tmp_path, until=engine.Stage.PLAN)
+    run = session.mission(parse_mission(THESIS), out=tmp_path, until=engine.Stage.PLAN)
     assert session.last_run is run and run.feasible
     assert set(run.files) == {"initial-state.rmpl", "main.rmpl", "qsp.json"}
     assert run.to_json()["status"] == "ok" and len(run.to_json()["targets"]) == 6
@@ -69,8 +72,8 @@ def test_a_mission_is_kept_as_the_last_run(session, tmp_path):
 def test_rmpl_typed_in_joins_the_domain_and_a_mission_uses_it(session, tmp_path):
     domain = session.define(VISIT)
     assert {"move-and-look", "look", "move-and-water"} <= set(domain.programs)
-    run = session.mission(THESIS.replace("move-and-water", "move-and-look"), out=tmp_path,
-                          until=engine.Stage.PLAN)
+    run = session.mission(parse_mission(THESIS.replace("move-and-water", "move-and-look")),
+                          out=tmp_path, until=engine.Stage.PLAN)
     assert run.feasible and run.verified.program.name == "move-and-look"
     again = session.define(VISIT.replace(":upper-bound 2", ":upper-bound 3"))
     assert len([p for p in session.domain_programs for f in p.forms
@@ -92,8 +95,9 @@ def test_load_domain_replaces_the_domain(session, office_domain_file, tmp_path):
     session.define(VISIT)
     session.load_domain([office_domain_file])
     assert len(session.domain_programs) == 1
-    with pytest.raises(Exception, match="move-and-look"):
-        session.mission(THESIS.replace("move-and-water", "move-and-look"), out=tmp_path)
+    with pytest.raises(UnknownActionError, match="move-and-look"):
+        session.mission(parse_mission(THESIS.replace("move-and-water", "move-and-look")),
+                        out=tmp_path)
 
 
 def test_plan_and_networks_are_results_not_exceptions(fixtures, office_domain_file, tmp_path):
