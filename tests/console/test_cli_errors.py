@@ -12,8 +12,8 @@ import yaml
 
 from console.cli import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, main
 from engine.scene import worlds
+from grammar.symbols import MISSION_EXAMPLE as THESIS
 
-THESIS = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 KEYS = {"kind", "message", "file", "line", "column", "hint"}
 
 

@@ -13,8 +13,7 @@ import yaml
 from console.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, main
 from engine.scene import worlds
 from grammar.parse import parse_file
-
-THESIS = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+from grammar.symbols import MISSION_EXAMPLE as THESIS
 
 
 @pytest.fixture(scope="module")

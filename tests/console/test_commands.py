@@ -16,8 +16,7 @@ from hypothesis import strategies as st
 from console.commands import (COMMANDS, Console, OutcomeKind, open_parentheses,
                               split_commands)
 from engine.session import Session
-
-MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+from grammar.symbols import MISSION_EXAMPLE as MISSION
 
 
 @pytest.fixture()
