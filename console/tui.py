@@ -10,20 +10,20 @@ engine finishes the step it is in, and its result is dropped). It decides nothin
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterable
 from pathlib import Path
 
 from rich.segment import Segment
 from rich.style import Style
 from rich.text import Text
 from textual import on, work
-from textual.app import App, ComposeResult, SystemCommand
+from textual.app import App, ComposeResult
 from textual.binding import Binding
+from textual.command import DiscoveryHit, Hit, Hits, Provider
+from textual.content import Content
 from textual.containers import Horizontal, Vertical
 from textual.message import Message
 from textual.geometry import Region
 from textual.reactive import reactive
-from textual.screen import Screen
 from textual.suggester import Suggester
 from textual.widget import Widget
 from textual.widgets import DataTable, Footer, Header, Input, RichLog, Static
@@ -39,7 +39,7 @@ from engine.session import ExecutionStatus, MissionRun, Stage
 from grammar.command import CommandSyntaxError, Verb, parse_command
 from grammar.symbols import MISSION_EXAMPLE
 
-__all__ = ["GroundplanApp", "MapPane", "CommandSuggester", "main"]
+__all__ = ["GroundplanApp", "ConsoleCommands", "MapPane", "CommandSuggester", "main"]
 
 _LAYER_STYLES = {layer: Style.parse(style) for layer, style in {
     mapview.Layer.EMPTY: "none",
@@ -196,6 +196,39 @@ class OutlineReady(Message):
         self.outline = outline
 
 
+class ConsoleCommands(Provider):
+    """The palette's groundplan commands, shown by their usage as written (``step [N]``).
+
+    Textual's own system-command provider reads titles as markup, where ``[N]`` and ``[seed N]``
+    are tags and vanish; these titles are plain text, highlighted where the query matches.
+    """
+
+    def _entries(self):
+        app = self.app
+        for info in COMMANDS:
+            if not info.name.isalpha():
+                continue
+            if info.usage == info.name:
+                action = (lambda name=info.name: app.run_command(name))
+            else:
+                action = (lambda name=info.name: app.prefill(name + " "))
+            yield info, action
+
+    async def discover(self) -> Hits:
+        for info, action in self._entries():
+            yield DiscoveryHit(Content(info.usage), action, text=info.usage, help=info.summary)
+
+    async def search(self, query: str) -> Hits:
+        matcher = self.matcher(query)
+        for info, action in self._entries():
+            score, offsets = matcher.fuzzy_search.match(query, info.usage)
+            if score > 0:
+                shown = Content(info.usage)
+                for offset in offsets:
+                    shown = shown.stylize(matcher.match_style, offset, offset + 1)
+                yield Hit(score, shown, action, text=info.usage, help=info.summary)
+
+
 class GroundplanApp(App):
     """The mission console: map, plan, scene tree, log and a command line.
 
@@ -210,6 +243,7 @@ class GroundplanApp(App):
     """
 
     CSS_PATH = Path(__file__).with_name("tui.tcss")   # also for subclasses elsewhere
+    COMMANDS = App.COMMANDS | {ConsoleCommands}
     TITLE = "groundplan"
     BINDINGS = [
         Binding("f5", "command('step')", "step"),
@@ -511,18 +545,8 @@ class GroundplanApp(App):
             self.stage = ""
         self.query_one("#command", Input).focus()
 
-    def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
-        yield from super().get_system_commands(screen)
-        for info in COMMANDS:
-            if not info.name.isalpha():
-                continue
-            takes_nothing = info.usage == info.name
-            yield SystemCommand(
-                info.usage, info.summary,
-                (lambda name=info.name: self.run_command(name)) if takes_nothing else
-                (lambda usage=info.usage: self._prefill(usage.split(" ")[0] + " ")))
-
-    def _prefill(self, text: str) -> None:
+    def prefill(self, text: str) -> None:
+        """Put ``text`` on the command line, the cursor after it, for the operator to finish."""
         command = self.query_one("#command", Input)
         command.value = text
         command.cursor_position = len(text)

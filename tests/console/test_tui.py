@@ -187,11 +187,34 @@ async def test_a_cancelled_worker_leaves_a_usable_screen(coarse_office_file, tmp
         assert "quit — leave the console" in _log(app)
 
 
+async def _palette_shows(pilot, query: str, wanted: str) -> str:
+    """What the command palette shows for ``query`` once ``wanted`` is among its lines (its
+    search streams hits in as they are found), or after many frames if it never is."""
+    from textual.command import CommandList, CommandPalette
+
+    await pilot.press("ctrl+p")
+    await pilot.press(*query)
+    palette = pilot.app.screen
+    assert isinstance(palette, CommandPalette)
+    hits = palette.query_one(CommandList)
+    shown = ""
+    for _ in range(500):
+        await pilot.pause()
+        shown = "\n".join(line.text.rstrip()
+                          for line in hits.render_lines(hits.region.reset_offset))
+        if wanted in shown:
+            break
+    await pilot.press("escape")
+    return shown
+
+
 @pytest.mark.asyncio
-async def test_the_palette_offers_the_commands(app):
-    async with app.run_test(size=SIZE):
-        titles = [c.title for c in app.get_system_commands(app.screen)]
-        assert "map [regions]" in titles and "step [N]" in titles and "help [COMMAND]" in titles
+async def test_the_palette_shows_each_command_with_its_arguments(app):
+    async with app.run_test(size=SIZE) as pilot:
+        assert "step [N]" in await _palette_shows(pilot, "step", "step [N]")
+        wanted = "execute [seed N] [DISTURBANCE...]"
+        assert wanted in await _palette_shows(pilot, "execute", wanted)
+
 
 
 @pytest.mark.asyncio
