@@ -37,6 +37,7 @@ __all__ = [
     "ground_mission",
     "vehicle_start",
     "MoveBounds",
+    "MoveLeg",
     "move_bounds",
     "generated_comments",
 ]
@@ -472,6 +473,16 @@ def _main(verified: VerifiedMission, agent: str, targets: list[Target]) -> ast.C
     bounds = ast.WithTemporalConstraint(ast.Sequence(tuple(calls), slack=True),
                                         lower=_whole(command.lower), upper=_whole(command.upper))
     return ast.ControlProgram("main", (agent, *(t.name for t in targets)), bounds)
+@dataclass(frozen=True, slots=True)
+class MoveLeg:
+    """One leg of the tour as the planner bounds it: the place the move goes to, its least
+    seconds, and why (the conflict's name for that bound)."""
+
+    place: int
+    seconds: float
+    reason: str
+
+
 
 
 def _whole(value: float) -> int | float:
@@ -483,21 +494,21 @@ class MoveBounds:
     """Each leg's least duration, as the TPN expansion's episode-bounds hook
     (``engine.planning.tpn.expand(..., episode_bounds=...)``).
 
-    ``legs`` are, in the tour's order, the place each move goes to, its least seconds and why
-    (the conflict's name for that bound). A move episode is one that sets ``(location agent)``
-    at its end. When the TPN has one move episode a leg (the generated ``main`` takes the
-    targets in the tour's order, one move each), the k-th of them gets the k-th leg's bound:
-    the robot comes to each target from the one before it, so the bound is a true lower bound
-    of that move. Otherwise a move gets the least bound of the legs that end where it does.
+    ``legs`` are the tour's legs in its order. A move episode is one that sets
+    ``(location agent)`` at its end. When the TPN has one move episode a leg (the generated
+    ``main`` takes the targets in the tour's order, one move each), the k-th of them gets the
+    k-th leg's bound: the robot comes to each target from the one before it, so the bound is a
+    true lower bound of that move. Otherwise a move gets the least bound of the legs that end
+    where it does.
     """
 
     agent: str
-    legs: tuple[tuple[int, float, str], ...]
+    legs: tuple[MoveLeg, ...]
 
     @property
     def reasons(self) -> tuple[str, ...]:
         """Each leg's reason, in the tour's order."""
-        return tuple(reason for _, _, reason in self.legs)
+        return tuple(leg.reason for leg in self.legs)
 
     def _destination(self, episode: Episode) -> frozenset:
         location = Fluent("location", self.agent)
@@ -510,10 +521,10 @@ class MoveBounds:
             return None
         moves = [e.id for e in tpn.episodes if self._destination(e)]
         if len(moves) == len(self.legs):
-            place, seconds, reason = self.legs[moves.index(episode.id)]
-            if place in places:
-                return EpisodeBounds(seconds, None, reason)
-        bounds = [(seconds, reason) for place, seconds, reason in self.legs if place in places]
+            leg = self.legs[moves.index(episode.id)]
+            if leg.place in places:
+                return EpisodeBounds(leg.seconds, None, leg.reason)
+        bounds = [(leg.seconds, leg.reason) for leg in self.legs if leg.place in places]
         if not bounds:
             return None
         seconds, reason = min(bounds)
@@ -525,8 +536,8 @@ def move_bounds(problem: PlannerProblem, vehicle: Vehicle) -> MoveBounds:
     free path at the vehicle's top speed, rounded down to the hundredth)."""
     stops = ["the start", *(t.name for t in problem.targets)]
     return MoveBounds(problem.agent, tuple(
-        (target.place, move, f"the {leg:.2f} m free path from {here} to {target.name} at "
-                             f"{vehicle.top_speed:.2f} m/s")
+        MoveLeg(target.place, move, f"the {leg:.2f} m free path from {here} to {target.name} "
+                                    f"at {vehicle.top_speed:.2f} m/s")
         for target, here, leg, move in zip(problem.targets, stops, problem.legs,
                                            problem.move_seconds)))
 
@@ -552,7 +563,7 @@ def generated_comments(problem: PlannerProblem, vehicle: Vehicle) -> tuple[str, 
             f"Each move's lower bound is the shortest free path for {vehicle.name} "
             f"({2 * vehicle.radius:.2f} m across) at its top speed, {vehicle.top_speed:.2f} m/s; "
             "the planner gets it through the TPN expansion (it is not written below):"]
-    for _, lower, reason in move_bounds(problem, vehicle).legs:
-        main.append(f"  {reason}: at least {lower:g} s")
+    for leg in move_bounds(problem, vehicle).legs:
+        main.append(f"  {leg.reason}: at least {leg.seconds:g} s")
     main += [f"  unreachable: {u.name}: {u.cause}" for u in problem.unreachable]
     return tuple("".join(f";;; {line}\n" for line in lines) for lines in (state, main))
