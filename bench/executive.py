@@ -18,7 +18,8 @@ from bench.harness import Case, register
 from grammar.command import parse_mission
 from grammar.symbols import MISSION_EXAMPLE
 from engine.scene import worlds
-from engine.mission import Stage, prepare_execution
+from engine.mission import prepare_execution
+from engine.stage import Stage
 from engine.session import Session
 
 _MISSION = parse_mission(MISSION_EXAMPLE)

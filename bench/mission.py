@@ -22,7 +22,7 @@ from engine.scene import worlds
 from engine.scene.dsg import SceneGraph
 from engine.motion.geometry import (obstacle_polygons, project_triangles, relevant_faces,
                              relevant_faces_by_loop)
-from engine.mission import Stage
+from engine.stage import Stage
 from engine.session import Session
 from engine.motion.vehicles import load_vehicles
 

@@ -13,7 +13,7 @@ import networkx as nx
 from bench.harness import Case, register
 from engine.planning.domain import build_domain
 from engine.planning.planner import plan
-from engine.planning.qsp import PlanStatus
+from engine.planning.kinds import PlanStatus
 from engine.planning.stn import STN
 from engine.planning.tpn import expand
 from grammar.parse import parse, parse_file

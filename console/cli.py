@@ -22,8 +22,6 @@ from typing import TYPE_CHECKING, TextIO
 from console import render
 from grammar import ast
 from grammar.command import parse_mission, parse_query
-from grammar.emit import emit
-from grammar.parse import parse_file
 from grammar.symbols import MISSION_EXAMPLE
 from grammar.errors import GroundplanError
 
@@ -220,6 +218,9 @@ def _show(result, args: argparse.Namespace, out: TextIO, text: Callable[[], str]
 
 
 def _parse(args: argparse.Namespace, out: TextIO) -> int:
+    from grammar.emit import emit
+    from grammar.parse import parse_file
+
     programs = [parse_file(path) for path in args.files]   # RMPL alone: no engine
     if args.json:
         _write_json([{"file": name, "ast": ast.to_data(program)}

@@ -19,18 +19,23 @@ import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from console import mapview, render, show
 from console.render import ConsoleState
 from console.show import SceneOutline, Vocabulary
-from engine.session import (Execution, ExecutionStatus, PlanStatus, Session, SessionStateError,
-                            Stage, StepReport)
+from engine.session import ExecutionStatus, PlanStatus, Session, SessionStateError, Stage
 from grammar.command import (Command, CommandError, CommandSyntaxError, MissionCommand, Verb,
                              parse_command, parse_mission, parse_query)
 from grammar.errors import GroundplanError
 from grammar.parse import parse
 from grammar.symbols import MISSION_EXAMPLE
 from grammar.words import did_you_mean
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from engine.session import Execution, StepReport
 
 __all__ = ["OutcomeKind", "Outcome", "CommandInfo", "COMMANDS", "Console", "open_parentheses",
            "split_commands", "prompt_lines"]
@@ -402,18 +407,22 @@ class Console:
         self.state.dispatched = {}
         self.state.trail = []
 
-    def _record(self, report: StepReport | Execution) -> None:
-        """Keep what the map and the plan table show of an execution: events and the path."""
+    def _record_step(self, report: StepReport) -> None:
+        """Keep what the map and the plan table show of a step: its events, the path so far."""
         self.state.execution = report
-        if isinstance(report, Execution):   # every event, the executed path
-            self.state.dispatched = {e.id: e.time for e in report.events}
-            samples = report.samples
-        else:
-            self.state.dispatched.update({e.id: e.time for e in report.events})
-            samples = self.session.execution_record().samples   # the record so far
-        self.state.trail = [row[1:3] for row in samples]
-        if not self.state.trail and isinstance(report, StepReport):
+        self.state.dispatched.update({e.id: e.time for e in report.events})
+        self._trail(self.session.execution_record().samples)
+        if not self.state.trail:
             self.state.trail = [report.state.position[:2]]
+
+    def _record_execution(self, execution: Execution) -> None:
+        """Keep what the map and the plan table show of a run: every event, the executed path."""
+        self.state.execution = execution
+        self.state.dispatched = {e.id: e.time for e in execution.events}
+        self._trail(execution.samples)
+
+    def _trail(self, samples: np.ndarray) -> None:
+        self.state.trail = [row[1:3] for row in samples]
 
     def _started(self) -> None:
         if self.session.execution_state() is None:
@@ -435,7 +444,7 @@ class Console:
         self.session.mission_model()
         report = self.session.execute(seed, disturbances)
         self._forget_execution()
-        self._record(report)
+        self._record_step(report)
         said = f", disturbances {' '.join(disturbances)}" if disturbances else ""
         return Outcome(command.source, OutcomeKind.OK,
                        f"execution ready (seed {seed}{said}): {report.remaining} events to "
@@ -445,7 +454,7 @@ class Console:
     def _step(self, command: Command) -> Outcome:
         self._started()
         report = self.session.step(command.number or 1)
-        self._record(report)
+        self._record_step(report)
         kind, text = self._ended(render.execution_step(report)
                                  + f"t = {report.time:.2f} s, {report.remaining} events to go\n")
         return Outcome(command.source, kind, text, report)
@@ -453,7 +462,7 @@ class Console:
     def _run(self, command: Command) -> Outcome:
         self._started()
         execution = self.session.run_execution()
-        self._record(execution)
+        self._record_execution(execution)
         if execution.status is ExecutionStatus.RUNNING:
             paused = self.session.execution_state()
             return Outcome(command.source, OutcomeKind.OK,
@@ -469,13 +478,13 @@ class Console:
 
     def _resume(self, command: Command) -> Outcome:
         execution = self.session.resume()
-        self._record(execution)
+        self._record_execution(execution)
         kind, text = self._ended("")
         return Outcome(command.source, kind, text, execution)
 
     def _abort(self, command: Command) -> Outcome:
         report = self.session.abort()
-        self._record(report)
+        self._record_step(report)
         kind, text = self._ended(render.execution_step(report))
         return Outcome(command.source, kind, text, report)
 

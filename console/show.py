@@ -10,12 +10,16 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from console import mapview, render
-from engine.session import Execution, PlanResult, Session, StepReport, symbol
+from engine.session import Session, symbol
 from grammar.errors import GroundplanError
+
+if TYPE_CHECKING:
+    from engine.session import Execution, PlanResult, StepReport
 
 __all__ = ["OutlineObject", "OutlineRoom", "OutlineBuilding", "SceneOutline", "Vocabulary",
            "state_of", "topic", "map_scene", "scene_outline", "vocabulary"]

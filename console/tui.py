@@ -35,7 +35,7 @@ from console import mapview
 from console.commands import COMMANDS, Console, Outcome, OutcomeKind
 from console.repl import ConsoleCompleter
 from console.show import SceneOutline
-from engine.session import ExecutionStatus, MissionRun, Stage
+from engine.session import ExecutionStatus, Stage
 from grammar.command import CommandSyntaxError, Verb, parse_command
 from grammar.symbols import MISSION_EXAMPLE
 
@@ -358,7 +358,8 @@ class GroundplanApp(App):
 
     def on_command_done(self, message: CommandDone) -> None:
         outcome = message.outcome
-        finished = isinstance(outcome.value, MissionRun) and outcome.value.trajectory is not None
+        run = self.commands.session.last_run   # a mission's outcome carries the session's run
+        finished = outcome.value is run is not None and run.trajectory is not None
         if finished:
             self.stage = ""
         elif not (outcome.command == "step" and self.busy in ("run", "resume")
@@ -374,8 +375,7 @@ class GroundplanApp(App):
             self.exit()
             return
         self._follow(outcome)
-        run = outcome.value
-        if (isinstance(run, MissionRun) and run is self.commands.session.last_run
+        if (outcome.value is run is not None and run is self.commands.session.last_run
                 and run.feasible and run.model is not None and run.trajectory is None):
             self._finish_mission()
 

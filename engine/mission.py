@@ -11,7 +11,6 @@ them. It keeps no state between missions (that is engine.session) and decides no
 from __future__ import annotations
 
 import dataclasses
-import enum
 import functools
 import json
 import math
@@ -30,19 +29,22 @@ from grammar.parse import parse_file
 
 from engine.scene import worlds
 from engine.planning.domain import build_domain
-from engine.scene.dsg import Layer, SceneGraph, symbol
+from engine.scene.dsg import Layer, SceneGraph
+from engine.scene.ids import symbol
 from engine.grounding.model import ExecutiveModel, build_model, write_model
 from engine.grounding.space import ConfigurationSpace, configuration_space
 from engine.files import check_run_folder, refuse_inputs, remove_stale, write_atomic
-from engine.grounding.ground import (PlannerProblem, TourOrder, generated_comments, ground_mission,
-                           move_bounds)
+from engine.grounding.ground import PlannerProblem, generated_comments, ground_mission, move_bounds
+from engine.grounding.kinds import TourOrder
 from engine.mapfigure import write_map
 from engine.planning.planner import plan
-from engine.planning.qsp import PlanResult, PlanStatus
+from engine.planning.qsp import PlanResult
+from engine.planning.kinds import PlanStatus
 from engine.scene.query import SceneIndex
 from engine.planning.tpn import TPN, Episode, expand
 from engine.motion.vehicles import Vehicle
 from engine.grounding.verify import VerifiedMission, verify
+from engine.stage import Stage
 
 if TYPE_CHECKING:
     from engine.execution.executive import Executive
@@ -53,20 +55,9 @@ if TYPE_CHECKING:
     from engine.motion.trajectory import TrajectoryResult, Waypoint
     from engine.execution.simulation import Disturbance
 
-__all__ = ["Stage", "MissionSetup", "UnsafeTarget", "MissionRun", "SafeRegions", "safe_regions",
+__all__ = ["MissionSetup", "UnsafeTarget", "MissionRun", "SafeRegions", "safe_regions",
            "tour_waypoints", "STAGES", "OUTPUT_FILES", "run_mission",
            "ready_for_execution", "prepare_execution", "write_execution_files"]
-
-
-class Stage(enum.Enum):
-    """How far a mission goes: to the plan, the executive's model, its safe regions, the
-    trajectory through them, or through execution."""
-
-    PLAN = "plan"
-    MODEL = "model"
-    REGIONS = "regions"
-    TRAJECTORY = "trajectory"
-    EXECUTION = "execution"
 
 
 # Every file a run may write, in the order the stages write them.
@@ -366,7 +357,7 @@ def _flown_plan(run: MissionRun, result: TrajectoryResult) -> tuple[PlanResult |
     take a leg's duration, the trajectory is infeasible on that leg, by the seconds it overruns.
     """
     from engine.planning.qsp import PlannedConstraint, tighten
-    from engine.planning.tpn import ConstraintKind
+    from engine.planning.kinds import ConstraintKind
     from engine.motion.legs import Status
 
     moves = _tour_moves(run)
@@ -480,7 +471,8 @@ def write_execution_files(setup: MissionSetup, run: MissionRun,
 
 
 def _execute(setup: MissionSetup, run: MissionRun) -> MissionRun:
-    from engine.execution.record import ExecutionStatus, write_execution
+    from engine.execution.record import write_execution
+    from engine.execution.kinds import ExecutionStatus
 
     executive = prepare_execution(setup, run)
     while executive.status is ExecutionStatus.RUNNING:

@@ -18,34 +18,35 @@ from typing import TYPE_CHECKING
 from grammar import ast
 from grammar.command import MissionCommand, Query
 from grammar.errors import GroundplanError
-from grammar.parse import parse, parse_file
 from grammar.symbols import MISSION_EXAMPLE
 
-# The door's imports are the engine's whole graph: the faces' names come from here. `groundplan
-# parse` (grammar alone) never imports this module; the executive's own (cvxpy, MPC) wait for
-# engine.mission.prepare_execution.
-from engine.execution.record import Execution, ExecutionStatus, StepReport
-from engine.execution.simulation import Disturbance, parse_disturbance
+# The names the faces need when they are imported come from the rooms' light modules; each
+# heavy module (the scene and geometry stacks, the planner, the pipeline) is imported in the
+# method that needs it, so a question loads the scene alone and `groundplan parse` no engine.
+from engine.execution.kinds import ExecutionStatus
 from engine.files import new_run_folder, refuse_inputs, remove_stale, write_atomic
-from engine.grounding.ground import TourOrder, vehicle_start
-from engine.grounding.model import ExecutiveModel
-from engine.grounding.space import configuration_space
-from engine.grounding.verify import VerifiedMission, verify
-from engine.mission import (MissionRun, MissionSetup, OUTPUT_FILES, STAGES, SafeRegions, Stage,
-                            prepare_execution, ready_for_execution, run_mission, safe_regions,
-                            write_execution_files)
-from engine.motion.vehicles import Vehicle, load_vehicles
-from engine.planning.domain import Domain, build_domain
-from engine.planning.networks import NetworkReport, analyse, read_network
-from engine.planning.planner import Control, plan
-from engine.planning.qsp import PlanResult, PlanStatus
-from engine.planning.tpn import TPN, ConstraintKind, expand
-from engine.scene.dsg import save_scene_graph, symbol
-from engine.scene.query import Answer, Description, SceneIndex, answer, describe
-from engine.scene.worlds import domain_path, open_scene, vehicles_path
+from engine.grounding.kinds import TourOrder
+from engine.planning.kinds import ConstraintKind, Control, PlanStatus
+from engine.scene.ids import symbol
+from engine.stage import Stage
 
+# The types of the values the Session returns, named for the faces' annotations too.
 if TYPE_CHECKING:
     from engine.execution.executive import Executive
+    from engine.execution.record import Execution, StepReport
+    from engine.execution.simulation import Disturbance
+    from engine.grounding.model import ExecutiveModel
+    from engine.grounding.verify import VerifiedMission
+    from engine.mission import MissionRun, MissionSetup, SafeRegions
+    from engine.motion.vehicles import Vehicle
+    from engine.planning.domain import Domain
+    from engine.planning.networks import NetworkReport
+    from engine.planning.qsp import PlanResult
+    from engine.planning.tpn import TPN
+    from engine.scene.query import Answer, Description, SceneIndex
+
+__all__ = ["Session", "SessionStateError", "ExecutionError", "ExecutionState", "ExecutionStatus",
+           "TourOrder", "ConstraintKind", "Control", "PlanStatus", "Stage", "symbol"]
 
 
 class ExecutionError(GroundplanError, RuntimeError):
@@ -99,6 +100,8 @@ class Session:
         OSError
             For a file that cannot be read.
         """
+        from grammar.parse import parse_file
+
         return [parse_file(path) for path in paths]
 
     def load_domain(self, paths: list[str | Path]) -> Domain:
@@ -110,6 +113,7 @@ class Session:
             When a file does not parse or the files do not make a usable domain (then the
             session keeps the domain it had).
         """
+        from engine.planning.domain import build_domain
 
         programs = tuple(self.parse_rmpl(paths))
         domain = build_domain(list(programs))
@@ -127,6 +131,8 @@ class Session:
             When the text does not parse or the domain it makes is unusable (then the session
             keeps the domain it had).
         """
+        from engine.planning.domain import build_domain
+        from grammar.parse import parse
 
         added = parse(text, source)
         names = {form.name for form in added.forms if hasattr(form, "name")}
@@ -141,6 +147,8 @@ class Session:
 
     def _domain_programs(self) -> tuple[ast.Program, ...]:
         if not self.domain_programs:
+            from engine.scene.worlds import domain_path
+            from grammar.parse import parse_file
 
             self.domain_programs = (parse_file(_shown(domain_path())),)
         return self.domain_programs
@@ -161,6 +169,10 @@ class Session:
         engine.planning.domain.DomainError
             For RMPL that parses but that the planner cannot use (each problem at file:line).
         """
+        from engine.planning.domain import build_domain
+        from engine.planning.planner import plan
+        from engine.planning.tpn import expand
+
         domain = build_domain(self.parse_rmpl(paths))
         return plan(expand(domain, program), controllability=controllability or Control.DYNAMIC)
 
@@ -172,6 +184,7 @@ class Session:
         engine.planning.networks.NetworkFormatError
             For a file that is not MERS TPN XML, CCTP XML or HEATlab STNU JSON.
         """
+        from engine.planning.networks import analyse, read_network
 
         return analyse(read_network(path))
 
@@ -188,6 +201,9 @@ class Session:
         engine.scene.dsg.SceneGraphError
             For an unknown world (with a did-you-mean) or a file that cannot be used.
         """
+        from engine.scene.query import SceneIndex
+        from engine.scene.worlds import open_scene
+
         key = str(self.world if world is None else world)
         if key not in self.scenes:
             self.scenes[key] = SceneIndex(open_scene(key))
@@ -195,6 +211,7 @@ class Session:
 
     def describe_world(self, world: str | Path | None = None) -> Description:
         """What a scene graph holds (``engine.scene.query.Description``): layers, rooms, classes."""
+        from engine.scene.query import describe
 
         return describe(self.scene(world))
 
@@ -206,6 +223,7 @@ class Session:
         engine.scene.dsg.SceneGraphError
             When ``path`` is the file the scene graph was read from.
         """
+        from engine.scene.dsg import save_scene_graph
 
         return save_scene_graph(self.scene(world).scene, path)
 
@@ -217,6 +235,7 @@ class Session:
         engine.scene.query.UnknownWordError
             For a word the scene does not know (a grammar.command.CommandError).
         """
+        from engine.scene.query import answer
 
         return answer(self.scene(world), query)
 
@@ -245,6 +264,10 @@ class Session:
         grammar.errors.GroundplanError
             Bad domain, vehicles or scene-graph files; an output that would replace an input.
         """
+        from engine.mission import MissionSetup, run_mission
+        from engine.motion.vehicles import load_vehicles
+        from engine.scene.worlds import vehicles_path
+
         world = self.world if world is None else world
         domain_programs = (tuple(self.parse_rmpl([domain])) if domain is not None
                            else self._domain_programs())
@@ -277,6 +300,8 @@ class Session:
         SessionStateError
             No mission yet.
         """
+        from engine.mission import OUTPUT_FILES, STAGES
+
         run, setup = self._last_run(), self.last_setup
         ran = {Stage.PLAN: run.plan, Stage.MODEL: run.model, Stage.REGIONS: run.cover,
                Stage.TRAJECTORY: run.trajectory, Stage.EXECUTION: run.execution}
@@ -303,6 +328,12 @@ class Session:
         grammar.errors.GroundplanError
             Bad vehicles or scene-graph files.
         """
+        from engine.grounding.ground import vehicle_start
+        from engine.grounding.space import configuration_space
+        from engine.mission import safe_regions
+        from engine.motion.vehicles import load_vehicles
+        from engine.scene.worlds import vehicles_path
+
         vehicles_file = Path(vehicles) if vehicles is not None else vehicles_path()
         vehicle = load_vehicles(vehicles_file)[0]
         scene = self.scene(world).scene
@@ -333,6 +364,7 @@ class Session:
         SessionStateError
             No mission yet, or one that stopped before its executive model.
         """
+        from engine.mission import SafeRegions, safe_regions
 
         model = self.mission_model()
         run = self.last_run
@@ -348,6 +380,7 @@ class Session:
     def _disturbances(items: tuple[str | Disturbance, ...]) -> tuple[Disturbance, ...]:
         if not items:
             return ()   # the simulation (and scipy) are not imported for a mission without any
+        from engine.execution.simulation import parse_disturbance
 
         return tuple(parse_disturbance(item) if isinstance(item, str) else item for item in items)
 
@@ -367,6 +400,8 @@ class Session:
         engine.execution.simulation.DisturbanceError
             For a disturbance the simulation does not know, or a door the scene does not have.
         """
+        from engine.mission import prepare_execution, ready_for_execution
+
         run, setup = self.last_run, self.last_setup
         if run is None or setup is None or not run.feasible or run.model is None:
             raise ExecutionError("nothing to execute: run a mission to a feasible plan and its "
@@ -456,6 +491,8 @@ class Session:
         return report
 
     def _write_if_done(self) -> None:
+        from engine.mission import write_execution_files
+
         executive = self._under_way()
         if executive.status is ExecutionStatus.RUNNING:
             return
@@ -466,6 +503,7 @@ class Session:
 
     def domain(self) -> Domain:
         """The domain missions use now: the session's files and definitions, else the world's."""
+        from engine.planning.domain import build_domain
 
         return build_domain(list(self._domain_programs()))
 
@@ -477,6 +515,7 @@ class Session:
         engine.grounding.verify.MissionError
             A command the domain cannot carry out (a grammar.command.CommandError).
         """
+        from engine.grounding.verify import verify
 
         return verify(command, self.domain())
 
@@ -489,6 +528,7 @@ class Session:
         engine.motion.vehicles.VehiclesError
             For a file that is not a usable vehicles file.
         """
+        from engine.motion.vehicles import load_vehicles
 
         return load_vehicles(path)
 

@@ -42,9 +42,10 @@ from engine.planning.domain import Domain
 from engine.grounding.model import ExecutiveModel
 from engine.execution.monitoring import ClosedDoor, Concern, Monitor
 from engine.motion.mpc import Tracker
-from engine.planning.qsp import QSP, PlanStatus
-from engine.execution.record import (DispatchedEvent, Execution, ExecutionStatus, Replan,
-                                     ReplanKind, StepReport)
+from engine.planning.qsp import QSP
+from engine.planning.kinds import PlanStatus
+from engine.execution.record import DispatchedEvent, Execution, Replan, ReplanKind, StepReport
+from engine.execution.kinds import ExecutionStatus
 from engine.execution.replanning import (MoveEstimate, RemainingStep, impossible,
                                          remaining_network, reschedule, travel_time)
 from engine.execution.simulation import (Disturbance, DisturbanceKind, SimulatedVehicle, VehicleState,

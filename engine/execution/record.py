@@ -20,9 +20,9 @@ import numpy as np
 from engine.files import write_atomic
 from engine.planning.qsp import QSP
 from engine.execution.simulation import Disturbance, VehicleState
+from engine.execution.kinds import ExecutionStatus
 
 __all__ = [
-    "ExecutionStatus",
     "ReplanKind",
     "Replan",
     "DispatchedEvent",
@@ -31,14 +31,6 @@ __all__ = [
     "plot_execution",
     "write_execution",
 ]
-
-
-class ExecutionStatus(enum.Enum):
-    """Where an execution stands."""
-
-    RUNNING = "running"
-    SUCCEEDED = "succeeded"
-    FAILED = "failed"
 
 
 class ReplanKind(enum.Enum):

@@ -7,7 +7,6 @@ generated files. It does not plan, builds no executive model and writes no files
 
 from __future__ import annotations
 
-import enum
 import math
 import re
 from dataclasses import dataclass
@@ -19,25 +18,27 @@ import shapely.ops
 from grammar import ast
 from grammar.errors import GroundplanError
 from grammar.symbols import is_name
+from grammar.words import plural
 
 from engine.planning.domain import Domain
-from engine.scene.dsg import Layer, SceneGraph, symbol
+from engine.scene.dsg import Layer, SceneGraph
+from engine.scene.ids import symbol
 from engine.grounding.space import ConfigurationSpace, configuration_space, region_of
-from engine.scene.query import SceneIndex, plural
+from engine.scene.query import SceneIndex
 from engine.planning.tpn import TPN, Episode, EpisodeBounds, Fluent
 from engine.motion.vehicles import Vehicle
 from engine.grounding.verify import NoTargetsError, VerifiedMission, mission_error
+from engine.grounding.kinds import TourOrder
 
 __all__ = [
     "GroundingError",
-    "TourOrder",
     "Target",
     "PlannerProblem",
     "Unreachable",
     "ground_mission",
     "vehicle_start",
-    "MoveBounds",
     "MoveLeg",
+    "MoveBounds",
     "move_bounds",
     "generated_comments",
 ]
@@ -45,13 +46,6 @@ __all__ = [
 
 class GroundingError(GroundplanError, ValueError):
     """The scene graph or the vehicles cannot ground a verified mission (no start, no path)."""
-
-
-class TourOrder(enum.Enum):
-    """The order of the calls in ``main``."""
-
-    SHORTEST = "shortest"
-    AS_FOUND = "as-found"
 
 
 @dataclass(frozen=True, slots=True)
@@ -473,6 +467,12 @@ def _main(verified: VerifiedMission, agent: str, targets: list[Target]) -> ast.C
     bounds = ast.WithTemporalConstraint(ast.Sequence(tuple(calls), slack=True),
                                         lower=_whole(command.lower), upper=_whole(command.upper))
     return ast.ControlProgram("main", (agent, *(t.name for t in targets)), bounds)
+
+
+def _whole(value: float) -> int | float:
+    return int(value) if float(value).is_integer() else value
+
+
 @dataclass(frozen=True, slots=True)
 class MoveLeg:
     """One leg of the tour as the planner bounds it: the place the move goes to, its least
@@ -481,12 +481,6 @@ class MoveLeg:
     place: int
     seconds: float
     reason: str
-
-
-
-
-def _whole(value: float) -> int | float:
-    return int(value) if float(value).is_integer() else value
 
 
 @dataclass(frozen=True)

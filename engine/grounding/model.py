@@ -24,7 +24,8 @@ from engine.grounding.space import (ConfigurationSpace, InterestRegion, configur
 from engine.grounding.verify import VerifiedMission
 from engine.motion.vehicles import Vehicle, vehicles_to_data
 from engine.motion.geometry import polygons
-from engine.scene.dsg import Layer, SceneGraph, symbol
+from engine.scene.dsg import Layer, SceneGraph
+from engine.scene.ids import symbol
 from engine.scene.query import SceneIndex
 
 if TYPE_CHECKING:

@@ -16,7 +16,8 @@ from engine.planning.qsp import Conflict, ConflictItem
 from engine.planning.resource import Overload
 from engine.planning.labels import BoundLabel, Failure, FailureKind, Label, Ordering, Side, Task
 from engine.planning.support import Candidate
-from engine.planning.tpn import TPN, Constraint, ConstraintKind, Fluent
+from engine.planning.tpn import TPN, Constraint, Fluent
+from engine.planning.kinds import ConstraintKind
 
 __all__ = ["SourceBound", "Analysis", "seconds_text", "bound_text", "analyse", "conflict_of",
            "excluded_writers"]

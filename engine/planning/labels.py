@@ -13,7 +13,8 @@ from fractions import Fraction
 
 from grammar import ast
 
-from engine.planning.tpn import TPN, ConstraintKind, Episode, Fluent, Requirement
+from engine.planning.tpn import TPN, Episode, Fluent, Requirement
+from engine.planning.kinds import ConstraintKind
 from engine.planning.values import Value, same_value
 
 __all__ = [

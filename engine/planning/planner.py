@@ -9,7 +9,6 @@ invents activities and never prints.
 
 from __future__ import annotations
 
-import enum
 import heapq
 import itertools
 import math
@@ -21,15 +20,16 @@ import numpy as np
 from engine.planning import stn as stnlib
 from engine.planning import stnu
 from engine.planning.explain import SourceBound, analyse, conflict_of, excluded_writers
-from engine.planning.qsp import (QSP, CausalLink, ChosenBranch, Conflict, ConflictItem, EventWindow,
-                        PlanResult, PlanStatus, PlannedConstraint)
+from engine.planning.qsp import (QSP, CausalLink, ChosenBranch, Conflict, ConflictItem,
+                                 EventWindow, PlanResult, PlannedConstraint)
+from engine.planning.kinds import PlanStatus, ConstraintKind, Control
 from engine.planning.relax import KIND_RANK, Judge, Outcome, bound_set, relaxation
 from engine.planning.resource import unary_overload
 from engine.planning.labels import INSTANT, Failure, FailureKind, GaveUp, Side, Timebase
 from engine.planning.support import Candidate
-from engine.planning.tpn import TPN, Choice, Const, ConstraintKind
+from engine.planning.tpn import TPN, Choice, Const
 
-__all__ = ["INSTANT", "Control", "plan"]
+__all__ = ["INSTANT", "plan"]
 
 # Beyond this many events the QSP carries no dispatchable network (all-pairs bounds are dense).
 _DISPATCHABLE_UP_TO = 150
@@ -93,16 +93,6 @@ def _assignments(tpn: TPN, learned: list[Conflict]):
                 child_reward = reward + alternative.reward
                 heapq.heappush(heap, (-(child_reward + rewards.bound(child)), next(counter),
                                       child_reward, child))
-
-
-class Control(enum.Enum):
-    """What a plan with contingent durations must be: merely consistent (some outcome works),
-    strongly controllable (one schedule fits every outcome) or dynamically controllable (a
-    schedule can be chosen as the outcomes are observed)."""
-
-    CONSISTENT = "consistent"
-    STRONG = "strong"
-    DYNAMIC = "dynamic"
 
 
 def _attempt(candidate: Candidate, control: Control = Control.DYNAMIC) -> None:

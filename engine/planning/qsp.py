@@ -8,7 +8,6 @@ plans nothing: engine.planning.planner fills these in; the console renders them.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -17,10 +16,10 @@ from fractions import Fraction
 from engine.planning import stnu
 from engine.planning.values import Symbol, Value
 from engine.planning.stn import STN, DispatchableNetwork, minimal_dispatchable
-from engine.planning.tpn import ConstraintKind, Episode, Requirement
+from engine.planning.tpn import Episode, Requirement
+from engine.planning.kinds import ConstraintKind, PlanStatus
 
 __all__ = [
-    "PlanStatus",
     "EventWindow",
     "PlannedConstraint",
     "CausalLink",
@@ -33,14 +32,6 @@ __all__ = [
     "Tightening",
     "tighten",
 ]
-
-
-class PlanStatus(enum.Enum):
-    """How a planning run ended: ``INFEASIBLE`` is proven; ``GAVE_UP`` hit the search budget."""
-
-    OK = "ok"
-    INFEASIBLE = "infeasible"
-    GAVE_UP = "gave-up"
 
 
 def _number(value: float | Fraction | None) -> float | int | None:

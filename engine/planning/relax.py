@@ -17,9 +17,10 @@ import numpy as np
 from engine.planning import stn as stnlib
 from engine.planning.explain import SourceBound, bound_text, seconds_text
 from engine.planning.labels import GaveUp, Side, Timebase
-from engine.planning.qsp import Conflict, PlanStatus, Relaxation
+from engine.planning.qsp import Conflict, Relaxation
+from engine.planning.kinds import PlanStatus, ConstraintKind
 from engine.planning.support import Candidate
-from engine.planning.tpn import TPN, ConstraintKind
+from engine.planning.tpn import TPN
 
 __all__ = ["smallest_loosening", "relaxation", "loosened", "bound_set", "Judge", "KIND_RANK"]
 

@@ -20,7 +20,8 @@ from grammar import ast
 from engine.planning.values import Value, format_value, same_value
 from engine.planning.labels import BoundLabel, Label, Side
 from engine.planning.support import Candidate
-from engine.planning.tpn import Const, ConstraintKind, Episode, Fluent
+from engine.planning.tpn import Const, Episode, Fluent
+from engine.planning.kinds import ConstraintKind
 
 __all__ = ["Claim", "Overload", "unary_overload", "transit_value"]
 

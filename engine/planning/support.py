@@ -26,7 +26,8 @@ from grammar import ast
 from engine.planning import stn as stnlib
 from engine.planning.labels import (BoundLabel, Failure, FailureKind, GaveUp, Label, Link, Ordering,
                            Side, Task, Threat, Timebase, Write)
-from engine.planning.tpn import TPN, Const, Constraint, ConstraintKind, Episode, Fluent, Requirement
+from engine.planning.tpn import TPN, Const, Constraint, Episode, Fluent, Requirement
+from engine.planning.kinds import ConstraintKind
 from engine.planning.values import Value, format_value, same_value
 
 __all__ = ["Candidate"]

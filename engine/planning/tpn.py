@@ -9,7 +9,6 @@ About 640 lines: the expansion is one walk over the body forms, kept whole.
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, replace
@@ -20,9 +19,9 @@ from grammar import ast
 from engine.planning.domain import Domain, DomainError, DomainIssue, instance_test
 from engine.planning.values import (Seconds, Symbol, Value, exact_seconds, format_value, literal_value,
                            same_value, type_accepts)
+from engine.planning.kinds import ConstraintKind
 
 __all__ = [
-    "ConstraintKind",
     "Event",
     "Fluent",
     "Const",
@@ -40,19 +39,6 @@ __all__ = [
 
 # A guard is the set of (choice id, alternative index) an element needs; empty: always there.
 _ALWAYS: frozenset[tuple[int, int]] = frozenset()
-
-class ConstraintKind(enum.Enum):
-    """Where a temporal constraint comes from; the value is what JSON prints."""
-
-    EPISODE = "episode"
-    PROGRAM = "program"
-    SEQUENCE = "sequence"
-    PARALLEL = "parallel"
-    CHOICE = "choice"
-    DELAY = "delay"
-    CAUSAL_LINK = "causal-link"
-    THREAT = "threat"
-
 
 @dataclass(frozen=True, slots=True)
 class Event:

@@ -25,16 +25,14 @@ from grammar.errors import GroundplanError
 
 from engine.files import atomic_output
 from engine.scene.native_output import native_output
+from engine.scene.ids import make_symbol, symbol
 
 __all__ = [
     "Layer", "Capability", "Limitation", "Box", "Node", "Mesh", "MeshFile", "SceneGraph",
-    "SceneGraphError",
-    "symbol", "parse_symbol", "make_symbol", "write_spark", "from_spark", "to_spark",
+    "SceneGraphError", "parse_symbol", "write_spark", "from_spark", "to_spark",
     "load_scene_graph", "save_scene_graph",
 ]
 
-_INDEX_BITS = 56
-_INDEX_MASK = (1 << _INDEX_BITS) - 1
 _SYMBOL = re.compile(r"([A-Za-z])\((\d+)\)")
 _LAYERS_READ = {2: (0,), 3: None, 4: None, 5: None}   # layer -> partitions kept (None: all)
 
@@ -368,15 +366,6 @@ class SceneGraph:
                 and self.mesh == other.mesh)
 
 
-def symbol(node_id: int) -> str:
-    """The NodeSymbol text of an id, as spark-dsg and the console write it.
-
-    >>> symbol(8070450532247991688)
-    'p(62856)'
-    """
-    return f"{chr(node_id >> _INDEX_BITS)}({node_id & _INDEX_MASK})"
-
-
 def parse_symbol(text: str) -> int:
     """The id of a NodeSymbol written as text, or of a plain integer.
 
@@ -392,19 +381,10 @@ def parse_symbol(text: str) -> int:
     """
     match = _SYMBOL.fullmatch(text.strip())
     if match:
-        return (ord(match.group(1)) << _INDEX_BITS) | int(match.group(2))
+        return make_symbol(match.group(1), int(match.group(2)))
     if text.strip().isdigit():
         return int(text)
     raise SceneGraphError(f"{text!r} is not a node id (write it like O(12) or p(62856))")
-
-
-def make_symbol(category: str, index: int) -> int:
-    """The id of the NodeSymbol with this category letter and index.
-
-    >>> make_symbol("p", 62856)
-    8070450532247991688
-    """
-    return (ord(category) << _INDEX_BITS) | index
 
 
 def _clean_note(line: str) -> str:

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.motion.geometry import floor_height
-from engine.scene.dsg import Layer, Limitation, SceneGraph, SceneGraphError, parse_symbol, symbol
+from engine.scene.dsg import Layer, Limitation, SceneGraph, SceneGraphError, parse_symbol
+from engine.scene.ids import symbol
 from engine.scene import worlds
 from engine.scene.rooms import Classification, Classifier, classify_rooms
 from grammar.words import Lexicon, plural, singular, suggest
@@ -370,6 +370,8 @@ class Description:
 
 def describe(index: SceneIndex) -> Description:
     """Summarise an indexed scene (``groundplan world``)."""
+    from engine.motion.geometry import floor_height   # shapely's stack: not for a question
+
     scene = index.scene
     bottoms = np.array([n.box.min[2] for n in scene.layer(Layer.OBJECTS) if n.box is not None],
                        dtype=float)

@@ -18,7 +18,8 @@ import numpy as np
 import shapely
 import yaml
 
-from engine.scene.dsg import Layer, SceneGraph, SceneGraphError, symbol
+from engine.scene.dsg import Layer, SceneGraph, SceneGraphError
+from engine.scene.ids import symbol
 
 __all__ = ["Source", "Classification", "Classifier", "RoomFeatures", "room_features",
            "RoomTest", "Branch", "Leaf", "DecisionTree", "LabelClassifier", "RulesError",

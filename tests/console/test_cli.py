@@ -78,12 +78,12 @@ def test_usage_errors_exit_2(capsys):
 
 
 def test_an_internal_error_exits_3_and_writes_the_traceback(monkeypatch, capsys):
-    import console.cli
+    import grammar.parse
 
     def broken(path):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(console.cli, "parse_file", broken)
+    monkeypatch.setattr(grammar.parse, "parse_file", broken)   # `parse` imports it when it runs
     assert run("parse", str(DOMAIN))[0] == EXIT_INTERNAL
     err = capsys.readouterr().err
     assert "internal error: RuntimeError: boom" in err

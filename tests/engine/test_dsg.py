@@ -11,8 +11,9 @@ import pytest
 import spark_dsg
 from hypothesis import given, strategies as st
 
-from engine.scene.dsg import (Capability, Layer, Mesh, SceneGraphError, load_scene_graph, make_symbol,
-                        parse_symbol, save_scene_graph, symbol)
+from engine.scene.dsg import (Capability, Layer, Mesh, SceneGraphError, load_scene_graph,
+                              parse_symbol, save_scene_graph)
+from engine.scene.ids import make_symbol, symbol
 from engine.scene.worlds import builder, floor_plan_path
 
 LOADABLE = [

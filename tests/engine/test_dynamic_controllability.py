@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from engine.planning.domain import build_domain
 from engine.planning.networks import Link, TemporalNetwork, analyse, read_network
 from engine.planning.planner import plan
-from engine.planning.qsp import PlanStatus
+from engine.planning.kinds import PlanStatus
 from engine.planning.stn import STN
 from engine.planning.stnu import (ContingentLink, ControllabilityGaveUp, RequirementLink,
                          dynamically_controllable)

@@ -23,9 +23,10 @@ import office_case
 from engine.planning import stn as stnlib
 from engine.execution.dispatch import IncrementalDispatcher, plan_view
 from engine.execution.executive import Executive, Settings
-from engine.execution.record import ExecutionStatus, ReplanKind, plot_execution
+from engine.execution.record import ReplanKind, plot_execution
+from engine.execution.kinds import ExecutionStatus
 from engine.grounding.model import ExecutiveModel
-from engine.mission import Stage
+from engine.stage import Stage
 from engine.planning.qsp import QSP, EventWindow, PlannedConstraint
 from engine.planning.tpn import Episode
 from grammar import ast

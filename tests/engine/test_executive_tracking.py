@@ -15,7 +15,7 @@ from engine.planning.domain import build_domain
 from engine.motion.iris import region_graph
 from engine.motion.iris_region import SafeRegion, halfspaces
 from engine.motion.mpc import Tracker
-from engine.planning.qsp import PlanStatus
+from engine.planning.kinds import PlanStatus
 from engine.execution.monitoring import Concern, Monitor
 from engine.execution.replanning import RemainingStep, reschedule
 from engine.execution.simulation import SimulatedVehicle

@@ -17,12 +17,14 @@ from grammar.parse import parse
 from engine.planning.domain import build_domain
 from engine.scene.dsg import Layer
 from engine.planning.planner import plan
-from engine.planning.qsp import PlanStatus
+from engine.planning.kinds import PlanStatus, ConstraintKind
 from engine.scene.query import SceneIndex
-from engine.planning.tpn import ConstraintKind, expand
-from engine.grounding.ground import (GroundingError, MoveBounds, TourOrder, _tour, generated_comments,
-                           ground_mission, move_bounds)
-from engine.mission import MissionSetup, Stage, run_mission
+from engine.planning.tpn import expand
+from engine.grounding.ground import (GroundingError, MoveBounds, _tour, generated_comments,
+                                     ground_mission, move_bounds)
+from engine.grounding.kinds import TourOrder
+from engine.mission import MissionSetup, run_mission
+from engine.stage import Stage
 from engine.grounding.verify import (
     NoTargetsError, verify)
 from office_case import DOMAIN, DOMAIN_PROGRAM, ROBOT, mission

@@ -84,7 +84,8 @@ def test_the_unreadable_graph_is_a_clear_error(corpus: Path, tmp_path):
 
 
 def test_the_agent_layer_gives_the_start(corpus: Path):
-    from engine.scene.dsg import load_scene_graph, symbol
+    from engine.scene.dsg import load_scene_graph
+    from engine.scene.ids import symbol
 
     scene = load_scene_graph(corpus / "dsg" / "spark_dsg_apartment_dsg.json")
     assert {symbol(n): tuple(round(v, 3) for v in p) for n, p in scene.agents.items()} == {

@@ -11,7 +11,8 @@ import pytest
 from grammar.command import parse_mission
 from grammar.parse import parse_file
 from engine.scene import worlds
-from engine.mission import MissionSetup, Stage, run_mission
+from engine.mission import MissionSetup, run_mission
+from engine.stage import Stage
 from engine.motion.vehicles import load_vehicles
 
 DOMAIN = (parse_file(worlds.domain_path()),)

@@ -13,7 +13,8 @@ from shapely.geometry import Polygon
 from grammar.command import parse_mission
 from grammar.parse import parse_file
 from engine.scene import worlds
-from engine.mission import MissionSetup, Stage, run_mission
+from engine.mission import MissionSetup, run_mission
+from engine.stage import Stage
 from engine.motion.vehicles import load_vehicles
 
 DOMAIN = (parse_file(worlds.domain_path()),)
@@ -104,7 +105,8 @@ def test_a_mission_to_the_model_does_not_load_the_regions_stack(tmp_path):
             "from engine.scene import worlds\n"
             "from engine.scene.query import SceneIndex\n"
             "from engine.scene.worlds import builder\n"
-            "from engine.mission import MissionSetup, Stage, run_mission\n"
+            "from engine.mission import MissionSetup, run_mission\n"
+            "from engine.stage import Stage\n"
             "from engine.motion.vehicles import load_vehicles\n"
             "plan = builder.read_floor_plan(worlds.floor_plan_path('office'))\n"
             "scene = builder.build(plan.coarser(floor_cell=1.0, wall_cell=1.0))\n"

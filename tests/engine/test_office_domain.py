@@ -15,7 +15,7 @@ from engine.planning.domain import build_domain
 from engine.planning import planner
 from engine.planning.labels import Timebase
 from engine.planning.planner import plan
-from engine.planning.qsp import PlanStatus
+from engine.planning.kinds import PlanStatus
 from engine.planning.resource import unary_overload
 from engine.planning.support import Candidate
 from engine.planning.tpn import expand

@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 from engine.planning.domain import build_domain
 from engine.planning.planner import INSTANT, plan
 from engine.planning.relax import smallest_loosening
-from engine.planning.qsp import PlanStatus
-from engine.planning.tpn import ConstraintKind, expand
+from engine.planning.kinds import PlanStatus, ConstraintKind
+from engine.planning.tpn import expand
 from engine.planning.validate import validate
 from grammar.parse import parse, parse_file
 

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from engine.planning.domain import build_domain
 from engine.planning.planner import plan
-from engine.planning.qsp import PlanStatus
+from engine.planning.kinds import PlanStatus
 from engine.planning.tpn import expand
 from engine.planning.validate import validate
 from grammar.parse import parse

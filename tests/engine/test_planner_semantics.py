@@ -15,8 +15,9 @@ from hypothesis import strategies as st
 
 from engine.planning.domain import DomainError, build_domain
 from engine.planning.planner import INSTANT, plan
-from engine.planning.qsp import PlanResult, PlanStatus
-from engine.planning.tpn import ConstraintKind, EpisodeBounds, expand
+from engine.planning.qsp import PlanResult
+from engine.planning.kinds import PlanStatus, ConstraintKind
+from engine.planning.tpn import EpisodeBounds, expand
 from engine.planning.validate import validate
 from grammar.errors import GroundplanError
 from grammar.parse import parse
@@ -295,7 +296,7 @@ WAITS = """(define-control-program wait () (declare (primitive)
 
 
 def test_a_plan_must_be_dynamically_controllable_by_default():
-    from engine.planning.planner import Control
+    from engine.planning.kinds import Control
     late = WAITS + "(define-control-program main () (with-temporal-constraint " \
                    "(simple-temporal :upper-bound 30) (wait)))"
     tpn = expand(build_domain([parse(late, "w.rmpl")]))
@@ -308,7 +309,7 @@ def test_a_plan_must_be_dynamically_controllable_by_default():
 
 
 def test_strong_controllability_can_be_required():
-    from engine.planning.planner import Control
+    from engine.planning.kinds import Control
     tight = WAITS + "(define-control-program main () (sequence (:slack nil) (wait) (go)))"
     tpn = expand(build_domain([parse(tight, "w.rmpl")]))
     # The go must start the instant the wait ends: reactive dispatch manages, a fixed schedule

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from engine.planning.domain import build_domain
 from engine.planning.planner import plan
-from engine.planning.qsp import PlanStatus
+from engine.planning.kinds import PlanStatus
 from engine.planning.tpn import expand
 from grammar.parse import parse, parse_file
 

@@ -8,11 +8,13 @@ import spark_dsg
 from hypothesis import given, settings, strategies as st
 
 from engine.scene import worlds
-from engine.scene.dsg import Layer, load_scene_graph, make_symbol
-from engine.scene.query import SceneIndex, UnknownWordError, ask, describe, plural
+from engine.scene.dsg import Layer, load_scene_graph
+from engine.scene.ids import make_symbol
+from engine.scene.query import SceneIndex, UnknownWordError, ask, describe
 from engine.scene.rooms import Classification, Source
 from engine.scene.worlds import builder
 from grammar.command import CommandSyntaxError
+from grammar.words import plural
 
 B45 = "omniplanner_b45_clip_final_connected_rooms_and_labelspace.json"
 

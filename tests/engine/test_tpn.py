@@ -9,7 +9,8 @@ import pytest
 
 from engine.planning.domain import DomainError, build_domain
 from engine.planning.values import Symbol
-from engine.planning.tpn import Const, ConstraintKind, Fluent, expand
+from engine.planning.tpn import Const, Fluent, expand
+from engine.planning.kinds import ConstraintKind
 from grammar import ast
 from grammar.parse import parse, parse_file
 

@@ -21,7 +21,8 @@ from scipy import ndimage
 from shapely.geometry import LineString, box as rectangle
 from shapely.ops import linemerge, unary_union
 
-from engine.scene.dsg import Box, Layer, Mesh, Node, SceneGraph, SceneGraphError, make_symbol, symbol
+from engine.scene.dsg import Box, Layer, Mesh, Node, SceneGraph, SceneGraphError
+from engine.scene.ids import make_symbol, symbol
 
 __all__ = ["WorldError", "RoomPlan", "DoorPlan", "ItemPlan", "FloorPlan", "read_floor_plan",
            "build", "wall_outline"]
