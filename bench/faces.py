@@ -25,8 +25,8 @@ from textual import on
 from bench.harness import Case, register
 from console.commands import Console, Outcome
 from console.tui import CommandDone, GroundplanApp
+from grammar.symbols import MISSION_EXAMPLE
 
-_MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 _QUESTION = "plants in hallways?"
 _SIZE = (140, 45)
 
@@ -118,10 +118,10 @@ class _LiveApp:
 def tui_step() -> Case:
     console = _office_console()
     live = _LiveApp(_TimedApp(console))
-    live.command(_MISSION)
+    live.command(MISSION_EXAMPLE)
     live.command("execute")   # the mission has 13 dispatch instants: every timed step is real
     alone = _office_console()
-    alone.run(_MISSION)
+    alone.run(MISSION_EXAMPLE)
     alone.run("execute")
     return Case(size="'step' in the plant mission (engine and screen), 140 x 45 cells",
                 run=lambda: live.command("step"),
@@ -133,7 +133,7 @@ def tui_step() -> Case:
 def tui_redraw() -> Case:
     console = _office_console()
     live = _LiveApp(_TimedApp(console))
-    live.command(_MISSION)
+    live.command(MISSION_EXAMPLE)
     live.command("execute")
     steps = [console.run("step") for _ in range(12)]   # the results a run's steps hand over
     results = iter(steps * 2)

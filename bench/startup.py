@@ -15,8 +15,8 @@ import tempfile
 
 from bench.harness import Case, register
 from engine.scene import worlds
+from grammar.symbols import MISSION_EXAMPLE
 
-_MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 
 
 def _process(*argv: str):
@@ -46,15 +46,15 @@ def mission_plan_process() -> Case:
     worlds.load_world("office")
     out = tempfile.mkdtemp(prefix="groundplan-bench-")
     atexit.register(shutil.rmtree, out, ignore_errors=True)
-    return _case("groundplan mission ... --until plan", "mission", _MISSION, "--until", "plan",
-                 "--out", out)
+    return _case("groundplan mission ... --until plan", "mission", MISSION_EXAMPLE,
+                 "--until", "plan", "--out", out)
 
 
 @register("process-mission-model", repeat=5)
 def mission_model_process() -> Case:
     out = tempfile.mkdtemp(prefix="groundplan-bench-")
     atexit.register(shutil.rmtree, out, ignore_errors=True)
-    case = _case("groundplan mission ... --until model", "mission", _MISSION, "--until", "model",
-                 "--out", out)
+    case = _case("groundplan mission ... --until model", "mission", MISSION_EXAMPLE,
+                 "--until", "model", "--out", out)
     case.run()   # the world and its configuration space into the cache, as after the first use
     return case

@@ -22,8 +22,8 @@ from console.tui import GroundplanApp, MapPane
 from engine.mission import SafeRegions
 from engine.motion import iris
 from engine.session import Session
+from grammar.symbols import MISSION_EXAMPLE
 
-MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
 SIZE = (130, 42)
 
 
@@ -105,7 +105,7 @@ async def test_a_bad_command_shows_an_error_and_the_app_lives_on(app):
 async def test_a_mission_fills_the_plan_table_and_the_map(app):
     async with app.run_test(size=SIZE) as pilot:
         await _settle(pilot)
-        await _type(pilot, MISSION)
+        await _type(pilot, MISSION_EXAMPLE)
         run = app.commands.session.last_run
         table = app.query_one("#plan")
         assert table.row_count == len(run.plan.qsp.events)
@@ -130,7 +130,7 @@ async def test_an_infeasible_mission_says_so_in_the_plan_table(app):
 async def test_selecting_an_object_highlights_it_on_the_map(app):
     async with app.run_test(size=SIZE) as pilot:
         await _settle(pilot)
-        await _type(pilot, MISSION)
+        await _type(pilot, MISSION_EXAMPLE)
         tree = app.query_one("#scene")
         leaf = next(n for n in _walk(tree.root) if n.data is not None)
         tree.select_node(leaf)
@@ -143,7 +143,7 @@ async def test_selecting_an_object_highlights_it_on_the_map(app):
 async def test_the_map_zooms_and_pans_with_keys(app):
     async with app.run_test(size=SIZE) as pilot:
         await _settle(pilot)
-        await _type(pilot, MISSION)
+        await _type(pilot, MISSION_EXAMPLE)
         await pilot.press("f2", "plus", "plus", "left")
         pane = app.query_one(MapPane)
         assert pane.zoom == pytest.approx(2.25) and pane.centre is not None
@@ -198,7 +198,7 @@ async def test_the_palette_offers_the_commands(app):
 async def test_f9_puts_a_mission_on_the_command_line(app):
     async with app.run_test(size=SIZE) as pilot:
         await pilot.press("f9")
-        assert app.query_one("#command").value == MISSION
+        assert app.query_one("#command").value == MISSION_EXAMPLE
 
 
 @pytest.mark.asyncio
@@ -253,7 +253,7 @@ def test_snapshot_after_a_mission(snap_compare, coarse_office_file, coarse_offic
 
     async def mission(pilot) -> None:
         await _steady(pilot)
-        await _type(pilot, MISSION)
+        await _type(pilot, MISSION_EXAMPLE)
 
     assert snap_compare(app, terminal_size=SIZE, run_before=mission)
 
@@ -274,7 +274,7 @@ def test_snapshot_of_an_error(snap_compare, coarse_office_file, coarse_office_in
 async def test_a_step_updates_the_plan_table_and_the_map(app):
     async with app.run_test(size=SIZE) as pilot:
         await _settle(pilot)
-        await _type(pilot, MISSION)
+        await _type(pilot, MISSION_EXAMPLE)
         pane = app.query_one(MapPane)
         start = pane.scene.vehicle
         await pilot.press("f5")   # step
@@ -296,7 +296,7 @@ async def test_a_step_updates_the_plan_table_and_the_map(app):
 async def test_run_steps_to_the_end_and_pause_stops_it(app):
     async with app.run_test(size=SIZE) as pilot:
         await _settle(pilot)
-        await _type(pilot, MISSION)
+        await _type(pilot, MISSION_EXAMPLE)
         # The executive runs a step in milliseconds: hold its lock so that the pause lands
         # while the run is under way, as an operator's would on a longer mission.
         with app._engine_lock:
@@ -321,7 +321,7 @@ def test_snapshot_while_stepping(snap_compare, coarse_office_file, coarse_office
 
     async def stepped(pilot) -> None:
         await _steady(pilot)
-        await _type(pilot, MISSION)
+        await _type(pilot, MISSION_EXAMPLE)
         await _type(pilot, "step 4")
 
     assert snap_compare(app, terminal_size=SIZE, run_before=stepped)

@@ -12,6 +12,7 @@ from shapely.geometry import Polygon
 
 from grammar.command import parse_mission
 from grammar.parse import parse_file
+from grammar.symbols import MISSION_EXAMPLE
 from engine.scene import worlds
 from engine.mission import MissionSetup, run_mission
 from engine.stage import Stage
@@ -19,7 +20,7 @@ from engine.motion.vehicles import load_vehicles
 
 DOMAIN = (parse_file(worlds.domain_path()),)
 (ROBOT,) = load_vehicles(worlds.vehicles_path())
-COMMAND = parse_mission('["robot", "move-and-water", "plant", "hallway", (0,3600)]')
+COMMAND = parse_mission(MISSION_EXAMPLE)
 
 
 @pytest.fixture(scope="module")
@@ -102,6 +103,7 @@ def test_a_mission_to_the_model_does_not_load_the_regions_stack(tmp_path):
     code = ("import sys\n"
             "from grammar.command import parse_mission\n"
             "from grammar.parse import parse_file\n"
+            "from grammar.symbols import MISSION_EXAMPLE\n"
             "from engine.scene import worlds\n"
             "from engine.scene.query import SceneIndex\n"
             "from engine.scene.worlds import builder\n"
@@ -110,8 +112,7 @@ def test_a_mission_to_the_model_does_not_load_the_regions_stack(tmp_path):
             "from engine.motion.vehicles import load_vehicles\n"
             "plan = builder.read_floor_plan(worlds.floor_plan_path('office'))\n"
             "scene = builder.build(plan.coarser(floor_cell=1.0, wall_cell=1.0))\n"
-            "command = parse_mission('[\"robot\", \"move-and-water\", \"plant\", \"hallway\", "
-            "(0,3600)]')\n"
+            "command = parse_mission(MISSION_EXAMPLE)\n"
             f"run_mission(MissionSetup(command, (parse_file(worlds.domain_path()),), "
             f"SceneIndex(scene), tuple(load_vehicles(worlds.vehicles_path())), "
             f"__import__('pathlib').Path({str(tmp_path)!r})), Stage.MODEL)\n"

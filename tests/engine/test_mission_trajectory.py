@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import shapely
 
-from grammar.command import parse_mission
 from grammar.parse import parse_file
 from engine.scene import worlds
 from engine.mission import MissionSetup, run_mission
@@ -18,14 +17,15 @@ from engine.stage import Stage
 from engine.planning.qsp import QSP, EventWindow, PlannedConstraint, tighten
 from engine.planning.kinds import ConstraintKind
 from engine.motion.vehicles import load_vehicles
+from office_case import mission as office_mission
 
 DOMAIN = (parse_file(worlds.domain_path()),)
 (ROBOT,) = load_vehicles(worlds.vehicles_path())
 
 
 def mission(index, out, upper: float):
-    command = parse_mission(f'["robot", "move-and-water", "plant", "hallway", (0,{upper})]')
-    return run_mission(MissionSetup(command, DOMAIN, index, (ROBOT,), out), Stage.TRAJECTORY)
+    return run_mission(MissionSetup(office_mission(upper=upper), DOMAIN, index, (ROBOT,), out),
+                       Stage.TRAJECTORY)
 
 
 @pytest.fixture(scope="module")
@@ -88,8 +88,7 @@ def test_a_deadline_the_plan_meets_and_the_trajectory_does_not_is_infeasible(
 @pytest.fixture(scope="module")
 def planned(coarse_office_index, tmp_path_factory):
     """The same mission stopped before the trajectory: the plan as the planner made it."""
-    command = parse_mission('["robot", "move-and-water", "plant", "hallway", (0,3600)]')
-    return run_mission(MissionSetup(command, DOMAIN, coarse_office_index, (ROBOT,),
+    return run_mission(MissionSetup(office_mission(), DOMAIN, coarse_office_index, (ROBOT,),
                                     tmp_path_factory.mktemp("regions")), Stage.REGIONS)
 
 

@@ -12,8 +12,7 @@ from hypothesis import given, strategies as st
 
 from grammar.command import (CommandSyntaxError, Verb, command_words, keywords, next_words,
                              parse_command, parse_query)
-
-MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+from grammar.symbols import MISSION_EXAMPLE
 
 
 @pytest.mark.parametrize("line, verb, fields", [
@@ -21,12 +20,12 @@ MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
     ("help run", Verb.HELP, {"topic": "run"}),
     ("help (", Verb.HELP, {"topic": "("}),
     ("?", Verb.HELP, {"topic": None}),
-    ("verify " + MISSION, Verb.VERIFY, {"text": MISSION}),
+    ("verify " + MISSION_EXAMPLE, Verb.VERIFY, {"text": MISSION_EXAMPLE}),
     ("plan", Verb.PLAN, {"text": "", "paths": ()}),
     ("plan a.rmpl Dir/B.rmpl", Verb.PLAN, {"paths": ("a.rmpl", "Dir/B.rmpl")}),
     ("plan mission robot move-and-water plant hallway within 0..60", Verb.PLAN,
      {"text": "mission robot move-and-water plant hallway within 0..60"}),
-    ("plan " + MISSION, Verb.PLAN, {"text": MISSION}),
+    ("plan " + MISSION_EXAMPLE, Verb.PLAN, {"text": MISSION_EXAMPLE}),
     ("explain", Verb.EXPLAIN, {}),
     *[(f"show {t}", Verb.SHOW, {"topic": t})
       for t in ("plan", "rmpl", "tpn", "model", "regions", "state")],
@@ -49,7 +48,7 @@ MISSION = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
     ("map", Verb.MAP, {"topic": None}),
     ("map regions", Verb.MAP, {"topic": "regions"}),
     ("source script.txt", Verb.SOURCE, {"paths": ("script.txt",)}),
-    (MISSION, Verb.MISSION, {"text": MISSION}),
+    (MISSION_EXAMPLE, Verb.MISSION, {"text": MISSION_EXAMPLE}),
     ("mission robot move-and-water plant any room within 0..600", Verb.MISSION, {}),
     ("(defclass Gadget ()\n  ())", Verb.RMPL, {"text": "(defclass Gadget ()\n  ())"}),
     ("plants in hallway?", Verb.ASK, {"text": "plants in hallway?"}),

@@ -7,8 +7,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from grammar.command import CommandSyntaxError, MissionCommand, parse_mission, parse_query
-
-THESIS = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+from grammar.symbols import MISSION_EXAMPLE
 
 
 def fields(mission: MissionCommand):
@@ -17,7 +16,7 @@ def fields(mission: MissionCommand):
 
 
 def test_the_thesis_form():
-    mission = parse_mission(THESIS)
+    mission = parse_mission(MISSION_EXAMPLE)
     assert fields(mission) == ("robot", "move-and-water", "plant", "hallway", 0, 3600)
     assert (mission.action.column, mission.action.end_column) == (11, 27)
 
