@@ -25,8 +25,8 @@ from console import mapview, render, show
 from console.render import ConsoleState
 from console.show import SceneOutline, Vocabulary
 from engine.session import ExecutionStatus, PlanStatus, Session, SessionStateError, Stage
-from grammar.command import (Command, CommandError, CommandSyntaxError, MissionCommand, Verb,
-                             parse_command, parse_mission, parse_query)
+from grammar.command import (Command, CommandError, CommandSyntaxError, MissionCommand, Topic,
+                             Verb, parse_command, parse_mission, parse_query)
 from grammar.errors import GroundplanError
 from grammar.parse import parse
 from grammar.symbols import MISSION_EXAMPLE
@@ -392,10 +392,10 @@ class Console:
                        result.conflict)
 
     def _show(self, command: Command) -> Outcome:
-        if command.topic == "state":
+        if command.topic is Topic.STATE:
             return Outcome(command.source, OutcomeKind.OK,
                            render.console_state(self.state_summary()))
-        if command.topic == "plan":
+        if command.topic is Topic.PLAN:
             return self._plan(dataclasses.replace(command, verb=Verb.PLAN))
         text, value = show.topic(self.session, command.topic)
         return Outcome(command.source, OutcomeKind.OK, text, value)
@@ -508,16 +508,16 @@ class Console:
 
     def _load(self, command: Command) -> Outcome:
         kind, paths = command.topic, command.paths
-        if kind == "domain":
+        if kind is Topic.DOMAIN:
             domain = self.session.load_domain([self._path(p) for p in paths])
             return Outcome(command.source, OutcomeKind.OK, render.domain_summary(domain),
                            domain)
-        if kind == "vehicles":
+        if kind is Topic.VEHICLES:
             path = self._path(paths[0])
             fleet = self.session.read_vehicles(path)
             self.state.vehicles = path
             return Outcome(command.source, OutcomeKind.OK, render.fleet(fleet), fleet)
-        world = self._world_name(paths[0]) if kind == "world" else str(self._path(paths[0]))
+        world = self._world_name(paths[0]) if kind is Topic.WORLD else str(self._path(paths[0]))
         described = self.session.describe_world(world)
         self.session.world = world
         self._forget_execution()
@@ -538,7 +538,7 @@ class Console:
                        f"wrote {folder}: {', '.join(p.name for p in written)}\n", written)
 
     def _map(self, command: Command) -> Outcome:
-        scene = self.map_scene(regions=command.topic == "regions")
+        scene = self.map_scene(regions=command.topic is Topic.REGIONS)
         picture = mapview.draw(scene, self.width, max(8, self.width * 3 // 8))
         return Outcome(command.source, OutcomeKind.OK,
                        picture.text() + mapview.legend(picture), picture)
@@ -556,15 +556,15 @@ class Console:
         return Outcome(command.source, kind, "".join(texts))
 
     def _help(self, command: Command) -> Outcome:
-        if command.topic is None:
+        if command.subject is None:
             return Outcome(command.source, OutcomeKind.OK, render.command_list(COMMANDS))
-        name = command.topic.lower()
+        name = command.subject.lower()
         name = {"exit": "quit", "?": "help", "rmpl": "("}.get(name, name)
         info = _BY_NAME.get(name)
         if info is None:
             close = did_you_mean(name, [c.name for c in COMMANDS if c.name.isalpha()])
             raise SessionStateError(
-                f"no command '{command.topic}'"
+                f"no command '{command.subject}'"
                 + (f" (did you mean '{close}'?)" if close else "") + "; 'help' lists them")
         return Outcome(command.source, OutcomeKind.OK, render.command_help(info))
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from console import mapview, render
 from engine.session import Session, symbol
+from grammar.command import Topic
 from grammar.errors import GroundplanError
 
 if TYPE_CHECKING:
@@ -81,21 +82,21 @@ def state_of(session: Session, vehicles: Path | None, last_plan: PlanResult | No
                    + (f" at t = {time:.2f} s" if time is not None else "")))
 
 
-def topic(session: Session, name: str) -> tuple[str, object]:
-    """The text and value of ``show NAME`` for rmpl, tpn, model and regions.
+def topic(session: Session, shown: Topic) -> tuple[str, object]:
+    """The text and value of ``show TOPIC`` for rmpl, tpn, model and regions.
 
     Raises
     ------
     engine.session.SessionStateError
         No mission (with a model, for the model and its regions) yet.
     """
-    if name == "rmpl":
+    if shown is Topic.RMPL:
         return session.generated_rmpl(), None
-    if name == "tpn":
+    if shown is Topic.TPN:
         tpn = session.mission_tpn()
         return render.tpn(tpn), tpn
     model = session.mission_model()
-    if name == "model":
+    if shown is Topic.MODEL:
         return render.executive_model(model), model
     regions = session.mission_regions()
     return render.region_cover(regions), regions

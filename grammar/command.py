@@ -27,7 +27,7 @@ __all__ = [
     "CommandError", "CommandSyntaxError", "Words", "Ref", "Query", "ObjectsQuery",
     "ContainsQuery", "WhereQuery", "ContentsQuery", "RoomsWithQuery", "CountQuery", "NearQuery",
     "NEAR_DISTANCE", "parse_query", "keywords", "keyword_slip", "MissionCommand", "parse_mission",
-    "Verb", "Command", "parse_command", "command_words", "NextWords", "next_words",
+    "Verb", "Topic", "Command", "parse_command", "command_words", "NextWords", "next_words",
 ]
 
 
@@ -552,19 +552,36 @@ class Verb(enum.Enum):
     RMPL = "rmpl"
 
 
+class Topic(enum.Enum):
+    """What a command word is about: show's topic, load's kind, map's layer."""
+
+    PLAN = "plan"
+    RMPL = "rmpl"
+    TPN = "tpn"
+    MODEL = "model"
+    REGIONS = "regions"
+    STATE = "state"
+    WORLD = "world"
+    DSG = "dsg"
+    VEHICLES = "vehicles"
+    DOMAIN = "domain"
+
+
 @dataclass(frozen=True, slots=True)
 class Command:
     """One command line as the grammar read it.
 
-    ``topic`` is show's topic, load's kind (``domain`` for ``load domain``), map's layer or the
-    command help asks about; ``number`` is step's count or execute's seed; ``paths`` are the
-    paths as written (their case kept, quotes removed); ``disturbances`` execute's, as written;
-    ``text`` the question, the mission or the RMPL of the line as written.
+    ``topic`` is show's topic, load's kind (``DOMAIN`` for ``load domain``) or map's layer;
+    ``subject`` the command help asks about, as written; ``number`` is step's count or
+    execute's seed; ``paths`` are the paths as written (their case kept, quotes removed);
+    ``disturbances`` execute's, as written; ``text`` the question, the mission or the RMPL of
+    the line as written.
     """
 
     source: str
     verb: Verb
-    topic: str | None = None
+    topic: Topic | None = None
+    subject: str | None = None
     number: int | None = None
     paths: tuple[str, ...] = ()
     disturbances: tuple[str, ...] = ()
@@ -600,10 +617,13 @@ def _read_command(source: str, tree: Tree) -> Command:
         mission = subtrees[0].meta
         return Command(source, Verb(kind), text=source[mission.start_pos:mission.end_pos])
     if kind in ("help", "show", "map", "load"):
-        topic = str(subtrees[0].children[0]) if subtrees else None
-        return Command(source, Verb(kind), topic=topic, paths=paths)
+        words = str(subtrees[0].children[0]) if subtrees else None
+        if kind == "help":
+            return Command(source, Verb.HELP, subject=words)
+        return Command(source, Verb(kind), topic=None if words is None else Topic(words),
+                       paths=paths)
     if kind == "load_domain":
-        return Command(source, Verb.LOAD, topic="domain", paths=paths)
+        return Command(source, Verb.LOAD, topic=Topic.DOMAIN, paths=paths)
     if kind == "step":
         number = _whole_number(source, tokens[0], "a number of events") if tokens else None
         return Command(source, Verb.STEP, number=number)
@@ -630,8 +650,8 @@ def parse_command(text: str) -> Command:
     Examples
     --------
     >>> parse_command("step 3")
-    Command(source='step 3', verb=<Verb.STEP: 'step'>, topic=None, number=3, paths=(), \
-disturbances=(), text='')
+    Command(source='step 3', verb=<Verb.STEP: 'step'>, topic=None, subject=None, number=3, \
+paths=(), disturbances=(), text='')
     >>> parse_command("load dsg Files/Office.json").paths
     ('Files/Office.json',)
     >>> parse_command("where is run").verb

@@ -10,16 +10,16 @@ from pathlib import Path
 import pytest
 from hypothesis import given, strategies as st
 
-from grammar.command import (CommandSyntaxError, Verb, command_words, keywords, next_words,
-                             parse_command, parse_query)
+from grammar.command import (CommandSyntaxError, Topic, Verb, command_words, keywords,
+                             next_words, parse_command, parse_query)
 from grammar.symbols import MISSION_EXAMPLE
 
 
 @pytest.mark.parametrize("line, verb, fields", [
-    ("help", Verb.HELP, {"topic": None}),
-    ("help run", Verb.HELP, {"topic": "run"}),
-    ("help (", Verb.HELP, {"topic": "("}),
-    ("?", Verb.HELP, {"topic": None}),
+    ("help", Verb.HELP, {"subject": None, "topic": None}),
+    ("help run", Verb.HELP, {"subject": "run"}),
+    ("help (", Verb.HELP, {"subject": "("}),
+    ("?", Verb.HELP, {"subject": None}),
     ("verify " + MISSION_EXAMPLE, Verb.VERIFY, {"text": MISSION_EXAMPLE}),
     ("plan", Verb.PLAN, {"text": "", "paths": ()}),
     ("plan a.rmpl Dir/B.rmpl", Verb.PLAN, {"paths": ("a.rmpl", "Dir/B.rmpl")}),
@@ -27,7 +27,7 @@ from grammar.symbols import MISSION_EXAMPLE
      {"text": "mission robot move-and-water plant hallway within 0..60"}),
     ("plan " + MISSION_EXAMPLE, Verb.PLAN, {"text": MISSION_EXAMPLE}),
     ("explain", Verb.EXPLAIN, {}),
-    *[(f"show {t}", Verb.SHOW, {"topic": t})
+    *[(f"show {t}", Verb.SHOW, {"topic": Topic(t)})
       for t in ("plan", "rmpl", "tpn", "model", "regions", "state")],
     ("execute", Verb.EXECUTE, {"number": None, "disturbances": ()}),
     ("execute seed 3 noise:0.05 push block:R(3)/R(4)", Verb.EXECUTE,
@@ -36,17 +36,17 @@ from grammar.symbols import MISSION_EXAMPLE
     ("step 12", Verb.STEP, {"number": 12}),
     *[(word, Verb(word), {}) for word in ("run", "pause", "resume", "abort", "reset", "quit")],
     ("exit", Verb.QUIT, {}),
-    ("load world office", Verb.LOAD, {"topic": "world", "paths": ("office",)}),
+    ("load world office", Verb.LOAD, {"topic": Topic.WORLD, "paths": ("office",)}),
     ("load dsg $GROUNDPLAN_CORPUS/dsg/B45.json", Verb.LOAD,
-     {"topic": "dsg", "paths": ("$GROUNDPLAN_CORPUS/dsg/B45.json",)}),
+     {"topic": Topic.DSG, "paths": ("$GROUNDPLAN_CORPUS/dsg/B45.json",)}),
     ("load domain a.rmpl 'my b.rmpl'", Verb.LOAD,
-     {"topic": "domain", "paths": ("a.rmpl", "my b.rmpl")}),
-    ("load vehicles fleet.yaml", Verb.LOAD, {"topic": "vehicles", "paths": ("fleet.yaml",)}),
+     {"topic": Topic.DOMAIN, "paths": ("a.rmpl", "my b.rmpl")}),
+    ("load vehicles fleet.yaml", Verb.LOAD, {"topic": Topic.VEHICLES, "paths": ("fleet.yaml",)}),
     ("world", Verb.WORLD, {"paths": ()}),
     ("world Office.sparkdsg", Verb.WORLD, {"paths": ("Office.sparkdsg",)}),
     ("export My-Run", Verb.EXPORT, {"paths": ("My-Run",)}),
     ("map", Verb.MAP, {"topic": None}),
-    ("map regions", Verb.MAP, {"topic": "regions"}),
+    ("map regions", Verb.MAP, {"topic": Topic.REGIONS}),
     ("source script.txt", Verb.SOURCE, {"paths": ("script.txt",)}),
     (MISSION_EXAMPLE, Verb.MISSION, {"text": MISSION_EXAMPLE}),
     ("mission robot move-and-water plant any room within 0..600", Verb.MISSION, {}),
