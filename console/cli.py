@@ -290,7 +290,10 @@ def _world(args: argparse.Namespace, out: TextIO) -> int:
 
 def _query(args: argparse.Namespace, out: TextIO) -> int:
     found = _session().ask(parse_query(args.text), args.world)
-    _show(found, args, out, lambda: render.answer(found))
+    if args.json:   # the sentence first, as the document always had it
+        _write_json({"answer": render.answer_sentence(found), **found.to_json()}, out)
+    else:
+        out.write(render.answer(found))
     return EXIT_OK
 
 

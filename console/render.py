@@ -8,22 +8,25 @@ feasible, late or missing is the engine's to say.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from grammar import ast
+from grammar.command import (ContainsQuery, ContentsQuery, CountQuery, NearQuery, ObjectsQuery,
+                             RoomsWithQuery, WhereQuery)
+from grammar.words import plural
 
 if TYPE_CHECKING:
     from engine.session import (TPN, Answer, Description, Domain, Execution, ExecutiveModel,
-                                MissionRun, NetworkReport, PlanResult, SafeRegions, StepReport,
-                                VerifiedMission)
+                                Found, MissionRun, NetworkReport, PlanResult, RoomScope,
+                                SafeRegions, StepReport, VerifiedMission)
 
 # The engine's names are imported in the functions that show its results: `groundplan parse`
 # shows a ProgramSummary and imports no engine at all.
 
 __all__ = ["ConsoleState", "ProgramSummary", "table", "seconds", "summary", "plan_result", "network_report", "description",
-           "answer", "mission_run", "later_stages", "execution_step",
+           "answer", "answer_sentence", "mission_run", "later_stages", "execution_step",
            "execution_summary", "command_list", "command_help", "defined", "domain_summary",
            "fleet", "verified", "explanation", "tpn", "executive_model", "region_cover",
            "console_state"]
@@ -186,7 +189,7 @@ def answer(a: Answer) -> str:
     """The answer's sentence, then a table of the objects it is about."""
     from engine.session import symbol
 
-    text = a.sentence + "\n"
+    text = answer_sentence(a) + "\n"
     if a.objects:
         near = any(f.distance is not None for f in a.objects)
         rows = [("id", "name", "class", "room", "room type", "place", "position")
@@ -200,6 +203,109 @@ def answer(a: Answer) -> str:
                         + ((f"{f.distance:.2f} m",) if near else ()))
         text += table(rows)
     return text
+
+
+def answer_sentence(a: Answer) -> str:
+    """The answer in one sentence, as the operator reads it and ``query --json`` prints it."""
+    for kind, sentence in _SENTENCES:
+        if isinstance(a.query, kind):
+            return sentence(a)
+    raise TypeError(f"not a query: {a.query!r}")
+
+
+def _a(word: str) -> str:
+    return f"{'an' if word[:1] in 'aeiou' else 'a'} {word}"
+
+
+def _names(found: Sequence[Found], limit: int = 12) -> str:
+    names = [f.name for f in found[:limit]]
+    more = f" and {len(found) - limit} more" if len(found) > limit else ""
+    return ", ".join(names) + more
+
+
+def _room_words(symbol: str, name: str, kind: str) -> str:
+    """A room as answers name it: ``R(8) (kitchen, a kitchen)``."""
+    shown = "" if name == symbol else f"{name}, "
+    return f"{symbol} ({shown}{_a(kind)})"
+
+
+def _scope_words(scope: RoomScope) -> str:
+    """The rooms a question named: ``the hallways`` for a type, the room's words for one."""
+    if scope.noun is not None:
+        return f"the {plural(scope.noun, len(scope.rooms))}"
+    (room,) = scope.rooms
+    return _room_words(room.symbol, room.name, room.type)
+
+
+def _objects_sentence(a: Answer) -> str:
+    what, count = a.cls or "object", len(a.objects)
+    place = f" in {_scope_words(a.scope)}" if a.scope is not None else ""
+    if isinstance(a.query, CountQuery):
+        verb = "is" if count == 1 else "are"
+        return f"There {verb} {count} {plural(what, count)}{place}."
+    if not a.objects:
+        return f"No {what}{place}."
+    return f"{count} {plural(what, count)}{place}: {_names(a.objects)}."
+
+
+def _contains_sentence(a: Answer) -> str:
+    place = f" in {_scope_words(a.scope)}" if a.scope is not None else " in this scene"
+    if a.objects:
+        return (f"Yes: {len(a.objects)} {plural(a.cls or 'object', len(a.objects))}{place}: "
+                f"{_names(a.objects)}.")
+    return f"No: there is not {_a(a.cls) if a.cls else 'anything'}{place}."
+
+
+def _where_sentence(a: Answer) -> str:
+    from engine.session import symbol
+
+    (f,) = a.objects
+    who = f.name if f.name == f.symbol else f"{f.name} ({f.symbol})"
+    within = a.within
+    if within is None:
+        where = "in no room"
+    elif within.room_type is not None:
+        where = f"in {_room_words(within.symbol, within.name, within.room_type)}"
+    else:   # a room is in its building, a place in its room
+        where = (f"in {within.name} ({within.symbol})" if within.name != within.symbol
+                 else f"in {within.symbol}")
+    place = f", at place {symbol(f.place)}" if f.place is not None else ""
+    x, y, z = f.position
+    return f"{who} is {where}{place}, position ({x:.2f}, {y:.2f}, {z:.2f})."
+
+
+def _contents_sentence(a: Answer) -> str:
+    where = _scope_words(a.scope)
+    said = f"{where[0].upper()}{where[1:]} {'contains' if len(a.rooms) == 1 else 'contain'}"
+    if not a.objects:
+        return f"{said} no objects."
+    return f"{said} {len(a.objects)} {plural('object', len(a.objects))}: {_names(a.objects)}."
+
+
+def _rooms_with_sentence(a: Answer) -> str:
+    what = _a(a.cls) if a.cls else "anything"
+    if not a.rooms:
+        return f"No room contains {what}."
+    shown = ", ".join(f"{r.symbol} ({r.name})" if r.name != r.symbol else r.symbol
+                      for r in a.rooms)
+    verb = "contains" if len(a.rooms) == 1 else "contain"
+    return f"{len(a.rooms)} {plural('room', len(a.rooms))} {verb} {what}: {shown}."
+
+
+def _near_sentence(a: Answer) -> str:
+    count, within = len(a.objects), f"within {a.query.distance:g} m of {a.anchor.name}"
+    if not a.objects:
+        return f"No {a.cls or 'object'} {within}."
+    listed = ", ".join(f"{f.name} ({f.distance:.1f} m)" for f in a.objects[:12])
+    more = f" and {count - 12} more" if count > 12 else ""
+    return f"{count} {plural(a.cls or 'object', count)} {within}: {listed}{more}."
+
+
+# Each kind of question and the step that words its answer.
+_SENTENCES: tuple[tuple[type | tuple[type, ...], Callable[[Answer], str]], ...] = (
+    ((ObjectsQuery, CountQuery), _objects_sentence), (ContainsQuery, _contains_sentence),
+    (WhereQuery, _where_sentence), (ContentsQuery, _contents_sentence),
+    (RoomsWithQuery, _rooms_with_sentence), (NearQuery, _near_sentence))
 
 
 def mission_run(run: MissionRun) -> str:

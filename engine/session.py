@@ -43,7 +43,7 @@ if TYPE_CHECKING:
     from engine.planning.networks import NetworkReport
     from engine.planning.qsp import PlanResult
     from engine.planning.tpn import TPN
-    from engine.scene.query import Answer, Description, SceneIndex
+    from engine.scene.query import Answer, Description, Found, RoomScope, SceneIndex
 
 __all__ = ["Session", "SessionStateError", "ExecutionError", "ExecutionState", "ExecutionStatus",
            "TourOrder", "ConstraintKind", "Control", "PlanStatus", "Stage", "symbol"]

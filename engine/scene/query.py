@@ -7,7 +7,7 @@ the scene graph and the room classification; it never prints.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,13 +16,13 @@ from engine.scene.dsg import Layer, Limitation, SceneGraph, SceneGraphError, par
 from engine.scene.ids import symbol
 from engine.scene import worlds
 from engine.scene.rooms import Classification, Classifier, classify_rooms
-from grammar.words import Lexicon, plural, singular, suggest
+from grammar.words import Lexicon, plural, suggest
 from grammar.command import (CommandError, ContainsQuery, ContentsQuery, CountQuery, NearQuery,
                              ObjectsQuery, Query, Ref, RoomsWithQuery, WhereQuery, Words,
                              keyword_slip, parse_query)
 
-__all__ = ["UnknownWordError", "Found", "RoomRow", "Answer", "SceneIndex", "answer", "ask",
-           "Description", "describe", "singular", "plural"]
+__all__ = ["UnknownWordError", "Found", "RoomRow", "Named", "RoomScope", "Answer", "SceneIndex",
+           "answer", "ask", "Description", "describe"]
 
 _KIND = {Layer.PLACES: "place", Layer.ROOMS: "room", Layer.BUILDINGS: "building"}
 ANY_CLASS = frozenset({"object", "objects", "thing", "things", "item", "items", "anything",
@@ -75,18 +75,50 @@ class RoomRow:
 
 
 @dataclass(frozen=True, slots=True)
+class Named:
+    """A node an answer names: its id and name, and its type when it is a classified room."""
+
+    id: int
+    name: str
+    room_type: str | None = None
+
+    @property
+    def symbol(self) -> str:
+        return symbol(self.id)
+
+
+@dataclass(frozen=True, slots=True)
+class RoomScope:
+    """The rooms a phrase of a question named: every room of a type (``noun``, as the scene's
+    words say it), or one room by its name or id (``noun`` None)."""
+
+    rooms: tuple[RoomRow, ...]
+    noun: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
 class Answer:
-    """The answer to one question: the sentence, the objects it is about, and a yes/no or count."""
+    """The answer to one question, typed: what was asked and what the scene holds for it.
+
+    ``cls`` is the class asked about (None: any), ``scope`` the rooms asked about (None:
+    anywhere), ``objects`` the objects found, ``rooms`` the rooms listed (those asked about for
+    a room's contents, those found for "which rooms"), ``value`` the count or the yes/no;
+    ``within`` is what holds the node a "where is" asks about (None: nothing), ``anchor`` the
+    node a "near" question measures from. console.render words it.
+    """
 
     query: Query
-    sentence: str
     objects: tuple[Found, ...]
     value: bool | int | None = None
     rooms: tuple[RoomRow, ...] = ()
+    cls: str | None = None
+    scope: RoomScope | None = None
+    within: Named | None = None
+    anchor: Named | None = None
 
     def to_json(self) -> dict:
-        """The ``query --json`` document (docs/formats.md)."""
-        return {"answer": self.sentence, "value": self.value, "objects": [
+        """The ``query --json`` document's value and objects (its sentence is the console's)."""
+        return {"value": self.value, "objects": [
             {"id": f.symbol, "name": f.name, "class": f.cls,
              "room": None if f.room is None else symbol(f.room), "room_type": f.room_type,
              "position": [round(v, 6) for v in f.position]} for f in self.objects]}
@@ -148,31 +180,24 @@ class SceneIndex:
             raise UnknownWordError("this scene graph has no rooms: no queries by room",
                                    query.source, where.column, where.end_column - where.column)
 
-    def resolve_rooms(self, query: Query, where: Words | Ref) -> tuple[tuple[int, ...], str]:
-        """The rooms a phrase names (a type, a room's name or a room id), and words for them."""
+    def resolve_rooms(self, query: Query, where: Words | Ref) -> RoomScope:
+        """The rooms a phrase names: a type, a room's name or a room id."""
         self._need_rooms(query, where)
         if isinstance(where, Ref):
             node = self._ref(query, where)
             if node not in self.classification:
                 raise UnknownWordError(f"{where.text} is not a room", query.source, where.column,
                                        where.end_column - where.column)
-            return (node,), self.room_words(node)
+            return RoomScope((self.room_row(node),))
         name = self.lexicon.canonical(where.text, known=self.rooms_by_type)
         if name in self.rooms_by_type:
-            rooms = self.rooms_by_type[name]
-            return rooms, f"the {plural(self.lexicon.noun(name), len(rooms))}"
+            return RoomScope(tuple(self.room_row(r) for r in self.rooms_by_type[name]),
+                             self.lexicon.noun(name))
         if where.text in self.room_by_name:
-            room = self.room_by_name[where.text]
-            return (room,), self.room_words(room)
+            return RoomScope((self.room_row(self.room_by_name[where.text]),))
         vocabulary = (list(self.rooms_by_type) + [plural(t) for t in self.rooms_by_type]
                       + list(self.room_by_name))
         raise self._unknown(query, where, "room or room type", vocabulary)
-
-    def room_words(self, room: int) -> str:
-        """A room as answers name it: ``R(8) (kitchen, a kitchen)``."""
-        name = self.scene.nodes[room].name
-        shown = "" if name == symbol(room) else f"{name}, "
-        return f"{symbol(room)} ({shown}{_a(self.classification[room].type)})"
 
     def _ref(self, query: Query, ref: Ref) -> int:
         try:
@@ -227,16 +252,6 @@ class SceneIndex:
         return tuple(sorted(o for o in pool if self.room_of.get(o) in wanted))
 
 
-def _a(word: str) -> str:
-    return f"{'an' if word[:1] in 'aeiou' else 'a'} {word}"
-
-
-def _names(found: tuple[Found, ...], limit: int = 12) -> str:
-    names = [f.name for f in found[:limit]]
-    more = f" and {len(found) - limit} more" if len(found) > limit else ""
-    return ", ".join(names) + more
-
-
 def answer(index: SceneIndex, query: Query) -> Answer:
     """Answer a parsed question on an indexed scene.
 
@@ -245,92 +260,84 @@ def answer(index: SceneIndex, query: Query) -> Answer:
     UnknownWordError
         When a word names no class, room type, room or object of the scene (with a did-you-mean).
     """
-    scene = index.scene
-    if isinstance(query, (ObjectsQuery, CountQuery)):
-        cls = index.resolve_class(query, query.cls)
-        rooms, where = index.resolve_rooms(query, query.room) if query.room else (None, "")
-        found = tuple(index.found(o) for o in index.objects(cls, rooms))
-        what = cls or "object"
-        place = f" in {where}" if where else ""
-        if isinstance(query, CountQuery):
-            verb = "is" if len(found) == 1 else "are"
-            return Answer(query, f"There {verb} {len(found)} {plural(what, len(found))}{place}.",
-                          found, len(found))
-        if not found:
-            return Answer(query, f"No {what}{place}.", found)
-        return Answer(query, f"{len(found)} {plural(what, len(found))}{place}: "
-                             f"{_names(found)}.", found)
-    if isinstance(query, ContainsQuery):
-        cls = index.resolve_class(query, query.cls)
-        rooms, where = index.resolve_rooms(query, query.room) if query.room else (None, "")
-        found = tuple(index.found(o) for o in index.objects(cls, rooms))
-        what = _a(cls) if cls else "anything"
-        place = f" in {where}" if where else " in this scene"
-        if found:
-            return Answer(query, f"Yes: {len(found)} {plural(cls or 'object', len(found))}"
-                                 f"{place}: {_names(found)}.", found, True)
-        return Answer(query, f"No: there is not {what}{place}.", found, False)
-    if isinstance(query, WhereQuery):
-        node = index.resolve_target(query, query.target)
-        f = index.found(node)
-        who = f.name if f.name == f.symbol else f"{f.name} ({f.symbol})"
-        parent = scene.parent(node)
-        if f.room is not None:
-            where = f"in {index.room_words(f.room)}"
-        elif parent is not None:   # a room is in its building, a place in its room
-            where = f"in {scene.nodes[parent].name} ({symbol(parent)})" if \
-                scene.nodes[parent].name != symbol(parent) else f"in {symbol(parent)}"
-        else:
-            where = "in no room"
-        place = f", at place {symbol(f.place)}" if f.place is not None else ""
-        x, y, z = f.position
-        return Answer(query, f"{who} is {where}{place}, position ({x:.2f}, {y:.2f}, {z:.2f}).",
-                      (f,))
-    if isinstance(query, ContentsQuery):
-        rooms, where = index.resolve_rooms(query, query.room)
-        found = tuple(index.found(o) for o in index.objects(None, rooms))
-        noun = plural("object", len(found))
-        verb = "contains" if len(rooms) == 1 else "contain"
-        rows = tuple(index.room_row(r) for r in rooms)
-        if not found:
-            return Answer(query, f"{where[0].upper()}{where[1:]} {verb} no objects.", found,
-                          rooms=rows)
-        return Answer(query, f"{where[0].upper()}{where[1:]} {verb} {len(found)} {noun}: "
-                             f"{_names(found)}.", found, rooms=rows)
-    if isinstance(query, RoomsWithQuery):
-        cls = index.resolve_class(query, query.cls)
-        found = tuple(index.found(o) for o in index.objects(cls, None))
-        rooms = tuple(sorted({f.room for f in found if f.room is not None}))
-        rows = tuple(index.room_row(r) for r in rooms)
-        what = _a(cls) if cls else "anything"
-        if not rows:
-            return Answer(query, f"No room contains {what}.", found, rooms=rows)
-        shown = ", ".join(f"{r.symbol} ({r.name})" if r.name != r.symbol else r.symbol
-                          for r in rows)
-        verb = "contains" if len(rows) == 1 else "contain"
-        return Answer(query, f"{len(rows)} {plural('room', len(rows))} {verb} {what}: {shown}.",
-                      found, rooms=rows)
-    if isinstance(query, NearQuery):
-        cls = index.resolve_class(query, query.cls)
-        anchor = index.resolve_target(query, query.target)
-        pool = np.array(index.objects(cls, None), dtype=np.uint64)
-        centre = np.array(scene.nodes[anchor].position[:2])
-        xy = np.array([scene.nodes[int(o)].position[:2] for o in pool]).reshape(-1, 2)
-        distance = np.linalg.norm(xy - centre, axis=1) if len(pool) else np.zeros(0)
-        near = (distance <= query.distance) & (pool != np.uint64(anchor))
-        order = np.lexsort((pool[near], distance[near]))
-        found = tuple(index.found(int(o), float(d))
-                      for o, d in zip(pool[near][order], distance[near][order]))
-        what = plural(cls or "object", len(found))
-        anchor_name = scene.nodes[anchor].name
-        if not found:
-            return Answer(query, f"No {cls or 'object'} within {query.distance:g} m of "
-                                 f"{anchor_name}.", found, 0)
-        listed = ", ".join(f"{f.name} ({f.distance:.1f} m)" for f in found[:12])
-        more = f" and {len(found) - 12} more" if len(found) > 12 else ""
-        return Answer(query, f"{len(found)} {what} within {query.distance:g} m of "
-                             f"{anchor_name}: {listed}{more}.", found, len(found))
+    for kind, step in _STEPS:
+        if isinstance(query, kind):
+            return step(index, query)
     raise TypeError(f"not a query: {query!r}")
+
+
+def _scope(index: SceneIndex, query: Query, room: Words | Ref | None) -> RoomScope | None:
+    return index.resolve_rooms(query, room) if room else None
+
+
+def _in_scope(index: SceneIndex, cls: str | None, scope: RoomScope | None) -> tuple[Found, ...]:
+    rooms = None if scope is None else tuple(r.id for r in scope.rooms)
+    return tuple(index.found(o) for o in index.objects(cls, rooms))
+
+
+def _objects(index: SceneIndex, query: ObjectsQuery | CountQuery) -> Answer:
+    cls = index.resolve_class(query, query.cls)
+    scope = _scope(index, query, query.room)
+    found = _in_scope(index, cls, scope)
+    value = len(found) if isinstance(query, CountQuery) else None
+    return Answer(query, found, value, cls=cls, scope=scope)
+
+
+def _contains(index: SceneIndex, query: ContainsQuery) -> Answer:
+    cls = index.resolve_class(query, query.cls)
+    scope = _scope(index, query, query.room)
+    found = _in_scope(index, cls, scope)
+    return Answer(query, found, bool(found), cls=cls, scope=scope)
+
+
+def _where(index: SceneIndex, query: WhereQuery) -> Answer:
+    node = index.resolve_target(query, query.target)
+    found = index.found(node)
+    scene = index.scene
+    parent = scene.parent(node)
+    if found.room is not None:
+        within = Named(found.room, scene.nodes[found.room].name,
+                       index.classification[found.room].type)
+    elif parent is not None:   # a room is in its building, a place in its room
+        within = Named(parent, scene.nodes[parent].name)
+    else:
+        within = None
+    return Answer(query, (found,), within=within)
+
+
+def _contents(index: SceneIndex, query: ContentsQuery) -> Answer:
+    scope = index.resolve_rooms(query, query.room)
+    return Answer(query, _in_scope(index, None, scope), rooms=scope.rooms, scope=scope)
+
+
+def _rooms_with(index: SceneIndex, query: RoomsWithQuery) -> Answer:
+    cls = index.resolve_class(query, query.cls)
+    found = tuple(index.found(o) for o in index.objects(cls, None))
+    rooms = tuple(index.room_row(r) for r in sorted({f.room for f in found
+                                                      if f.room is not None}))
+    return Answer(query, found, rooms=rooms, cls=cls)
+
+
+def _near(index: SceneIndex, query: NearQuery) -> Answer:
+    cls = index.resolve_class(query, query.cls)
+    anchor = index.resolve_target(query, query.target)
+    scene = index.scene
+    pool = np.array(index.objects(cls, None), dtype=np.uint64)
+    centre = np.array(scene.nodes[anchor].position[:2])
+    xy = np.array([scene.nodes[int(o)].position[:2] for o in pool]).reshape(-1, 2)
+    distance = np.linalg.norm(xy - centre, axis=1) if len(pool) else np.zeros(0)
+    near = (distance <= query.distance) & (pool != np.uint64(anchor))
+    order = np.lexsort((pool[near], distance[near]))
+    found = tuple(index.found(int(o), float(d))
+                  for o, d in zip(pool[near][order], distance[near][order]))
+    return Answer(query, found, len(found), cls=cls,
+                  anchor=Named(anchor, scene.nodes[anchor].name))
+
+
+# Each kind of question and the step that answers it.
+_STEPS: tuple[tuple[type, Callable[[SceneIndex, Query], Answer]], ...] = (
+    ((ObjectsQuery, CountQuery), _objects), (ContainsQuery, _contains), (WhereQuery, _where),
+    (ContentsQuery, _contents), (RoomsWithQuery, _rooms_with), (NearQuery, _near))
 
 
 def ask(index: SceneIndex, text: str) -> Answer:

@@ -13,6 +13,7 @@ from engine.scene.ids import make_symbol
 from engine.scene.query import SceneIndex, UnknownWordError, ask, describe
 from engine.scene.rooms import Classification, Source
 from engine.scene.worlds import builder
+from console.render import answer_sentence
 from grammar.command import CommandSyntaxError
 from grammar.words import plural
 
@@ -72,7 +73,7 @@ def test_objects_in_rooms_of_a_type(index, cls, kind, many, rooms_plural, articl
 def test_thesis_questions(index):
     plants = ask(index, "Where are the plants in the hallways?")
     assert len(plants.objects) == 6
-    assert plants.sentence.startswith("6 plants in the hallways: plant-1")
+    assert answer_sentence(plants).startswith("6 plants in the hallways: plant-1")
     assert all(f.place is not None for f in plants.objects)
     painting = ask(index, "does the conference room contain a painting?")
     assert painting.value is True
@@ -93,7 +94,7 @@ def test_where_is(index, office):
     assert found.room == _room(office, found.id)
     assert found.place in set(office.containment.predecessors(found.id))
     assert found.position == office.nodes[found.id].position
-    assert "hallway-south" in result.sentence and "place p(" in result.sentence
+    assert "hallway-south" in answer_sentence(result) and "place p(" in answer_sentence(result)
     assert ask(index, f"where is {found.symbol}").objects == result.objects
     assert ask(index, "where is the fridge").objects[0].cls == "fridge"
 
@@ -112,7 +113,7 @@ def test_which_rooms(index, office):
     result = ask(index, "which rooms contain a plant?")
     expected = {_room(office, o) for o in _scan(office, "plant")}
     assert {r.id for r in result.rooms} == expected
-    assert result.sentence.startswith(f"{len(expected)} rooms contain a plant")
+    assert answer_sentence(result).startswith(f"{len(expected)} rooms contain a plant")
 
 
 def test_within_a_distance(index, office):
@@ -236,7 +237,7 @@ def test_a_scene_without_rooms_says_so(corpus, tmp_path):
 
 
 def test_where_is_a_room_answers_with_its_building(index):
-    assert ask(index, "where is R(5)?").sentence.startswith(
+    assert answer_sentence(ask(index, "where is R(5)?")).startswith(
         "hallway-south (R(5)) is in office (B(0))")
 
 

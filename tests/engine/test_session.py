@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from console.render import ProgramSummary
+from console.render import ProgramSummary, answer_sentence
 from grammar.command import parse_mission, parse_query
 from grammar.emit import emit
 from grammar.errors import RMPLSyntaxError
@@ -55,8 +55,9 @@ def test_the_faces_names_are_named_by_the_session():
 def test_a_scene_is_opened_once_and_asked(session):
     assert session.scene() is session.scene()
     answer = session.ask(parse_query("plants in hallways?"))
-    assert len(answer.objects) == 6 and answer.sentence.startswith("6 plants")
-    assert json.loads(json.dumps(answer.to_json()))["answer"] == answer.sentence
+    sentence = answer_sentence(answer)
+    assert len(answer.objects) == 6 and sentence.startswith("6 plants")
+    assert json.loads(json.dumps(answer.to_json())) == answer.to_json()
     described = session.describe_world()
     assert described.layers["rooms"] == len(described.rooms) > 0
     assert set(described.to_json()) >= {"mesh_faces", "layers", "rooms", "objects_by_class"}
