@@ -2,7 +2,8 @@
 
 Owns resolving the words of a question against the scene (through the scene's Lexicon, the one
 vocabulary missions use too: plurals, synonyms, did-you-mean) and the typed answers. It reads
-the scene graph and the room classification; it never prints.
+the scene graph and the room classification; it never prints nor words an answer (that is
+console.render's).
 """
 
 from __future__ import annotations
@@ -335,7 +336,7 @@ def _near(index: SceneIndex, query: NearQuery) -> Answer:
 
 
 # Each kind of question and the step that answers it.
-_STEPS: tuple[tuple[type, Callable[[SceneIndex, Query], Answer]], ...] = (
+_STEPS: tuple[tuple[type | tuple[type, ...], Callable[[SceneIndex, Query], Answer]], ...] = (
     ((ObjectsQuery, CountQuery), _objects), (ContainsQuery, _contains), (WhereQuery, _where),
     (ContentsQuery, _contents), (RoomsWithQuery, _rooms_with), (NearQuery, _near))
 
