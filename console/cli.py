@@ -22,8 +22,6 @@ from typing import TYPE_CHECKING, TextIO
 from console import render
 from grammar import ast
 from grammar.command import parse_mission, parse_query
-from grammar.emit import emit
-from grammar.parse import parse_file
 from grammar.symbols import MISSION_EXAMPLE
 from grammar.errors import GroundplanError
 
@@ -220,6 +218,9 @@ def _show(result, args: argparse.Namespace, out: TextIO, text: Callable[[], str]
 
 
 def _parse(args: argparse.Namespace, out: TextIO) -> int:
+    from grammar.emit import emit
+    from grammar.parse import parse_file
+
     programs = [parse_file(path) for path in args.files]   # RMPL alone: no engine
     if args.json:
         _write_json([{"file": name, "ast": ast.to_data(program)}
@@ -289,7 +290,10 @@ def _world(args: argparse.Namespace, out: TextIO) -> int:
 
 def _query(args: argparse.Namespace, out: TextIO) -> int:
     found = _session().ask(parse_query(args.text), args.world)
-    _show(found, args, out, lambda: render.answer(found))
+    if args.json:   # the sentence first, as the document always had it
+        _write_json({"answer": render.answer_sentence(found), **found.to_json()}, out)
+    else:
+        out.write(render.answer(found))
     return EXIT_OK
 
 
