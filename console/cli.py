@@ -48,7 +48,12 @@ class UsageError(GroundplanError):
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is a UsageError: exit 2, and under --json a JSON error."""
+    """argparse, but a usage error is a UsageError: exit 2, and under --json a JSON error; and
+    no abbreviations, so that ``--js`` is an error rather than ``--json`` (or another option)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         self.print_usage(sys.stderr)
@@ -125,7 +130,11 @@ def _build_parser() -> argparse.ArgumentParser:
     mission.add_argument("--vehicles", metavar="FILE",
                          help="the vehicles file (default: the office's)")
     mission.add_argument("--out", metavar="DIR",
-                         help="where to write (default: a new ./runs/ folder)")
+                         help="where to write (default: a new ./runs/ folder); a folder that "
+                              "is not empty must be an earlier run's")
+    mission.add_argument("--force", action="store_true",
+                         help="write into --out even when groundplan did not write it, "
+                              "replacing the files a run writes")
     mission.add_argument("--until", choices=["plan", "model", "regions", "trajectory",
                                              "execution"],
                          default="execution",
@@ -169,6 +178,7 @@ def _add_console_commands(commands) -> None:
 def _repl(args: argparse.Namespace, out: TextIO) -> int:
     from console import repl
 
+    _session().check_world(args.world)   # at once, not after the first command (or none)
     return repl.main(world=args.world)
 
 
@@ -311,7 +321,8 @@ def _mission(args: argparse.Namespace, out: TextIO) -> int:
                              vehicles=args.vehicles, out=args.out, until=Stage(args.until),
                              order=TourOrder(args.order), delta=args.delta, seed=args.seed,
                              disturbances=tuple(args.disturbance),
-                             on_step=None if progress is None else progress.show)
+                             on_step=None if progress is None else progress.show,
+                             force=args.force)
     if args.json:
         _write_json(run.to_json(), out)
     else:
@@ -410,6 +421,10 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         if args.command is None:   # `groundplan` alone opens the TUI on the built-in office
+            if not (sys.stdin.isatty() and sys.stdout.isatty()):
+                # A full-screen app with nothing to draw on, or no one to type, never ends.
+                raise UsageError("groundplan: no terminal: use `groundplan repl` or a "
+                                 "subcommand", "try 'groundplan --help'")
             args = _build_parser().parse_args(["tui"])
         return args.handler(args, out)
     except SystemExit as exit_:   # --help, --version: argparse has printed what was asked

@@ -196,6 +196,9 @@ class Console:
         pick one under ``./runs/`` named for the time.
     base
         The folder relative paths in commands are read from (a session file's folder).
+    confine
+        The only folders ``export`` may write into (a replayed session's); None: anywhere,
+        a folder outside the working folder said plainly.
     width
         The width of ``map`` pictures, in characters.
 
@@ -215,10 +218,12 @@ class Console:
     """
 
     def __init__(self, session: Session | None = None, *, world: str | Path = "office",
-                 runs: Path | None = None, base: Path | None = None, width: int = 72) -> None:
+                 runs: Path | None = None, base: Path | None = None,
+                 confine: tuple[Path, ...] | None = None, width: int = 72) -> None:
         self.session = session or Session(world)
         self.runs = runs
         self.base = base or Path.cwd()
+        self.confine = confine
         self.width = width
         self.mission_stage = Stage.TRAJECTORY
         self.state = _State()
@@ -523,10 +528,15 @@ class Console:
                        described)
 
     def _export(self, command: Command) -> Outcome:
-        folder = self._path(command.paths[0])
-        written = self.session.export(folder)
+        exported = self.session.export(self._path(command.paths[0]), within=self.confine)
+        notes = ""
+        if exported.replaced:
+            notes += "  note: these replace the earlier export there\n"
+        if exported.outside:
+            notes += f"  note: {exported.folder} is outside the working folder {Path.cwd()}\n"
         return Outcome(command.source, OutcomeKind.OK,
-                       f"wrote {folder}: {', '.join(p.name for p in written)}\n", written)
+                       f"wrote {exported.folder}: {', '.join(p.name for p in exported.files)}\n"
+                       + notes, exported)
 
     def _map(self, command: Command) -> Outcome:
         scene = self.map_scene(regions=command.topic == "regions")

@@ -206,7 +206,7 @@ def replay(transcript: Transcript, *, stop_at_mismatch: bool = False,
     """
     here = transcript.path.parent.resolve()
     with tempfile.TemporaryDirectory(prefix="groundplan-replay-") as runs:
-        console = console or Console(runs=Path(runs), base=here)
+        console = console or Console(runs=Path(runs), base=here, confine=(here,))
         replacements = {str(Path(runs).resolve()): "<runs>", runs: "<runs>", str(here): "<here>"}
         replacements.update({os.environ.get(n, ""): f"<{n}>" for n in transcript.requires})
         results: list[StepResult] = []

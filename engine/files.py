@@ -1,30 +1,73 @@
-"""Writing output files so that nothing is lost: atomically, never over an input, in run folders.
+"""Writing output files so that nothing is lost: atomically, never over an input, in folders
+that say they are groundplan's.
 
 Owns the temporary-file-and-rename write, the check that an output path is not one of the files
-a command read, and the naming of new run folders. It decides no contents.
+a command read, where an output folder lies (and whether it may be written there), the manifest
+that makes a folder a run or export folder, and the naming of new run folders. It decides no
+contents, and removes or replaces no file a manifest does not list.
 """
 
 from __future__ import annotations
 
 import contextlib
 import datetime
+import enum
+import json
 import os
 import secrets
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from grammar.errors import GroundplanError
 
-__all__ = ["OverwriteError", "atomic_output", "write_atomic", "refuse_inputs", "new_run_folder",
-           "check_run_folder", "remove_stale"]
+__all__ = ["OverwriteError", "FolderError", "TargetError", "MANIFEST", "FolderKind", "Manifest",
+           "Target", "atomic_output", "write_atomic", "refuse_inputs", "new_run_folder",
+           "check_run_folder", "check_target", "read_manifest", "open_folder", "record_folder"]
 
 # The installed packages: no run folder may be inside one.
 _PACKAGES = tuple(Path(__file__).resolve().parent.parent / name
                   for name in ("engine", "grammar", "console", "bench"))
 
+# The file that makes a folder groundplan's (docs/formats.md, "Run and export folders").
+MANIFEST = ".groundplan-run.json"
+
 
 class OverwriteError(GroundplanError, ValueError):
     """An output would replace one of the command's own input files."""
+
+
+class FolderError(OverwriteError):
+    """An output folder that holds files groundplan did not write there."""
+
+
+class TargetError(GroundplanError, ValueError):
+    """A path outside the folders a command may reach (a replayed session's, say)."""
+
+
+class FolderKind(enum.Enum):
+    """What wrote a folder: a mission's run, or an ``export`` of one."""
+
+    RUN = "run"
+    EXPORT = "export"
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """A folder's manifest: what wrote it and the names of the files groundplan wrote there
+    (or, while a write is under way, may write)."""
+
+    kind: FolderKind
+    files: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Target:
+    """Where a path given to a command lies: absolute, links resolved, and whether it is
+    outside the working folder (which a face says plainly)."""
+
+    path: Path
+    outside: bool
 
 
 @contextlib.contextmanager
@@ -91,13 +134,106 @@ def check_run_folder(folder: Path | str) -> Path:
     return Path(folder)
 
 
-def remove_stale(folder: Path, names: Iterable[str], written: Iterable[str]) -> tuple[str, ...]:
-    """Remove the files of ``names`` in ``folder`` that this run did not write (a run folder
-    holds one run's files); returns the names removed."""
-    kept = set(written)
-    removed = []
-    for name in names:
-        if name not in kept and (Path(folder) / name).is_file():
-            os.unlink(Path(folder) / name)
-            removed.append(name)
-    return tuple(removed)
+def check_target(path: Path | str, *, working: Path | None = None,
+                 within: Sequence[Path] | None = None) -> Target:
+    """Where ``path`` lies, relative paths taken from ``working`` (default the current folder).
+
+    ``within``, when given, are the only folders the path may be in (a replayed session's
+    folder, and those its command line allows): anywhere else is refused.
+
+    Raises
+    ------
+    TargetError
+        For a path outside every folder of ``within``, named by its absolute path.
+    """
+    working = (Path(working) if working is not None else Path.cwd()).resolve()
+    resolved = (working / Path(os.path.expanduser(os.fspath(path)))).resolve()
+
+    def inside(folder: Path) -> bool:
+        return resolved == folder or folder in resolved.parents
+
+    if within is not None:
+        allowed = [Path(folder).resolve() for folder in within]
+        if not any(inside(folder) for folder in allowed):
+            raise TargetError(f"{resolved}: refusing to reach outside "
+                              f"{' and '.join(str(folder) for folder in allowed)}; "
+                              f"a session stays inside its own folder")
+    return Target(resolved, not inside(working))
+
+
+def read_manifest(folder: Path) -> Manifest | None:
+    """The manifest of ``folder``; None when it has none, or one that is not groundplan's
+    (a folder with such a file is treated as one groundplan did not write)."""
+    path = Path(folder) / MANIFEST
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+        kind = FolderKind(document["kind"])
+        files = document["files"]
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
+        return None
+    if not isinstance(files, list) or not all(isinstance(name, str) for name in files):
+        return None
+    # A name is a file of the folder itself: nothing a manifest says reaches elsewhere.
+    return Manifest(kind, tuple(name for name in files
+                                if name and name == Path(name).name and name not in (".", "..")))
+
+
+def record_folder(folder: Path, kind: FolderKind, files: Iterable[str]) -> Path:
+    """Write ``folder``'s manifest (atomically): groundplan wrote, or is writing, ``files``."""
+    names = sorted({Path(name).name for name in files})
+    document = {"kind": kind.value, "files": names}
+    return write_atomic(Path(folder) / MANIFEST, (json.dumps(document, indent=2) + "\n").encode())
+
+
+def open_folder(folder: Path, kind: FolderKind, names: Sequence[str], *,
+                force: bool = False) -> Manifest | None:
+    """Ready ``folder`` for a new write of the files ``names`` (every name the writer may
+    write): the files an earlier manifest of the same kind lists are removed, and the manifest
+    then claims ``names`` until ``record_folder`` says what was written. Returns the earlier
+    manifest (None for a new or empty folder).
+
+    A folder that is not empty and has no manifest, has one of the other kind, or holds a file
+    under one of ``names`` that its manifest does not list, is refused; with ``force`` it is
+    written all the same, the files under ``names`` replaced and nothing removed.
+
+    Raises
+    ------
+    FolderError
+        For a folder refused, naming why; or a path that is a file, not a folder.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise FolderError(f"{folder}: is a file, not a folder; choose a folder to write into")
+    present = ({p.name for p in folder.iterdir()} - {MANIFEST}) if folder.is_dir() else set()
+    manifest = read_manifest(folder) if folder.is_dir() else None
+    if not force:
+        _refuse_foreign(folder, kind, names, present, manifest)
+    if manifest is not None and manifest.kind is kind:
+        for name in sorted(set(manifest.files) & set(names)):
+            path = folder / name
+            if path.is_file() or path.is_symlink():
+                os.unlink(path)
+    record_folder(folder, kind, names)
+    return manifest
+
+
+def _refuse_foreign(folder: Path, kind: FolderKind, names: Sequence[str], present: set[str],
+                    manifest: Manifest | None) -> None:
+    what = "a run" if kind is FolderKind.RUN else "an export"
+    force = ("; choose a new or empty folder" if kind is FolderKind.EXPORT else
+             "; choose a new or empty folder, or pass --force to write there all the same "
+             "(replacing the files a run writes, removing none)")
+    if manifest is None:
+        if present:
+            shown = ", ".join(sorted(present)[:5]) + (", ..." if len(present) > 5 else "")
+            raise FolderError(f"{folder}: refusing to write {what} into a folder that is not "
+                              f"empty and was not written by groundplan (no {MANIFEST}; it "
+                              f"holds {shown}){force}")
+        return
+    if manifest.kind is not kind:
+        raise FolderError(f"{folder}: refusing to write {what} into a groundplan "
+                          f"{manifest.kind.value} folder{force}")
+    foreign = sorted((present & set(names)) - set(manifest.files))
+    if foreign:
+        raise FolderError(f"{folder}: refusing to replace {', '.join(foreign)}, which "
+                          f"groundplan did not write there{force}")

@@ -33,7 +33,8 @@ from engine.planning.domain import build_domain
 from engine.scene.dsg import Layer, SceneGraph, symbol
 from engine.grounding.model import ExecutiveModel, build_model, write_model
 from engine.grounding.space import ConfigurationSpace, configuration_space
-from engine.files import check_run_folder, refuse_inputs, remove_stale, write_atomic
+from engine.files import (FolderKind, check_run_folder, open_folder, record_folder,
+                          refuse_inputs, write_atomic)
 from engine.grounding.ground import (PlannerProblem, TourOrder, generated_comments, ground_mission,
                            move_bounds)
 from engine.mapfigure import write_map
@@ -78,7 +79,8 @@ OUTPUT_FILES = ("initial-state.rmpl", "main.rmpl", "qsp.json", "executive-model.
 class MissionSetup:
     """What a mission runs on: the command, the domain's programs, the scene, the fleet.
 
-    ``inputs`` are the files the mission read; no output may replace one of them.
+    ``inputs`` are the files the mission read; no output may replace one of them. ``force``
+    writes into a folder that groundplan did not write (``engine.files.open_folder``).
     """
 
     command: MissionCommand
@@ -92,6 +94,7 @@ class MissionSetup:
     seed: int = 0
     disturbances: tuple[Disturbance, ...] = ()
     on_step: Callable[[StepReport], None] | None = None
+    force: bool = False
 
 
 @dataclass(frozen=True)
@@ -221,6 +224,9 @@ def _begin(setup: MissionSetup) -> MissionRun:
                              delta=setup.delta)
     check_run_folder(setup.out)
     refuse_inputs([setup.out / name for name in OUTPUT_FILES], setup.inputs)
+    # The earlier run's files go before this run writes any, so that a run that fails part
+    # way leaves its own files, never a mixture.
+    open_folder(setup.out, FolderKind.RUN, OUTPUT_FILES, force=setup.force)
     files: dict[str, Path] = {}
     state_comment, main_comment = generated_comments(problem, setup.vehicles[0])
     for name, comment, form in (("initial-state.rmpl", state_comment, problem.initial_state),
@@ -471,12 +477,16 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
 
 def write_execution_files(setup: MissionSetup, run: MissionRun,
                           execution: Execution) -> MissionRun:
-    """execution.json, executed.csv and map.png with the planned and executed paths."""
+    """execution.json, executed.csv and map.png with the planned and executed paths, and
+    the run folder's manifest listing them."""
     from engine.execution.record import write_execution
 
+    record_folder(setup.out, FolderKind.RUN, OUTPUT_FILES)
     files = dict(run.files)
     files.update(write_execution(execution, setup.out))
-    return _draw_map(setup, dataclasses.replace(run, execution=execution, files=files))
+    run = _draw_map(setup, dataclasses.replace(run, execution=execution, files=files))
+    record_folder(setup.out, FolderKind.RUN, run.files)
+    return run
 
 
 def _execute(setup: MissionSetup, run: MissionRun) -> MissionRun:
@@ -518,8 +528,10 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
         A scene or fleet that cannot ground the mission (no start, no places, no path).
     engine.files.OverwriteError
         An output that would replace one of ``setup.inputs``, or a folder that is empty text
-        or inside the installed package. Files of an earlier run in the folder that this run
-        does not write are removed, so that the folder holds one run.
+        or inside the installed package; ``engine.files.FolderError`` for a folder that holds
+        files groundplan did not write (unless ``setup.force``). The files an earlier run in
+        the folder wrote (its manifest's) are removed before this run writes, so that the
+        folder holds one run; the manifest then lists this run's.
     """
     run = _begin(setup)
     if run.problem.unreachable:
@@ -531,7 +543,7 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
             if stage is until or not run.feasible:
                 break
     run = _draw_map(setup, run)
-    remove_stale(setup.out, OUTPUT_FILES, run.files)
+    record_folder(setup.out, FolderKind.RUN, run.files)
     return run
 
 

@@ -10,7 +10,7 @@ answers for and never hands out; nothing here prints or formats text.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,13 +20,16 @@ from grammar.command import MissionCommand, Query
 from grammar.errors import GroundplanError
 from grammar.parse import parse, parse_file
 from grammar.symbols import MISSION_EXAMPLE
+from grammar.words import did_you_mean
 
 # The door's imports are the engine's whole graph: the faces' names come from here. `groundplan
 # parse` (grammar alone) never imports this module; the executive's own (cvxpy, MPC) wait for
 # engine.mission.prepare_execution.
 from engine.execution.record import Execution, ExecutionStatus, StepReport
-from engine.execution.simulation import Disturbance, parse_disturbance
-from engine.files import new_run_folder, refuse_inputs, remove_stale, write_atomic
+from engine.execution.simulation import (Disturbance, DisturbanceError, DisturbanceKind,
+                                         door_blocker, parse_disturbance)
+from engine.files import (FolderKind, check_target, new_run_folder, open_folder, record_folder,
+                          refuse_inputs, write_atomic)
 from engine.grounding.ground import TourOrder, vehicle_start
 from engine.grounding.model import ExecutiveModel
 from engine.grounding.space import configuration_space
@@ -40,9 +43,9 @@ from engine.planning.networks import NetworkReport, analyse, read_network
 from engine.planning.planner import Control, plan
 from engine.planning.qsp import PlanResult, PlanStatus
 from engine.planning.tpn import TPN, ConstraintKind, expand
-from engine.scene.dsg import save_scene_graph, symbol
+from engine.scene.dsg import Layer, save_scene_graph, symbol
 from engine.scene.query import Answer, Description, SceneIndex, answer, describe
-from engine.scene.worlds import domain_path, open_scene, vehicles_path
+from engine.scene.worlds import domain_path, open_scene, vehicles_path, world_names
 
 if TYPE_CHECKING:
     from engine.execution.executive import Executive
@@ -59,6 +62,21 @@ def _shown(path: Path) -> Path:
         return path.relative_to(Path.cwd())
     except ValueError:
         return path
+
+
+@dataclass(frozen=True)
+class Export:
+    """What ``export`` wrote: the folder (absolute), the files, whether they replaced an
+    earlier export there, and whether the folder is outside the working folder."""
+
+    folder: Path
+    files: tuple[Path, ...]
+    replaced: bool
+    outside: bool
+
+    def to_json(self) -> dict:
+        return {"folder": str(self.folder), "files": [p.name for p in self.files],
+                "replaced": self.replaced, "outside": self.outside}
 
 
 @dataclass(frozen=True, slots=True)
@@ -193,6 +211,21 @@ class Session:
             self.scenes[key] = SceneIndex(open_scene(key))
         return self.scenes[key]
 
+    @staticmethod
+    def check_world(world: str | Path) -> None:
+        """Raise as opening ``world`` would when it is neither a built-in world nor a file,
+        without building or reading it: a face checks its world before it starts.
+
+        Raises
+        ------
+        engine.scene.dsg.SceneGraphError
+            For an unknown name (with a did-you-mean).
+        FileNotFoundError
+            For a path that names no file.
+        """
+        if str(world) not in world_names() and not Path(world).is_file():
+            open_scene(world)   # neither a world nor a file: it raises the error to give
+
     def describe_world(self, world: str | Path | None = None) -> Description:
         """What a scene graph holds (``engine.scene.query.Description``): layers, rooms, classes."""
 
@@ -227,7 +260,8 @@ class Session:
                 out: str | Path | None = None, until: Stage | None = None,
                 order: TourOrder | None = None, delta: float = 1.0, seed: int = 0,
                 disturbances: tuple[str | Disturbance, ...] = (),
-                on_step: Callable[[StepReport], None] | None = None) -> MissionRun:
+                on_step: Callable[[StepReport], None] | None = None,
+                force: bool = False) -> MissionRun:
         """Run a mission through the stages of ``engine.mission`` up to ``until``.
 
         The domain is ``domain`` when given, else the session's (``load_domain``, ``define``),
@@ -235,15 +269,21 @@ class Session:
         into ``out``, default a new folder under ``./runs/`` named for the mission. An infeasible
         plan is a result, not an exception. With ``until`` EXECUTION the mission is run in
         simulation with ``seed`` and ``disturbances`` (``noise:SIGMA``, ``push``, ``slow:F``,
-        ``block:A/B``), ``on_step`` seeing each step's report as it happens.
+        ``block:A/B``), ``on_step`` seeing each step's report as it happens; a ``block`` is
+        checked against the scene before any stage runs. A folder groundplan did not write is
+        refused unless ``force`` (``engine.files.open_folder``).
 
         Raises
         ------
         grammar.command.CommandError
             A command the domain or the scene cannot carry out (engine.grounding.verify's
             typed errors).
+        engine.execution.simulation.DisturbanceError
+            A disturbance the simulation does not know, or a ``block`` of a room or door the
+            scene does not have (with a did-you-mean).
         grammar.errors.GroundplanError
-            Bad domain, vehicles or scene-graph files; an output that would replace an input.
+            Bad domain, vehicles or scene-graph files; an output that would replace an input;
+            a folder that holds files groundplan did not write.
         """
         world = self.world if world is None else world
         domain_programs = (tuple(self.parse_rmpl([domain])) if domain is not None
@@ -255,11 +295,13 @@ class Session:
             Path("runs"), f"{command.action.text}-{command.target.text}"))
         inputs = tuple(Path(p.file) for p in domain_programs if Path(p.file).is_file())
         world_file = (Path(world),) if Path(world).is_file() else ()
+        parsed = self._disturbances(disturbances)
+        _check_doors(scene, parsed)
         setup = MissionSetup(
             command, domain_programs, scene, fleet, folder,
             inputs=(*inputs, vehicles_file, *world_file),
             order=order or TourOrder.SHORTEST, delta=delta, seed=seed,
-            disturbances=self._disturbances(disturbances), on_step=on_step)
+            disturbances=parsed, on_step=on_step, force=force)
         self._executive = None
         self.last_setup = setup
         self.last_run = run_mission(setup, until or Stage.MODEL)
@@ -280,6 +322,7 @@ class Session:
         run, setup = self._last_run(), self.last_setup
         ran = {Stage.PLAN: run.plan, Stage.MODEL: run.model, Stage.REGIONS: run.cover,
                Stage.TRAJECTORY: run.trajectory, Stage.EXECUTION: run.execution}
+        record_folder(setup.out, FolderKind.RUN, OUTPUT_FILES)
         for stage, step in STAGES:
             if not run.feasible:
                 break
@@ -287,7 +330,7 @@ class Session:
                 run = step(setup, run)
             if stage is until:
                 break
-        remove_stale(setup.out, OUTPUT_FILES, run.files)
+        record_folder(setup.out, FolderKind.RUN, run.files)
         self.last_run = run
         return run
 
@@ -518,23 +561,35 @@ class Session:
         return "".join(Path(run.files[name]).read_text(encoding="utf-8")
                        for name in ("initial-state.rmpl", "main.rmpl"))
 
-    def export(self, folder: str | Path) -> tuple[Path, ...]:
-        """Copy the files of the last mission into ``folder`` (atomic writes).
+    def export(self, folder: str | Path, *, within: Sequence[Path] | None = None) -> Export:
+        """Copy the files of the last mission into ``folder`` (atomic writes), with the
+        manifest that makes it an export folder.
+
+        ``folder`` may be new, empty or an earlier export (whose files it replaces); a relative
+        one is taken from the current folder, and one outside it is written all the same,
+        which the result says, unless ``within`` names the only folders it may be in (a
+        replayed session's).
 
         Raises
         ------
         SessionStateError
             When no mission has run yet.
         engine.files.OverwriteError
-            When a copy would replace one of the mission's inputs or its own source.
+            When a copy would replace one of the mission's inputs or its own source;
+            ``engine.files.FolderError`` for an existing folder that is not an earlier export.
+        engine.files.TargetError
+            For a folder outside ``within``.
         """
-
         run = self._last_run()
-        folder = Path(folder)
-        targets = {name: folder / Path(path).name for name, path in run.files.items()}
-        refuse_inputs(targets.values(), [*run.files.values(), *self._input_files()])
-        return tuple(write_atomic(targets[name], Path(path).read_bytes())
-                     for name, path in run.files.items())
+        target = check_target(folder, within=within)
+        names = tuple(Path(path).name for path in run.files.values())
+        refuse_inputs([target.path / name for name in names],
+                      [*run.files.values(), *self._input_files()])
+        earlier = open_folder(target.path, FolderKind.EXPORT, OUTPUT_FILES)
+        written = tuple(write_atomic(target.path / Path(path).name, Path(path).read_bytes())
+                        for path in run.files.values())
+        record_folder(target.path, FolderKind.EXPORT, names)
+        return Export(target.path, written, earlier is not None, target.outside)
 
     def reset(self) -> None:
         """Forget the last mission, its execution and the RMPL typed in; loaded scenes stay
@@ -561,3 +616,20 @@ class Session:
 
 class SessionStateError(GroundplanError, RuntimeError):
     """A command that needs something the session does not have yet (a mission, a plan)."""
+
+
+def _check_doors(scene: SceneIndex, disturbances: tuple[Disturbance, ...]) -> None:
+    """Each ``block``'s rooms and door in the scene, checked as the mission is (the
+    execution would find them only once it started)."""
+    rooms = sorted(node.name for node in scene.scene.layer(Layer.ROOMS))
+    for disturbance in disturbances:
+        if disturbance.kind is not DisturbanceKind.BLOCK:
+            continue
+        for name in disturbance.rooms:
+            if name not in rooms:
+                close = did_you_mean(name, rooms)
+                raise DisturbanceError(
+                    f"{disturbance}: no room {name!r} in this scene graph"
+                    + (f" (did you mean {close!r}?)" if close else "")
+                    + f"; rooms are {', '.join(rooms)}")
+        door_blocker(scene.scene, *disturbance.rooms)

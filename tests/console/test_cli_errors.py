@@ -137,7 +137,8 @@ def test_a_reused_folder_holds_only_the_last_runs_files_with_the_users_umask(
     finally:
         os.umask(before)
     assert code == EXIT_OK
-    assert {p.name for p in folder.iterdir()} == {"initial-state.rmpl", "main.rmpl", "qsp.json"}
+    assert {p.name for p in folder.iterdir()} == {"initial-state.rmpl", "main.rmpl", "qsp.json",
+                                                  ".groundplan-run.json"}
     assert all(p.stat().st_mode & 0o777 == 0o644 for p in folder.iterdir())
 
 

@@ -32,8 +32,9 @@ def test_the_thesis_mission_writes_every_file(office_file, tmp_path):
     assert code == EXIT_OK
     assert out.splitlines()[0] == "verified: move-and-water (robot plant) for robot and plant"
     assert "targets: 6, in the shortest order" in out and "plan: ok" in out
-    assert {p.name for p in tmp_path.iterdir()} == {
-        "initial-state.rmpl", "main.rmpl", "qsp.json", "executive-model.yaml", "map.png"}
+    written = {"initial-state.rmpl", "main.rmpl", "qsp.json", "executive-model.yaml", "map.png"}
+    assert {p.name for p in tmp_path.iterdir()} == {*written, ".groundplan-run.json"}
+    assert set(json.loads((tmp_path / ".groundplan-run.json").read_text())["files"]) == written
     assert parse_file(tmp_path / "main.rmpl").control_programs[0].name == "main"
     assert len(parse_file(tmp_path / "initial-state.rmpl").initial_states[0].objects) == 7
     assert json.loads((tmp_path / "qsp.json").read_text())["status"] == "ok"
@@ -84,7 +85,8 @@ def test_until_plan_stops_before_the_model(office_file, tmp_path):
     code, _ = run("mission", THESIS, "--world", str(office_file), "--out", str(tmp_path),
                   "--until", "plan")
     assert code == EXIT_OK
-    assert {p.name for p in tmp_path.iterdir()} == {"initial-state.rmpl", "main.rmpl", "qsp.json"}
+    assert {p.name for p in tmp_path.iterdir()} == {"initial-state.rmpl", "main.rmpl", "qsp.json",
+                                                    ".groundplan-run.json"}
 
 
 def test_an_impossible_deadline_exits_1_with_the_conflict_in_metres_and_seconds(office_file,

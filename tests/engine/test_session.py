@@ -12,6 +12,7 @@ from grammar.emit import emit
 from grammar.errors import RMPLSyntaxError
 from grammar.symbols import MISSION_EXAMPLE as THESIS
 from engine import session as engine
+from engine.files import FolderError, TargetError
 from engine.grounding.verify import UnknownActionError
 from engine.planning.domain import DomainError
 from engine.session import Session
@@ -110,3 +111,55 @@ def test_plan_and_networks_are_results_not_exceptions(fixtures, office_domain_fi
         {"first_node": "a", "second_node": "b", "min_duration": 5, "max_duration": 3}]}))
     report = Session().check_network(network)
     assert report.consistent is False and report.to_json()["events"] == 2
+
+
+# ------------------------------------------------------------ export: only into its own folders
+
+TIGHT = THESIS.replace("(0,3600)", "(0,30)")   # infeasible: plans, writes three files, fast
+
+
+def _contents(folder) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in folder.iterdir()}
+
+
+def test_export_refuses_a_folder_of_the_users_and_leaves_it_as_it_was(session, tmp_path):
+    session.mission(parse_mission(TIGHT), out=tmp_path / "run", until=engine.Stage.PLAN)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "main.rmpl").write_text("(define-control-program main () (sequence))\n")
+    (mine / "qsp.json").write_text('{"hand": "written"}\n')
+    before = _contents(mine)
+    with pytest.raises(FolderError, match="not written by groundplan"):
+        session.export(mine)
+    assert _contents(mine) == before
+
+
+def test_export_replaces_an_earlier_export_whole_and_says_so(session, tmp_path):
+    first = session.mission(parse_mission(THESIS), out=tmp_path / "one", until=engine.Stage.MODEL)
+    copy = tmp_path / "copy"
+    exported = session.export(copy)
+    assert exported.folder == copy.resolve() and not exported.replaced
+    assert {p.name for p in exported.files} == set(first.files)
+    second = session.mission(parse_mission(TIGHT), out=tmp_path / "two", until=engine.Stage.PLAN)
+    again = session.export(copy)
+    assert again.replaced and again.folder.is_absolute()
+    assert set(_contents(copy)) == {*second.files, ".groundplan-run.json"}   # no model, no map
+    for name, path in second.files.items():
+        assert (copy / name).read_bytes() == path.read_bytes()
+
+
+def test_export_outside_the_working_folder_says_so_and_is_refused_where_confined(
+        session, tmp_path, monkeypatch):
+    session.mission(parse_mission(TIGHT), out=tmp_path / "run", until=engine.Stage.PLAN)
+    working = tmp_path / "work" / "here"
+    working.mkdir(parents=True)
+    monkeypatch.chdir(working)
+    inside = session.export("copy")
+    assert inside.folder == working / "copy" and not inside.outside
+    with pytest.raises(TargetError, match="refusing to reach outside"):
+        session.export("../../etc", within=(working,))
+    assert not (tmp_path / "etc").exists()
+    outside = session.export("../../etc")
+    assert outside.outside and outside.folder == (tmp_path / "etc").resolve()
+    assert (tmp_path / "etc" / "main.rmpl").read_bytes() == \
+        session.last_run.files["main.rmpl"].read_bytes()
