@@ -37,7 +37,7 @@ def _positive(text: str) -> int:
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="groundplan bench",
+        prog="groundplan bench", allow_abbrev=False,
         description="Run the benchmarks: each case's median time beside its baseline's, one row "
                     "per case as it finishes. A case that fails prints its error on its row and "
                     "the others still run (the exit code is then 1). Also `python -m bench`.")
