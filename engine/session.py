@@ -10,7 +10,7 @@ answers for and never hands out; nothing here prints or formats text.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -19,12 +19,14 @@ from grammar import ast
 from grammar.command import MissionCommand, Query
 from grammar.errors import GroundplanError
 from grammar.symbols import MISSION_EXAMPLE
+from grammar.words import did_you_mean
 
 # The names the faces need when they are imported come from the rooms' light modules; each
 # heavy module (the scene and geometry stacks, the planner, the pipeline) is imported in the
 # method that needs it, so a question loads the scene alone and `groundplan parse` no engine.
 from engine.execution.kinds import ExecutionStatus
-from engine.files import new_run_folder, refuse_inputs, remove_stale, write_atomic
+from engine.files import (FolderKind, check_target, new_run_folder, open_folder, record_folder,
+                          refuse_inputs, write_atomic)
 from engine.grounding.kinds import TourOrder
 from engine.planning.kinds import ConstraintKind, Control, PlanStatus
 from engine.scene.ids import symbol
@@ -60,6 +62,21 @@ def _shown(path: Path) -> Path:
         return path.relative_to(Path.cwd())
     except ValueError:
         return path
+
+
+@dataclass(frozen=True)
+class Export:
+    """What ``export`` wrote: the folder (absolute), the files, whether they replaced an
+    earlier export there, and whether the folder is outside the working folder."""
+
+    folder: Path
+    files: tuple[Path, ...]
+    replaced: bool
+    outside: bool
+
+    def to_json(self) -> dict:
+        return {"folder": str(self.folder), "files": [p.name for p in self.files],
+                "replaced": self.replaced, "outside": self.outside}
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,6 +226,23 @@ class Session:
             self.scenes[key] = SceneIndex(open_scene(key))
         return self.scenes[key]
 
+    @staticmethod
+    def check_world(world: str | Path) -> None:
+        """Raise as opening ``world`` would when it is neither a built-in world nor a file,
+        without building or reading it: a face checks its world before it starts.
+
+        Raises
+        ------
+        engine.scene.dsg.SceneGraphError
+            For an unknown name (with a did-you-mean).
+        FileNotFoundError
+            For a path that names no file.
+        """
+        from engine.scene.worlds import open_scene, world_names
+
+        if str(world) not in world_names() and not Path(world).is_file():
+            open_scene(world)   # neither a world nor a file: it raises the error to give
+
     def describe_world(self, world: str | Path | None = None) -> Description:
         """What a scene graph holds (``engine.scene.query.Description``): layers, rooms, classes."""
         from engine.scene.query import describe
@@ -246,7 +280,8 @@ class Session:
                 out: str | Path | None = None, until: Stage | None = None,
                 order: TourOrder | None = None, delta: float = 1.0, seed: int = 0,
                 disturbances: tuple[str | Disturbance, ...] = (),
-                on_step: Callable[[StepReport], None] | None = None) -> MissionRun:
+                on_step: Callable[[StepReport], None] | None = None,
+                force: bool = False) -> MissionRun:
         """Run a mission through the stages of ``engine.mission`` up to ``until``.
 
         The domain is ``domain`` when given, else the session's (``load_domain``, ``define``),
@@ -254,15 +289,21 @@ class Session:
         into ``out``, default a new folder under ``./runs/`` named for the mission. An infeasible
         plan is a result, not an exception. With ``until`` EXECUTION the mission is run in
         simulation with ``seed`` and ``disturbances`` (``noise:SIGMA``, ``push``, ``slow:F``,
-        ``block:A/B``), ``on_step`` seeing each step's report as it happens.
+        ``block:A/B``), ``on_step`` seeing each step's report as it happens; a ``block`` is
+        checked against the scene before any stage runs. A folder groundplan did not write is
+        refused unless ``force`` (``engine.files.open_folder``).
 
         Raises
         ------
         grammar.command.CommandError
             A command the domain or the scene cannot carry out (engine.grounding.verify's
             typed errors).
+        engine.execution.simulation.DisturbanceError
+            A disturbance the simulation does not know, or a ``block`` of a room or door the
+            scene does not have (with a did-you-mean).
         grammar.errors.GroundplanError
-            Bad domain, vehicles or scene-graph files; an output that would replace an input.
+            Bad domain, vehicles or scene-graph files; an output that would replace an input;
+            a folder that holds files groundplan did not write.
         """
         from engine.mission import MissionSetup, run_mission
         from engine.motion.vehicles import load_vehicles
@@ -278,11 +319,13 @@ class Session:
             Path("runs"), f"{command.action.text}-{command.target.text}"))
         inputs = tuple(Path(p.file) for p in domain_programs if Path(p.file).is_file())
         world_file = (Path(world),) if Path(world).is_file() else ()
+        parsed = self._disturbances(disturbances)
+        _check_doors(scene, parsed)
         setup = MissionSetup(
             command, domain_programs, scene, fleet, folder,
             inputs=(*inputs, vehicles_file, *world_file),
             order=order or TourOrder.SHORTEST, delta=delta, seed=seed,
-            disturbances=self._disturbances(disturbances), on_step=on_step)
+            disturbances=parsed, on_step=on_step, force=force)
         self._executive = None
         self.last_setup = setup
         self.last_run = run_mission(setup, until or Stage.MODEL)
@@ -305,6 +348,7 @@ class Session:
         run, setup = self._last_run(), self.last_setup
         ran = {Stage.PLAN: run.plan, Stage.MODEL: run.model, Stage.REGIONS: run.cover,
                Stage.TRAJECTORY: run.trajectory, Stage.EXECUTION: run.execution}
+        record_folder(setup.out, FolderKind.RUN, OUTPUT_FILES)
         for stage, step in STAGES:
             if not run.feasible:
                 break
@@ -312,7 +356,7 @@ class Session:
                 run = step(setup, run)
             if stage is until:
                 break
-        remove_stale(setup.out, OUTPUT_FILES, run.files)
+        record_folder(setup.out, FolderKind.RUN, run.files)
         self.last_run = run
         return run
 
@@ -558,23 +602,37 @@ class Session:
         return "".join(Path(run.files[name]).read_text(encoding="utf-8")
                        for name in ("initial-state.rmpl", "main.rmpl"))
 
-    def export(self, folder: str | Path) -> tuple[Path, ...]:
-        """Copy the files of the last mission into ``folder`` (atomic writes).
+    def export(self, folder: str | Path, *, within: Sequence[Path] | None = None) -> Export:
+        """Copy the files of the last mission into ``folder`` (atomic writes), with the
+        manifest that makes it an export folder.
+
+        ``folder`` may be new, empty or an earlier export (whose files it replaces); a relative
+        one is taken from the current folder, and one outside it is written all the same,
+        which the result says, unless ``within`` names the only folders it may be in (a
+        replayed session's).
 
         Raises
         ------
         SessionStateError
             When no mission has run yet.
         engine.files.OverwriteError
-            When a copy would replace one of the mission's inputs or its own source.
+            When a copy would replace one of the mission's inputs or its own source;
+            ``engine.files.FolderError`` for an existing folder that is not an earlier export.
+        engine.files.TargetError
+            For a folder outside ``within``.
         """
+        from engine.mission import OUTPUT_FILES
 
         run = self._last_run()
-        folder = Path(folder)
-        targets = {name: folder / Path(path).name for name, path in run.files.items()}
-        refuse_inputs(targets.values(), [*run.files.values(), *self._input_files()])
-        return tuple(write_atomic(targets[name], Path(path).read_bytes())
-                     for name, path in run.files.items())
+        target = check_target(folder, within=within)
+        names = tuple(Path(path).name for path in run.files.values())
+        refuse_inputs([target.path / name for name in names],
+                      [*run.files.values(), *self._input_files()])
+        earlier = open_folder(target.path, FolderKind.EXPORT, OUTPUT_FILES)
+        written = tuple(write_atomic(target.path / Path(path).name, Path(path).read_bytes())
+                        for path in run.files.values())
+        record_folder(target.path, FolderKind.EXPORT, names)
+        return Export(target.path, written, earlier is not None, target.outside)
 
     def reset(self) -> None:
         """Forget the last mission, its execution and the RMPL typed in; loaded scenes stay
@@ -587,7 +645,6 @@ class Session:
     @staticmethod
     def write_text(path: str | Path, text: str) -> Path:
         """Write a text file atomically (``engine.files``), such as a rewritten transcript."""
-
         return write_atomic(Path(path), text.encode("utf-8"))
 
     def _last_run(self) -> MissionRun:
@@ -601,3 +658,23 @@ class Session:
 
 class SessionStateError(GroundplanError, RuntimeError):
     """A command that needs something the session does not have yet (a mission, a plan)."""
+
+
+def _check_doors(scene: SceneIndex, disturbances: tuple[Disturbance, ...]) -> None:
+    """Each ``block``'s rooms and door in the scene, checked as the mission is (the
+    execution would find them only once it started)."""
+    from engine.execution.simulation import DisturbanceError, DisturbanceKind, door_blocker
+    from engine.scene.dsg import Layer
+
+    rooms = sorted(node.name for node in scene.scene.layer(Layer.ROOMS))
+    for disturbance in disturbances:
+        if disturbance.kind is not DisturbanceKind.BLOCK:
+            continue
+        for name in disturbance.rooms:
+            if name not in rooms:
+                close = did_you_mean(name, rooms)
+                raise DisturbanceError(
+                    f"{disturbance}: no room {name!r} in this scene graph"
+                    + (f" (did you mean {close!r}?)" if close else "")
+                    + f"; rooms are {', '.join(rooms)}")
+        door_blocker(scene.scene, *disturbance.rooms)
