@@ -22,6 +22,7 @@ PACKAGES = ("grammar", "engine", "console", "bench")
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("grammar",),
     ("engine.files",),
+    ("engine.cache",),
     ("engine.planning",),
     ("engine.motion",),
     ("engine.scene",),
