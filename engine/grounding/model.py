@@ -100,7 +100,7 @@ def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Ve
     spaces = {v.name: configuration_space(scene, v) for v in vehicles}
     space = spaces[agent.name]
     source, faces, filtered = space.obstacle_source, space.mesh_faces, space.kept_faces
-    warnings: list[str] = [space.note] if space.note else []
+    warnings: list[str] = [w for w in (space.note, space.cache_note) if w]
     start_component = space.component_of(problem.start)
     regions = []
     lost = {u.object_id for u in problem.unreachable}

@@ -8,10 +8,8 @@ its legs through it; it plans nothing and knows no mission.
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import hashlib
-import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,7 +18,8 @@ import shapely
 import shapely.ops
 from shapely.geometry import MultiPolygon, Point, Polygon
 
-from engine.files import write_atomic
+from engine.cache import (DamagedEntry, library_versions, read_arrays, rebuilt_note,
+                          unwritable_note, write_arrays)
 from engine.motion.geometry import (VisibilityGraph, fill_narrow_holes, floor_height, interest_region,
                                     obstacle_polygons, obstacles_from_boxes, polygons,
                                     project_triangles, relevant_faces, simplify_outward,
@@ -61,6 +60,9 @@ class ConfigurationSpace:
     obstacle_source, mesh_faces, kept_faces, note
         Where the obstacles came from ("mesh" or "bounding boxes"), the mesh's faces and those
         the obstacle filter kept, and what the obstacles lack (a warning, or "").
+    cache_note
+        What the disk cache said while giving this space (an entry rebuilt, a folder that
+        cannot be written), or "".
 
     relaxed_free
         A slightly larger free space: the footprint minus the obstacles dilated with one chord
@@ -85,6 +87,7 @@ class ConfigurationSpace:
     mesh_faces: int = 0
     kept_faces: int = 0
     note: str = ""
+    cache_note: str = field(default="", compare=False)
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
@@ -225,16 +228,20 @@ class _VehicleKey:
 def _space(scene: SceneGraph, radius: float, height: float, key: _VehicleKey
            ) -> ConfigurationSpace:
     vehicle = key.vehicle
-    cache = _cache_file(scene, radius, height)
-    if cache is not None and cache.is_file():
+    entry = _cache_file(scene, radius, height)
+    note = ""
+    if entry is not None:
+        path, digest = entry
         try:
-            stored = pickle.loads(cache.read_bytes())
-            space = ConfigurationSpace(vehicle, *stored["space"])
-            space.__dict__["_graph"] = VisibilityGraph(*stored["graph"])
-            return space
-        except (OSError, pickle.UnpicklingError, KeyError, TypeError, ValueError, EOFError):
-            cache.unlink(missing_ok=True)   # a damaged entry is rebuilt below
-    obstacles, source, faces, kept, note, floor, floor_source = _obstacles(scene, height, radius)
+            arrays = read_arrays(path, digest)
+            if arrays is not None:
+                return _space_from_arrays(vehicle, arrays)
+        except DamagedEntry as damage:
+            note = rebuilt_note(damage)
+        except (KeyError, ValueError, TypeError, IndexError, shapely.errors.GEOSException):
+            note = rebuilt_note(DamagedEntry(path, "its arrays are not a configuration space"))
+    obstacles, source, faces, kept, obstacle_note, floor, floor_source = _obstacles(
+        scene, height, radius)
     footprint = _footprint(scene, obstacles)
     array = np.array(obstacles, dtype=object)
     if len(array):
@@ -245,16 +252,52 @@ def _space(scene: SceneGraph, radius: float, height: float, key: _VehicleKey
     free = footprint.difference(dilated)
     space = ConfigurationSpace(vehicle, obstacles, dilated, free, polygons(free), footprint,
                                floor, floor_source, footprint.difference(relaxed), source, faces,
-                               kept, note)
-    if cache is not None:
-        graph = space._graph
-        fields = (obstacles, dilated, free, space.components, footprint, floor, floor_source,
-                  space.relaxed_free, source, faces, kept, note)
-        with contextlib.suppress(OSError):
-            write_atomic(cache, pickle.dumps({"space": fields, "graph": (
-                graph.corners, graph.before, graph.after, graph.edges, graph.links,
-                graph.lengths)}))
-            _prune(cache.parent)
+                               kept, obstacle_note)
+    if entry is not None:
+        path, digest = entry
+        try:
+            write_arrays(path, digest, _space_arrays(space))
+            _prune(path.parent)
+        except OSError as error:
+            note = unwritable_note(path, error) or note
+    if note:
+        # Set in place: a replaced copy would lose the visibility graph the write computed.
+        object.__setattr__(space, "cache_note", note)
+    return space
+
+
+def _space_arrays(space: ConfigurationSpace) -> dict[str, np.ndarray]:
+    """A configuration space as plain arrays: geometries as WKB bytes end to end, with offsets."""
+    geometries = (*space.obstacles, space.dilated, space.free, *space.components, space.footprint,
+                  space.relaxed_free)
+    wkb = [shapely.to_wkb(g, hex=False) for g in geometries]
+    graph = space._graph
+    return {"wkb": np.frombuffer(b"".join(wkb), dtype=np.uint8),
+            "wkb_ends": np.cumsum([len(w) for w in wkb], dtype=np.int64),
+            "counts": np.array([len(space.obstacles), len(space.components)], dtype=np.int64),
+            "floor": np.array(space.floor, dtype=float),
+            "faces": np.array([space.mesh_faces, space.kept_faces], dtype=np.int64),
+            "texts": np.array([space.floor_source, space.obstacle_source, space.note], dtype=str),
+            "corners": graph.corners, "before": graph.before, "after": graph.after,
+            "edges": graph.edges, "links": graph.links, "lengths": graph.lengths}
+
+
+def _space_from_arrays(vehicle: Vehicle, arrays: dict[str, np.ndarray]) -> ConfigurationSpace:
+    data, ends = arrays["wkb"].tobytes(), arrays["wkb_ends"]
+    starts = np.concatenate([[0], ends[:-1]])
+    geometries = [shapely.from_wkb(data[int(a):int(b)]) for a, b in zip(starts, ends)]
+    obstacles, components = (int(n) for n in arrays["counts"])
+    if len(geometries) != obstacles + components + 4:
+        raise ValueError("the geometries do not add up")
+    floor_source, obstacle_source, note = (str(t) for t in arrays["texts"])
+    mesh_faces, kept_faces = (int(n) for n in arrays["faces"])
+    space = ConfigurationSpace(
+        vehicle, tuple(geometries[:obstacles]), geometries[obstacles],
+        geometries[obstacles + 1], tuple(geometries[obstacles + 2:obstacles + 2 + components]),
+        geometries[-2], float(arrays["floor"]), floor_source, geometries[-1], obstacle_source,
+        mesh_faces, kept_faces, note)
+    space.__dict__["_graph"] = VisibilityGraph(*(arrays[name] for name in (
+        "corners", "before", "after", "edges", "links", "lengths")))
     return space
 
 
@@ -263,7 +306,7 @@ _KEPT_SPACES = 16
 
 
 def _prune(folder: Path) -> None:
-    entries = sorted(folder.glob("*.pickle"), key=lambda p: p.stat().st_mtime, reverse=True)
+    entries = sorted(folder.glob("*.npz"), key=lambda p: p.stat().st_mtime, reverse=True)
     for stale in entries[_KEPT_SPACES:]:
         stale.unlink(missing_ok=True)
 
@@ -272,11 +315,13 @@ def _prune(folder: Path) -> None:
 _CODE = (Path(__file__), Path(__file__).parents[1] / "motion" / "geometry.py")
 
 
-def _cache_file(scene: SceneGraph, radius: float, height: float) -> Path | None:
-    """Where the configuration space of a scene read from a file is kept between processes.
+def _cache_file(scene: SceneGraph, radius: float, height: float) -> tuple[Path, str] | None:
+    """Where the configuration space of a scene read from a file is kept between processes, and
+    the entry's key.
 
     Keyed by the file (path, size, time), a fingerprint of the scene as it is in memory (so an
-    edited copy of a loaded scene is not mistaken for it), the vehicle's size and this code.
+    edited copy of a loaded scene is not mistaken for it), the vehicle's size, this code and the
+    versions of shapely (with GEOS) and numpy that computed it.
     """
     if scene.source is None or not Path(scene.source).is_file():
         return None
@@ -287,9 +332,11 @@ def _cache_file(scene: SceneGraph, radius: float, height: float) -> Path | None:
                             f"{radius!r}|{height!r}|{len(scene.nodes)}".encode())
     digest.update(scene.mesh_fingerprint())
     digest.update(repr(sorted((n.id, n.box) for n in scene.layer(Layer.OBJECTS))).encode())
+    digest.update(library_versions("numpy", "shapely").encode())
     for path in _CODE:
         digest.update(path.read_bytes())
-    return worlds.cache_dir() / "spaces" / f"{digest.hexdigest()[:20]}.pickle"
+    key = digest.hexdigest()
+    return worlds.cache_dir() / "spaces" / f"{key[:20]}.npz", key
 
 
 @dataclass(frozen=True)

@@ -211,7 +211,7 @@ def test_a_scene_files_configuration_space_is_kept_on_disk_and_read_back(coarse_
     scene = load_scene_graph(coarse_office_file)
     executive_model._space.cache_clear()
     built = configuration_space(scene, ROBOT)
-    (entry,) = (tmp_path / "spaces").glob("*.pickle")
+    (entry,) = (tmp_path / "spaces").glob("*.npz")
     executive_model._space.cache_clear()
     read = configuration_space(scene, ROBOT)
     assert read is not built and read.free.equals(built.free)
