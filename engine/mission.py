@@ -308,7 +308,9 @@ def _regions(setup: MissionSetup, run: MissionRun) -> MissionRun:
     targets = [r for r in model.interest_regions
                if r.object_id in {t.id for t in run.problem.targets}]
     missing = unreachable_targets(found.cover.regions, [r.polygon for r in targets])
-    model = dataclasses.replace(model, safe_regions=found.cover.regions, region_graph=found.graph)
+    model = dataclasses.replace(model, safe_regions=found.cover.regions, region_graph=found.graph,
+                                warnings=model.warnings + ((found.cover.cache_note,)
+                                                           if found.cover.cache_note else ()))
     files = dict(run.files)
     files["executive-model.yaml"] = write_model(model, setup.out / "executive-model.yaml")
     unsafe = tuple(UnsafeTarget(targets[i].name, targets[i].object_id) for i in missing)

@@ -10,8 +10,8 @@ knows nothing of scene graphs, vehicles files or missions.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
-import json
 import math
 import time
 from collections.abc import Sequence
@@ -27,7 +27,8 @@ from shapely.geometry import MultiPolygon, Polygon
 
 import engine.motion.geometry
 import engine.motion.iris_region
-from engine.files import write_atomic
+from engine.cache import (DamagedEntry, library_versions, read_document, rebuilt_note,
+                          unwritable_note, write_document)
 from engine.motion.geometry import ccw_vertices, polygons
 from engine.motion.iris_region import (Bounds, SafeRegion, SeedError, chebyshev_ball, halfspaces,
                                        iris_region, obstacle_edges)
@@ -50,7 +51,8 @@ class RegionCover:
 
     ``covered_fraction`` is the covered share of ``reachable_area`` (the free space connected to
     the vehicle's start, or to at least one seed), computed exactly with shapely; ``seconds`` the
-    wall time the cover took to compute (not to load).
+    wall time the cover took to compute (not to load); ``cache_note`` what the disk cache said
+    while giving it (an entry rebuilt, a folder that cannot be written), or "".
     """
 
     regions: tuple[SafeRegion, ...]
@@ -58,6 +60,7 @@ class RegionCover:
     reachable_area: float
     seconds: float
     bounds: Bounds
+    cache_note: str = ""
 
 
 def _reachable(free, seeds: np.ndarray, origin: np.ndarray | None) -> Polygon | MultiPolygon:
@@ -534,35 +537,47 @@ def cover_from_json(document: dict) -> RegionCover:
 
 
 def cover_key(free, seeds: np.ndarray, bounds: Bounds, radius: float, **parameters) -> str:
-    """A digest of everything a cover depends on: the free space, the seeds, the bounds, the
-    vehicle's radius, the parameters and the source of this module, of engine.motion.iris_region
-    and of the polygon helpers of engine.motion.geometry (as the world cache keys on the
-    builder's)."""
+    """A digest of everything a cover depends on: the free space exactly as cover() reads it
+    (its WKB, vertex order and ring order included), the seeds, the bounds, the vehicle's
+    radius, the parameters, the versions of numpy, scipy and shapely (with GEOS) and the source
+    of this module, of engine.motion.iris_region and of the polygon helpers of
+    engine.motion.geometry (as the world cache keys on the builder's)."""
     digest = hashlib.sha256()
-    digest.update(shapely.to_wkb(shapely.normalize(free), hex=False))
+    digest.update(shapely.to_wkb(free, hex=False))
     digest.update(np.ascontiguousarray(np.asarray(seeds, dtype=float)).tobytes())
     digest.update(np.asarray(bounds, dtype=float).tobytes())
     digest.update(repr(float(radius)).encode())
     digest.update(repr(sorted(parameters.items())).encode())
+    digest.update(library_versions("numpy", "scipy", "shapely").encode())
     for source in (__file__, engine.motion.iris_region.__file__, engine.motion.geometry.__file__):
         digest.update(Path(source).read_bytes())
-    return digest.hexdigest()[:16]
+    return digest.hexdigest()
 
 
 def cached_cover(folder: Path, free, seeds: np.ndarray, bounds: Bounds, radius: float,
                  **parameters) -> RegionCover:
-    """cover(...) through a file ``regions-KEY.json`` in ``folder``: computed once per key.
+    """cover(...) through a checked entry ``regions-KEY.json`` in ``folder`` (engine.cache):
+    computed once per key.
 
-    A damaged entry is recomputed; older entries for other keys are left for other vehicles.
+    A damaged entry (unreadable, another key's, not matching its digest) is recomputed and
+    replaced, and a folder that cannot be written leaves the cover computed but not kept: the
+    cover's ``cache_note`` says either. Entries for other keys are left for other vehicles.
     ``parameters`` are cover's keyword arguments.
     """
-    path = Path(folder) / f"regions-{cover_key(free, seeds, bounds, radius, **parameters)}.json"
-    if path.is_file():
-        try:
-            return cover_from_json(json.loads(path.read_text()))
-        except (ValueError, KeyError, TypeError):
-            path.unlink(missing_ok=True)
+    key = cover_key(free, seeds, bounds, radius, **parameters)
+    path = Path(folder) / f"regions-{key[:16]}.json"
+    note = ""
+    try:
+        document = read_document(path, key)
+        if document is not None:
+            return cover_from_json(document)
+    except DamagedEntry as damage:
+        note = rebuilt_note(damage)
+    except (KeyError, ValueError, TypeError, IndexError):
+        note = rebuilt_note(DamagedEntry(path, "its content is not a cover"))
     result = cover(free, seeds, bounds, **parameters)
-    document = to_json(result, graph=nx.Graph(), digits=None)
-    write_atomic(path, json.dumps(document).encode())
-    return result
+    try:
+        write_document(path, key, to_json(result, graph=nx.Graph(), digits=None))
+    except OSError as error:
+        note = unwritable_note(path, error) or note
+    return dataclasses.replace(result, cache_note=note) if note else result

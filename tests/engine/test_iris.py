@@ -312,7 +312,7 @@ def test_regions_document_round_trips_and_the_cache_is_used(tmp_path, monkeypatc
     seeds = np.array([[1.0, 1.0], [7.0, 6.0]])
     first = iris.cached_cover(tmp_path, free, seeds, BOUNDS, 0.45, target_fraction=0.9)
     (entry,) = tmp_path.glob("regions-*.json")
-    document = json.loads(entry.read_text())
+    document = json.loads(entry.read_text())["content"]
     assert {"regions", "edges", "covered_fraction", "seconds"} <= document.keys()
 
     def never(*args, **kwargs):
