@@ -23,6 +23,7 @@ import spark_dsg
 
 from grammar.errors import GroundplanError
 
+from engine.cache import DamagedEntry, check_arrays, read_arrays, write_arrays
 from engine.files import atomic_output
 from engine.scene.native_output import native_output
 
@@ -165,13 +166,26 @@ class Mesh:
 
 @dataclass(frozen=True)
 class MeshFile:
-    """A mesh kept in a numpy ``.npz`` file beside a scene graph, read when first asked for.
+    """A mesh kept in a checked cache entry (engine.cache, a numpy ``.npz``) beside a scene
+    graph, read when first asked for.
 
     Questions about a building never need its mesh, and reading a large one is most of the time
-    a load takes; the world cache keeps it apart for that reason (engine.scene.worlds).
+    a load takes; the world cache keeps it apart for that reason (engine.scene.worlds). ``key``
+    is the entry's: a mesh stored for another key is not this one.
     """
 
     path: Path
+    key: str
+
+    def check(self) -> bool:
+        """Whether the entry is there and is this key's, without reading the mesh.
+
+        Raises
+        ------
+        engine.cache.DamagedEntry
+            When it is not an npz archive (truncated, random bytes, empty) or another key's.
+        """
+        return check_arrays(self.path, self.key)
 
     def read(self) -> Mesh:
         """The mesh in the file.
@@ -179,20 +193,32 @@ class MeshFile:
         Raises
         ------
         SceneGraphError
-            When the file is missing or damaged.
+            When the file is missing, or damaged: then it is removed, so that the next load
+            builds it again.
         """
         try:
-            with np.load(self.path) as arrays:
-                return Mesh(arrays["vertices"], arrays["faces"], arrays["colors"])
-        except (OSError, KeyError, ValueError) as error:
-            raise SceneGraphError(f"{self.path}: the mesh cannot be read ({error})") from None
+            arrays = read_arrays(self.path, self.key)
+        except DamagedEntry as damage:
+            self.path.unlink(missing_ok=True)
+            raise SceneGraphError(f"{self.path}: the mesh cannot be read ({damage.reason}); the "
+                                  f"entry is removed and the next command builds it again"
+                                  ) from None
+        if arrays is None:
+            raise SceneGraphError(f"{self.path}: the mesh cannot be read (no such file)")
+        try:
+            return Mesh(arrays["vertices"], arrays["faces"], arrays["colors"])
+        except KeyError as error:
+            raise SceneGraphError(f"{self.path}: the mesh cannot be read (no {error})") from None
 
     @staticmethod
-    def write(mesh: Mesh, path: Path) -> MeshFile:
-        """Store ``mesh`` in ``path`` atomically (engine.files)."""
-        with atomic_output(path) as temporary, open(temporary, "wb") as stream:
-            np.savez(stream, vertices=mesh.vertices, faces=mesh.faces, colors=mesh.colors)
-        return MeshFile(path)
+    def write(mesh: Mesh, path: Path, key: str) -> MeshFile:
+        """Store ``mesh`` in ``path`` as the entry for ``key``, atomically.
+
+        Raises OSError when the folder cannot be written.
+        """
+        write_arrays(path, key, {"vertices": mesh.vertices, "faces": mesh.faces,
+                                 "colors": mesh.colors})
+        return MeshFile(path, key)
 
 
 # Two workers asking for a stored mesh at once read it once.

@@ -13,8 +13,9 @@ import pytest
 import shapely
 import spark_dsg
 
-from engine.scene import worlds
-from engine.scene.dsg import Capability, Layer, MeshFile, SceneGraphError, save_scene_graph
+from engine.scene import dsg, worlds
+from engine.scene.dsg import (Capability, Layer, Mesh, MeshFile, SceneGraphError,
+                              save_scene_graph)
 from engine.scene.worlds import builder
 
 ROBOT_HEIGHT = 1.0   # algorithm 3 of the thesis keeps faces with a vertex z in [0.05, H]
@@ -160,7 +161,101 @@ def test_a_damaged_mesh_file_names_itself(tmp_path):
     broken = tmp_path / "broken.mesh.npz"
     broken.write_bytes(b"not a zip")
     with pytest.raises(SceneGraphError, match="broken.mesh.npz: the mesh cannot be read"):
-        MeshFile(broken).read()
+        MeshFile(broken, "key").read()
+
+
+@pytest.fixture()
+def coarse_world(tmp_path, monkeypatch):
+    """The office on a coarse grid (built in a second), in a cache folder of its own; returns
+    the world as a cold build gives it, apart from the cache."""
+    plan = tmp_path / "floorplan.yaml"
+    plan.write_text(worlds.floor_plan_path("office").read_text()
+                    .replace("floor_cell: 0.09", "floor_cell: 1.0")
+                    .replace("wall_cell: 0.33", "wall_cell: 1.0"))
+    monkeypatch.setattr(worlds, "floor_plan_path", lambda name: plan)
+    monkeypatch.setenv("GROUNDPLAN_CACHE", str(tmp_path / "cache"))
+    built = builder.build(builder.read_floor_plan(plan))
+    # As the cache keeps it: the graph through spark-dsg, the mesh apart.
+    return dsg.from_spark(dsg.to_spark(built.with_mesh(None))).with_mesh(built.mesh)
+
+
+def _cache_notes(scene) -> list[str]:
+    return [n for n in scene.notes if n.startswith("cache:")]
+
+
+class _Payload:
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return os.mkdir, (str(self.marker),)
+
+
+def _damaged(path, kind, marker):
+    import pickle
+
+    data = path.read_bytes()
+    return {"truncated": data[:len(data) // 2],
+            "random bytes": np.random.default_rng(19).bytes(len(data)),
+            "empty": b"",
+            "a pickle planted": pickle.dumps([_Payload(marker)])}[kind]
+
+
+@pytest.mark.parametrize("which", ["mesh", "graph"])
+@pytest.mark.parametrize("kind", ["truncated", "random bytes", "empty", "a pickle planted"])
+def test_a_damaged_world_entry_is_rebuilt_with_one_line(coarse_world, tmp_path, kind, which):
+    first = worlds.load_world("office")
+    assert _cache_notes(first) == []
+    graph = worlds.cache_path("office")
+    entry = graph.with_suffix(".mesh.npz") if which == "mesh" else graph
+    marker = tmp_path / "ran"
+    entry.write_bytes(_damaged(entry, kind, marker))
+    again = worlds.load_world("office")
+    assert not marker.exists()
+    (note,) = _cache_notes(again)
+    assert note.startswith("cache: ") and note.endswith(": rebuilt")
+    assert again.same_as(coarse_world) and again.mesh == coarse_world.mesh
+    kept = worlds.load_world("office")   # the entry was replaced by a good one
+    assert _cache_notes(kept) == [] and kept.mesh == coarse_world.mesh
+
+
+def test_another_keys_mesh_beside_the_graph_is_rebuilt_with_one_line(coarse_world):
+    worlds.load_world("office")
+    mesh_path = worlds.cache_path("office").with_suffix(".mesh.npz")
+    small = Mesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), np.zeros((3, 3)))
+    MeshFile.write(small, mesh_path, "another world's key")
+    again = worlds.load_world("office")
+    assert _cache_notes(again) == [f"cache: {mesh_path.name} was damaged (it holds another "
+                                   f"key's entry): rebuilt"]
+    assert again.mesh == coarse_world.mesh
+
+
+def test_a_mesh_whose_arrays_were_changed_is_refused_and_built_again(coarse_world):
+    worlds.load_world("office")
+    mesh_path = worlds.cache_path("office").with_suffix(".mesh.npz")
+    with np.load(mesh_path, allow_pickle=False) as stored:
+        arrays = {n: stored[n] for n in stored.files}
+    arrays["vertices"] = arrays["vertices"] + 0.5   # the header (and its digest) kept
+    with open(mesh_path, "wb") as stream:
+        np.savez(stream, **arrays)
+    damaged = worlds.load_world("office")
+    with pytest.raises(SceneGraphError, match="does not match its digest.*builds it again"):
+        damaged.mesh
+    assert not mesh_path.exists()
+    assert worlds.load_world("office").mesh == coarse_world.mesh
+
+
+def test_an_unwritable_cache_folder_builds_the_world_and_says_so_once(coarse_world, tmp_path,
+                                                                       monkeypatch):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file where the cache folder should be")
+    monkeypatch.setenv("GROUNDPLAN_CACHE", str(blocker / "cache"))
+    scene = worlds.load_world("office")
+    (note,) = _cache_notes(scene)
+    assert note.startswith(f"cache: cannot write in {blocker}") and note.endswith("not kept")
+    assert scene.same_as(coarse_world) and scene.mesh == coarse_world.mesh
+    assert worlds.labels_path(scene) == worlds.WORLDS / "office" / "labels.yaml"
+    assert _cache_notes(worlds.load_world("office")) == []   # said once
 
 
 def test_cache_is_reused_and_rebuilt_when_the_plan_changes(office, cache, tmp_path, monkeypatch):

@@ -8,6 +8,7 @@ Building is engine/scene/worlds/builder.py's; reading files is engine/scene/dsg.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import hashlib
 import os
@@ -16,6 +17,7 @@ from pathlib import Path
 
 from grammar.words import DEFAULT, Lexicon, did_you_mean
 
+from engine.cache import DamagedEntry, rebuilt_note, unwritable_note
 from engine.scene import dsg
 from engine.scene.dsg import SceneGraph, SceneGraphError
 
@@ -130,7 +132,11 @@ def load_world(name: str) -> SceneGraph:
     """A built-in world, from the cache when its entry is current, else built and cached.
 
     The cache keeps the mesh apart from the graph (``.mesh.npz`` beside the ``.sparkdsg``): a
-    question is answered without reading it, a mission reads it when it needs obstacles.
+    question is answered without reading it, a mission reads it when it needs obstacles. The
+    mesh is a checked entry (engine.cache) whose key holds the world's key and the digest of the
+    graph file beside it, so that the pair is checked at every load. A damaged entry is built
+    again, and a cache folder that cannot be written leaves the world built but not kept; the
+    scene's ``notes`` say either in one line.
 
     Raises
     ------
@@ -140,25 +146,42 @@ def load_world(name: str) -> SceneGraph:
     if name not in world_names():
         raise _unknown_world(name)
     path = cache_path(name)
-    mesh_file = dsg.MeshFile(path.with_suffix(".mesh.npz"))
-    if path.is_file() and mesh_file.path.is_file():
+    mesh_path = path.with_suffix(".mesh.npz")
+    note = ""
+    if path.is_file():
         try:
-            return dsg.load_scene_graph(path, mesh_file=mesh_file)
+            mesh_file = dsg.MeshFile(mesh_path, _mesh_key(name, path))
+            if mesh_file.check():
+                return dsg.load_scene_graph(path, mesh_file=mesh_file)
+        except DamagedEntry as damage:
+            note = rebuilt_note(damage)
         except SceneGraphError:
-            path.unlink(missing_ok=True)   # a damaged entry is rebuilt below
+            note = rebuilt_note(DamagedEntry(path, "spark-dsg cannot read it"))
     from engine.scene.worlds import builder
 
     scene = builder.build(builder.read_floor_plan(floor_plan_path(name)))
-    dsg.MeshFile.write(scene.mesh, mesh_file.path)
-    dsg.write_spark(dsg.to_spark(scene.with_mesh(None)), path)
+    try:
+        dsg.write_spark(dsg.to_spark(scene.with_mesh(None)), path)
+        mesh_file = dsg.MeshFile.write(scene.mesh, mesh_path, _mesh_key(name, path))
+    except OSError as error:
+        told = unwritable_note(path, error)
+        built = dsg.from_spark(dsg.to_spark(scene.with_mesh(None)), source=path)
+        return dataclasses.replace(built.with_mesh(scene.mesh), notes=built.notes + tuple(
+            n for n in (told or note,) if n))
     # Other builds (other versions of groundplan sharing the cache) keep their entries for a
     # day after their last build: removing them at once made two installs rebuild in turn.
     for stale in (*path.parent.glob(f"{name}-*.sparkdsg"), *path.parent.glob(f"{name}-*.npz")):
         with contextlib.suppress(OSError):
-            if stale not in (path, mesh_file.path) and \
+            if stale not in (path, mesh_path) and \
                     time.time() - stale.stat().st_mtime > _STALE_AFTER:
                 stale.unlink()
-    return dsg.load_scene_graph(path, mesh_file=mesh_file)
+    loaded = dsg.load_scene_graph(path, mesh_file=mesh_file)
+    return dataclasses.replace(loaded, notes=loaded.notes + (note,)) if note else loaded
+
+
+def _mesh_key(name: str, graph: Path) -> str:
+    """The mesh entry's key: the world's key and the digest of the graph file it goes with."""
+    return f"{world_key(name)}|graph sha256 {hashlib.sha256(graph.read_bytes()).hexdigest()}"
 
 
 def open_scene(world: str | os.PathLike) -> SceneGraph:
