@@ -246,3 +246,18 @@ def test_a_spark_dsg_file_must_be_named_as_one(tmp_path):
     with pytest.raises(SceneGraphError, match="ends in .json or .sparkdsg"):
         save_scene_graph(scene, tmp_path / "domain.rmpl")
     assert not (tmp_path / "domain.rmpl").exists()
+
+
+def test_a_mesh_file_reads_back_its_mesh_and_only_its_keys(tmp_path):
+    from engine.scene.dsg import MeshFile
+
+    mesh = Mesh(np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0.5]]), np.array([[0, 1, 2]]),
+                np.array([[1.0, 0, 0], [0, 1, 0], [0, 0, 1]]))
+    stored = MeshFile.write(mesh, tmp_path / "m.mesh.npz", "key 1")
+    assert stored.check() and stored.read() == mesh
+    with np.load(stored.path, allow_pickle=False) as plain:   # plain arrays, no object array
+        assert np.array_equal(plain["faces"], mesh.faces)
+        assert all(plain[n].dtype != object for n in plain.files)
+    with pytest.raises(SceneGraphError, match="another key's entry"):
+        MeshFile(stored.path, "key 2").read()
+    assert not MeshFile(tmp_path / "none.mesh.npz", "key 1").check()
