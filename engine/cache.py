@@ -196,13 +196,15 @@ def write_document(path: Path, key: str, content: object) -> None:
 _TOLD: set[Path] = set()
 
 
-def unwritable_note(path: Path, error: OSError) -> str | None:
-    """The line a command says when it computed an entry it could not keep (None when this
-    process has said it of that folder already)."""
+def unwritable_note(path: Path, error: OSError, *, once: bool = True) -> str | None:
+    """The line a command says when it computed an entry it could not keep: None when this
+    process has said it of that folder already, unless ``once`` is False (a note kept on what
+    it describes, such as a scene's, is not one a command prints as it goes)."""
     folder = Path(path).parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
-    if folder in _TOLD:
+    if once and folder in _TOLD:
         return None
-    _TOLD.add(folder)
+    if once:
+        _TOLD.add(folder)
     return f"cache: cannot write in {folder} ({error.strerror or error}): computed, not kept"

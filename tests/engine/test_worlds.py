@@ -245,8 +245,8 @@ def test_a_mesh_whose_arrays_were_changed_is_refused_and_built_again(coarse_worl
     assert worlds.load_world("office").mesh == coarse_world.mesh
 
 
-def test_an_unwritable_cache_folder_builds_the_world_and_says_so_once(coarse_world, tmp_path,
-                                                                       monkeypatch):
+def test_an_unwritable_cache_folder_builds_the_world_and_says_so(coarse_world, tmp_path,
+                                                                  monkeypatch):
     blocker = tmp_path / "blocker"
     blocker.write_text("a file where the cache folder should be")
     monkeypatch.setenv("GROUNDPLAN_CACHE", str(blocker / "cache"))
@@ -255,7 +255,7 @@ def test_an_unwritable_cache_folder_builds_the_world_and_says_so_once(coarse_wor
     assert note.startswith(f"cache: cannot write in {blocker}") and note.endswith("not kept")
     assert scene.same_as(coarse_world) and scene.mesh == coarse_world.mesh
     assert worlds.labels_path(scene) == worlds.WORLDS / "office" / "labels.yaml"
-    assert _cache_notes(worlds.load_world("office")) == []   # said once
+    assert _cache_notes(worlds.load_world("office")) == [note]   # each load, on its scene
 
 
 def test_cache_is_reused_and_rebuilt_when_the_plan_changes(office, cache, tmp_path, monkeypatch):

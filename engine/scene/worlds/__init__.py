@@ -164,10 +164,9 @@ def load_world(name: str) -> SceneGraph:
         dsg.write_spark(dsg.to_spark(scene.with_mesh(None)), path)
         mesh_file = dsg.MeshFile.write(scene.mesh, mesh_path, _mesh_key(name, path))
     except OSError as error:
-        told = unwritable_note(path, error)
         built = dsg.from_spark(dsg.to_spark(scene.with_mesh(None)), source=path)
-        return dataclasses.replace(built.with_mesh(scene.mesh), notes=built.notes + tuple(
-            n for n in (told or note,) if n))
+        return dataclasses.replace(built.with_mesh(scene.mesh), notes=built.notes + (
+            unwritable_note(path, error, once=False),))
     # Other builds (other versions of groundplan sharing the cache) keep their entries for a
     # day after their last build: removing them at once made two installs rebuild in turn.
     for stale in (*path.parent.glob(f"{name}-*.sparkdsg"), *path.parent.glob(f"{name}-*.npz")):
