@@ -377,3 +377,23 @@ def test_a_mission_with_an_unwritable_cache_succeeds_and_says_so_once(clean_miss
     assert document["safe_regions"] == expected["safe_regions"]
     (line,) = _cache_lines("\n".join(document["warnings"]))
     assert line.startswith(f"cache: cannot write in {blocker}") and line.endswith("not kept")
+
+
+def test_a_mission_on_a_built_in_world_with_an_unwritable_cache_says_so_once(
+        clean_mission, tmp_path, monkeypatch):
+    from engine.scene import worlds
+
+    _, expected = clean_mission
+    plan = tmp_path / "floorplan.yaml"   # the coarse office of tests/conftest.py, as a world
+    plan.write_text(worlds.floor_plan_path("office").read_text()
+                    .replace("floor_cell: 0.09", "floor_cell: 1.0")
+                    .replace("wall_cell: 0.33", "wall_cell: 1.0"))
+    monkeypatch.setattr(worlds, "floor_plan_path", lambda name: plan)
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file where the cache folder should be")
+    monkeypatch.setenv("GROUNDPLAN_CACHE", str(blocker / "cache"))
+    code, document = _mission(Path("office"), tmp_path / "run")
+    assert code == 0 and document["status"] == "ok"
+    assert document["safe_regions"] == expected["safe_regions"]
+    (line,) = _cache_lines("\n".join(document["warnings"]))
+    assert line.startswith(f"cache: cannot write in {blocker}") and line.endswith("not kept")
