@@ -1,5 +1,6 @@
 """The mission pipeline in stages: verify, ground, plan, the executive's model, its safe
-regions, the trajectory through them, execution.
+regions, the trajectory through them, execution; and, for a mission that falls short, the trials
+of engine.advice's rounds (copies of the mission in a scratch folder).
 
 Owns the order of the stages, what each hands the next, the files each writes into the run
 folder, and the MissionRun that collects them; the stages after the model import their numerical
@@ -15,7 +16,8 @@ import enum
 import functools
 import json
 import math
-from collections.abc import Callable
+import tempfile
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -28,6 +30,7 @@ from grammar.command import MissionCommand
 from grammar.emit import emit
 from grammar.parse import parse_file
 
+from engine.advice import Advice, Floor, RaisedBounds, Setter, Trial, advise, floor_of
 from engine.scene import worlds
 from engine.planning.domain import build_domain
 from engine.scene.dsg import Layer, SceneGraph, symbol
@@ -38,9 +41,10 @@ from engine.grounding.ground import (PlannerProblem, TourOrder, generated_commen
                            move_bounds)
 from engine.mapfigure import write_map
 from engine.planning.planner import plan
-from engine.planning.qsp import PlanResult, PlanStatus
+from engine.planning.qsp import PlanResult, PlanStatus, Relaxation
+from engine.planning.values import exact_seconds
 from engine.scene.query import SceneIndex
-from engine.planning.tpn import TPN, Episode, expand
+from engine.planning.tpn import TPN, ConstraintKind, Episode, expand
 from engine.motion.vehicles import Vehicle
 from engine.grounding.verify import VerifiedMission, verify
 
@@ -92,6 +96,9 @@ class MissionSetup:
     seed: int = 0
     disturbances: tuple[Disturbance, ...] = ()
     on_step: Callable[[StepReport], None] | None = None
+    advise: bool = True
+    """Whether a mission that falls short is given engine.advice's relaxations, tried through
+    the trajectory and a nominal execution (its trials run without)."""
 
 
 @dataclass(frozen=True)
@@ -111,7 +118,8 @@ class MissionRun:
     regions are also on ``model``; ``tpn`` is the network the plan stage planned).
     ``unsafe_targets`` are the targets the regions stage found no safe region in: the mission is
     then infeasible, as it is when ``trajectory`` (the trajectory stage's result) found no
-    trajectory in the plan's windows.
+    trajectory in the plan's windows. ``advice`` is what would make a mission that fell short
+    run (engine.advice); an infeasible plan's conflict then carries its relaxations.
     """
 
     command: MissionCommand
@@ -128,6 +136,7 @@ class MissionRun:
     unsafe_targets: tuple[UnsafeTarget, ...] = ()
     trajectory: TrajectoryResult | None = None
     tpn: TPN | None = None
+    advice: Advice | None = None
 
     @property
     def legs(self) -> tuple[dict, ...]:
@@ -209,6 +218,8 @@ class MissionRun:
         if self.execution is not None:
             document["execution"] = {key: value for key, value in self.execution.to_json().items()
                                      if key in ("status", "reason", "duration")}
+        if self.advice is not None:
+            document["advice"] = self.advice.to_json()
         return document
 
 
@@ -530,6 +541,8 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
             run = step(setup, run)
             if stage is until or not run.feasible:
                 break
+        if setup.advise:
+            run = _advised(setup, run)
     run = _draw_map(setup, run)
     remove_stale(setup.out, OUTPUT_FILES, run.files)
     return run
@@ -554,3 +567,121 @@ def _draw_map(setup: MissionSetup, run: MissionRun) -> MissionRun:
         if name == "executive-model.yaml":
             files["map.png"] = drawn
     return dataclasses.replace(run, files=files)
+
+
+# ------------------------------------------------------------ advice (engine.advice's trials)
+
+
+def _advised(setup: MissionSetup, run: MissionRun) -> MissionRun:
+    """The run with engine.advice's relaxations when it fell short at a stage bounds can help:
+    an infeasible plan's conflict then carries them, worded with the stage that set them."""
+    failed = _shortfall(setup, run, setup.command.upper, bool(setup.disturbances))
+    if failed is None:
+        return run
+    advice = advise(failed, functools.partial(_relaxations, setup, run),
+                    functools.partial(_trial, setup, run))
+    plan = run.plan
+    if plan.conflict is not None and advice.relaxations:
+        worded = tuple(advice.worded(r) for r in advice.relaxations)
+        conflict = dataclasses.replace(plan.conflict, relaxations=worded,
+                                       relaxation=worded[0] if len(worded) == 1 else None)
+        plan = dataclasses.replace(plan, conflict=conflict)
+    return dataclasses.replace(run, plan=plan, advice=advice)
+
+
+def _shortfall(setup: MissionSetup, run: MissionRun, deadline: float,
+               disturbed: bool) -> Trial | None:
+    """How a run with the mission's deadline at ``deadline`` fell short, with the least
+    durations the stage that did measured; None when it succeeded as far as it went, or fell
+    short where no bound helps (no path, no safe region, a ``disturbed`` execution)."""
+    from engine.motion.legs import Status
+
+    if run.problem.unreachable or run.unsafe_targets or run.plan is None:
+        return None
+    if run.plan.status is not PlanStatus.OK:
+        conflict = run.plan.conflict
+        return (Trial(False, Setter.PLAN, conflict.explanation)
+                if run.plan.status is PlanStatus.INFEASIBLE and conflict.relaxations else None)
+    result = run.trajectory
+    if result is not None and not result.status.solved:
+        if result.status is not Status.INFEASIBLE:
+            return None
+        # The tour stops at its first late leg; the legs do not depend on the windows, so a
+        # copy with a looser deadline flies them all.
+        floors = _flown(run)
+        for episode, floor in _flown(_tried(setup, 2 * deadline, Stage.TRAJECTORY)).items():
+            if episode not in floors or floor.seconds > floors[episode].seconds:
+                floors[episode] = floor
+        return Trial(False, Setter.TRAJECTORY, f"the trajectory: {result.message}", floors)
+    if run.execution is None or run.execution.succeeded or disturbed:
+        return None
+    return Trial(False, Setter.EXECUTION, f"a nominal execution: {run.execution.reason}",
+                 _executed(_tried(setup, 2 * deadline, Stage.EXECUTION)))
+
+
+def _flown(run: MissionRun) -> dict[int, Floor]:
+    """How long each leg the trajectory stage flew takes, by the move episode it flies."""
+    if run.trajectory is None or run.plan is None or run.plan.qsp is None:
+        return {}
+    return {move.id: floor_of(leg.duration, f"the trajectory's leg {leg.index + 1} to "
+                                            f"{leg.name} takes {leg.duration:.3f} s")
+            for leg, (move, _, _) in zip(run.trajectory.legs, _tour_moves(run))
+            if leg.duration > move.lb}
+
+
+def _executed(probe: MissionRun) -> dict[int, Floor]:
+    """How long each activity of a nominal execution takes, measured on a copy of the mission
+    with a looser deadline: the executive starts each as early as it may and the world's draws
+    follow the seed, so where the deadline stands changes what happens only when it passes."""
+    if probe.execution is None:
+        return {}
+    at = {event.id: event.time for event in probe.execution.events if event.plan == 0}
+    label = {window.id: window.label for window in probe.plan.qsp.events}
+    floors = {}
+    for episode in probe.plan.qsp.episodes:
+        start, end = at.get(label[episode.start]), at.get(label[episode.end])
+        if start is not None and end is not None and end - start > episode.lb:
+            floors[episode.id] = floor_of(end - start, f"a nominal execution's {episode.text} "
+                                                       f"takes {end - start:.3f} s")
+    return floors
+
+
+def _tried(setup: MissionSetup, deadline: float, until: Stage = Stage.EXECUTION) -> MissionRun:
+    """The mission run to ``until`` with no disturbance and the deadline at ``deadline``, in a
+    scratch folder, as a user who rewrote the command would run it."""
+    command = dataclasses.replace(setup.command, upper=deadline)
+    with tempfile.TemporaryDirectory(prefix="groundplan-advice-") as folder:
+        return run_mission(dataclasses.replace(setup, command=command, out=Path(folder),
+                                               disturbances=(), on_step=None, advise=False),
+                           until)
+
+
+def _trial(setup: MissionSetup, run: MissionRun, relaxations: tuple[Relaxation, ...]) -> Trial:
+    """Engine.advice's trial: the mission with its deadline rewritten as ``relaxations`` say."""
+    deadline = _deadline_source(run)
+    others = [r for r in relaxations if r.source != deadline]
+    if others:
+        return Trial(False, None, f"only the mission's deadline is tried, not {others[0].text}")
+    tried_deadline = float(relaxations[0].new)
+    tried = _tried(setup, tried_deadline)
+    return _shortfall(setup, tried, tried_deadline, False) or Trial(
+        tried.execution is not None and tried.execution.succeeded,
+        message="" if tried.execution is not None else "the mission stopped before executing")
+
+
+def _deadline_source(run: MissionRun) -> str | None:
+    """What a conflict names the mission's deadline by: main's upper bound in main.rmpl."""
+    main, upper = str(run.files["main.rmpl"]), exact_seconds(run.command.upper)
+    return next((c.source(True) for c in run.tpn.constraints
+                 if c.kind is ConstraintKind.PROGRAM and c.ub == upper
+                 and c.source(True).startswith(main + ":")), None)
+
+
+def _relaxations(setup: MissionSetup, run: MissionRun,
+                 floors: Mapping[int, Floor]) -> tuple[Relaxation, ...]:
+    """Engine.advice's planner: the relaxations of the mission as written, with each activity
+    lasting at least its floor."""
+    generated = [parse_file(run.files[name]) for name in ("initial-state.rmpl", "main.rmpl")]
+    hook = RaisedBounds(move_bounds(run.problem, setup.vehicles[0]), floors)
+    result = plan(expand(build_domain([*setup.domain, *generated]), episode_bounds=hook))
+    return () if result.conflict is None else result.conflict.relaxations

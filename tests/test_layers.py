@@ -1,8 +1,8 @@
 """The rules of the house, checked on the source: arrows point down, no cycles, the Session is the door.
 
 The layers, lowest first (docs/layout.md): grammar; engine.files; the engine's rooms planning,
-motion, scene, grounding, execution; the map picture (engine.mapfigure); the pipeline
-(engine.mission); the door (engine.session); the console; bench, a face above the console. A
+motion, scene, grounding, execution; the map picture (engine.mapfigure); the advice
+loop (engine.advice); the pipeline (engine.mission); the door (engine.session); the console; bench, a face above the console. A
 module imports only its own room or a lower layer, every import counted, wherever it stands (typing-only and function-local
 ones too); the module graph has no cycle; the console reaches the engine only through the Session.
 """
@@ -28,6 +28,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("engine.grounding",),
     ("engine.execution",),
     ("engine.mapfigure",),
+    ("engine.advice",),
     ("engine.mission",),
     ("engine.session",),
     ("console",),
