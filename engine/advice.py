@@ -23,7 +23,7 @@ from engine.planning.values import exact_seconds
 __all__ = ["Setter", "Floor", "Trial", "Advice", "RaisedBounds", "floor_of", "advise",
            "MAX_ROUNDS"]
 
-MAX_ROUNDS = 12
+MAX_ROUNDS = 6
 """How many relaxations a mission's advice tries; each round strictly raises a least duration."""
 
 
@@ -71,14 +71,13 @@ class Trial:
 class Advice:
     """The relaxations that make the whole mission succeed when applied (``verified``), or the
     last ones tried and why they fall short; ``setter`` is the stage that set their figures,
-    ``rounds`` how many relaxations were tried, ``floors`` the least durations measured."""
+    ``rounds`` how many relaxations were tried."""
 
     relaxations: tuple[Relaxation, ...]
     setter: Setter
     rounds: int
     verified: bool
     message: str = ""
-    floors: Mapping[int, Floor] = field(default_factory=dict)
 
     def reason(self, relaxation: Relaxation) -> str:
         """``the trajectory needs 63.25 s``: which stage the new bound is for."""
@@ -135,7 +134,7 @@ def advise(failed: Trial, relax: Callable[[Mapping[int, Floor]], tuple[Relaxatio
         # Only the mission itself may fall short at the plan: that is what the planner relaxes.
         if rounds or outcome.stage is not Setter.PLAN:
             if outcome.stage in (None, Setter.PLAN) or not raised:
-                return Advice(relaxations, setter, rounds, False, outcome.message, floors)
+                return Advice(relaxations, setter, rounds, False, outcome.message)
             floors.update(raised)
             setter = outcome.stage
         if rounds == MAX_ROUNDS:
@@ -143,9 +142,9 @@ def advise(failed: Trial, relax: Callable[[Mapping[int, Floor]], tuple[Relaxatio
         relaxations = relax(floors)
         if not relaxations:
             return Advice((), setter, rounds, False, "no relaxation of the plan's bounds makes "
-                          "room for what the later stages need", floors)
+                          "room for what the later stages need")
         outcome = trial(relaxations)
         if outcome.succeeded:
-            return Advice(relaxations, setter, rounds + 1, True, "", floors)
+            return Advice(relaxations, setter, rounds + 1, True, "")
     return Advice(relaxations, setter, MAX_ROUNDS, False,
-                  f"{outcome.message} (after {MAX_ROUNDS} relaxations tried)", floors)
+                  f"{outcome.message} (after {MAX_ROUNDS} relaxations tried)")

@@ -532,19 +532,24 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
         or inside the installed package. Files of an earlier run in the folder that this run
         does not write are removed, so that the folder holds one run.
     """
+    run = _staged(setup, until)
+    if setup.advise:
+        run = _advised(setup, run)
+    run = _draw_map(setup, run)
+    remove_stale(setup.out, OUTPUT_FILES, run.files)
+    return run
+
+
+def _staged(setup: MissionSetup, until: Stage) -> MissionRun:
+    """The stages up to ``until``, or up to the first that falls short; no map."""
     run = _begin(setup)
     if run.problem.unreachable:
         # Infeasible before planning; the model still shows where the targets are.
-        run = _model(setup, run) if until is not Stage.PLAN else run
-    else:
-        for stage, step in STAGES:
-            run = step(setup, run)
-            if stage is until or not run.feasible:
-                break
-        if setup.advise:
-            run = _advised(setup, run)
-    run = _draw_map(setup, run)
-    remove_stale(setup.out, OUTPUT_FILES, run.files)
+        return _model(setup, run) if until is not Stage.PLAN else run
+    for stage, step in STAGES:
+        run = step(setup, run)
+        if stage is until or not run.feasible:
+            break
     return run
 
 
@@ -651,9 +656,8 @@ def _tried(setup: MissionSetup, deadline: float, until: Stage = Stage.EXECUTION)
     scratch folder, as a user who rewrote the command would run it."""
     command = dataclasses.replace(setup.command, upper=deadline)
     with tempfile.TemporaryDirectory(prefix="groundplan-advice-") as folder:
-        return run_mission(dataclasses.replace(setup, command=command, out=Path(folder),
-                                               disturbances=(), on_step=None, advise=False),
-                           until)
+        return _staged(dataclasses.replace(setup, command=command, out=Path(folder),
+                                           disturbances=(), on_step=None), until)
 
 
 def _trial(setup: MissionSetup, run: MissionRun, relaxations: tuple[Relaxation, ...]) -> Trial:

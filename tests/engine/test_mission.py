@@ -45,7 +45,8 @@ def test_every_move_lasts_at_least_its_leg_and_never_overlaps_a_watering(coarse_
 def test_the_deadline_boundary_is_what_the_robot_needs(coarse_office_index, tmp_path):
     least = run(coarse_office_index, tmp_path).least_duration
     assert run(coarse_office_index, tmp_path, upper=round(least + 0.01, 2)).feasible
-    late = run(coarse_office_index, tmp_path, upper=round(least - 0.5, 2))
+    # The planner's boundary, without the advice's trials (tests/engine/test_mission_advice.py).
+    late = run(coarse_office_index, tmp_path, upper=round(least - 0.5, 2), advise=False)
     assert not late.feasible and late.beyond_deadline
     document = late.to_json()
     assert document["status"] == "infeasible" and document["conflict"]
