@@ -21,6 +21,7 @@ __all__ = [
     "Variable",
     "Integer",
     "Float",
+    "Written",
     "String",
     "Keyword",
     "Quoted",
@@ -110,8 +111,26 @@ class Integer:
     span: Span = _span()
 
 
+class Written(float):
+    """A number read from RMPL text, keeping its text: the float is the binary number nearest
+    it, ``text`` the decimal as written (``0.29999999999999999`` is not 0.3), from which the
+    engine takes the exact value. It compares and hashes as the float."""
+
+    __slots__ = ("text",)
+
+    def __new__(cls, text: str) -> Written:
+        number = super().__new__(cls, text)
+        number.text = text
+        return number
+
+    def __getnewargs__(self) -> tuple[str]:
+        return (self.text,)
+
+
 @dataclass(frozen=True, slots=True)
 class Float:
+    """A number with a point or an exponent; parsed ones are ``Written`` (their text kept)."""
+
     value: float
     span: Span = _span()
 

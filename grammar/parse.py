@@ -251,7 +251,7 @@ class _Builder(Transformer):
         return ast.Integer(integer_from_text(c[0]), self.token_span(c[0]))
 
     def float(self, c):
-        return ast.Float(float(c[0]), self.token_span(c[0]))
+        return ast.Float(ast.Written(str(c[0])), self.token_span(c[0]))
 
     def string(self, c):
         return ast.String(string_from_text(c[0]), self.token_span(c[0]))

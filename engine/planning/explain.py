@@ -11,34 +11,15 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 from engine.planning import stn as stnlib
-from engine.planning.values import format_value
+from engine.planning.values import bound_text, format_value
 from engine.planning.qsp import Conflict, ConflictItem
 from engine.planning.resource import Overload
 from engine.planning.labels import BoundLabel, Failure, FailureKind, Label, Ordering, Side, Task
 from engine.planning.support import Candidate
 from engine.planning.tpn import TPN, Constraint, ConstraintKind, Fluent
 
-__all__ = ["SourceBound", "Analysis", "seconds_text", "bound_text", "analyse", "conflict_of",
+__all__ = ["SourceBound", "Analysis", "seconds_text", "analyse", "conflict_of",
            "excluded_writers"]
-
-
-def bound_text(value: Fraction | float) -> str:
-    """An exact bound as the decimal it is: ``3.3``, ``9007199254740993``, ``0.001``."""
-    if isinstance(value, float):
-        return "inf" if value > 0 else "-inf"
-    value = Fraction(value)
-    if value.denominator == 1:
-        return str(value.numerator)
-    sign = "-" if value < 0 else ""
-    value = abs(value)
-    whole, rest = divmod(value.numerator, value.denominator)
-    digits = []
-    # Bounds are decimals, so the expansion ends; 12 places are plenty for anything else.
-    while rest and len(digits) < 12:
-        rest *= 10
-        digit, rest = divmod(rest, value.denominator)
-        digits.append(str(digit))
-    return f"{sign}{whole}." + "".join(digits)
 
 
 def seconds_text(value: Fraction | float) -> str:

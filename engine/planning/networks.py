@@ -10,12 +10,14 @@ import json
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 
 from grammar.errors import GroundplanError
 
 from engine.planning import stn as stnlib
 from engine.planning import stnu
+from engine.planning.values import bound_text
 
 __all__ = ["NetworkFormatError", "Link", "TemporalNetwork", "NetworkReport", "read_network",
            "analyse"]
@@ -32,13 +34,14 @@ class Link:
     """A temporal link ``lb <= t_end - t_start <= ub`` (``ub`` may be infinite).
 
     ``contingent`` links are set by nature within the bounds; ``guarded`` links hold only under
-    some assignment of the file's decision variables.
+    some assignment of the file's decision variables. A finite bound is the exact number the file
+    writes (a Fraction of its text); an open one is a float infinity.
     """
 
     start: int
     end: int
-    lb: float
-    ub: float
+    lb: Fraction | float
+    ub: Fraction | float
     contingent: bool
     name: str
     guarded: bool = False
@@ -89,7 +92,8 @@ class NetworkReport:
                 "conflict": list(self.conflict), "reasons": list(self.reasons)}
 
 
-def _number(text: str | None, file: str, what: str) -> float:
+def _number(text: str | None, file: str, what: str) -> Fraction | float:
+    """The number a file writes, exactly as written: ``0.29999999999999999`` is not 0.3."""
     if text is None:
         raise NetworkFormatError(f"{file}: {what} has no value")
     cleaned = text.strip()
@@ -98,7 +102,7 @@ def _number(text: str | None, file: str, what: str) -> float:
     if cleaned.lower() in ("-infinity", "-inf"):
         return -math.inf
     try:
-        return float(cleaned)
+        return Fraction(cleaned)
     except ValueError:
         raise NetworkFormatError(f"{file}: {what} is {cleaned!r}, not a number") from None
 
@@ -178,22 +182,31 @@ def _read_stnu_json(document: object, file: str) -> TemporalNetwork:
         try:
             start, end = events(str(item["first_node"])), events(str(item["second_node"]))
             kind = item.get("type", "stc")
-            lb = float(item.get("min_duration", 0.0))
+            lb = _json_number(item.get("min_duration", 0))
             ub = item.get("max_duration")
-            ub = math.inf if ub is None else float(ub)
+            ub = math.inf if ub is None else _json_number(ub)
         except (KeyError, TypeError, ValueError) as error:
             raise NetworkFormatError(
                 f"{file}: constraint {number} is malformed ({error})") from None
         links.append(Link(start, end, lb, ub, kind == "stcu", f"{kind} {item['first_node']}->"
-                          f"{item['second_node']} [{lb:g}, {ub:g}]"))
+                          f"{item['second_node']} [{bound_text(lb)}, {bound_text(ub)}]"))
     return TemporalNetwork(file, "stnu-json", tuple(events.names), tuple(links))
 
 
-def _dollabs_bound(value: object, file: str, what: str) -> float:
+def _json_number(value: object) -> Fraction | float:
+    """A JSON number (read as a Fraction of its text, ``_read_json``) or a numeric string."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, Fraction, str)):
+        raise TypeError(f"{value!r} is not a number")
+    if isinstance(value, str):
+        return _number(value, "", "")
+    return math.inf if value == math.inf else Fraction(value)
+
+
+def _dollabs_bound(value: object, file: str, what: str) -> Fraction | float:
     if value is None:
         return math.inf
-    if isinstance(value, (int, float)):
-        return float(value)
+    if isinstance(value, (int, Fraction)) and not isinstance(value, bool):
+        return Fraction(value)
     return _number(str(value), file, what)
 
 
@@ -254,7 +267,8 @@ def read_network(path: str | Path) -> TemporalNetwork:
     file = str(path)
     if text.lstrip().startswith(("{", "[")):
         try:
-            document = json.loads(text)
+            # Numbers exactly as written, not rounded to a float.
+            document = json.loads(text, parse_float=Fraction)
         except json.JSONDecodeError as error:
             raise NetworkFormatError(
                 f"{file}:{error.lineno}: not valid JSON: {error.msg}") from None
@@ -290,8 +304,9 @@ def analyse(network: TemporalNetwork) -> NetworkReport:
     """
     n = len(network.events)
     plain = stnlib.STN(n)
-    for link in network.links:
-        plain.add_interval(link.start, link.end, link.lb, link.ub, link.name)
+    # Exact integers (one scale for all): a float would merge 2**53 and 2**53 + 1.
+    for link, (lb, ub) in zip(network.links, stnu.exact_bounds(network.links)):
+        plain.add_interval(link.start, link.end, lb, ub, link.name)
     cycle = plain.negative_cycle()
     reasons: list[str] = []
     conflict: tuple[str, ...] = ()

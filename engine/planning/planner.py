@@ -25,9 +25,11 @@ from engine.planning.qsp import (QSP, CausalLink, ChosenBranch, Conflict, Confli
                         PlanResult, PlanStatus, PlannedConstraint)
 from engine.planning.relax import KIND_RANK, Judge, Outcome, bound_set, relaxation
 from engine.planning.resource import unary_overload
-from engine.planning.labels import INSTANT, Failure, FailureKind, GaveUp, Side, Timebase
+from engine.planning.labels import (INSTANT, BoundLabel, Failure, FailureKind, GaveUp, Ordering,
+                                    Side, Timebase)
 from engine.planning.support import Candidate
 from engine.planning.tpn import TPN, Choice, Const, ConstraintKind
+from engine.planning.values import bound_text
 
 __all__ = ["INSTANT", "Control", "plan"]
 
@@ -388,14 +390,14 @@ def _controllability(candidate: Candidate, active: set[int], detailed: bool = Fa
         return None, None
     seconds = candidate.timebase.seconds
     index = {event: i for i, event in enumerate(sorted(active))}
-    requirements = [stnu.RequirementLink(index[c.start], index[c.end], float(c.lb),
-                                         float(c.ub), c.text)
+    # Exact seconds (Fractions) throughout: a float would merge 2**53 and 2**53 + 1.
+    requirements = [stnu.RequirementLink(index[c.start], index[c.end], c.lb, c.ub, c.text)
                     for c in candidate.constraints if c.episode not in contingent]
-    requirements += [stnu.RequirementLink(index[o.start], index[o.end], float(seconds(o.gap)),
+    requirements += [stnu.RequirementLink(index[o.start], index[o.end], seconds(o.gap),
                                           None, o.text) for o in candidate.added]
-    links = [stnu.ContingentLink(index[e.start], index[e.end], float(e.lb), float(e.ub),
+    links = [stnu.ContingentLink(index[e.start], index[e.end], e.lb, e.ub,
                                  f"the contingent duration of {e.text} ({_where(e.span)}, "
-                                 f"[{float(e.lb):g}, {float(e.ub):g}] s)")
+                                 f"[{bound_text(e.lb)}, {bound_text(e.ub)}] s)")
              for e in candidate.episodes if e.id in contingent]
     strong = stnu.strongly_controllable(len(index), requirements, links)
     dynamic = stnu.dynamically_controllable(len(index), requirements, links)

@@ -365,14 +365,14 @@ def _controllability(qsp: QSP, constraints: Sequence[PlannedConstraint], index: 
     if not contingent:
         return None, None
     spans = {(e.start, e.end, e.lb, e.ub) for e in contingent}
+    # The exact bounds, not floats: a float would merge 2**53 and 2**53 + 1.
     requirements = [stnu.RequirementLink(index[c.source_event], index[c.target_event],
-                                         float(c.lb), None if c.ub == math.inf else float(c.ub))
+                                         c.lb, None if c.ub == math.inf else c.ub)
                     for c in constraints
                     if c.source_event in index and c.target_event in index
                     and not (c.kind is ConstraintKind.EPISODE
                              and (c.source_event, c.target_event, c.lb, c.ub) in spans)]
-    links = [stnu.ContingentLink(index[e.start], index[e.end], float(e.lb), float(e.ub))
-             for e in contingent]
+    links = [stnu.ContingentLink(index[e.start], index[e.end], e.lb, e.ub) for e in contingent]
     strong = stnu.strongly_controllable(len(index), requirements, links).controllable
     dynamic = qsp.dynamically_controllable
     if dynamic is not None:

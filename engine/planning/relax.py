@@ -15,7 +15,8 @@ from fractions import Fraction
 import numpy as np
 
 from engine.planning import stn as stnlib
-from engine.planning.explain import SourceBound, bound_text, seconds_text
+from engine.planning.explain import SourceBound, seconds_text
+from engine.planning.values import bound_text
 from engine.planning.labels import GaveUp, Side, Timebase
 from engine.planning.qsp import Conflict, PlanStatus, Relaxation
 from engine.planning.support import Candidate

@@ -11,9 +11,12 @@ import enum
 import heapq
 from collections.abc import Hashable, Iterable, Sequence
 from dataclasses import dataclass
-from decimal import Decimal
+from fractions import Fraction
+from math import lcm
+from numbers import Rational
 
 from engine.planning.stn import INF, STN
+from engine.planning.values import bound_text
 from grammar.errors import GroundplanError
 
 __all__ = [
@@ -24,7 +27,13 @@ __all__ = [
     "ControllabilityGaveUp",
     "strongly_controllable",
     "dynamically_controllable",
+    "exact_bounds",
 ]
+
+
+Bound = Fraction | int | float
+"""A bound in any unit: exact as a Fraction or int; a float stands for the decimal its shortest
+repr writes (``1.1`` is 11/10), and infinity (a float) is an open bound."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,8 +42,8 @@ class RequirementLink:
 
     start: int
     end: int
-    lb: float | None
-    ub: float | None
+    lb: Bound | None
+    ub: Bound | None
     label: Hashable = None
 
 
@@ -44,8 +53,8 @@ class ContingentLink:
 
     start: int
     end: int
-    lb: float
-    ub: float
+    lb: Bound
+    ub: Bound
     label: Hashable = None
 
 
@@ -112,28 +121,30 @@ def strongly_controllable(events: int, requirements: Iterable[RequirementLink],
     True
     """
     _check_contingents(events, contingents)
-    by_end = {c.end: c for c in contingents}
+    requirements = list(requirements)
+    bounds = exact_bounds([*requirements, *contingents])
+    by_end = {c.end: (c, *bounds[len(requirements) + k]) for k, c in enumerate(contingents)}
 
-    def root(event: int) -> tuple[int, float, float]:
-        low = high = 0.0
+    def root(event: int) -> tuple[int, int, int]:
+        low = high = 0
         seen = set()
         while event in by_end:
             if event in seen:
                 raise ValueError("contingent links form a cycle")
             seen.add(event)
-            link = by_end[event]
-            low, high, event = low + link.lb, high + link.ub, link.start
+            link, lb, ub = by_end[event]
+            low, high, event = low + lb, high + ub, link.start
         return event, low, high
 
     stn = STN(events)
-    for r in requirements:
+    for r, (lb, ub) in zip(requirements, bounds):
         s, s_low, s_high = root(r.start)
         e, e_low, e_high = root(r.end)
         # t_end - t_start = (e + w_e) - (s + w_s) must stay in [lb, ub] for every w.
-        if r.ub is not None and r.ub != INF:
-            stn.add(e, s, r.ub - e_high + s_low, r.label)
-        if r.lb is not None and r.lb != -INF:
-            stn.add(s, e, -r.lb + e_low - s_high, r.label)
+        if ub is not None:
+            stn.add(e, s, ub - e_high + s_low, r.label)
+        if lb is not None:
+            stn.add(s, e, -lb + e_low - s_high, r.label)
     cycle = stn.negative_cycle()
     if cycle is None:
         return Controllability(Verdict.CONTROLLABLE)
@@ -158,7 +169,7 @@ def dynamically_controllable(events: int, requirements: Iterable[RequirementLink
     ``_rounds``); the rounds are capped at ``max_rounds``, and reaching the cap raises
     ControllabilityGaveUp rather than answer.
 
-    Decimal bounds are compared exactly (scaled to integers). Without contingent links the
+    Bounds are compared exactly (scaled to integers, ``exact_bounds``). Without contingent links the
     answer is plain consistency.
 
     Parameters
@@ -374,8 +385,10 @@ def _failure(graph: _LabelledGraph, edges: list[tuple], rounds: int) -> Controll
     described = []
     for k in sorted(cases):
         link = graph.contingents[k]
-        ways = ([f"end as early as {link.lb:g}"] if _Kind.LOWER in cases[k] else []) \
-            + ([f"end as late as {link.ub:g}"] if _Kind.UPPER in cases[k] else [])
+        ways = ([f"end as early as {bound_text(_exact(link.lb))}"]
+                if _Kind.LOWER in cases[k] else []) \
+            + ([f"end as late as {bound_text(_exact(link.ub))}"]
+               if _Kind.UPPER in cases[k] else [])
         described.append(f"{link.label} (may {' or '.join(ways)})")
     what = ", ".join(map(str, broken)) if broken else "the bounds of the other contingent links"
     causes = [graph.contingents[k].label for k in sorted(cases)]
@@ -507,9 +520,7 @@ class _LabelledGraph:
                  contingents: Sequence[ContingentLink]) -> None:
         self.links: list[RequirementLink | ContingentLink] = [*requirements, *contingents]
         self.contingents = list(contingents)
-        bounds = [b for link in self.links for b in (link.lb, link.ub)
-                  if b is not None and abs(b) != INF]
-        numbers = iter(_exact_weights(bounds))
+        bounds = exact_bounds(self.links)
         # ordinary[v][u] = (w, why): the tightest ordinary edge u -> v and its provenance (an
         # index into links, a _Derived or a _Reduced).
         self.ordinary: list[dict[int, tuple]] = [{} for _ in range(events)]
@@ -522,9 +533,7 @@ class _LabelledGraph:
         self.searches: dict[int, _Search] = {}
         self.stale: set[int] = set()
         first_contingent = len(requirements)
-        for index, link in enumerate(self.links):
-            lb = next(numbers) if link.lb is not None and abs(link.lb) != INF else None
-            ub = next(numbers) if link.ub is not None and abs(link.ub) != INF else None
+        for index, (link, (lb, ub)) in enumerate(zip(self.links, bounds)):
             if ub is not None:
                 self.add_ordinary(link.start, link.end, ub, index)
             if lb is not None:
@@ -554,18 +563,27 @@ class _LabelledGraph:
         return True
 
 
-def _exact_weights(values: list[float]) -> list:
-    """The values as Python ints scaled by the smallest power of ten that makes every one (as
-    written in decimal) an integer; as floats when no power up to 10**9 does.
+def _exact(bound: Bound | None) -> Fraction | None:
+    """A finite bound as the exact number it stands for (None: open)."""
+    if bound is None or bound in (INF, -INF):
+        return None
+    if isinstance(bound, Rational):
+        return Fraction(bound)
+    return Fraction(repr(float(bound)))
 
-    Decimal bounds then add up exactly: 1.1 + 2.2 - 3.3 is a zero-weight cycle, not a negative
-    one. Only signs and comparisons matter to the verdict, so the scale is not kept.
+
+def exact_bounds(links: Sequence[RequirementLink | ContingentLink]
+                  ) -> list[tuple[int | None, int | None]]:
+    """Every link's ``(lb, ub)`` as Python ints, all scaled by one factor (the least common
+    multiple of their exact denominators); None for an open bound.
+
+    Nothing is rounded: 2**53 + 1 stays one more than 2**53, and 1.1 + 2.2 - 3.3 is a
+    zero-weight cycle, not a negative one. Only signs and comparisons matter to the verdicts,
+    so the scale is not kept.
     """
-    decimals = [Decimal(repr(float(v))) for v in values]
-    scale = max([0] + [-d.as_tuple().exponent for d in decimals])
-    if scale > 9:
-        return [float(v) for v in values]
-    return [int(d.scaleb(scale)) for d in decimals]
+    pairs = [(_exact(link.lb), _exact(link.ub)) for link in links]
+    scale = lcm(1, *(b.denominator for pair in pairs for b in pair if b is not None))
+    return [tuple(None if b is None else int(b * scale) for b in pair) for pair in pairs]
 
 
 class _NegativeCycle(Exception):

@@ -440,9 +440,31 @@ class Candidate:
                     if same_value(left.value, right.value) != requirement.positive:
                         raise Failure(FailureKind.NEVER_HOLDS, episode=episode,
                                       requirement=requirement)
+                    self._link_initial(episode, requirement, begin, finish)
                     continue
                 tasks.append(self.support_task(episode, requirement, begin, finish, left, right))
         return tasks
+
+    def _link_initial(self, episode: Episode, requirement: Requirement, begin: int,
+                      finish: int) -> None:
+        """Link a requirement that only attributes nobody writes support to the initial state:
+        no write can threaten it, so the link and its ordering are decided at once."""
+        forbidden = None
+        for term in (requirement.left, requirement.right):
+            if not isinstance(term, Fluent):
+                continue
+            if not requirement.positive:
+                other = requirement.right if term is requirement.left else requirement.left
+                resolved = self.resolve(other)
+                forbidden = resolved.value if isinstance(resolved, Const) else None
+            text = f"{self.text(episode)} requires {requirement}"
+            ordering = Ordering(self.tpn.start, begin, 0, ConstraintKind.CAUSAL_LINK,
+                                f"causal link for {text}", requirement.span)
+            self.links.append(Link(term, None, self.tpn.start, self.tpn.initial[term], episode,
+                                   begin, finish, requirement, forbidden))
+            cycle = self.apply((ordering,))
+            if cycle is not None:
+                raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
 
     # -------------------------------------------------------- deciding
 

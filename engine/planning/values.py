@@ -5,13 +5,14 @@ Owns what a value is and whether a slot's type accepts it; knows no domain, no p
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 
 from grammar import ast
 
-__all__ = ["Symbol", "Value", "Seconds", "exact_seconds", "same_value", "format_value",
+__all__ = ["Symbol", "Value", "Seconds", "exact_seconds", "bound_text", "same_value", "format_value",
            "literal_value", "type_accepts", "type_text", "BUILTIN_TYPES"]
 
 
@@ -133,14 +134,48 @@ Seconds = Fraction | float
 def exact_seconds(value: int | float) -> Fraction:
     """The exact decimal a bound was written as: ``1.1`` is 11/10, not the float nearest it.
 
-    A float parsed from the text is the nearest binary number to the decimal written; its
-    shortest repr is that decimal again, so the exact value is recovered from the repr.
+    A number parsed from RMPL text keeps its text (``ast.Written``), which is taken as written:
+    ``0.29999999999999999`` stays 1e-17 below 0.3. A float made by a program stands for its
+    shortest repr, the decimal it was most likely written as.
 
     >>> exact_seconds(1.1) + exact_seconds(2.2) == exact_seconds(3.3)
+    True
+    >>> exact_seconds(ast.Written("0.29999999999999999")) < Fraction(3, 10)
     True
     >>> exact_seconds(2 ** 53 + 1) > 2 ** 53
     True
     """
     if isinstance(value, int):
         return Fraction(value)
+    if isinstance(value, ast.Written):
+        return Fraction(value.text)
     return Fraction(repr(float(value)))
+
+
+def bound_text(value: Fraction | float) -> str:
+    """An exact bound as the decimal it is: ``3.3``, ``9007199254740993``, ``0.001``.
+
+    >>> bound_text(Fraction("0.29999999999999999")), bound_text(math.inf)
+    ('0.29999999999999999', 'inf')
+    """
+    if isinstance(value, float):
+        return "inf" if value > 0 else "-inf"
+    value = Fraction(value)
+    if value.denominator == 1:
+        return str(value.numerator)
+    sign = "-" if value < 0 else ""
+    value = abs(value)
+    whole, rest = divmod(value.numerator, value.denominator)
+    digits = []
+    # A decimal's expansion ends: all of it is written (0.29999999999999999 is not 0.3); 12
+    # places are plenty for anything else (a shortfall shared by three bounds).
+    denominator = value.denominator
+    for prime in (2, 5):
+        while denominator % prime == 0:
+            denominator //= prime
+    places = math.inf if denominator == 1 else 12
+    while rest and len(digits) < places:
+        rest *= 10
+        digit, rest = divmod(rest, value.denominator)
+        digits.append(str(digit))
+    return f"{sign}{whole}." + "".join(digits)
