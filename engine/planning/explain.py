@@ -206,16 +206,30 @@ def users(candidate: Candidate, fluent: Fluent) -> str:
 def _search_conflict(candidate: Candidate, failure: Failure) -> Conflict:
     task: Task = failure.task
     where = f"{task.span.file}:{task.span.line}"
+    reads = {term for e in task.episodes for r in e.requirements if r.span == task.span
+             for term in (r.left, r.right) if isinstance(term, Fluent)} | {task.fluent}
     if len(failure.involved) == 1:
         # Only this decision failed, against the candidate's own network.
         choices = frozenset().union(*(e.guard for e in task.episodes))
         for cycle in failure.cycles:
             choices |= frozenset().union(*(candidate.tpn.constraints[label.constraint].guard
                                            for label in cycle if isinstance(label, BoundLabel)))
-        choices |= excluded_writers(candidate, {task.fluent})
+        choices |= excluded_writers(candidate, reads)
     else:
         choices = candidate.assignment
     if not task.options:
+        elsewhere = sorted({f"{e.span.file}:{e.span.line}" for e in candidate.tpn.episodes
+                            if not e.guard <= candidate.assignment
+                            and any(x.fluent in reads for x in e.effects)})
+        if elsewhere:
+            # Activities of the branches not taken write what it reads: the sketch can make it
+            # true, this choice of branches cannot.
+            return Conflict((ConflictItem(where, "no producer",
+                                          f"{task.text}, but no activity of the branches chosen "
+                                          "and not the initial state makes it true"),),
+                            f"{task.text}, but no activity of the branches chosen and not the "
+                            "initial state makes it true (activities of other branches write "
+                            f"what it reads: {', '.join(elsewhere)})", None, choices)
         return Conflict((ConflictItem(where, "no producer",
                                       f"{task.text}, but no activity of the sketch and not the "
                                       "initial state makes it true"),),

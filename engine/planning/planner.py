@@ -76,9 +76,12 @@ def _assignments(tpn: TPN, learned: list[Conflict]):
     """
     rewards = _Rewards(tpn)
     counter = itertools.count()
-    heap = [(-rewards.bound(frozenset()), next(counter), Fraction(0), frozenset())]
+    # Among equal estimates the deepest partial assignment first: with equal rewards the search
+    # dives to a candidate, and the conflict it teaches prunes the siblings, instead of opening
+    # every partial assignment level by level (2**n of them for n binary choices).
+    heap = [(-rewards.bound(frozenset()), 0, next(counter), Fraction(0), frozenset())]
     while heap:
-        estimate, _, reward, assignment = heapq.heappop(heap)
+        estimate, _, _, reward, assignment = heapq.heappop(heap)
         if estimate == math.inf:
             return  # some choice open here has no alternative that can be taken
         if any(conflict.choices <= assignment for conflict in learned):
@@ -93,8 +96,8 @@ def _assignments(tpn: TPN, learned: list[Conflict]):
             if alternative.allowed:
                 child = assignment | {(choice.id, alternative.index)}
                 child_reward = reward + alternative.reward
-                heapq.heappush(heap, (-(child_reward + rewards.bound(child)), next(counter),
-                                      child_reward, child))
+                heapq.heappush(heap, (-(child_reward + rewards.bound(child)), -len(child),
+                                      next(counter), child_reward, child))
 
 
 class Control(enum.Enum):
@@ -160,6 +163,73 @@ def _shrink(candidate: Candidate, max_attempts: int,
     return found | excluded_writers(candidate, _reads(tpn, found))
 
 
+def _cycles(failure: Failure) -> tuple[tuple, ...] | None:
+    """The negative cycles a failure closed (None: it is not one of a cycle)."""
+    if failure.kind is FailureKind.TEMPORAL:
+        return (failure.cycle,)
+    if failure.kind is FailureKind.SEARCH:
+        return failure.cycles
+    return None
+
+
+def _focused(candidate: Candidate, failure: Failure,
+             control: Control) -> frozenset[tuple[int, int]] | None:
+    """A conflict that names only the choices a failure's cause depends on, or None.
+
+    The cause is the episodes that the planner's orderings on the failure's cycles join and
+    those of the decisions it made, with the program's constraints on the cycles. The conflict
+    is their choices and, for every activity of the whole network that writes what their
+    requirements read, the choices that put it in the candidate or keep it out. It is proven by planning those choices with only
+    the cause's requirements checked: every assignment that contains them has the same writers
+    of what those requirements read and only more constraints, requirements and threats, so it
+    fails too.
+    """
+    tpn, assignment = candidate.tpn, candidate.assignment
+    cycles = _cycles(failure)
+    if cycles is None:
+        return None
+    # The planner's orderings on a cycle come from requirements of the episodes they join; the
+    # program's constraints on it only add their choices.
+    ends = {end for cycle in cycles for label in cycle if isinstance(label, Ordering)
+            for end in (label.start, label.end)}
+    cause = {e.id: e for e in candidate.episodes if e.start in ends or e.end in ends}
+    for task in (*failure.involved, *((failure.task,) if failure.task else ())):
+        cause.update((e.id, e) for e in task.episodes)
+    choices: set[tuple[int, int]] = set()
+    for episode in cause.values():
+        choices |= episode.guard
+    for cycle in cycles:
+        for label in cycle:
+            if isinstance(label, BoundLabel):
+                choices |= tpn.constraints[label.constraint].guard
+    reads = {term for e in cause.values() for r in e.requirements
+             for term in (r.left, r.right) if not isinstance(term, Const)}
+    chosen = dict(assignment)
+    for writer in tpn.episodes:
+        if not any(x.fluent in reads for x in writer.effects):
+            continue
+        if writer.guard <= assignment:
+            choices |= writer.guard
+            continue
+        choice = next((c for c, a in sorted(writer.guard) if c in chosen and chosen[c] != a),
+                      None)
+        if choice is None:
+            return None
+        choices |= {(choice, chosen[choice])} | tpn.choices[choice].guard
+    trial = frozenset(choices)
+    if trial == assignment:
+        return None
+    proof = Candidate(tpn, trial, candidate.timebase, candidate.max_attempts,
+                      checked=frozenset(cause))
+    try:
+        _attempt(proof, control)
+    except Failure:
+        return trial
+    except GaveUp:
+        return None
+    return None
+
+
 @dataclass(slots=True)
 class _Run:
     """What one run of the choice search ends with; ``failure`` explains the first failure."""
@@ -197,7 +267,9 @@ def _solve(tpn: TPN, max_candidates: int, max_attempts: int,
             attempts += max(candidate.attempts, 1)
             conflict = conflict_of(candidate, failure)
             if len(conflict.choices) > 1 and conflict.choices == assignment:
-                conflict = replace(conflict, choices=_shrink(candidate, _SHRINK_ATTEMPTS, control))
+                focused = _focused(candidate, failure, control)
+                conflict = replace(conflict, choices=focused if focused is not None else
+                                   _shrink(candidate, _SHRINK_ATTEMPTS, control))
             if first is None:
                 first = (candidate, failure, conflict)
             learned.append(conflict)

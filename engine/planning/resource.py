@@ -65,7 +65,7 @@ def _claims(candidate: Candidate) -> dict[Fluent, list[Claim]]:
     ticks = candidate.timebase.ticks
     claims: dict[Fluent, list[Claim]] = {}
     for episode in candidate.episodes:
-        for requirement in episode.requirements:
+        for requirement in candidate.requirements_of(episode):
             if not requirement.positive:
                 continue
             left, right = candidate.resolve(requirement.left), candidate.resolve(requirement.right)
@@ -103,7 +103,7 @@ def transit_value(candidate: Candidate, fluent: Fluent) -> Value | None:
         if transit is not None and not same_value(value, transit):
             return None
         if not any(_forbids_at_start(candidate, episode, r, fluent, value)
-                   for r in episode.requirements):
+                   for r in candidate.requirements_of(episode)):
             return None
         transit = value
     return transit

@@ -241,9 +241,12 @@ class Candidate:
     ``_Threats``', the search over its decisions a ``_Search``'s."""
 
     def __init__(self, tpn: TPN, assignment: frozenset[tuple[int, int]], timebase: Timebase,
-                 max_attempts: int) -> None:
+                 max_attempts: int, checked: frozenset[int] | None = None) -> None:
         self.tpn = tpn
         self.assignment = assignment
+        # The episodes whose requirements are checked (None: all): a conflict is proven on the
+        # requirements its failure involves alone.
+        self.checked = checked
         self.timebase = timebase
         self.instant = timebase.instant
         self.episodes = [e for e in tpn.episodes if e.guard <= assignment]
@@ -275,6 +278,12 @@ class Candidate:
         ticks = self.timebase.ticks
         stn.add(c.end, c.start, ticks(c.ub if ub is None else ub), BoundLabel(c.id, Side.UPPER))
         stn.add(c.start, c.end, -ticks(c.lb if lb is None else lb), BoundLabel(c.id, Side.LOWER))
+
+    def requirements_of(self, episode: Episode) -> tuple[Requirement, ...]:
+        """The requirements of ``episode`` this candidate checks."""
+        if self.checked is None or episode.id in self.checked:
+            return episode.requirements
+        return ()
 
     def text(self, episode: Episode) -> str:
         """``episode.text``, formatted once: threat texts repeat it quadratically often."""
@@ -430,7 +439,7 @@ class Candidate:
         """The support tasks; a requirement that can never hold fails the candidate at once."""
         tasks = []
         for episode in self.episodes:
-            for requirement in episode.requirements:
+            for requirement in self.requirements_of(episode):
                 begin = episode.end if requirement.when is ast.When.AT_END else episode.start
                 finish = episode.start if requirement.when is ast.When.AT_START else episode.end
                 left, right = self.resolve(requirement.left), self.resolve(requirement.right)
