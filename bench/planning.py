@@ -195,7 +195,9 @@ def _independent_choices_case(count: int) -> Case:
 register("plan-independent-choices-10", repeat=3)(lambda: _independent_choices_case(10))
 
 
-for _plants in (6, 60, 600):
+# 100 to 600 in steps of 100 as well: the growth exponent over that range is fitted from these
+# rows (issue 18: at most 1.2, and 600 of either shape under 2 s on a quiet machine).
+for _plants in (6, 60, 100, 200, 300, 400, 500, 600):
     for _shape in ("sequence", "parallel"):
-        register(f"plan-office-{_shape}-{_plants}", repeat=3 if _plants < 600 else 1)(
+        register(f"plan-office-{_shape}-{_plants}", repeat=3 if _plants < 100 else 1)(
             lambda plants=_plants, shape=_shape: _mission_case(plants, shape))
