@@ -396,8 +396,8 @@ def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000,
     >>> print(result.conflict.explanation)  # doctest: +NORMALIZE_WHITESPACE
     the 2 gos need at least 2.2 s, but main allows at most 2.1 s between its start and end
     (short by 0.1 s)
-    >>> print(result.conflict.relaxation.text)
-    raise the upper bound of main (m.rmpl:3) from 2.1 to 2.2
+    >>> print(result.conflict.relaxation.text)  # one edit of 0.05 s, not 0.1 s (docs/rmpl.md)
+    lower the lower bound of go (m.rmpl:2) from 1.1 to 1.05
     """
     control = controllability
     run = _solve(tpn, max_candidates, max_attempts, control=control)

@@ -142,13 +142,12 @@ class Judge:
         complete = True
         timebase = self.timebase
         for source in sorted(sources, key=lambda s: KIND_RANK.get(s.kind, 4)):
-            # Every instance of the source bound changes with it (3 waters share one duration):
-            # a change is weighed by how many constraints it moves, so a later source need only
-            # be searched up to the weight of the best change found so far.
-            count = max(1, sum(source.matches(c) for c in self.tpn.constraints))
+            # Every instance of the source bound changes with it (3 waters share one duration),
+            # but the operator edits its text once: a change weighs the seconds written, so a
+            # later source need only be searched up to the best change found so far.
             limit = _limit(source, timebase)
             if found:
-                limit = min(limit, timebase.ticks(min(entry[0] for entry in found)[0] / count))
+                limit = min(limit, timebase.ticks(min(entry[0] for entry in found)[0]))
             if limit <= 0:
                 continue
             guess = max(1, min(timebase.ticks(sources[source]), limit))
@@ -159,7 +158,7 @@ class Judge:
                 break
             if delta is not None:
                 change = timebase.seconds(delta)
-                found.append(((change * count, KIND_RANK.get(source.kind, 4)), source, change))
+                found.append(((change, KIND_RANK.get(source.kind, 4)), source, change))
         best = min(found, key=lambda entry: entry[0]) if found else None
         relaxation_found = None if best is None else relaxation(best[1], best[2])
         if keep_explanation:
@@ -187,8 +186,8 @@ class Judge:
 
 
 def bound_set(candidate: Candidate) -> dict[SourceBound, Fraction] | None:
-    """The changes of the user's bounds, smallest in total (each weighed by how many constraints
-    it moves), that make the candidate's network consistent: a linear program over the schedule
+    """The changes of the user's bounds, smallest in total (the seconds written in the text, once
+    per bound however many constraints it moves), that make the candidate's network consistent: a linear program over the schedule
     and one loosening per source bound (HiGHS), rounded up to ticks and checked exactly. None
     when no loosening of these bounds helps."""
     # scipy is imported only when a conflict asks for a set of changes: it is slow to import.
@@ -197,7 +196,6 @@ def bound_set(candidate: Candidate) -> dict[SourceBound, Fraction] | None:
     tpn, timebase = candidate.tpn, candidate.timebase
     sources: list[SourceBound] = []
     index: dict[SourceBound, int] = {}
-    count: list[int] = []
     rows: list[tuple[int, int, int | float, list[int]]] = []  # x - y <= b + sum of deltas
     for c in candidate.constraints:
         for side, x, y, bound in ((Side.UPPER, c.end, c.start, c.ub),
@@ -211,8 +209,6 @@ def bound_set(candidate: Candidate) -> dict[SourceBound, Fraction] | None:
                 if source not in index:
                     index[source] = len(sources)
                     sources.append(source)
-                    count.append(0)
-                count[index[source]] += 1
                 deltas.append(index[source])
             rows.append((x, y, timebase.ticks(bound), deltas))
     n, k = len(tpn.events), len(sources)
@@ -227,8 +223,8 @@ def bound_set(candidate: Candidate) -> dict[SourceBound, Fraction] | None:
             matrix[r, n + d] -= 1
         limits[r] = bound
     # Ties go to the mission's own bounds before durations (a millionth of a tick per rank).
-    cost = np.concatenate([np.zeros(n), np.array(count, dtype=float) + 1e-6 * np.array(
-        [KIND_RANK.get(s.kind, 4) for s in sources])])
+    cost = np.concatenate([np.zeros(n), 1 + 1e-6 * np.array(
+        [KIND_RANK.get(s.kind, 4) for s in sources], dtype=float)])
     bounds = [(None, None)] * n + [
         (0, float(timebase.ticks(s.bound)) if s.side is Side.LOWER else None) for s in sources]
     solved = linprog(cost, A_ub=matrix, b_ub=limits, bounds=bounds, method="highs")

@@ -140,3 +140,24 @@ def test_a_requirement_the_initial_state_supports_has_its_causal_link():
     document = result.qsp.to_json()
     assert [link["producer"] for link in document["causal_links"]] == ["initial", "initial"]
     assert validate(tpn, result.qsp) == []
+
+
+FOUR_WATERS = """(define-control-program water () (declare (primitive)
+  (duration (simple :lower-bound {water} :upper-bound 10))))
+(define-control-program main () (with-temporal-constraint (simple-temporal :upper-bound {deadline})
+  (sequence (:slack nil) (water) (water) (water) (water))))
+"""
+
+
+def test_the_smallest_relaxation_is_the_least_edit_of_the_text():
+    # By hand: 4 x 2 s in 7 s is short by 1 s. Raising the deadline needs 1 s of edit; lowering
+    # the one written water bound needs 0.25 s (4 x 1.75 = 7), the least edit of any bound.
+    _, result = _plan(FOUR_WATERS.format(water=2, deadline=7))
+    assert result.status is PlanStatus.INFEASIBLE
+    relaxation = result.conflict.relaxation
+    assert (relaxation.old, relaxation.new) == (2, Fraction(7, 4))
+    # Acting on the advice: the text edited as it says plans, and a tick less does not.
+    tpn, edited = _plan(FOUR_WATERS.format(water="1.75", deadline=7))
+    assert edited.status is PlanStatus.OK and validate(tpn, edited.qsp) == []
+    assert _plan(FOUR_WATERS.format(water="1.751", deadline=7))[1].status is \
+        PlanStatus.INFEASIBLE
