@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 from engine.planning import stn as stnlib
-from engine.planning.values import format_value
+from engine.planning.values import bound_text, format_value
 from engine.planning.qsp import Conflict, ConflictItem
 from engine.planning.resource import Overload
 from engine.planning.labels import BoundLabel, Failure, FailureKind, Label, Ordering, Side, Task
@@ -19,27 +19,8 @@ from engine.planning.support import Candidate
 from engine.planning.tpn import TPN, Constraint, Fluent
 from engine.planning.kinds import ConstraintKind
 
-__all__ = ["SourceBound", "Analysis", "seconds_text", "bound_text", "analyse", "conflict_of",
+__all__ = ["SourceBound", "Analysis", "seconds_text", "analyse", "conflict_of",
            "excluded_writers"]
-
-
-def bound_text(value: Fraction | float) -> str:
-    """An exact bound as the decimal it is: ``3.3``, ``9007199254740993``, ``0.001``."""
-    if isinstance(value, float):
-        return "inf" if value > 0 else "-inf"
-    value = Fraction(value)
-    if value.denominator == 1:
-        return str(value.numerator)
-    sign = "-" if value < 0 else ""
-    value = abs(value)
-    whole, rest = divmod(value.numerator, value.denominator)
-    digits = []
-    # Bounds are decimals, so the expansion ends; 12 places are plenty for anything else.
-    while rest and len(digits) < 12:
-        rest *= 10
-        digit, rest = divmod(rest, value.denominator)
-        digits.append(str(digit))
-    return f"{sign}{whole}." + "".join(digits)
 
 
 def seconds_text(value: Fraction | float) -> str:
@@ -226,16 +207,30 @@ def users(candidate: Candidate, fluent: Fluent) -> str:
 def _search_conflict(candidate: Candidate, failure: Failure) -> Conflict:
     task: Task = failure.task
     where = f"{task.span.file}:{task.span.line}"
+    reads = {term for e in task.episodes for r in e.requirements if r.span == task.span
+             for term in (r.left, r.right) if isinstance(term, Fluent)} | {task.fluent}
     if len(failure.involved) == 1:
         # Only this decision failed, against the candidate's own network.
         choices = frozenset().union(*(e.guard for e in task.episodes))
         for cycle in failure.cycles:
             choices |= frozenset().union(*(candidate.tpn.constraints[label.constraint].guard
                                            for label in cycle if isinstance(label, BoundLabel)))
-        choices |= excluded_writers(candidate, {task.fluent})
+        choices |= excluded_writers(candidate, reads)
     else:
         choices = candidate.assignment
     if not task.options:
+        elsewhere = sorted({f"{e.span.file}:{e.span.line}" for e in candidate.tpn.episodes
+                            if not e.guard <= candidate.assignment
+                            and any(x.fluent in reads for x in e.effects)})
+        if elsewhere:
+            # Activities of the branches not taken write what it reads: the sketch can make it
+            # true, this choice of branches cannot.
+            return Conflict((ConflictItem(where, "no producer",
+                                          f"{task.text}, but no activity of the branches chosen "
+                                          "and not the initial state makes it true"),),
+                            f"{task.text}, but no activity of the branches chosen and not the "
+                            "initial state makes it true (activities of other branches write "
+                            f"what it reads: {', '.join(elsewhere)})", None, choices)
         return Conflict((ConflictItem(where, "no producer",
                                       f"{task.text}, but no activity of the sketch and not the "
                                       "initial state makes it true"),),
