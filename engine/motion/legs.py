@@ -20,6 +20,7 @@ import cvxpy as cp
 import networkx as nx
 import numpy as np
 import shapely
+import shapely.ops
 from shapely.geometry import Polygon
 
 from engine.motion.geometry import ccw_vertices
@@ -34,6 +35,8 @@ __all__ = [
     "convex_leg",
     "milp_leg",
     "convex_part",
+    "GOAL_MARGIN",
+    "goal_part",
     "target_piece",
 ]
 
@@ -108,6 +111,27 @@ def convex_part(polygon: Polygon) -> Polygon:
         return hull
     triangles = shapely.constrained_delaunay_triangles(polygon)
     return max(triangles.geoms, key=lambda t: t.area)
+
+
+# How far inside its target (m) a leg ends, at most: a vehicle that stops a little short of its
+# goal, or drifts while it works there, is still inside the target.
+GOAL_MARGIN = 0.3
+
+
+def goal_part(target: Polygon, margin: float = GOAL_MARGIN) -> Polygon:
+    """Where a leg into ``target`` may end: the convex part (``convex_part``) of ``target``
+    shrunk by ``margin``, so that every point of it is that far inside ``target``. A target too
+    small for that margin is shrunk by half its inscribed radius instead (its pole of
+    inaccessibility, ``shapely.ops.polylabel``, stays inside)."""
+    inner = target.buffer(-margin, join_style="mitre")
+    pieces = [p for p in getattr(inner, "geoms", [inner])
+              if isinstance(p, Polygon) and p.area > 1e-6]
+    if pieces:
+        return convex_part(max(pieces, key=lambda p: p.area))
+    convex = convex_part(target)
+    centre = shapely.ops.polylabel(convex, tolerance=1e-3)
+    inner = convex.buffer(-centre.distance(convex.exterior) / 2, join_style="mitre")
+    return inner if isinstance(inner, Polygon) and inner.area > 1e-9 else convex
 
 
 def target_piece(region: SafeRegion, target: Polygon

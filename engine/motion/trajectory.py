@@ -24,8 +24,8 @@ from shapely.geometry import Polygon
 
 from engine.files import write_atomic
 from engine.motion.iris_region import SafeRegion
-from engine.motion.legs import (ConvexLeg, LegSolution, State, Status, convex_part, milp_leg,
-                                target_piece)
+from engine.motion.legs import (ConvexLeg, LegSolution, State, Status, convex_part, goal_part,
+                                milp_leg, target_piece)
 from engine.motion.vehicles import Vehicle
 from grammar.errors import GroundplanError
 
@@ -62,7 +62,8 @@ class Waypoint:
     """One target of the tour: arrive inside ``target`` in [earliest, latest], stay ``dwell`` s.
 
     ``target`` is a convex polygon (an interest region); of a non-convex one only its largest
-    convex piece is used. ``ready`` is the earliest time the leg to it may start (the window of
+    convex piece is used, and a leg ends at least ``engine.motion.legs.GOAL_MARGIN`` inside it
+    (less in a small piece: ``goal_part``). ``ready`` is the earliest time the leg to it may start (the window of
     its move's start event), ``after`` the least pause between the previous departure and it.
     """
 
@@ -431,7 +432,10 @@ class _LegSolver:
     def solve(self, index: int, waypoint: Waypoint, state: State) -> _Leg | None:
         """The leg from ``state`` into ``waypoint``'s target; None when no region path joins
         them."""
-        found = region_path(self.regions, self.graph, state.position, waypoint.target)
+        # The leg ends deep inside the target, not on its edge: the vehicle that stops near
+        # the goal, or drifts while it works there, stays inside.
+        target = goal_part(waypoint.target)
+        found = region_path(self.regions, self.graph, state.position, target)
         if found is None:
             return None
         sequence, lengths, total = found
@@ -439,12 +443,12 @@ class _LegSolver:
         if self.method is Method.MILP:
             solution, duration, steps, dt = _milp_duration(
                 milp_regions(self.regions, self.graph, sequence, self.max_milp_regions),
-                self.graph, state, waypoint.target, self.vehicle, self.bounds, duration,
+                self.graph, state, target, self.vehicle, self.bounds, duration,
                 len(sequence), step=self.step, time_limit=self.time_limit,
                 max_stretch=self.max_stretch)
         else:
             solution, duration, steps, dt = _convex_duration(
-                self.regions, sequence, lengths, state, waypoint.target, self.vehicle,
+                self.regions, sequence, lengths, state, target, self.vehicle,
                 self.bounds, duration, step=self.step, max_stretch=self.max_stretch)
         report = LegReport(index, waypoint.name, solution.status, duration, steps,
                            solution.objective, solution.mip_gap, solution.seconds,

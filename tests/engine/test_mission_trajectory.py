@@ -50,6 +50,10 @@ def test_the_trajectory_stays_in_each_plants_region_in_its_window_for_its_dwell(
         inside = shapely.contains_xy(regions[target.id].buffer(1e-4),
                                      trajectory.positions[held, 0], trajectory.positions[held, 1])
         assert inside.all(), target.name
+        # Not on the edge: a vehicle stopping near the goal, or drifting there, stays inside.
+        depth = shapely.distance(regions[target.id].boundary,
+                                 shapely.points(trajectory.positions[held]))
+        assert depth.min() >= 0.1, (target.name, depth.min())
     assert trajectory.times[-1] <= flown.command.upper
 
 
