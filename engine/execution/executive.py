@@ -26,6 +26,7 @@ left from now (``what: plan``); when it finds no plan the execution fails with i
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -44,7 +45,7 @@ from engine.execution.monitoring import ClosedDoor, Concern, Monitor
 from engine.motion.mpc import Tracker
 from engine.planning.qsp import QSP, PlanStatus
 from engine.execution.record import (DispatchedEvent, Execution, ExecutionStatus, Replan,
-                                     ReplanKind, StepReport)
+                                     ReplanKind, StepReport, TargetMargin)
 from engine.execution.replanning import (MoveEstimate, RemainingStep, impossible,
                                          remaining_network, reschedule, travel_time)
 from engine.execution.simulation import (Disturbance, DisturbanceKind, SimulatedVehicle, VehicleState,
@@ -54,13 +55,16 @@ from engine.execution.tracking import (Leg, MoveTarget, RegionMap, brake_point, 
 from engine.motion.trajectory import Trajectory
 from engine.planning.values import Value
 
-__all__ = ["Settings", "Executive"]
+__all__ = ["Settings", "Executive", "signed_margin"]
 
 
 @dataclass(frozen=True)
 class Settings:
     """The executive's tuning: control step (s), MPC horizon (steps), how far off the path
-    (m) triggers a replan, how close (m) and slow (m/s) counts as arrived, how far (m) the
+    (m) triggers a replan, how close (m) to its goal and slow (m/s) counts as arrived (a move
+    to a target's standing area arrives inside the area, however far from the goal), the
+    stiffness (1/s^2) and damping (1/s) that hold the vehicle on its spot while it works at a
+    target, how far (m) the
     vehicle sees a closed door, the margin (m) beyond its radius it keeps from a closed door,
     the size of a push (m), how far (s) the reference may run ahead of the vehicle, every how
     many control steps the tracking QP is solved, and when (s) to give up waiting for events."""
@@ -70,6 +74,8 @@ class Settings:
     tolerance: float = 0.5
     arrival: float = 0.2
     settled_speed: float = 0.15
+    hold_stiffness: float = 25.0
+    hold_damping: float = 10.0
     sensing: float = 3.0
     margin: float = 0.05
     push: float = 1.0
@@ -89,6 +95,34 @@ class _HeldPlan:
     expected: np.ndarray
     commands: list[np.ndarray]
     positions: list[np.ndarray]
+
+
+@dataclass(frozen=True, slots=True)
+class _Station:
+    """Where the vehicle stands after a move into a target's standing area: the leg's goal it
+    holds, the area and the target's name."""
+
+    goal: np.ndarray
+    area: Polygon
+    target: str
+
+
+@dataclass(slots=True)
+class _AtTarget:
+    """An activity under way at a target: the station, when it began, the least margin so far."""
+
+    activity: PlanActivity
+    station: _Station
+    began: float
+    margin: float
+
+
+def signed_margin(area: Polygon, position: np.ndarray) -> float:
+    """The distance (m) from ``position`` to the edge of ``area``: positive inside, negative
+    outside."""
+    point = shapely.Point(float(position[0]), float(position[1]))
+    depth = float(area.boundary.distance(point))
+    return depth if area.covers(point) else -depth
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,7 +149,7 @@ class Executive:
     initial_state
         The RMPL objects' attributes before the mission (object -> accessor -> value).
     seed
-        Seeds every random draw (activity durations, noise): the same seed, the same run.
+        Seeds every random draw (contingent durations, noise): the same seed, the same run.
     disturbances
         What goes wrong (engine.execution.simulation.Disturbance).
     doors
@@ -142,6 +176,10 @@ class Executive:
         self.view, self.model, self.settings = view, model, settings
         self.places = {k: np.asarray(v, dtype=float) for k, v in places.items()}
         self.standing = dict(standing)
+        self.target_names = {place: next((r.name for r in model.interest_regions
+                                          if r.polygon is area or r.polygon.equals(area)),
+                                         f"the target at place {place}")
+                             for place, area in self.standing.items()}
         self.seed, self.disturbances = int(seed), tuple(disturbances)
         self.rng = np.random.default_rng(self.seed)
         vehicle = model.vehicles[0]
@@ -182,6 +220,11 @@ class Executive:
         # the new plan of a schedule replan takes it over.
         self._carried_done: dict[tuple, float] = {}
         self._held: _HeldPlan | None = None
+        self.station: _Station | None = None   # the spot held between moves, at a target
+        # The activities under way at a target, by (program, args): a schedule replan's plan
+        # takes them over.
+        self.at_target: dict[tuple, _AtTarget] = {}
+        self.margins: list[TargetMargin] = []
         self.time = 0.0
         self.status = ExecutionStatus.RUNNING
         self.reason = ""
@@ -265,7 +308,7 @@ class Executive:
                          self.world.to_json(), self.seed, self.disturbances,
                          np.array(self._samples, dtype=float).reshape(-1, 7),
                          tuple(self._regions), tuple(self.planned), tuple(self.history),
-                         tuple(self.rescheduled))
+                         tuple(self.rescheduled), tuple(self.margins))
 
     def tick(self) -> VehicleState:
         """One control step: dispatch what is due now, else track, simulate and monitor for one
@@ -406,20 +449,50 @@ class Executive:
         for effect in activity.effects:
             self.world.apply(effect, ast.When.AT_START)
         if activity.destination is not None:
+            self.station = None
             self._begin_leg(activity)
-        elif (activity.activity, activity.args) in self._carried_done:
+            return
+        key = (activity.activity, activity.args)
+        if key in self.at_target:
+            # Under way when a schedule replan came: the new plan's activity takes it over.
+            self.at_target[key].activity = activity
+        elif self.station is not None:
+            margin = signed_margin(self.station.area, self.plant.state.position)
+            self.at_target[key] = _AtTarget(activity, self.station, self.time, margin)
+        if (activity.activity, activity.args) in self._carried_done:
             self.done_at[activity.id] = self._carried_done.pop((activity.activity, activity.args))
         else:
+            self.done_at[activity.id] = self.time + self._duration(activity)
+
+    def _duration(self, activity: PlanActivity) -> float:
+        """How long an activity other than a move lasts. A contingent one's duration is the
+        world's: drawn from the seed, uniformly inside its bounds. A controllable one's is the
+        executive's to choose, as a dispatcher does: the earliest end its window allows."""
+        if activity.contingent:
             high = activity.ub if math.isfinite(activity.ub) else activity.lb + 1.0
-            self.done_at[activity.id] = self.time + float(self.rng.uniform(activity.lb, high))
+            return float(self.rng.uniform(activity.lb, high))
+        earliest, _ = self.dispatcher.window(activity.end)
+        return max(activity.lb, earliest - self.time)
 
     def _finish(self, activity: PlanActivity) -> None:
-        self.running.pop(activity.id, None)
+        began = self.running.pop(activity.id, self.time)
         self.finished.add(activity.id)
         self._step_finished.append(activity.text)
         for effect in activity.effects:
             self.world.apply(effect, ast.When.AT_END)
+        watch = self.at_target.pop((activity.activity, activity.args), None)
+        if watch is not None:
+            self.margins.append(TargetMargin(activity.text, self.plan_index, watch.station.target,
+                                             watch.began, self.time, watch.margin))
         if self.leg_move is not None and self.leg_move.id == activity.id:
+            area = self.standing.get(activity.destination)
+            if area is not None and not area.is_empty:
+                self.station = _Station(self.leg.goal.copy(), area,
+                                        self.target_names[activity.destination])
+                self.margins.append(TargetMargin(
+                    activity.text, self.plan_index, self.station.target,
+                    began, self.time,
+                    signed_margin(area, self.plant.state.position)))
             self.leg, self.leg_move = None, None
 
     def _activity_done(self, activity: PlanActivity) -> bool:
@@ -429,8 +502,14 @@ class Executive:
             if self.leg_move is None or self.leg_move.id != activity.id:
                 return False
             s = self.plant.state
-            return (float(np.linalg.norm(s.position - self.leg.goal)) <= self.settings.arrival
-                    and float(np.linalg.norm(s.velocity)) <= self.settings.settled_speed)
+            if float(np.linalg.norm(s.velocity)) > self.settings.settled_speed:
+                return False
+            if float(np.linalg.norm(s.position - self.leg.goal)) > self.settings.arrival:
+                return False
+            # At a target, near the leg's end is not enough: the activity that follows is done
+            # from there, so the vehicle must be inside the target's standing area.
+            area = self.standing.get(activity.destination)
+            return area is None or area.is_empty or signed_margin(area, s.position) >= 0.0
         return self.time >= self.done_at[activity.id] - EPSILON
 
     def _next_wakeup(self) -> float:
@@ -533,14 +612,14 @@ class Executive:
         command = np.zeros(2)
         if self.leg is not None:
             command = self._track(s, dt)
+        elif self.station is not None:
+            command = self._hold(s)
         elif float(np.linalg.norm(s.velocity)) > 1e-9:
             command = self._brake(s.velocity, dt)
         before = s.velocity
-        state = self.plant.advance(command, dt)
-        self.time = state.time
+        state = self._advance(command, dt)
         self.monitor.observe_actuator(command, (state.velocity - before) / dt if dt > 0
                                       else command, state.velocity)
-        self._record()
 
     def _track(self, s: VehicleState, dt: float) -> np.ndarray:
         """The tracker's command. The QP is solved every ``solve_every`` control steps; in
@@ -567,10 +646,32 @@ class Executive:
     def _brake(self, velocity: np.ndarray, dt: float) -> np.ndarray:
         return np.clip(-velocity / max(dt, 1e-9), -self.top_accel, self.top_accel)
 
+    def _hold(self, s: VehicleState) -> np.ndarray:
+        """Keep to the station's spot while working there (a spring and a damper): noise or a
+        slow stop would otherwise carry the vehicle out of the standing area."""
+        accel = self.top_accel * self.monitor.believed_fraction
+        command = (self.settings.hold_stiffness * (self.station.goal - s.position)
+                   - self.settings.hold_damping * s.velocity)
+        return np.clip(command, -accel, accel)
+
+    def _advance(self, command: np.ndarray, dt: float) -> VehicleState:
+        """Apply ``command`` for ``dt`` seconds and record the new state. The acceleration
+        delivered goes on the row the step starts from (it is held from that row's time to the
+        next, as in trajectory.csv)."""
+        state = self.plant.advance(command, dt)
+        self.time = state.time
+        self._samples[-1] = (*self._samples[-1][:5], *state.acceleration)
+        self._record()
+        return state
+
     def _record(self) -> None:
+        """A row for the vehicle's state now; its acceleration is the next step's (0 until
+        then)."""
         s = self.plant.state
-        self._samples.append((s.time, *s.position, *s.velocity, *s.acceleration))
+        self._samples.append((s.time, *s.position, *s.velocity, 0.0, 0.0))
         self._regions.append(self._region_of(s.position))
+        for watch in self.at_target.values():
+            watch.margin = min(watch.margin, signed_margin(watch.station.area, s.position))
 
     def _region_of(self, position: np.ndarray) -> str:
         """The safe region the vehicle is in (the leg's own when it is in that one), as
@@ -596,7 +697,8 @@ class Executive:
             if self.status is not ExecutionStatus.RUNNING:
                 return
             door = self.monitor.door_in_sight(self.plant.state.position)
-        if self.leg is None:
+        self._check_stations()
+        if self.leg is None or self.status is not ExecutionStatus.RUNNING:
             return
         self._maybe_push()
         _, latest = self.dispatcher.window(self.leg_move.end)
@@ -611,6 +713,19 @@ class Executive:
             self._replan_trajectory(finding.reason, lasting=True)
         else:
             self._reschedule(finding.reason)
+
+    def _check_stations(self) -> None:
+        """An activity at a target counts only when the vehicle is inside the target's standing
+        area throughout: leaving it fails the execution (what is done outside was not done)."""
+        for watch in self.at_target.values():
+            position = self.plant.state.position
+            margin = signed_margin(watch.station.area, position)
+            if margin < 0.0:
+                self._fail(f"{watch.activity.text}: the {self.vehicle.name} left the standing "
+                           f"area of {watch.station.target} by {-margin:.3f} m at "
+                           f"{self.time:.2f} s, during the activity (at "
+                           f"({position[0]:.2f}, {position[1]:.2f}))")
+                return
 
     def _close_door(self, door: ClosedDoor) -> None:
         """A door seen closed: the safe regions it cuts, and every leg through them replanned."""
@@ -819,7 +934,14 @@ class Executive:
         self.leg, self.leg_move = None, None
         self.plan_index += 1
         self.rescheduled.append(qsp)
-        self._adopt_view(plan_view(qsp, self.vehicle))
+        # The replan's RMPL writes each argument as its value (a place as its id): the
+        # activities keep the text the mission's plan gave them.
+        texts = {(a.activity, a.args): a.text for a in left}
+        view = plan_view(qsp, self.vehicle)
+        view = dataclasses.replace(view, activities=tuple(
+            dataclasses.replace(a, text=texts.get((a.activity, a.args), a.text))
+            for a in view.activities))
+        self._adopt_view(view)
 
     # ------------------------------------------------------------ ending
 
@@ -835,10 +957,11 @@ class Executive:
             s = self.plant.state
             if float(np.linalg.norm(s.velocity)) <= 1e-6:
                 break
-            command = self._brake(s.velocity, self.settings.dt)
-            state = self.plant.advance(command, self.settings.dt)
-            self.time = state.time
-            self._record()
+            self._advance(self._brake(s.velocity, self.settings.dt), self.settings.dt)
+        # The activities at a target under way did not get done.
+        self.margins += [TargetMargin(w.activity.text, self.plan_index, w.station.target,
+                                      w.began, None, w.margin) for w in self.at_target.values()]
+        self.at_target.clear()
         self.status = ExecutionStatus.FAILED
         self.reason = reason
 

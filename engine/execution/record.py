@@ -26,6 +26,7 @@ __all__ = [
     "ReplanKind",
     "Replan",
     "DispatchedEvent",
+    "TargetMargin",
     "StepReport",
     "Execution",
     "plot_execution",
@@ -76,6 +77,27 @@ class DispatchedEvent:
                 "plan": self.plan}
 
 
+@dataclass(frozen=True, slots=True)
+class TargetMargin:
+    """How far inside its target's standing area (its interest region) the vehicle kept for one
+    activity at the target: ``margin`` (m, negative when outside) is the least distance to the
+    area's edge over the whole activity, from its ``start`` to its ``end`` (None: the
+    execution failed during it); for a move, at its end (where it arrived)."""
+
+    activity: str
+    plan: int
+    target: str
+    start: float
+    end: float | None
+    margin: float
+
+    def to_json(self) -> dict:
+        return {"activity": self.activity, "plan": self.plan, "target": self.target,
+                "start": round(self.start, 3),
+                "end": round(self.end, 3) if self.end is not None else None,
+                "margin": round(self.margin, 4)}
+
+
 @dataclass(frozen=True)
 class StepReport:
     """What one step did: the time and vehicle state at its end, the events dispatched, the
@@ -103,8 +125,11 @@ class StepReport:
 class Execution:
     """A whole execution: its outcome, every event and replan, the final state of the objects,
     the executed trajectory (``samples``: columns t, x, y, vx, vy, ax, ay; ``regions``), the
-    paths planned (the first, then one per trajectory replan) and the plans the schedule
-    replans adopted (``rescheduled[k - 1]`` is plan k of the events' ``plan``)."""
+    paths planned (the first, then one per trajectory replan), the plans the schedule
+    replans adopted (``rescheduled[k - 1]`` is plan k of the events' ``plan``) and the
+    margins kept at targets, one per activity at a target, in the order they ended.
+    A sample's acceleration is the one held from its time to the next sample's (0 on the
+    last), as in trajectory.csv."""
 
     status: ExecutionStatus
     reason: str
@@ -118,6 +143,7 @@ class Execution:
     planned: tuple[np.ndarray, ...]
     steps: tuple[StepReport, ...] = ()
     rescheduled: tuple[QSP, ...] = ()
+    margins: tuple[TargetMargin, ...] = ()
 
     @property
     def succeeded(self) -> bool:
@@ -128,6 +154,7 @@ class Execution:
         return {"status": self.status.value, "reason": self.reason,
                 "events": [e.to_json() for e in self.events],
                 "replans": [r.to_json() for r in self.replans],
+                "margins": [m.to_json() for m in self.margins],
                 "final_state": {o: dict(a) for o, a in self.final_state.items()},
                 "seed": self.seed, "disturbances": [str(d) for d in self.disturbances],
                 "duration": round(float(self.samples[-1, 0]), 3) if len(self.samples) else 0.0,

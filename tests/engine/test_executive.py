@@ -358,8 +358,8 @@ def _empty_model() -> ExecutiveModel:
 @st.composite
 def random_plans(draw):
     """A consistent random STN as a QSP: constraints drawn around a hidden schedule, some of
-    them activities (their durations drawn by the simulation inside their bounds), some of
-    those contingent (their end observed when it comes)."""
+    them activities (a controllable one's duration chosen by the executive, a contingent
+    one's drawn by the simulation inside its bounds and its end observed when it comes)."""
     n = draw(st.integers(2, 7))
     times = [0.0] + [draw(st.integers(0, 40)) / 4 for _ in range(n - 1)]
     constraints, episodes = [], []
