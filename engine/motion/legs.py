@@ -118,17 +118,21 @@ def convex_part(polygon: Polygon) -> Polygon:
 GOAL_MARGIN = 0.3
 
 
-def goal_part(target: Polygon, margin: float = GOAL_MARGIN) -> Polygon:
-    """Where a leg into ``target`` may end: the convex part (``convex_part``) of ``target``
-    shrunk by ``margin``, so that every point of it is that far inside ``target``. A target too
-    small for that margin is shrunk by half its inscribed radius instead (its pole of
-    inaccessibility, ``shapely.ops.polylabel``, stays inside)."""
-    inner = target.buffer(-margin, join_style="mitre")
-    pieces = [p for p in getattr(inner, "geoms", [inner])
-              if isinstance(p, Polygon) and p.area > 1e-6]
+def _pieces(area, least: float = 1e-9) -> list[Polygon]:
+    return [p for p in getattr(area, "geoms", [area])
+            if isinstance(p, Polygon) and p.area > least]
+
+
+def goal_part(target, margin: float = GOAL_MARGIN) -> Polygon:
+    """Where a leg into ``target`` (a polygon or several) may end: the convex part
+    (``convex_part``) of its largest piece shrunk by ``margin``, so that every point of it is
+    that far inside ``target``. A target too small for that margin is shrunk by half its
+    inscribed radius instead (its pole of inaccessibility, ``shapely.ops.polylabel``, stays
+    inside)."""
+    pieces = _pieces(target.buffer(-margin, join_style="mitre"), 1e-6)
     if pieces:
         return convex_part(max(pieces, key=lambda p: p.area))
-    convex = convex_part(target)
+    convex = convex_part(max(_pieces(target), key=lambda p: p.area))
     centre = shapely.ops.polylabel(convex, tolerance=1e-3)
     inner = convex.buffer(-centre.distance(convex.exterior) / 2, join_style="mitre")
     return inner if isinstance(inner, Polygon) and inner.area > 1e-9 else convex

@@ -11,6 +11,7 @@ and reads no files.
 from __future__ import annotations
 
 import enum
+import functools
 import io
 import math
 import time
@@ -20,7 +21,8 @@ from pathlib import Path
 
 import networkx as nx
 import numpy as np
-from shapely.geometry import Polygon
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
 
 from engine.files import write_atomic
 from engine.motion.iris_region import SafeRegion
@@ -429,12 +431,19 @@ class _LegSolver:
     max_milp_regions: int
     max_stretch: int
 
+    @functools.cached_property
+    def cover(self) -> Polygon | MultiPolygon:
+        """Where the safe regions reach."""
+        return shapely.union_all([r.polygon for r in self.regions])
+
     def solve(self, index: int, waypoint: Waypoint, state: State) -> _Leg | None:
         """The leg from ``state`` into ``waypoint``'s target; None when no region path joins
         them."""
-        # The leg ends deep inside the target, not on its edge: the vehicle that stops near
-        # the goal, or drifts while it works there, stays inside.
-        target = goal_part(waypoint.target)
+        # The leg ends deep inside the part of the target the safe regions cover, not on its
+        # edge: the vehicle that stops near the goal, or drifts while it works there, stays
+        # inside.
+        covered = waypoint.target.intersection(self.cover)
+        target = goal_part(covered if covered.area > 1e-9 else waypoint.target)
         found = region_path(self.regions, self.graph, state.position, target)
         if found is None:
             return None
