@@ -15,7 +15,12 @@ from dataclasses import dataclass, field, fields, is_dataclass
 from functools import lru_cache
 from typing import Any, Union
 
+from grammar.errors import GroundplanError
+from grammar.symbols import integer_to_text
+
 __all__ = [
+    "JSON_NESTING_LIMIT",
+    "NestingError",
     "Span",
     "NO_SPAN",
     "Variable",
@@ -448,12 +453,34 @@ class Program:
         return tuple(f for f in self.forms if isinstance(f, InitialState))
 
 
+JSON_NESTING_LIMIT = 200
+"""How many forms deep the JSON view goes: json's encoder recurses on Python's stack."""
+
+
+class NestingError(GroundplanError, ValueError):
+    """A program nested deeper than its JSON view can hold; ``span`` is the form at the limit."""
+
+    def __init__(self, span: Span) -> None:
+        self.span = span
+        super().__init__(
+            f"{span.file}:{span.line}:{span.column}: error: the program nests more than "
+            f"{JSON_NESTING_LIMIT} forms deep here, the most its JSON view holds "
+            "(parse, emit and plan take any depth)")
+
+
 def to_data(node: Any) -> Any:
     """A JSON-ready view of an AST node: dicts tagged with ``"form"``, spans as a small dict.
+
+    Integers too long for ``json`` (more than 4,000 digits) are written as their digits in a
+    string. A tree more than ``JSON_NESTING_LIMIT`` forms deep raises NestingError.
 
     >>> to_data(Call("water", (Variable("robot-1"), Integer(8070450532247991688))))["arguments"]
     [{'form': 'Variable', 'name': 'robot-1'}, {'form': 'Integer', 'value': 8070450532247991688}]
     """
+    return _data(node, 0, NO_SPAN)
+
+
+def _data(node: Any, depth: int, where: Span) -> Any:
     if isinstance(node, Span):
         if node is NO_SPAN:
             return None
@@ -462,16 +489,25 @@ def to_data(node: Any) -> Any:
     if isinstance(node, enum.Enum):
         return node.value
     if isinstance(node, tuple):
-        return [to_data(item) for item in node]
+        return [_data(item, depth, where) for item in node]
     if is_dataclass(node):
+        span = getattr(node, "span", NO_SPAN)
+        where = where if span is NO_SPAN else span
+        if depth >= JSON_NESTING_LIMIT:
+            raise NestingError(where)
         data: dict[str, Any] = {"form": type(node).__name__}
         for f in fields(node):
             value = getattr(node, f.name)
             if isinstance(value, Span) and value is NO_SPAN:
                 continue
-            data[f.name] = to_data(value)
+            data[f.name] = _data(value, depth + 1, where)
         return data
+    if isinstance(node, int) and not isinstance(node, bool) and abs(node) >= _JSON_INTEGER_LIMIT:
+        return integer_to_text(node)
     return node
+
+
+_JSON_INTEGER_LIMIT = 10**4000
 
 
 # ---------------------------------------------------------------- walking a tree

@@ -11,6 +11,8 @@ class, one method per rule of rmpl.lark, kept together.
 
 from __future__ import annotations
 
+import math
+
 import functools
 import threading
 from dataclasses import dataclass
@@ -251,7 +253,11 @@ class _Builder(Transformer):
         return ast.Integer(integer_from_text(c[0]), self.token_span(c[0]))
 
     def float(self, c):
-        return ast.Float(float(c[0]), self.token_span(c[0]))
+        value = float(c[0])
+        if not math.isfinite(value):
+            self.fail(f"{c[0]} is beyond the largest float, about 1.8e308", c[0],
+                      hint="write a smaller number")
+        return ast.Float(value, self.token_span(c[0]))
 
     def string(self, c):
         return ast.String(string_from_text(c[0]), self.token_span(c[0]))
