@@ -163,6 +163,8 @@ def _add_console_commands(commands) -> None:
                       help="exit 1 with a unified diff at the first output that differs")
     mode.add_argument("--update", action="store_true",
                       help="rewrite the file's expected output with what the commands print")
+    replay.add_argument("--allow", action="append", default=[], metavar="DIR",
+                        help="a folder besides the session's that its source and export may use")
     replay.set_defaults(handler=_replay)
 
 
@@ -181,7 +183,8 @@ def _tui(args: argparse.Namespace, out: TextIO) -> int:
 def _replay(args: argparse.Namespace, out: TextIO) -> int:
     from console import replay
 
-    return replay.run_file(args.file, out, check=args.check, update=args.update)
+    return replay.run_file(args.file, out, check=args.check, update=args.update,
+                           allow=tuple(args.allow))
 
 
 def _metres(text: str) -> float:

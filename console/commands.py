@@ -27,13 +27,13 @@ from engine.session import (Execution, ExecutionStatus, PlanStatus, Session, Ses
                             Stage, StepReport)
 from grammar.command import (Command, CommandError, CommandSyntaxError, MissionCommand, Verb,
                              parse_command, parse_mission, parse_query)
-from grammar.errors import GroundplanError
+from grammar.errors import GroundplanError, utf8_text
 from grammar.parse import parse
 from grammar.symbols import MISSION_EXAMPLE
 from grammar.words import did_you_mean
 
 __all__ = ["OutcomeKind", "Outcome", "CommandInfo", "COMMANDS", "Console", "open_parentheses",
-           "split_commands", "prompt_lines"]
+           "split_commands", "numbered_commands", "prompt_lines", "SourceLine", "SandboxError"]
 
 
 class OutcomeKind(enum.Enum):
@@ -156,17 +156,44 @@ def split_commands(lines: list[str]) -> Iterator[str]:
     >>> list(split_commands(["plants?", "(defclass a ()", "  ())", "# note", "map"]))
     ['plants?', '(defclass a ()\\n  ())', 'map']
     """
+    return (text for _, text in numbered_commands(lines))
+
+
+def numbered_commands(lines: list[str]) -> Iterator[tuple[int, str]]:
+    """``split_commands`` with the 1-based line each command starts on.
+
+    >>> list(numbered_commands(["", "(defclass a ()", "  ())", "map"]))
+    [(2, '(defclass a ()\\n  ())'), (4, 'map')]
+    """
     pending: list[str] = []
-    for line in lines:
+    start = 0
+    for number, line in enumerate(lines, 1):
         if not pending and (not line.strip() or line.lstrip().startswith("#")):
             continue
+        if not pending:
+            start = number
         pending.append(line.rstrip("\n"))
         text = "\n".join(pending)
         if not text.lstrip().startswith("(") or open_parentheses(text) <= 0:
-            yield text.strip()
+            yield start, text.strip()
             pending = []
     if pending:
-        yield "\n".join(pending).strip()
+        yield start, "\n".join(pending).strip()
+
+
+@dataclass(frozen=True)
+class SourceLine:
+    """Where a command was read from: a file (resolved) and the line it starts on."""
+
+    path: Path
+    line: int
+
+    def __str__(self) -> str:
+        return f"{self.path}:{self.line}"
+
+
+class SandboxError(GroundplanError, ValueError):
+    """A ``source`` or ``export`` outside the folders a replay allows, or a ``source`` cycle."""
 
 
 @dataclass
@@ -196,6 +223,9 @@ class Console:
         pick one under ``./runs/`` named for the time.
     base
         The folder relative paths in commands are read from (a session file's folder).
+    confine
+        When given, the only folders ``source`` may read from and ``export`` write into (a
+        replay's sandbox: the session's folder and those its command line names).
     width
         The width of ``map`` pictures, in characters.
 
@@ -215,10 +245,13 @@ class Console:
     """
 
     def __init__(self, session: Session | None = None, *, world: str | Path = "office",
-                 runs: Path | None = None, base: Path | None = None, width: int = 72) -> None:
+                 runs: Path | None = None, base: Path | None = None, width: int = 72,
+                 confine: tuple[Path, ...] | None = None) -> None:
         self.session = session or Session(world)
         self.runs = runs
         self.base = base or Path.cwd()
+        self.confine = None if confine is None else tuple(p.resolve() for p in confine)
+        self._reading: list[SourceLine] = []   # the files whose commands are running, outermost first
         self.width = width
         self.mission_stage = Stage.TRAJECTORY
         self.state = _State()
@@ -234,9 +267,15 @@ class Console:
 
     # ------------------------------------------------------------ the one entry point
 
-    def run(self, text: str) -> Outcome:
-        """Run one command; every failure is an Outcome, never an exception."""
+    def run(self, text: str, *, at: SourceLine | None = None) -> Outcome:
+        """Run one command; every failure is an Outcome, never an exception.
+
+        ``at`` is the file and line the command was read from: a ``source`` of a file that is
+        already being read is then a cycle, named by its chain of lines.
+        """
         command = text.strip()
+        if at is not None:
+            self._reading.append(at)
         try:
             return self._dispatch(command)
         except GroundplanError as error:
@@ -252,6 +291,9 @@ class Console:
                            "error: the input nests too deeply to read\n")
         except Exception as error:  # the boundary: a bug must not end the operator's session
             return Outcome(command, OutcomeKind.INTERNAL, _internal(error))
+        finally:
+            if at is not None:
+                self._reading.pop()
 
     def _dispatch(self, command: str) -> Outcome:
         if not command or command.startswith("#"):
@@ -523,7 +565,7 @@ class Console:
                        described)
 
     def _export(self, command: Command) -> Outcome:
-        folder = self._path(command.paths[0])
+        folder = self._confined(self._path(command.paths[0]), "export")
         written = self.session.export(folder)
         return Outcome(command.source, OutcomeKind.OK,
                        f"wrote {folder}: {', '.join(p.name for p in written)}\n", written)
@@ -534,11 +576,28 @@ class Console:
         return Outcome(command.source, OutcomeKind.OK,
                        picture.text() + mapview.legend(picture), picture)
 
+    def _confined(self, path: Path, verb: str) -> Path:
+        """``path`` itself, when the sandbox (if any) holds it; else a SandboxError."""
+        if self.confine is None:
+            return path
+        resolved = path.resolve()
+        if any(resolved.is_relative_to(folder) for folder in self.confine):
+            return path
+        allowed = ", ".join(str(folder) for folder in self.confine)
+        raise SandboxError(f"{verb} {path}: outside the folders this replay may use ({allowed}); "
+                           "name its folder with --allow DIR")
+
     def _source(self, command: Command) -> Outcome:
-        lines = self._path(command.paths[0]).read_text(encoding="utf-8").splitlines()
+        path = self._confined(self._path(command.paths[0]), "source")
+        resolved = path.resolve()
+        reading = [place.path for place in self._reading]
+        if resolved in reading:
+            raise SandboxError("source cycle: " + " -> ".join(str(p) for p in self._reading)
+                               + f" -> {resolved}, which is already being read")
+        lines = utf8_text(path.read_bytes(), str(path)).splitlines()
         texts, kind = [], OutcomeKind.OK
-        for text in split_commands(lines):
-            outcome = self.run(text)
+        for line, text in numbered_commands(lines):
+            outcome = self.run(text, at=SourceLine(resolved, line))
             texts.append("".join(f"{line}\n" for line in prompt_lines(text)) + outcome.text)
             if outcome.kind is OutcomeKind.QUIT:
                 break

@@ -9,9 +9,18 @@ The format
 - ``> command`` starts a command; ``... more`` lines continue it (multi-line RMPL).
 - The lines after a command, up to the next ``>`` line or ``#`` line, are the output it must
   produce. Text before the first ``>`` line is a preamble; ``#`` lines are comments anywhere.
-- ``# requires: NAME`` in the preamble: the transcript needs the environment variable NAME
-  (``GROUNDPLAN_CORPUS``); without it the transcript is skipped, saying why. Paths in commands
-  may use ``$NAME``; relative paths are read from the transcript's folder.
+- An output line that begins with ``>``, ``#``, ``...`` or ``\\`` is written with one more
+  ``\\`` in front (the commands ``source`` echoes are output, not the transcript's commands).
+- ``# requires: NAME [NAME...]`` in the preamble: the transcript needs the environment variables
+  (upper case, such as ``GROUNDPLAN_CORPUS``); without them it is skipped, saying why. Commands
+  may use ``$NAME`` or ``${NAME}`` of those variables only: no other is expanded. Relative
+  paths are read from the transcript's folder.
+
+The sandbox
+-----------
+A transcript is a script someone else may have written. Its ``source`` and ``export`` commands
+reach only the transcript's folder and the folders the command line allows (``--allow DIR``);
+a ``source`` of a file already being read is a cycle, named by its chain of file:line.
 
 Normalisation, applied to the expected and the actual output alike before comparing
 ---------------------------------------------------------------------------------------
@@ -36,14 +45,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
-from console.commands import Console, Outcome, OutcomeKind, prompt_lines
-from grammar.errors import GroundplanError
+from console.commands import Console, Outcome, OutcomeKind, SourceLine, prompt_lines
+from grammar.errors import GroundplanError, utf8_text
 
 __all__ = ["Step", "Transcript", "TranscriptError", "StepResult", "Replay", "read_transcript",
            "parse_transcript", "normalise", "replay", "updated_text", "run_file"]
 
 _ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
-_REQUIRES = re.compile(r"^#\s*requires:\s*([A-Z_][A-Z0-9_]*)\s*$")
+_REQUIRES = re.compile(r"^#\s*requires:(.*)$")
+_VARIABLE_NAME = re.compile(r"[A-Z_][A-Z0-9_]*")
+_ESCAPED = (">", "#", "...", "\\")
 
 
 class TranscriptError(GroundplanError, ValueError):
@@ -102,7 +113,7 @@ def parse_transcript(text: str, path: Path = Path("<text>")) -> Transcript:
             if command is None:
                 match = _REQUIRES.match(line)
                 if match:
-                    requires.append(match.group(1))
+                    requires.extend(_required(match.group(1), path, number))
                 preamble.append(line)
             else:
                 in_output = True   # a comment ends the command's continuation lines too
@@ -110,15 +121,58 @@ def parse_transcript(text: str, path: Path = Path("<text>")) -> Transcript:
             preamble.append(line)
         else:
             in_output = True
+            line = line[1:] if line.startswith("\\") else line
+            _check_pattern(line, path, number)
             output.append(line)
     finish()
     return Transcript(path, "\n".join(preamble), tuple(steps), tuple(requires))
 
 
+def _required(text: str, path: Path, number: int) -> list[str]:
+    names = text.replace(",", " ").split()
+    bad = [name for name in names if not _VARIABLE_NAME.fullmatch(name)]
+    if bad or not names:
+        raise TranscriptError(
+            f"{path}:{number}: error: '# requires:' names environment variables in upper case "
+            f"(such as GROUNDPLAN_CORPUS), not {' '.join(bad) or 'nothing'}")
+    return names
+
+
+def _check_pattern(line: str, path: Path, number: int) -> None:
+    if _is_pattern(line):
+        try:
+            re.compile(line[1:-1])
+        except re.error as error:
+            raise TranscriptError(f"{path}:{number}: error: invalid /regex/ expected line: "
+                                  f"{error}") from None
+
+
+def _is_pattern(line: str) -> bool:
+    return len(line) > 1 and line.startswith("/") and line.endswith("/")
+
+
+def _escaped(line: str) -> str:
+    return "\\" + line if line.startswith(_ESCAPED) else line
+
+
 def read_transcript(path: str | Path) -> Transcript:
-    """Read a ``.session`` file."""
+    """Read a ``.session`` file (UTF-8: other bytes are an error naming their line)."""
     path = Path(path)
-    return parse_transcript(path.read_text(encoding="utf-8"), path)
+    return parse_transcript(utf8_text(path.read_bytes(), str(path)), path)
+
+
+def expand(command: str, names: tuple[str, ...]) -> str:
+    """``$NAME`` and ``${NAME}`` of the declared ``names`` replaced by their values; no other.
+
+    >>> os.environ["GP_DOCTEST"] = "/data"
+    >>> expand("load dsg $GP_DOCTEST/a.json ${HOME} $GP_DOCTESTS", ("GP_DOCTEST",))
+    'load dsg /data/a.json ${HOME} $GP_DOCTESTS'
+    """
+    def value(match: re.Match) -> str:
+        name = match.group(1) or match.group(2)
+        return os.environ.get(name, "") if name in names else match.group(0)
+
+    return re.sub(r"\$(?:\{([A-Za-z_][A-Za-z0-9_]*)\}|([A-Za-z_][A-Za-z0-9_]*))", value, command)
 
 
 def _join(lines: list[str]) -> str:
@@ -144,7 +198,7 @@ def _matches(expected: str, actual: str) -> bool:
     if len(want) != len(got):
         return False
     for w, g in zip(want, got):
-        if len(w) > 1 and w.startswith("/") and w.endswith("/"):
+        if _is_pattern(w):
             if not re.fullmatch(w[1:-1], g):
                 return False
         elif w != g:
@@ -190,7 +244,7 @@ class Replay:
 
 def replay(transcript: Transcript, *, stop_at_mismatch: bool = False,
            on_step: Callable[[StepResult], None] | None = None,
-           console: Console | None = None) -> Replay:
+           console: Console | None = None, allow: tuple[Path, ...] = ()) -> Replay:
     """Run a transcript's commands in a fresh console whose missions write to a temporary folder.
 
     Parameters
@@ -202,16 +256,21 @@ def replay(transcript: Transcript, *, stop_at_mismatch: bool = False,
     on_step
         Called after each step (``groundplan replay`` prints as it runs).
     console
-        The console to run in (default: a new one on the office).
+        The console to run in (default: a new one on the office, confined to the transcript's
+        folder and ``allow``).
+    allow
+        Folders besides the transcript's that its ``source`` and ``export`` may reach.
     """
     here = transcript.path.parent.resolve()
+    origin = transcript.path.resolve()
     with tempfile.TemporaryDirectory(prefix="groundplan-replay-") as runs:
-        console = console or Console(runs=Path(runs), base=here)
+        console = console or Console(runs=Path(runs), base=here, confine=(here, *allow))
         replacements = {str(Path(runs).resolve()): "<runs>", runs: "<runs>", str(here): "<here>"}
         replacements.update({os.environ.get(n, ""): f"<{n}>" for n in transcript.requires})
         results: list[StepResult] = []
         for step in transcript.steps:
-            outcome = console.run(os.path.expandvars(step.command))
+            outcome = console.run(expand(step.command, transcript.requires),
+                                  at=SourceLine(origin, step.line))
             result = StepResult(step, normalise(outcome.text, replacements), outcome)
             results.append(result)
             if on_step is not None:
@@ -234,7 +293,7 @@ def updated_text(run: Replay) -> str:
         if number in by_line:
             result = by_line[number]
             out.extend(prompt_lines(result.step.command))
-            out.extend(result.actual.splitlines())
+            out.extend(_escaped(line) for line in result.actual.splitlines())
             replacing = True
         elif replacing and not line.startswith(("#", ">")):
             continue    # the old continuation and expected lines of the step just written
@@ -245,14 +304,22 @@ def updated_text(run: Replay) -> str:
 
 
 def run_file(path: str | Path, out: TextIO, *, check: bool = False,
-             update: bool = False) -> int:
-    """``groundplan replay FILE [--check] [--update]``; returns the exit code.
+             update: bool = False, allow: tuple[str | Path, ...] = ()) -> int:
+    """``groundplan replay FILE [--check] [--update] [--allow DIR]``; returns the exit code.
 
     Prints each command and its output as it runs; with ``check``, stops at the first mismatch
-    and prints its unified diff (exit 1); with ``update``, rewrites the file's expected output.
-    A transcript that needs an unset variable is skipped (exit 0, saying why).
+    and prints its unified diff (exit 1), and ends with one summary line either way; with
+    ``update``, rewrites the file's expected output. A transcript that needs an unset variable
+    is skipped (exit 0, saying why).
+
+    Raises
+    ------
+    TranscriptError
+        A file with no commands, an invalid ``/regex/`` line or ``# requires:`` line (exit 2).
     """
     transcript = read_transcript(path)
+    if not transcript.steps:
+        raise TranscriptError(f"{path}: error: no commands (a command line starts with '> ')")
     missing = transcript.missing()
     if missing:
         out.write(f"{path}: skipped: {', '.join(missing)} is unset "
@@ -264,14 +331,21 @@ def run_file(path: str | Path, out: TextIO, *, check: bool = False,
         out.write(result.actual)
         out.flush()
 
-    run = replay(transcript, stop_at_mismatch=check and not update, on_step=show)
+    run = replay(transcript, stop_at_mismatch=check and not update, on_step=show,
+                 allow=tuple(Path(folder) for folder in allow))
     if update:
         from engine.session import Session   # the writer is the engine's: atomic, no input lost
 
         Session.write_text(Path(path), updated_text(run))
         out.write(f"updated {path}: {len(run.results)} commands\n")
         return 0
-    if check and run.mismatch is not None:
-        out.write(run.diff())
-        return 1
+    if check:
+        bad = run.mismatch
+        total = len(transcript.steps)
+        if bad is not None:
+            out.write(run.diff())
+            out.write(f"{path}: {total} commands, first difference at "
+                      f"{path}:{bad.step.line}\n")
+            return 1
+        out.write(f"{path}: {total} commands, all as expected\n")
     return 0

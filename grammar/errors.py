@@ -6,7 +6,8 @@ This module formats messages; it does not decide what went wrong (grammar/parse.
 
 from __future__ import annotations
 
-__all__ = ["GroundplanError", "RMPLSyntaxError", "caret_under", "tail_lines"]
+__all__ = ["GroundplanError", "RMPLSyntaxError", "NotUTF8Error", "caret_under", "tail_lines",
+           "utf8_text"]
 
 
 def caret_under(source_line: str, column: int, width: int) -> str:
@@ -110,3 +111,29 @@ class RMPLSyntaxError(GroundplanError, ValueError):
 def _rebuild_syntax_error(message, file, line, column, source_line, width, expected, hint):
     return RMPLSyntaxError(message, file, line, column, source_line,
                            width=width, expected=expected, hint=hint)
+
+
+class NotUTF8Error(GroundplanError, ValueError):
+    """A file that should be text and is not UTF-8; the message names file:line:column."""
+
+    def __init__(self, file: str, line: int, column: int, byte: int) -> None:
+        self.file, self.line, self.column = file, line, column
+        super().__init__(f"{file}:{line}:{column}: error: byte 0x{byte:02x} is not UTF-8 text "
+                         "(save the file as UTF-8)")
+
+
+def utf8_text(data: bytes, file: str) -> str:
+    """``data`` decoded as UTF-8, or NotUTF8Error at the first byte that is not.
+
+    >>> utf8_text(b"ok\\nb\\xffd", "v.yaml")
+    Traceback (most recent call last):
+    ...
+    grammar.errors.NotUTF8Error: v.yaml:2:2: error: byte 0xff is not UTF-8 text (save the file as UTF-8)
+    """
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        before = data[: error.start].decode("utf-8", errors="replace")
+        line = before.count("\n") + 1
+        column = len(before) - (before.rfind("\n") + 1) + 1
+        raise NotUTF8Error(file, line, column, data[error.start]) from None

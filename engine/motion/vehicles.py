@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from grammar.errors import GroundplanError
+from grammar.errors import GroundplanError, NotUTF8Error, utf8_text
 
 from engine.motion.geometry import Z_OFFSET
 from engine.planning.tpn import Fluent
@@ -140,7 +140,9 @@ def load_vehicles(path: str | Path) -> tuple[Vehicle, ...]:
 
 def _read(path: Path) -> tuple[Vehicle, ...]:
     try:
-        document = yaml.safe_load(path.read_text())
+        document = yaml.safe_load(utf8_text(path.read_bytes(), str(path)))
+    except NotUTF8Error as error:
+        raise VehiclesError(str(error).replace(": error:", ":", 1)) from None
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         place = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
