@@ -191,3 +191,28 @@ def teardown_module() -> None:
         print(f"\nfuzz {kind}: {sum(v for k, v in counter.items() if k != 'internal')} inputs, "
               f"exit codes {dict(sorted((k, v) for k, v in counter.items() if k != 'internal'))}, "
               f"internal errors {counter['internal']}")
+
+
+# ---------------------------------------------------------------- shapes the sweep found
+
+
+def test_a_mission_over_places_all_at_nan_is_bad_input_naming_them(coarse_office_file, tmp_path,
+                                                                   capsys):
+    import numpy as np
+    import spark_dsg
+
+    graph = spark_dsg.DynamicSceneGraph.load(str(coarse_office_file))
+    places = [node for layer in [*graph.layers, *graph.layer_partitions] if layer.id == 3
+              for node in layer.nodes]
+    for node in places:
+        node.attributes.position = np.full(3, np.nan)
+    path = tmp_path / "nan-places.sparkdsg"
+    graph.save(str(path))
+    reread = spark_dsg.DynamicSceneGraph.load(str(path))   # the file holds what we meant
+    assert all(np.isnan(n.attributes.position).all() for layer in reread.layers
+               if layer.id == 3 for n in layer.nodes)
+    out = io.StringIO()
+    code = main(["mission", '["robot", "move-and-water", "plant", "hallway", (0,3600)]',
+                 "--world", str(path), "--out", str(tmp_path / "run")], out=out)
+    assert code == EXIT_BAD_INPUT
+    assert f"its {len(places)} places have no finite position" in capsys.readouterr().err

@@ -238,10 +238,13 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
     scene = index.scene
     found = _find_targets(verified, index)
     start, start_source = vehicle_start(scene, vehicle)
-    places = [node.id for node in scene.layer(Layer.PLACES)]
+    layer = scene.layer(Layer.PLACES)
+    places = [node.id for node in layer if np.isfinite(node.position).all()]
     if not places:
-        raise GroundingError("the scene graph has no places: targets cannot be mapped to "
-                             "locations the planner can use")
+        where = (f"its {len(layer)} places have no finite position (NaN or infinite)" if layer
+                 else "the scene graph has no places")
+        raise GroundingError(f"{where}: targets cannot be mapped to locations the planner "
+                             "can use")
     space = space if space is not None else configuration_space(scene, vehicle)
     start = (float(start[0]), float(start[1]))
     start_component = _start_component(space, vehicle, start, start_source)

@@ -170,9 +170,10 @@ def _footprint(scene: SceneGraph, obstacles: tuple[Polygon, ...]) -> Polygon:
                                               n.box.max[1]) for n in buildings]).envelope
     points = [n.position[:2] for n in scene.layer(Layer.PLACES)]
     points += [xy for o in obstacles for xy in np.asarray(o.exterior.coords)]
-    if not points:
+    xy = np.asarray(points, dtype=float).reshape(-1, 2)
+    xy = xy[np.isfinite(xy).all(axis=1)]   # a place at NaN is nowhere: it bounds nothing
+    if not len(xy):
         return Polygon()
-    xy = np.asarray(points, dtype=float)
     margin = 1.0
     return shapely.box(*(xy.min(axis=0) - margin), *(xy.max(axis=0) + margin))
 
