@@ -92,9 +92,12 @@ def _bounds(value: Any, where: str) -> np.ndarray:
 
 
 def _positive(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise VehiclesError(f"{where} must be a positive number of metres, not {value!r}")
-    return float(value)
+    number = math.nan
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        number = float(value) if abs(value) < 1e300 else math.inf   # float() of 10**400 raises
+    if not (number > 0 and math.isfinite(number)):
+        raise VehiclesError(f"{where} must be a finite positive number of metres, not {value!r}")
+    return number
 
 
 def _height(value: Any, where: str) -> float:
@@ -107,6 +110,9 @@ def _height(value: Any, where: str) -> float:
 
 def _state_variables(value: Any, where: str) -> tuple[Fluent, ...]:
     """``robot1.location`` (or a list of such) as the fluents ``(location robot1)``."""
+    if not isinstance(value, (str, list, tuple)):
+        raise VehiclesError(f"{where} names attributes as OBJECT.ATTRIBUTE, a text or a list of "
+                            f"them, not {value!r}")
     texts = (value,) if isinstance(value, str) else tuple(map(str, value))
     variables = []
     for text in texts:
@@ -161,7 +167,10 @@ def _read(path: Path) -> tuple[Vehicle, ...]:
             raise VehiclesError(f"{where} lacks {', '.join(missing)}")
         start = entry.get("start")
         if start is not None:
-            array = np.asarray(start, dtype=float) if isinstance(start, list) else None
+            try:
+                array = np.asarray(start, dtype=float) if isinstance(start, list) else None
+            except (TypeError, ValueError):
+                array = None
             if array is None or array.shape != (2,) or not np.isfinite(array).all():
                 raise VehiclesError(f"{where}: start must be [x, y] in metres, not {start!r}")
             start = (float(array[0]), float(array[1]))

@@ -209,3 +209,20 @@ def test_sessions_and_vehicles_not_in_utf8_are_bad_input_naming_the_byte(tmp_pat
     assert cli.main(["replay", str(path)], out=out) == 0
     assert "v.yaml:2:4: byte 0x80 is not UTF-8" in out.getvalue()
     assert "internal error" not in out.getvalue()
+
+
+@pytest.mark.parametrize("change, words", [
+    ("    start: [2.5, 15.0]", "    start: [a, b]"),
+    ("    rmpl_vars: \"robot1.location\"", "    rmpl_vars: 12"),
+    ("    height: 1.0", "    height: 1e400"),
+    ("    height: 1.0", "    height: " + "9" * 400),
+])
+def test_a_vehicles_file_with_values_of_the_wrong_kind_is_bad_input(tmp_path, change, words):
+    seed = (SESSIONS.parent / "engine/scene/worlds/office/vehicles.yaml").read_text()
+    assert change in seed
+    (tmp_path / "v.yaml").write_text(seed.replace(change, words))
+    path = _write(tmp_path, "> load vehicles v.yaml\n")
+    out = io.StringIO()
+    assert cli.main(["replay", str(path)], out=out) == 0
+    assert out.getvalue().startswith("> load vehicles v.yaml\nerror: "), out.getvalue()
+    assert "vehicle robot1" in out.getvalue()
