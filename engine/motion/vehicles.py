@@ -96,7 +96,7 @@ def _positive(value: Any, where: str) -> float:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         number = float(value) if abs(value) < 1e300 else math.inf   # float() of 10**400 raises
     if not (number > 0 and math.isfinite(number)):
-        raise VehiclesError(f"{where} must be a finite positive number of metres, not {value!r}")
+        raise VehiclesError(f"{where} must be a positive number of metres, not {value!r}")
     return number
 
 
