@@ -24,7 +24,7 @@ from lark.exceptions import UnexpectedInput, VisitError
 
 from grammar import ast
 from grammar.diagnose import BODY_WORDS, explain
-from grammar.errors import RMPLSyntaxError
+from grammar.errors import GroundplanError, RMPLSyntaxError
 from grammar.lexer import RMPLLexer, Unlexable
 from grammar.symbols import (
     CHOICE_OPTIONS,
@@ -40,7 +40,16 @@ from grammar.symbols import (
 )
 from grammar.words import one_of, suggest
 
-__all__ = ["parse", "parse_file", "GRAMMAR", "FormWordsAsNames"]
+__all__ = ["parse", "parse_file", "GRAMMAR", "FormWordsAsNames", "MAX_FILE_BYTES",
+           "RMPLTooLargeError"]
+
+MAX_FILE_BYTES = 8_000_000
+"""The largest RMPL file parse_file reads: the parser goes at well under 1 MB/s of CPU, so a
+larger file would run for minutes with no word; it is refused up front instead."""
+
+
+class RMPLTooLargeError(GroundplanError, ValueError):
+    """An RMPL file larger than MAX_FILE_BYTES."""
 
 
 def parse(text: str, file: str = "<string>") -> ast.Program:
@@ -87,8 +96,17 @@ def _run(parser: Lark, text: str, file: str) -> ast.Program:
 
 
 def parse_file(path: str | Path) -> ast.Program:
-    """Read and parse one RMPL file; bytes that are not UTF-8 are a syntax error too."""
+    """Read and parse one RMPL file; bytes that are not UTF-8 are a syntax error too.
+
+    Raises RMPLTooLargeError, before reading, for a file of more than MAX_FILE_BYTES.
+    """
     path = Path(path)
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise RMPLTooLargeError(
+            f"{path}: error: the file is {size / 1e6:.1f} MB; groundplan reads RMPL files of up "
+            f"to {MAX_FILE_BYTES / 1e6:g} MB (parsing goes at under 1 MB/s): split it, or give "
+            "a large initial state fewer objects")
     data = path.read_bytes()
     try:
         text = data.decode("utf-8")

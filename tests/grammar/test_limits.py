@@ -15,7 +15,8 @@ import pytest
 from console.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from grammar import ast
 from grammar.errors import RMPLSyntaxError
-from grammar.parse import parse
+from grammar import parse as parse_module
+from grammar.parse import MAX_FILE_BYTES, parse
 
 DELAY = "(delay (simple :lower-bound 1 :upper-bound 2))"
 
@@ -87,3 +88,24 @@ def test_a_5000_digit_deadline_reads_back_exactly_from_json_and_emit(tmp_path):
     code, text = _cli("parse", str(path), "--emit")
     assert code == EXIT_OK and digits in text and parse(text) == parse(path.read_text())
     assert sys.get_int_max_str_digits() < 5000   # the guard these paths must go around
+
+
+def test_an_rmpl_file_over_the_size_limit_is_refused_up_front(tmp_path, capsys):
+    path = tmp_path / "huge.rmpl"
+    with open(path, "w") as handle:   # a comment: what it holds does not matter, only its size
+        handle.write(";" * (MAX_FILE_BYTES + 1))
+    code, _ = _cli("parse", str(path))
+    assert code == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert f"{path}: error: the file is 8.0 MB" in err and "up to 8 MB" in err
+
+
+def test_the_size_limit_admits_a_file_of_exactly_the_limit(tmp_path, monkeypatch):
+    path = tmp_path / "small.rmpl"
+    path.write_text(f"(define-control-program main () {DELAY})\n")
+    size = path.stat().st_size
+    monkeypatch.setattr(parse_module, "MAX_FILE_BYTES", size)
+    assert parse_module.parse_file(path) == parse(path.read_text())
+    monkeypatch.setattr(parse_module, "MAX_FILE_BYTES", size - 1)
+    with pytest.raises(parse_module.RMPLTooLargeError):
+        parse_module.parse_file(path)
