@@ -216,3 +216,14 @@ def test_a_mission_over_places_all_at_nan_is_bad_input_naming_them(coarse_office
                  "--world", str(path), "--out", str(tmp_path / "run")], out=out)
     assert code == EXIT_BAD_INPUT
     assert f"its {len(places)} places have no finite position" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not DSG_SEED.is_file(), reason="needs GROUNDPLAN_CORPUS (real DSG files)")
+def test_a_scene_graph_with_a_broken_labelspace_is_bad_input_naming_it(tmp_path, capsys):
+    document = copy.deepcopy(_seed_document())
+    document["metadata"]["labelspaces"]["_l2p0"][1] = [1]     # a label with no name
+    path = tmp_path / "broken-labels.json"
+    path.write_text(json.dumps(document))
+    assert main(["world", str(path)], out=io.StringIO()) == EXIT_BAD_INPUT
+    assert (f"{path}: the labelspace of layer 2 partition 0 in its metadata cannot be read"
+            in capsys.readouterr().err)

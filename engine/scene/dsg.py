@@ -536,7 +536,11 @@ def from_spark(graph: spark_dsg.DynamicSceneGraph, *, source: Path | None = None
             agents[int(latest.id.value)] = _position(latest.attributes)
         if kept is not None and partition not in kept:
             continue
-        names = dict(graph.get_labelspace(layer.id, partition).labels_to_names)
+        try:
+            names = dict(graph.get_labelspace(layer.id, partition).labels_to_names)
+        except (RuntimeError, TypeError, ValueError) as error:   # metadata is read only here
+            raise SceneGraphError(f"{where}the labelspace of layer {int(layer.id)} partition "
+                                  f"{partition} in its metadata cannot be read ({error})") from None
         if names:
             labelspaces[(int(layer.id), partition)] = names
         for spark_node in sorted(layer.nodes, key=lambda n: n.id.value):
