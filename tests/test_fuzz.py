@@ -227,3 +227,22 @@ def test_a_scene_graph_with_a_broken_labelspace_is_bad_input_naming_it(tmp_path,
     assert main(["world", str(path)], out=io.StringIO()) == EXIT_BAD_INPUT
     assert (f"{path}: the labelspace of layer 2 partition 0 in its metadata cannot be read"
             in capsys.readouterr().err)
+
+
+def test_a_mission_over_more_targets_than_the_limit_is_refused_up_front(coarse_office_file,
+                                                                       tmp_path, capsys,
+                                                                       monkeypatch):
+    from engine.grounding import ground
+
+    command = '["robot", "move-and-water", "plant", "hallway", (0,3600)]'
+    out = io.StringIO()
+    code = main(["query", "plants in hallway?", "--world", str(coarse_office_file), "--json"],
+                out=out)
+    assert code == EXIT_OK
+    count = len(json.loads(out.getvalue())["objects"])    # the targets, counted by the query
+    monkeypatch.setattr(ground, "MAX_TARGETS", count - 1)
+    code = main(["mission", command, "--world", str(coarse_office_file),
+                 "--out", str(tmp_path / "run")], out=io.StringIO())
+    assert code == EXIT_BAD_INPUT
+    assert (f"the mission names {count} targets; one mission grounds at most {count - 1}"
+            in capsys.readouterr().err)

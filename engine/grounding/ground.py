@@ -29,6 +29,7 @@ from engine.motion.vehicles import Vehicle
 from engine.grounding.verify import NoTargetsError, VerifiedMission, mission_error
 
 __all__ = [
+    "MAX_TARGETS",
     "GroundingError",
     "TourOrder",
     "Target",
@@ -40,6 +41,11 @@ __all__ = [
     "move_bounds",
     "generated_comments",
 ]
+
+
+MAX_TARGETS = 1000
+"""The most targets one mission grounds: each needs its interest region, a standing place and a
+leg of the tour (10,006 targets ran for minutes saying nothing); more are refused up front."""
 
 
 class GroundingError(GroundplanError, ValueError):
@@ -237,6 +243,10 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
     """
     scene = index.scene
     found = _find_targets(verified, index)
+    if len(found) > MAX_TARGETS:
+        raise GroundingError(f"the mission names {len(found):,} targets; one mission grounds at "
+                             f"most {MAX_TARGETS:,} (each needs its interest region and a leg "
+                             "of the tour): narrow it to a room or a class")
     start, start_source = vehicle_start(scene, vehicle)
     layer = scene.layer(Layer.PLACES)
     places = [node.id for node in layer if np.isfinite(node.position).all()]
