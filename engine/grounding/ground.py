@@ -31,6 +31,7 @@ from engine.grounding.verify import NoTargetsError, VerifiedMission, mission_err
 from engine.grounding.kinds import TourOrder
 
 __all__ = [
+    "MAX_TARGETS",
     "GroundingError",
     "Target",
     "PlannerProblem",
@@ -42,6 +43,11 @@ __all__ = [
     "move_bounds",
     "generated_comments",
 ]
+
+
+MAX_TARGETS = 1000
+"""The most targets one mission grounds: each needs its interest region, a standing place and a
+leg of the tour (10,006 targets ran for minutes saying nothing); more are refused up front."""
 
 
 class GroundingError(GroundplanError, ValueError):
@@ -232,11 +238,18 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
     """
     scene = index.scene
     found = _find_targets(verified, index)
+    if len(found) > MAX_TARGETS:
+        raise GroundingError(f"the mission names {len(found):,} targets; one mission grounds at "
+                             f"most {MAX_TARGETS:,} (each needs its interest region and a leg "
+                             "of the tour): narrow it to a room or a class")
     start, start_source = vehicle_start(scene, vehicle)
-    places = [node.id for node in scene.layer(Layer.PLACES)]
+    layer = scene.layer(Layer.PLACES)
+    places = [node.id for node in layer if np.isfinite(node.position).all()]
     if not places:
-        raise GroundingError("the scene graph has no places: targets cannot be mapped to "
-                             "locations the planner can use")
+        where = (f"its {len(layer)} places have no finite position (NaN or infinite)" if layer
+                 else "the scene graph has no places")
+        raise GroundingError(f"{where}: targets cannot be mapped to locations the planner "
+                             "can use")
     space = space if space is not None else configuration_space(scene, vehicle)
     start = (float(start[0]), float(start[1]))
     start_component = _start_component(space, vehicle, start, start_source)
