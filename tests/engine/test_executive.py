@@ -469,7 +469,10 @@ def test_an_execution_draws_its_planned_and_executed_paths(office):
     assert len(artists) == len(execution.planned) + 2
     drawn = artists[-2].get_xydata()
     assert np.array_equal(drawn, execution.samples[:, 1:3])
-    assert len(execution.planned) == 2        # the tour's trajectory and the push's replan
+    # The tour's trajectory, then one path per trajectory replan: the push's, and those it
+    # leads to (the vehicle now holds inside its standing area, so it may replan again).
+    replanned = [r for r in execution.replans if r.what is ReplanKind.TRAJECTORY]
+    assert len(replanned) >= 1 and len(execution.planned) == 1 + len(replanned)
 
 
 def test_schedule_replans_asked_for_twice_mid_move_still_succeed(office):
