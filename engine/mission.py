@@ -605,8 +605,6 @@ def _shortfall(setup: MissionSetup, run: MissionRun, deadline: float,
     """How a run with the mission's deadline at ``deadline`` fell short, with the least
     durations the stage that did measured; None when it succeeded as far as it went, or fell
     short where no bound helps (no path, no safe region, a ``disturbed`` execution)."""
-    from engine.motion.legs import Status
-
     if run.problem.unreachable or run.unsafe_targets or run.plan is None:
         return None
     if run.plan.status is not PlanStatus.OK:
@@ -615,6 +613,8 @@ def _shortfall(setup: MissionSetup, run: MissionRun, deadline: float,
                 if run.plan.status is PlanStatus.INFEASIBLE and conflict.relaxations else None)
     result = run.trajectory
     if result is not None and not result.status.solved:
+        from engine.motion.legs import Status   # only a run that reached its trajectory has one
+
         if result.status is not Status.INFEASIBLE:
             return None
         # The tour stops at its first late leg; the legs do not depend on the windows, so a

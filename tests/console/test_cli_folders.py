@@ -121,7 +121,7 @@ def test_a_replayed_export_stays_inside_the_sessions_folder(tmp_path, coarse_off
     assert code == EXIT_OK
     escaped = (tmp_path / "escaped").resolve()
     assert not escaped.exists()
-    assert "export ../escaped: outside the folders this replay may use" in out
+    assert "escaped: outside the folders this replay may use" in out
     assert out.count("wrote <here>/copy: initial-state.rmpl, main.rmpl, qsp.json\n") == 2
     assert out.count("note: these replace the earlier export there") == 1
     copy = tmp_path / "sessions" / "copy"

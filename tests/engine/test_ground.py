@@ -20,7 +20,7 @@ from engine.planning.planner import plan
 from engine.planning.kinds import PlanStatus, ConstraintKind
 from engine.scene.query import SceneIndex
 from engine.planning.tpn import expand
-from engine.grounding.ground import (GroundingError, MoveBounds, _tour, generated_comments,
+from engine.grounding.ground import (GroundingError, MoveBounds, MoveLeg, _tour, generated_comments,
                                      ground_mission, move_bounds)
 from engine.grounding.kinds import TourOrder
 from engine.mission import MissionSetup, run_mission
@@ -119,7 +119,8 @@ def test_in_the_missions_qsp_every_move_lasts_at_least_its_leg(index, tmp_path):
      [(2.0, "back"), (1.0, "near"), (2.0, "back"), (0.0, "")]),
 ])
 def test_each_move_takes_its_legs_bound(moves, expected):
-    bounds = MoveBounds("robot1", ((7, 5.0, "far"), (8, 1.0, "near"), (7, 2.0, "back")))
+    bounds = MoveBounds("robot1", (MoveLeg(7, 5.0, "far"), MoveLeg(8, 1.0, "near"),
+                                   MoveLeg(7, 2.0, "back")))
     tpn = expand(build_domain([DOMAIN_PROGRAM, parse(
         "(define-initial-state s () (:objects (robot1 (make-instance 'robot :id 1 :location 1))))"
         f"(define-control-program main (robot1) (sequence {moves}))", "m.rmpl")]),
@@ -166,8 +167,8 @@ def test_a_deadline_no_robot_can_meet_fails_in_the_planner_in_seconds(index):
     assert result.conflict.relaxation.text.endswith(f"to {need:.3f}")
     # The conflict names every leg by its free path, as the hook gave it.
     sources = {item.source: item.bound for item in result.conflict.items}
-    for _, seconds, reason in move_bounds(problem, ROBOT).legs:
-        assert sources[reason] == f">= {seconds:g}"
+    for leg in move_bounds(problem, ROBOT).legs:
+        assert sources[leg.reason] == f">= {leg.seconds:g}"
 
 
 def test_no_target_says_which_rooms_exist_and_where_the_objects_are(index):
