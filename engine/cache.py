@@ -12,8 +12,9 @@ import hashlib
 import importlib
 import json
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -28,6 +29,8 @@ FORMAT = "groundplan-cache-entry-1"
 
 # The array of an .npz entry that holds its format, key and digest (as JSON text).
 _HEADER = "_entry"
+
+T = TypeVar("T")
 
 
 class DamagedEntry(GroundplanError, ValueError):
@@ -87,18 +90,9 @@ def read_arrays(path: Path, key: str) -> dict[str, np.ndarray] | None:
         objects), holds another key's entry, or its arrays do not match its digest.
     """
     path = Path(path)
-    try:
-        stored = np.load(path, allow_pickle=False)
-        if not isinstance(stored, np.lib.npyio.NpzFile):
-            raise DamagedEntry(path, "not an npz archive")
-        with stored:
-            arrays = {name: stored[name] for name in stored.files}
-    except (FileNotFoundError, NotADirectoryError):
+    arrays = _read_npz(path, lambda stored: {name: stored[name] for name in stored.files})
+    if arrays is None:
         return None
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as error:
-        if isinstance(error, DamagedEntry):
-            raise
-        raise DamagedEntry(path, f"unreadable: {type(error).__name__}") from None
     if _HEADER not in arrays or arrays[_HEADER].dtype.kind != "U":
         raise DamagedEntry(path, "not a groundplan cache entry")
     try:
@@ -122,25 +116,37 @@ def check_arrays(path: Path, key: str) -> bool:
         another key's.
     """
     path = Path(path)
-    try:
-        stored = np.load(path, allow_pickle=False)
-        if not isinstance(stored, np.lib.npyio.NpzFile):
-            raise DamagedEntry(path, "not an npz archive")
-        with stored:
-            if _HEADER not in stored.files:
-                raise DamagedEntry(path, "not a groundplan cache entry")
-            header = json.loads(str(stored[_HEADER]))
-    except (FileNotFoundError, NotADirectoryError):
+
+    def header_of(stored: np.lib.npyio.NpzFile) -> object:
+        if _HEADER not in stored.files:
+            raise DamagedEntry(path, "not a groundplan cache entry")
+        return json.loads(str(stored[_HEADER]))
+
+    header = _read_npz(path, header_of)
+    if header is None:
         return False
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as error:
-        if isinstance(error, DamagedEntry):
-            raise
-        raise DamagedEntry(path, f"unreadable: {type(error).__name__}") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise DamagedEntry(path, "not a groundplan cache entry")
     if header.get("key") != key:
         raise DamagedEntry(path, "it holds another key's entry")
     return True
+
+
+def _read_npz(path: Path, read: Callable[[np.lib.npyio.NpzFile], T]) -> T | None:
+    """What ``read`` takes from the npz archive at ``path`` (no pickles), None when there is no
+    file; DamagedEntry when it is no npz archive or ``read`` fails on it."""
+    try:
+        stored = np.load(path, allow_pickle=False)
+        if not isinstance(stored, np.lib.npyio.NpzFile):
+            raise DamagedEntry(path, "not an npz archive")
+        with stored:
+            return read(stored)
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as error:
+        if isinstance(error, DamagedEntry):
+            raise
+        raise DamagedEntry(path, f"unreadable: {type(error).__name__}") from None
 
 
 def write_arrays(path: Path, key: str, arrays: Mapping[str, np.ndarray]) -> None:
