@@ -10,12 +10,15 @@ and reads no files.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import functools
+import hashlib
 import io
 import math
 import time
-from collections.abc import Sequence
+from collections import OrderedDict
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -417,6 +420,15 @@ class _Leg:
     report: LegReport
 
 
+_SOLVED_LEGS: OrderedDict[Hashable, _Leg | None] = OrderedDict()
+"""The convex legs solved lately, least recently used first. A leg's problem depends only on
+what its key holds and Clarabel answers one problem the same way each time, so a mission's
+advice, which flies the same legs under other deadlines, and a console that runs a mission
+again solve each leg once. (The MILP's answer depends on its time limit: it is not kept.)"""
+
+_SOLVED_LEGS_KEPT = 512
+
+
 @dataclass(frozen=True)
 class _LegSolver:
     """Each leg's region path, its least duration and the formulation's problem at it."""
@@ -436,9 +448,43 @@ class _LegSolver:
         """Where the safe regions reach."""
         return shapely.union_all([r.polygon for r in self.regions])
 
+    @functools.cached_property
+    def problem_key(self) -> bytes:
+        """A digest of everything a leg's problem reads besides its start and target: the
+        regions, the graph's edges, the vehicle, the bounds and the method's settings."""
+        digest = hashlib.sha256()
+        for region in self.regions:
+            digest.update(f"{region.id}:".encode())
+            digest.update(np.ascontiguousarray(region.A, dtype=float).tobytes())
+            digest.update(np.ascontiguousarray(region.b, dtype=float).tobytes())
+        digest.update(repr(sorted(tuple(sorted(map(int, edge))) for edge in self.graph.edges))
+                      .encode())
+        for limits in (self.vehicle.accel_bounds, self.vehicle.velocity_bounds):
+            digest.update(np.ascontiguousarray(limits, dtype=float).tobytes())
+        digest.update(repr((tuple(map(float, self.bounds)), self.method, float(self.step),
+                            self.max_stretch)).encode())
+        return digest.digest()
+
     def solve(self, index: int, waypoint: Waypoint, state: State) -> _Leg | None:
         """The leg from ``state`` into ``waypoint``'s target; None when no region path joins
-        them."""
+        them. A convex leg solved before from the same state into the same target is taken
+        from _SOLVED_LEGS."""
+        if self.method is not Method.REGION_GRAPH:
+            return self._solve(index, waypoint, state)
+        key = (self.problem_key, waypoint.target.wkb, np.asarray(state.position, float).tobytes(),
+               np.asarray(state.velocity, float).tobytes())
+        if key in _SOLVED_LEGS:
+            _SOLVED_LEGS.move_to_end(key)
+            leg = _SOLVED_LEGS[key]
+            return None if leg is None else dataclasses.replace(
+                leg, report=dataclasses.replace(leg.report, index=index, name=waypoint.name))
+        leg = self._solve(index, waypoint, state)
+        _SOLVED_LEGS[key] = leg
+        if len(_SOLVED_LEGS) > _SOLVED_LEGS_KEPT:
+            _SOLVED_LEGS.popitem(last=False)
+        return leg
+
+    def _solve(self, index: int, waypoint: Waypoint, state: State) -> _Leg | None:
         # The leg ends deep inside the part of the target the safe regions cover, not on its
         # edge: the vehicle that stops near the goal, or drifts while it works there, stays
         # inside.

@@ -133,8 +133,7 @@ def test_drift_out_of_the_standing_area_during_an_activity_is_reported_not_succe
     executive.settings = dataclasses.replace(executive.settings, hold_stiffness=0.0,
                                              hold_damping=0.0)
     execution = executive.run()
-    write_execution_files(setup, run, execution)
-    folder = run.files["execution.json"].parent
+    folder = write_execution_files(setup, run, execution).files["execution.json"].parent
     assert execution.status is ExecutionStatus.FAILED
     found = re.match(r"^\((\w+) \S+ (\S+)\): the \S+ left the standing area of (\S+) by "
                      r"(\d+\.\d{3}) m at (\d+\.\d\d) s", execution.reason)

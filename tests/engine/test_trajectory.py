@@ -106,6 +106,30 @@ def test_two_rooms_tour_is_safe_and_on_time(two_rooms) -> None:
     assert len(result.legs) == 2 and all(leg.status is Status.OPTIMAL for leg in result.legs)
 
 
+def test_a_leg_solved_again_is_the_leg_a_fresh_solve_gives(two_rooms, monkeypatch) -> None:
+    """The memo of solved legs answers only the problem it solved: the same tour under another
+    deadline, answered from it, equals a solve from nothing; another vehicle is solved anew."""
+    regions, graph, walls, bounds = two_rooms
+    waypoints = [Waypoint("far", shapely.box(8, 6, 9, 7), 5, 60, 3.0),
+                 Waypoint("back", shapely.box(1, 5, 2, 6), 0, 120, 2.0)]
+    start = State(np.array([1.0, 1.0]))
+    monkeypatch.setattr(tr, "_SOLVED_LEGS", type(tr._SOLVED_LEGS)())
+    fresh = tr.plan_trajectory(regions, graph, start, waypoints, VEHICLE, bounds=bounds)
+    assert len(tr._SOLVED_LEGS) == 2
+    again = tr.plan_trajectory(regions, graph, start, waypoints, VEHICLE, bounds=bounds,
+                               end_window=(0, 500))
+    assert len(tr._SOLVED_LEGS) == 2   # both legs answered from the memo
+    assert [leg.duration for leg in again.legs] == [leg.duration for leg in fresh.legs]
+    assert np.array_equal(again.trajectory.positions, fresh.trajectory.positions)
+    assert np.array_equal(again.trajectory.times, fresh.trajectory.times)
+    _check(again, regions, walls)
+    slower = Vehicle("robot", VEHICLE.accel_bounds / 2, VEHICLE.velocity_bounds, RADIUS, 1.0,
+                     VEHICLE.rmpl_vars)
+    slow = tr.plan_trajectory(regions, graph, start, waypoints, slower, bounds=bounds)
+    assert len(tr._SOLVED_LEGS) == 4 and slow.legs[0].duration > fresh.legs[0].duration
+    _check(slow, regions, walls, vehicle=slower)
+
+
 def test_a_late_window_makes_the_vehicle_wait_and_arrive_when_it_opens(two_rooms) -> None:
     regions, graph, walls, bounds = two_rooms
     waypoints = [Waypoint("later", shapely.box(1, 5, 2, 6), 40, 60, 1.0)]
