@@ -2,7 +2,8 @@
 
 Layout follows the thesis listings: two-space indentation, a body form's steps one per line, short
 forms on one line, closing parentheses gathered at the end of the last line. The text is a pure
-function of the AST (spans are ignored), so ``parse(emit(x)) == x`` and emitted files are stable.
+function of the AST (spans are ignored), so ``parse(emit(x)) == x`` and emitted files are stable;
+a number read from RMPL (``ast.Written``) is written exactly as it was read, digit for digit.
 It refuses an AST that could not be read back (a name with a space, a call named ``sequence``).
 Nothing here recurses on the depth of the tree: deep nesting is built inside out and laid out with
 an explicit stack.
@@ -10,6 +11,8 @@ an explicit stack.
 
 from __future__ import annotations
 
+import math
+import re
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -18,6 +21,7 @@ from typing import Any, Callable
 
 from grammar import ast
 from grammar.symbols import (
+    TERMINALS,
     Word,
     float_to_text,
     integer_to_text,
@@ -31,6 +35,7 @@ __all__ = ["emit", "emit_form", "emit_expression", "emit_condition"]
 WIDTH = 100
 _INDENT = "  "
 _RESERVED_HEADS = frozenset(w.value for w in Word)
+_FLOAT = re.compile(next(t.pattern for t in TERMINALS if t.name == "FLOAT"))
 
 
 def emit(program: ast.Program) -> str:
@@ -216,7 +221,17 @@ def _symbol(prefix: str, text: str, what: str) -> str:
 def _number(value: int | float) -> str:
     if isinstance(value, bool):
         raise ValueError(f"{value!r} is not a number")
-    return integer_to_text(value) if isinstance(value, int) else float_to_text(value)
+    return integer_to_text(value) if isinstance(value, int) else _float(value)
+
+
+def _float(value: float) -> str:
+    """A number read from RMPL as it was written (the engine takes its exact value from the
+    text: ``0.29999999999999999`` is not 0.3), any other float as its shortest text."""
+    if not isinstance(value, ast.Written):
+        return float_to_text(value)
+    if _FLOAT.fullmatch(value.text) is None or not math.isfinite(value):
+        raise ValueError(f"the number text {value.text!r} does not read back as an RMPL float")
+    return value.text
 
 
 def _options(pairs: list[tuple[str, str | None]]) -> list[str]:
@@ -251,7 +266,7 @@ def _(node: ast.Integer) -> _Doc:
 
 @_expression.register
 def _(node: ast.Float) -> _Doc:
-    return float_to_text(node.value)
+    return _float(node.value)
 
 
 @_expression.register
