@@ -2,16 +2,19 @@
 
 Owns the drawing of thesis figure 4.4 (obstacles, reachable space, interest regions, the tour, room
 names, a scale bar) with the safe regions and the trajectory of figures 6.1 and 6.2 when a mission
-has them. It reads the model and decides nothing; matplotlib is imported only when a map is drawn.
+has them, an execution's replanned and executed paths and its closed doors. Every line it draws
+is a path the vehicle plans or drives (never a straight line between events), and the legend
+names every element drawn. It reads what it is given and decides nothing; matplotlib is
+imported only when a map is drawn.
 """
 
 from __future__ import annotations
 
 import io
 import math
-from collections.abc import Callable
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,10 +22,13 @@ from engine.files import write_atomic
 from engine.motion.geometry import polygons
 
 if TYPE_CHECKING:
+    from shapely.geometry import Polygon
+
+    from engine.execution.record import Execution
     from engine.grounding.model import ExecutiveModel
     from engine.motion.trajectory import Trajectory
 
-__all__ = ["write_map"]
+__all__ = ["draw_map", "write_map"]
 
 
 def _compound(shapes) -> tuple[np.ndarray, np.ndarray]:
@@ -43,43 +49,65 @@ def _compound(shapes) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(vertices), np.concatenate(codes).astype(np.uint8)
 
 
+# The colours each element keeps wherever it is drawn (the legend names them).
+PLANNED, EXECUTED, DOOR = "#1f77b4", "#6a1b9a", "#d62728"
+_STAND, _TARGET, _LOST, _ROOM, _START = "#2ca02c", "#1a6e1a", "#d62728", "#4444aa", "#ff69b4"
+
+
+def _halo():
+    """A white outline around text, so that a label stays readable over whatever it crosses."""
+    from matplotlib import patheffects
+
+    return [patheffects.withStroke(linewidth=2.5, foreground="white")]
+
+
 class _Labels:
-    """Places text where it covers no label placed before (in data units), or not at all."""
+    """Places text where it covers no region and no label placed before (in data units), a
+    little off the point it names, or not at all."""
 
     def __init__(self, axes, char_width: float, height: float) -> None:
         self.axes, self.char_width, self.height = axes, char_width, height
         self.taken: list[tuple[float, float, float, float]] = []
 
-    def claim(self, x: float, y: float, chars: int) -> None:
-        """Keep the room of a marker ``chars`` characters wide at (x, y) free of labels."""
-        half = self.char_width * chars / 2
-        self.taken.append((x - half, y - self.height / 2, x + half, y + self.height / 2))
+    def claim(self, x0: float, y0: float, x1: float, y1: float) -> None:
+        """Keep a box (an interest region, a door, a leg's number) free of labels."""
+        self.taken.append((x0, y0, x1, y1))
 
-    def put(self, x: float, y: float, text: str, **style) -> bool:
-        width = self.char_width * len(text)
-        for dx, dy in ((0, 1.2), (0, -1.2), (1, 0), (-1, 0)):
-            cx, cy = x + dx * (width / 2 + 0.3), y + dy * self.height
-            box = (cx - width / 2, cy - self.height / 2, cx + width / 2, cy + self.height / 2)
+    def put(self, around: tuple[float, float, float, float], text: str, **style) -> bool:
+        """``text`` just outside the box ``around`` (above, below, right, left, then the
+        corners), on the first side where it covers nothing taken."""
+        x0, y0, x1, y1 = around
+        width, height = self.char_width * len(text), self.height
+        cx, cy, gap = (x0 + x1) / 2, (y0 + y1) / 2, 0.15
+        sides = ((cx, y1 + gap + height / 2), (cx, y0 - gap - height / 2),
+                 (x1 + gap + width / 2, cy), (x0 - gap - width / 2, cy),
+                 (x1 + gap + width / 2, y1 + gap + height / 2),
+                 (x0 - gap - width / 2, y0 - gap - height / 2))
+        for x, y in sides:
+            box = (x - width / 2, y - height / 2, x + width / 2, y + height / 2)
             if all(box[2] < t[0] or box[0] > t[2] or box[3] < t[1] or box[1] > t[3]
                    for t in self.taken):
                 self.taken.append(box)
-                self.axes.text(cx, cy, text, ha="center", va="center", **style)
+                self.axes.text(x, y, text, ha="center", va="center", path_effects=_halo(),
+                               **style)
                 return True
         return False
 
 
-def write_map(model: ExecutiveModel, path: Path, title: str = "",
-              trajectory: Trajectory | None = None,
-              overlay: Callable[[Any], list] | None = None) -> Path:
-    """Draw the model like the thesis' figure 4.4, for a robotics user.
+def draw_map(model: ExecutiveModel, title: str = "", trajectory: Trajectory | None = None,
+             execution: Execution | None = None,
+             doors: Mapping[str, Polygon] | None = None):
+    """The map as a matplotlib Figure, not saved (write_map saves it; tests inspect it).
 
-    Obstacles black; where the vehicle fits but cannot get to from the start, grey; interest
-    regions as green outlines with the part to stand in filled; the safe regions, when the model
-    has them, filled in translucent blue; a ``trajectory`` as thesis figure 6.2 draws it (red
-    between events, dashed black along the motion); what ``overlay(axes)`` draws on top (an
-    execution: its labelled artists join the legend); unreachable targets in red with
-    a cross; the tour as numbered legs along the free paths; room names; a scale bar; the start
-    pink. Labels that would cover one another are left out (a room's name first).
+    Obstacles black; where the vehicle fits but cannot get to from the start, grey; the safe
+    regions, when the model has them, in translucent blue; each target a green diamond with
+    its interest region outlined and the part to stand in filled (an unreachable one red,
+    crossed); closed ``doors`` (name -> the polygon that closes it) red and hatched; the
+    planned path: the tour's free paths, or the ``trajectory`` when there is one, or the
+    ``execution``'s first plan, dark blue; each path a trajectory replan gave, orange and wide;
+    the executed path purple. Every line drawn is a path the vehicle plans or drives, so it
+    follows the free space. Legs numbered at their ends, names beside the targets, rooms and
+    doors, never on a region; a scale bar; the start pink; a legend of every element drawn.
     """
     import matplotlib
 
@@ -90,21 +118,23 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
     x0, y0, x1, y1 = model.bounds
     width = 11.5
     aspect = (y1 - y0) / max(x1 - x0, 1e-6)
-    figure = Figure(figsize=(width, min(max(3.0, width * 0.7 * aspect), 14.0) + 0.8), dpi=110)
+    figure = Figure(figsize=(width, min(max(3.0, width * 0.7 * aspect), 14.0) + 0.8), dpi=130)
     axes = figure.add_axes((0.05, 0.07, 0.7, 0.86))
-    _draw_space(axes, model)
     labels = _Labels(axes, char_width=(x1 - x0) / 150, height=(y1 - y0) / 60)
+    _draw_space(axes, model)
+    for region in model.interest_regions:
+        labels.claim(*region.box.bounds)
+    closed = dict(doors or {})
+    for door in closed.values():
+        labels.claim(*door.bounds)
+    _draw_interest_regions(axes, model)
+    _draw_paths(axes, labels, model, trajectory, execution)
+    _draw_doors(axes, labels, closed)
+    _name_targets(labels, model)
     _draw_rooms(axes, labels, model)
-    _draw_tour(axes, labels, problem.paths if problem is not None else ())
-    _draw_interest_regions(axes, labels, model)
     _list_tour(figure, model)
-    if trajectory is not None:
-        from engine.motion.trajectory import plot
-
-        plot(axes, trajectory)
-    overlaid = overlay(axes) if overlay is not None else []
-    axes.plot(*model.start, marker="o", markersize=9, color="#ff69b4", markeredgecolor="black",
-              linestyle="none")
+    axes.plot(*model.start, marker="o", markersize=9, color=_START, markeredgecolor="black",
+              linestyle="none", zorder=6, label=f"start of {model.vehicles[0].name}")
     _scale_bar(axes, model.bounds)
     axes.set_xlim(x0, x1)
     axes.set_ylim(y0, y1)
@@ -113,7 +143,17 @@ def write_map(model: ExecutiveModel, path: Path, title: str = "",
     axes.set_ylabel("y (m)")
     axes.set_title(title or f"{len(model.obstacles)} obstacles from the {model.obstacle_source}, "
                             f"{len(model.interest_regions)} interest regions", fontsize=9)
-    _legend(figure, model, trajectory, overlaid)
+    handles, names = axes.get_legend_handles_labels()
+    figure.legend(handles, names, loc="upper left", bbox_to_anchor=(0.76, 0.93), fontsize=7,
+                  frameon=False)
+    return figure
+
+
+def write_map(model: ExecutiveModel, path: Path, title: str = "",
+              trajectory: Trajectory | None = None, execution: Execution | None = None,
+              doors: Mapping[str, Polygon] | None = None) -> Path:
+    """Draw the map (``draw_map``) and write it to ``path`` as a PNG, atomically."""
+    figure = draw_map(model, title, trajectory, execution, doors)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png")
     return write_atomic(path, buffer.getvalue())
@@ -135,56 +175,118 @@ def _draw_space(axes, model: ExecutiveModel) -> None:
     home = space.component_of(model.start) if space is not None else None
     elsewhere = [c for i, c in enumerate(space.components) if i != home] if space else []
     if elsewhere:
-        _fill(axes, elsewhere, facecolor="#d0d0d0", edgecolor="none")
-    _fill(axes, model.obstacles, facecolor="black", edgecolor="black", linewidth=0.2)
+        _fill(axes, elsewhere, facecolor="#d0d0d0", edgecolor="none",
+              label="free, not reachable from the start")
+    if model.obstacles:
+        _fill(axes, model.obstacles, facecolor="black", edgecolor="black", linewidth=0.2,
+              label=f"obstacles (from the {model.obstacle_source})")
     if model.safe_regions:
         from engine.motion.iris_region import draw_regions
 
-        draw_regions(axes, model.safe_regions)
+        patches = draw_regions(axes, model.safe_regions, alpha=0.1)
+        patches[0].set_label(f"{len(model.safe_regions)} safe regions (IRIS)")
 
 
 def _draw_rooms(axes, labels: _Labels, model: ExecutiveModel) -> None:
-    """Each room's name; its outline too where no mesh draws the walls."""
-    for name, outline in model.rooms:
+    """Each room's name beside its middle; its outline too where no mesh draws the walls."""
+    from matplotlib.patches import Polygon as PolygonPatch
+
+    outlined = not model.obstacles or model.obstacle_source != "mesh"
+    for number, (name, outline) in enumerate(model.rooms):
         if outline.is_empty:
             continue
-        if not model.obstacles or model.obstacle_source != "mesh":
-            axes.plot(*np.asarray(outline.exterior.coords).T, color="#8888cc", linewidth=0.6,
-                      linestyle="--")
+        if outlined:
+            axes.add_patch(PolygonPatch(np.asarray(outline.exterior.coords), closed=True,
+                                        fill=False, edgecolor="#8888cc", linewidth=0.6,
+                                        linestyle="--", label="room outline" if number == 0
+                                        else None))
         cx, cy = outline.centroid.coords[0]
-        labels.put(cx, cy, name, fontsize=7, color="#4444aa", style="italic")
+        labels.put((cx, cy, cx, cy), name, fontsize=7, color=_ROOM, style="italic")
 
 
-def _draw_tour(axes, labels: _Labels, paths) -> None:
-    """Each leg's free path, numbered at its target; the numbers claim their room first."""
+def _draw_interest_regions(axes, model: ExecutiveModel) -> None:
+    """Each target: a diamond where it is, its interest region outlined and where to stand in
+    it filled; an unreachable one red and crossed."""
+    from matplotlib.patches import Polygon as PolygonPatch
+
+    lost_targets = model.problem.unreachable if model.problem is not None else ()
+    unreachable = {u.object_id for u in lost_targets}
+    shown: set[str] = set()
+
+    def once(label: str) -> str | None:
+        # The legend names each kind of element once, whatever the number drawn.
+        if label in shown:
+            return None
+        shown.add(label)
+        return label
+
+    for region in model.interest_regions:
+        lost = region.object_id in unreachable
+        colour = _LOST if lost else _TARGET
+        axes.add_patch(PolygonPatch(np.asarray(region.box.exterior.coords), closed=True,
+                                    fill=False, edgecolor=colour, linewidth=0.8,
+                                    linestyle=":" if lost else "-",
+                                    label=once(f"interest region (δ = {model.delta:g} m)")))
+        standing = polygons(region.polygon)
+        if standing:
+            _fill(axes, standing, facecolor=_STAND, alpha=0.6, edgecolor="none",
+                  label=once("standing area (where the robot acts from)"))
+        cx, cy = region.box.centroid.coords[0]
+        if lost:
+            axes.plot(cx, cy, marker="x", markersize=9, color=colour, markeredgewidth=2,
+                      linestyle="none", label=once("unreachable target"))
+        else:
+            axes.plot(cx, cy, marker="D", markersize=5, color=colour, markeredgecolor="white",
+                      markeredgewidth=0.6, linestyle="none", zorder=5, label=once("target"))
+
+
+def _name_targets(labels: _Labels, model: ExecutiveModel) -> None:
+    """Each target's name beside its interest region, never on it."""
+    lost = {u.object_id for u in (model.problem.unreachable if model.problem else ())}
+    for region in model.interest_regions:
+        unreachable = region.object_id in lost
+        labels.put(region.box.bounds, region.name + (" (unreachable)" if unreachable else ""),
+                   fontsize=7, color=_LOST if unreachable else _TARGET, weight="bold")
+
+
+def _draw_paths(axes, labels: _Labels, model: ExecutiveModel, trajectory: Trajectory | None,
+                execution: Execution | None) -> None:
+    """The planned path (the tour's free paths, the trajectory, or the execution's first
+    plan), the replanned and executed paths, and each leg's number at its end."""
+    paths = model.problem.paths if model.problem is not None else ()
+    if trajectory is not None:
+        axes.plot(trajectory.positions[:, 0], trajectory.positions[:, 1], color=PLANNED,
+                  linewidth=2.2, alpha=0.9, zorder=3,
+                  label=f"planned path (trajectory, {trajectory.method.value})")
+    if execution is not None:
+        # Looked up when called, so that a test may watch what is drawn.
+        from engine.execution import record
+
+        record.plot_execution(axes, execution, colour=EXECUTED,
+                              first_plan=trajectory is None)
+    elif trajectory is None:
+        drawn = [leg for leg in paths if leg is not None]
+        for k, leg in enumerate(drawn):
+            axes.plot(leg[:, 0], leg[:, 1], color=PLANNED, linewidth=1.5,
+                      label="planned path (the tour's free paths)" if k == 0 else None)
+    pad = labels.height * 0.6
     for number, leg in enumerate(paths, start=1):
         if leg is None:
             continue
-        axes.plot(leg[:, 0], leg[:, 1], color="#1f77b4", linewidth=1.2, alpha=0.85)
         x, y = leg[-1]
         axes.annotate(str(number), (x, y), fontsize=6.5, color="white", ha="center",
-                      va="center", bbox={"boxstyle": "circle,pad=0.2", "facecolor": "#1f77b4",
-                                         "edgecolor": "none"})
-        labels.claim(x, y, 2)
+                      va="center", zorder=7,
+                      bbox={"boxstyle": "circle,pad=0.2", "facecolor": PLANNED,
+                            "edgecolor": "white", "linewidth": 0.6})
+        labels.claim(x - pad, y - pad, x + pad, y + pad)
 
 
-def _draw_interest_regions(axes, labels: _Labels, model: ExecutiveModel) -> None:
-    """Each interest region's box and where to stand in it; an unreachable one red, crossed."""
-    lost_targets = model.problem.unreachable if model.problem is not None else ()
-    unreachable = {u.object_id for u in lost_targets}
-    for region in model.interest_regions:
-        lost = region.object_id in unreachable
-        colour = "#d62728" if lost else "#1a6e1a"
-        axes.plot(*np.asarray(region.box.exterior.coords).T, color=colour, linewidth=0.7,
-                  linestyle=":" if lost else "-")
-        standing = polygons(region.polygon)
-        if standing:
-            _fill(axes, standing, facecolor="#2ca02c", alpha=0.6, edgecolor="none")
-        cx, cy = region.box.centroid.coords[0]
-        if lost:
-            axes.plot(cx, cy, marker="x", markersize=9, color=colour, markeredgewidth=2)
-        labels.put(cx, cy, region.name + (" (unreachable)" if lost else ""), fontsize=6.5,
-                   color=colour)
+def _draw_doors(axes, labels: _Labels, doors: Mapping[str, Polygon]) -> None:
+    """Each closed door red and hatched, named beside it."""
+    for k, (name, door) in enumerate(sorted(doors.items())):
+        _fill(axes, polygons(door), facecolor="#ffd0d0", edgecolor=DOOR, hatch="xxx",
+              linewidth=1.2, zorder=4, label="blocked door (closed)" if k == 0 else None)
+        labels.put(door.bounds, f"closed: {name}", fontsize=7, color=DOOR, weight="bold")
 
 
 def _list_tour(figure, model: ExecutiveModel) -> None:
@@ -201,38 +303,16 @@ def _list_tour(figure, model: ExecutiveModel) -> None:
 
 
 def _scale_bar(axes, bounds: tuple[float, float, float, float]) -> None:
-    """A bar of 1, 2 or 5 times a power of ten metres, at most an eighth of the map's width."""
+    """A bar of 1, 2 or 5 times a power of ten metres, at most an eighth of the map's width; a
+    patch, not a line, as it is no path."""
+    from matplotlib.patches import Rectangle
+
     x0, y0, x1, y1 = bounds
     rough = max((x1 - x0) / 8, 1e-3)
     bar = max(n * 10 ** math.floor(math.log10(rough)) for n in (1, 2, 5)
               if n * 10 ** math.floor(math.log10(rough)) <= rough)
     bx, by = x0 + (x1 - x0) * 0.03, y0 + (y1 - y0) * 0.03
-    axes.plot([bx, bx + bar], [by, by], color="black", linewidth=3, solid_capstyle="butt")
+    axes.add_patch(Rectangle((bx, by), bar, (y1 - y0) * 0.006, facecolor="black",
+                             edgecolor="white", linewidth=0.5, zorder=8))
     axes.text(bx + bar / 2, by + (y1 - y0) * 0.012, f"{bar:g} m", ha="center", va="bottom",
-              fontsize=7)
-
-
-def _legend(figure, model: ExecutiveModel, trajectory: Trajectory | None, overlaid: list) -> None:
-    """What each colour and line stands for, beside the map, with the overlay's labelled artists."""
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
-    handles = [Patch(facecolor="black", label="obstacles"),
-               Patch(facecolor="#d0d0d0", label="free, not reachable from the start"),
-               Patch(facecolor="none", edgecolor="#1a6e1a", label=f"interest region (δ = "
-                                                                   f"{model.delta:g} m)"),
-               Patch(facecolor="#2ca02c", alpha=0.6, label="where the robot can stand"),
-               Line2D([], [], color="#d62728", marker="x", linestyle=":",
-                      label="unreachable target"),
-               Line2D([], [], color="#1f77b4", label="tour, legs numbered in order"),
-               Line2D([], [], color="#ff69b4", marker="o", markeredgecolor="black",
-                      linestyle="none", label=f"start of {model.vehicles[0].name}")]
-    if trajectory is not None:
-        handles.append(Line2D([], [], color="black", linestyle="--",
-                              label=f"trajectory ({trajectory.method.value})"))
-    handles += [a for a in overlaid if not a.get_label().startswith("_")]
-    if model.safe_regions:
-        handles.append(Patch(facecolor="#1f77b4", alpha=0.25,
-                             label=f"{len(model.safe_regions)} safe regions (IRIS)"))
-    figure.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.76, 0.93), fontsize=7,
-                  frameon=False)
+              fontsize=7, zorder=8, path_effects=_halo())

@@ -59,6 +59,7 @@ if TYPE_CHECKING:
     from engine.motion.iris import RegionCover
     from engine.motion.trajectory import TrajectoryResult, Waypoint
     from engine.execution.simulation import Disturbance
+    from shapely.geometry import Polygon
 
 __all__ = ["MissionSetup", "UnsafeTarget", "MissionRun", "SafeRegions", "safe_regions",
            "tour_waypoints", "STAGES", "OUTPUT_FILES", "run_mission",
@@ -459,7 +460,6 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
     # The execution stack is imported only by a run that executes.
     from engine.execution.dispatch import plan_view
     from engine.execution.executive import Executive
-    from engine.execution.simulation import DisturbanceKind, door_blocker
 
     generated = [parse_file(run.files[name]) for name in ("initial-state.rmpl", "main.rmpl")]
     domain = build_domain([*setup.domain, *generated])
@@ -468,8 +468,7 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
     places = {a.destination: np.array(scene.nodes[a.destination].position[:2])
               for a in view.activities
               if a.destination is not None and a.destination in scene.nodes}
-    doors = {f"{d.rooms[0]}/{d.rooms[1]}": door_blocker(scene, *d.rooms)
-             for d in setup.disturbances if d.kind is DisturbanceKind.BLOCK}
+    doors = _closed_doors(setup)
     # A move ends in the interest region of the target its place was chosen for.
     region_of = {r.object_id: r.polygon for r in model.interest_regions}
     standing = {t.place: region_of[t.id] for t in run.problem.targets if t.id in region_of}
@@ -477,6 +476,17 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
     return Executive(view, model, places, _initial_values(domain), seed=setup.seed,
                      disturbances=setup.disturbances, doors=doors, standing=standing,
                      trajectory=trajectory, programs=setup.domain, domain=domain)
+
+
+def _closed_doors(setup: MissionSetup) -> dict[str, Polygon]:
+    """The doors the mission's ``block`` disturbances close, by name (``lobby/hallway-south``)."""
+    if not setup.disturbances:
+        return {}
+    # A disturbance is the simulation's: with one, the simulation is loaded already.
+    from engine.execution.simulation import DisturbanceKind, door_blocker
+
+    return {f"{d.rooms[0]}/{d.rooms[1]}": door_blocker(setup.scene.scene, *d.rooms)
+            for d in setup.disturbances if d.kind is DisturbanceKind.BLOCK}
 
 
 def write_execution_files(setup: MissionSetup, run: MissionRun,
@@ -565,13 +575,8 @@ def _draw_map(setup: MissionSetup, run: MissionRun) -> MissionRun:
     if run.model is None:
         return run
     flown = run.trajectory.trajectory if run.trajectory is not None else None
-    overlay = None
-    if run.execution is not None:
-        from engine.execution.record import plot_execution
-
-        overlay = functools.partial(plot_execution, execution=run.execution, colour="#9467bd",
-                                    first_plan=flown is None)
-    drawn = write_map(run.model, setup.out / "map.png", setup.command.source, flown, overlay)
+    drawn = write_map(run.model, setup.out / "map.png", setup.command.source, flown,
+                      run.execution, _closed_doors(setup))
     files: dict[str, Path] = {}
     for name, path in run.files.items():   # listed beside the model, where it always was
         files[name] = path

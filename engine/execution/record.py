@@ -161,23 +161,30 @@ class Execution:
         return out.getvalue()
 
 
-def plot_execution(axes, execution: Execution, *, colour: str = "#d62728",
+def plot_execution(axes, execution: Execution, *, colour: str = "#6a1b9a",
                    first_plan: bool = True) -> list:
-    """Draw an execution on matplotlib ``axes``: each planned path dashed (the first, unless
-    ``first_plan`` is False because the map draws it already, then each replan's), the executed
-    path solid, the vehicle's last position a dot. Returns the artists added."""
+    """Draw an execution on matplotlib ``axes``: the first planned path dark blue (unless
+    ``first_plan`` is False because it is drawn already), each path a trajectory replan gave
+    orange and wide (under the rest, so that where the vehicle left the plan shows), the
+    executed path solid in ``colour``, the vehicle's last position a dot. Each kind is
+    labelled once for a legend. Returns the artists added: the planned paths in order, then
+    the executed path and the dot."""
     artists = []
     planned = execution.planned if first_plan else execution.planned[1:]
     for k, route in enumerate(planned):
-        label = ("planned" if first_plan and k == 0 else "replanned" if k == (1 if first_plan
-                                                                              else 0) else None)
-        artists += axes.plot(route[:, 0], route[:, 1], linestyle="--", linewidth=0.8,
-                             color="#1f4e9c" if first_plan and k == 0 else "#17becf", label=label)
+        first = first_plan and k == 0
+        label = ("planned path" if first else
+                 "replanned path" if k == (1 if first_plan else 0) else None)
+        artists += axes.plot(route[:, 0], route[:, 1], color="#1f77b4" if first else "#ff7f0e",
+                             linewidth=2.2 if first else 3.6, alpha=0.9 if first else 0.85,
+                             zorder=3 if first else 2.5, solid_capstyle="round", label=label)
     if len(execution.samples):
         xy = execution.samples[:, 1:3]
-        artists += axes.plot(xy[:, 0], xy[:, 1], linewidth=1.2, color=colour, label="executed")
+        artists += axes.plot(xy[:, 0], xy[:, 1], linewidth=1.2, color=colour, zorder=3.5,
+                             label="executed path")
         artists += axes.plot(xy[-1, 0], xy[-1, 1], marker="o", markersize=5, color=colour,
-                             linestyle="none")
+                             markeredgecolor="white", linestyle="none", zorder=3.5,
+                             label=f"where the execution ended ({execution.status.value})")
     return artists
 
 
