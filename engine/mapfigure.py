@@ -22,6 +22,7 @@ from engine.files import write_atomic
 from engine.motion.geometry import polygons
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
     from shapely.geometry import Polygon
 
     from engine.execution.record import Execution
@@ -96,7 +97,7 @@ class _Labels:
 
 def draw_map(model: ExecutiveModel, title: str = "", trajectory: Trajectory | None = None,
              execution: Execution | None = None,
-             doors: Mapping[str, Polygon] | None = None):
+             doors: Mapping[str, Polygon] | None = None) -> Figure:
     """The map as a matplotlib Figure, not saved (write_map saves it; tests inspect it).
 
     Obstacles black; where the vehicle fits but cannot get to from the start, grey; the safe
@@ -104,7 +105,7 @@ def draw_map(model: ExecutiveModel, title: str = "", trajectory: Trajectory | No
     its interest region outlined and the part to stand in filled (an unreachable one red,
     crossed); closed ``doors`` (name -> the polygon that closes it) red and hatched; the
     planned path: the tour's free paths, or the ``trajectory`` when there is one, or the
-    ``execution``'s first plan, dark blue; each path a trajectory replan gave, orange and wide;
+    ``execution``'s first plan, blue; each path a trajectory replan gave, orange and wide;
     the executed path purple. Every line drawn is a path the vehicle plans or drives, so it
     follows the free space. Legs numbered at their ends, names beside the targets, rooms and
     doors, never on a region; a scale bar; the start pink; a legend of every element drawn.
@@ -114,7 +115,6 @@ def draw_map(model: ExecutiveModel, title: str = "", trajectory: Trajectory | No
     matplotlib.use("Agg", force=True)
     from matplotlib.figure import Figure
 
-    problem = model.problem
     x0, y0, x1, y1 = model.bounds
     width = 11.5
     aspect = (y1 - y0) / max(x1 - x0, 1e-6)
@@ -192,14 +192,15 @@ def _draw_rooms(axes, labels: _Labels, model: ExecutiveModel) -> None:
     from matplotlib.patches import Polygon as PolygonPatch
 
     outlined = not model.obstacles or model.obstacle_source != "mesh"
-    for number, (name, outline) in enumerate(model.rooms):
+    label = "room outline (no mesh draws the walls)"
+    for name, outline in model.rooms:
         if outline.is_empty:
             continue
         if outlined:
             axes.add_patch(PolygonPatch(np.asarray(outline.exterior.coords), closed=True,
                                         fill=False, edgecolor="#8888cc", linewidth=0.6,
-                                        linestyle="--", label="room outline" if number == 0
-                                        else None))
+                                        linestyle="--", label=label))
+            label = None    # the legend names the outlines once
         cx, cy = outline.centroid.coords[0]
         labels.put((cx, cy, cx, cy), name, fontsize=7, color=_ROOM, style="italic")
 
