@@ -56,7 +56,8 @@ def test_every_move_after_the_replan_is_named_by_its_text(blocked_office):
 
 def test_both_csv_files_of_the_run_give_acceleration_one_meaning(blocked_office):
     """docs/formats.md: a row's ax, ay are the acceleration held from its t to the next row's
-    (0 on the last), so the next row's velocity is this row's plus it times the step."""
+    (0 on the last), so the next row's velocity is this row's plus it times the step, and its
+    position the one that constant acceleration reaches."""
     folder = _folder(blocked_office)
     for name in ("trajectory.csv", "executed.csv"):
         rows = _rows(folder / name)
@@ -67,6 +68,10 @@ def test_both_csv_files_of_the_run_give_acceleration_one_meaning(blocked_office)
         moving = steps > 1e-9
         # To the files' 4 decimals, over every step with time in it.
         assert np.abs(held[moving] - change[moving]).max() <= 3e-4, name
+        # And the position moves as a body under that constant acceleration: x + v dt + a dt²/2.
+        dt = steps[:, None]
+        reached = rows[:-1, 1:3] + rows[:-1, 3:5] * dt + rows[:-1, 5:7] * dt ** 2 / 2
+        assert np.abs(reached - rows[1:, 1:3]).max() <= 5e-4, name
         assert np.allclose(rows[-1, 5:7], 0.0), name
         assert np.abs(rows[:, 5:7]).max() > 0.1, name
         # Not the other meaning: the step that ends at the row would not match as well.
