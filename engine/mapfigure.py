@@ -227,7 +227,8 @@ def _draw_interest_regions(axes, model: ExecutiveModel) -> None:
         axes.add_patch(PolygonPatch(np.asarray(region.box.exterior.coords), closed=True,
                                     fill=False, edgecolor=colour, linewidth=0.8,
                                     linestyle=":" if lost else "-",
-                                    label=once(f"interest region (δ = {model.delta:g} m)")))
+                                    label=once(f"interest region (δ = {model.delta:g} m)"
+                                               + (", unreachable" if lost else ""))))
         standing = polygons(region.polygon)
         if standing:
             _fill(axes, standing, facecolor=_STAND, alpha=0.6, edgecolor="none",

@@ -8,6 +8,7 @@ graph, where a label sits is what the Agg renderer measures.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 
 import numpy as np
@@ -16,9 +17,11 @@ import shapely
 from shapely.geometry import LineString, box
 
 import engine.mapfigure
+import office_case
 from engine.execution.simulation import door_blocker
 from engine.mapfigure import draw_map
-from engine.mission import write_execution_files
+from engine.mission import MissionSetup, run_mission, write_execution_files
+from engine.stage import Stage
 
 # Every element the legend must name (a substring of its entry).
 ELEMENTS = ("start", "target", "standing area", "safe regions", "planned path",
@@ -164,3 +167,24 @@ def test_the_replanned_path_stands_out(drawn):
     pixels = imread(io.BytesIO(buffer.getvalue()))[..., :3]
     orange = np.abs(pixels - np.array([0xff, 0x7f, 0x0e]) / 255).max(axis=2) < 0.12
     assert orange.sum() > 800
+
+
+def test_a_map_of_unreachable_targets_names_and_crosses_them_off_their_regions(
+        coarse_office_index, tmp_path):
+    wide = dataclasses.replace(office_case.ROBOT, radius=1.3)   # wider than the hallways
+    setup = MissionSetup(office_case.mission(), (office_case.DOMAIN_PROGRAM,),
+                         coarse_office_index, (wide,), tmp_path)
+    run = run_mission(setup, Stage.MODEL)
+    assert run.problem.unreachable and run.model is not None
+    figure = draw_map(run.model)
+    (legend,) = figure.legends
+    entries = [t.get_text() for t in legend.get_texts()]
+    assert "unreachable target" in entries and "target" not in entries
+    assert not any(e.startswith("planned path") for e in entries)   # nothing to drive to
+    crosses = [line for line in figure.axes[0].lines if line.get_marker() == "x"]
+    assert len(crosses) == len(run.problem.unreachable)
+    regions = [r.box for r in run.model.interest_regions]
+    named = {t.get_text(): extent for t, extent in _extents(figure)}
+    for lost in run.problem.unreachable:
+        extent = named[f"{lost.name} (unreachable)"]
+        assert all(extent.intersection(r).area <= 1e-3 for r in regions), lost.name
