@@ -11,6 +11,7 @@ import enum
 import math
 import re
 from dataclasses import dataclass
+from fractions import Fraction
 
 __all__ = [
     "Word",
@@ -159,6 +160,23 @@ def integer_from_text(text: str) -> int:
     for start in range(0, len(digits), _DIGITS_AT_ONCE):
         chunk = digits[start : start + _DIGITS_AT_ONCE]
         value = value * 10 ** len(chunk) + int(chunk)
+    return sign * value
+
+
+def decimal_from_text(text: str) -> Fraction:
+    """Read a decimal number of any length exactly: ``-12.5e-3`` is -1/80.
+
+    >>> decimal_from_text("0.29999999999999999") < Fraction(3, 10)
+    True
+    >>> decimal_from_text("1" + "0" * 5000 + ".5") == 10**5000 + Fraction(1, 2)
+    True
+    """
+    mantissa, _, exponent = text.lower().partition("e")
+    sign = -1 if mantissa.startswith("-") else 1
+    whole, _, fraction = mantissa.lstrip("+-").partition(".")
+    value = Fraction(integer_from_text(whole + fraction or "0"), 10 ** len(fraction))
+    if exponent:
+        value *= Fraction(10) ** integer_from_text(exponent)
     return sign * value
 
 

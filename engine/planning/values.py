@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 from grammar import ast
+from grammar.symbols import decimal_from_text, integer_to_text
 
 __all__ = ["Symbol", "Value", "Seconds", "exact_seconds", "bound_text", "same_value", "format_value",
            "literal_value", "type_accepts", "type_text", "BUILTIN_TYPES"]
@@ -148,7 +149,7 @@ def exact_seconds(value: int | float) -> Fraction:
     if isinstance(value, int):
         return Fraction(value)
     if isinstance(value, ast.Written):
-        return Fraction(value.text)
+        return decimal_from_text(value.text)
     return Fraction(repr(float(value)))
 
 
@@ -162,7 +163,7 @@ def bound_text(value: Fraction | float) -> str:
         return "inf" if value > 0 else "-inf"
     value = Fraction(value)
     if value.denominator == 1:
-        return str(value.numerator)
+        return integer_to_text(value.numerator)
     sign = "-" if value < 0 else ""
     value = abs(value)
     whole, rest = divmod(value.numerator, value.denominator)
@@ -178,4 +179,4 @@ def bound_text(value: Fraction | float) -> str:
         rest *= 10
         digit, rest = divmod(rest, value.denominator)
         digits.append(str(digit))
-    return f"{sign}{whole}." + "".join(digits)
+    return f"{sign}{integer_to_text(whole)}." + "".join(digits)

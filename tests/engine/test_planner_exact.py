@@ -98,6 +98,17 @@ def test_a_deadline_is_the_decimal_written_not_the_nearest_float():
     assert beyond.status is PlanStatus.OK
 
 
+def test_a_deadline_of_thousands_of_digits_is_read_and_explained_exactly():
+    # Python refuses int() of over 4,300 digits; a bound that long is still a number as written.
+    short = "0." + "0" * 4999 + "1"          # 1e-5000 s: far too short for three 0.1 s steps
+    _, result = _plan(_three_steps(short))
+    assert result.status is PlanStatus.INFEASIBLE
+    assert f"main allows at most {short} s" in result.conflict.explanation   # every digit
+    long = "1" + "0" * 5000 + ".5"
+    tpn, met = _plan(_three_steps(long))
+    assert met.status is PlanStatus.OK and validate(tpn, met.qsp) == []
+
+
 def test_a_network_file_reads_its_numbers_as_written(tmp_path):
     # Three 0.1 s links in a chain and a deadline 1e-17 s short of their sum, in a CCTP file
     # and in a JSON one: inconsistent by hand (3/10 > 0.29999999999999999).
