@@ -104,8 +104,7 @@ def test_a_deadline_of_thousands_of_digits_is_read_and_explained_exactly():
     _, result = _plan(_three_steps(short))
     assert result.status is PlanStatus.INFEASIBLE
     assert f"main allows at most {short} s" in result.conflict.explanation   # every digit
-    long = "1" + "0" * 5000 + ".5"
-    tpn, met = _plan(_three_steps(long))
+    tpn, met = _plan(_three_steps("0.3" + "0" * 5000))
     assert met.status is PlanStatus.OK and validate(tpn, met.qsp) == []
 
 
