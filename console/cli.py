@@ -20,6 +20,7 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, TextIO
 
 from console import render
+from console.progress import ProgressLine
 from grammar import ast
 from grammar.command import parse_mission, parse_query
 from grammar.symbols import MISSION_EXAMPLE
@@ -222,6 +223,11 @@ def _session() -> Session:
     return Session()
 
 
+def _working(label: str) -> ProgressLine:
+    """The progress line of long work on stderr, drawn only when stderr is a terminal."""
+    return ProgressLine(sys.stderr, f"groundplan {label}")
+
+
 def _show(result, args: argparse.Namespace, out: TextIO, text: Callable[[], str]) -> None:
     """The result as its JSON document under --json, else as the text ``text`` renders."""
     if args.json:
@@ -267,8 +273,9 @@ def _relay(source: TextIO, target: TextIO) -> None:
 def _plan(args: argparse.Namespace, out: TextIO) -> int:
     from engine.session import Control, PlanStatus
 
-    result = _session().plan(args.files, args.program,
-                             controllability=Control(args.controllability))
+    with _working("plan"):
+        result = _session().plan(args.files, args.program,
+                                 controllability=Control(args.controllability))
     if args.json:
         _write_json(result.to_json(), out)
     else:
@@ -296,13 +303,15 @@ def _world(args: argparse.Namespace, out: TextIO) -> int:
         raise UsageError("groundplan world: give one world name or file (or: world export NAME "
                          "FILE)")
     name = target[0] if target else "office"
-    described = session.describe_world(name)
+    with _working("world"):
+        described = session.describe_world(name)
     _show(described, args, out, lambda: render.description(described, name))
     return EXIT_OK
 
 
 def _query(args: argparse.Namespace, out: TextIO) -> int:
-    found = _session().ask(parse_query(args.text), args.world)
+    with _working("query"):
+        found = _session().ask(parse_query(args.text), args.world)
     if args.json:   # the sentence first, as the document always had it
         _write_json({"answer": render.answer_sentence(found), **found.to_json()}, out)
     else:
@@ -311,7 +320,8 @@ def _query(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _regions(args: argparse.Namespace, out: TextIO) -> int:
-    found = _session().regions(args.world, args.vehicles)
+    with _working("regions"):
+        found = _session().regions(args.world, args.vehicles)
     _show(found, args, out, lambda: render.region_cover(found))
     return EXIT_OK
 
@@ -323,13 +333,14 @@ def _mission(args: argparse.Namespace, out: TextIO) -> int:
     from engine.session import Stage, TourOrder
 
     command = parse_mission(args.command)
-    progress = None if args.json else _Progress(out)
-    run = _session().mission(command, world=args.world, domain=args.domain,
-                             vehicles=args.vehicles, out=args.out, until=Stage(args.until),
-                             order=TourOrder(args.order), delta=args.delta, seed=args.seed,
-                             disturbances=tuple(args.disturbance),
-                             on_step=None if progress is None else progress.show,
-                             force=args.force)
+    with _working("mission") as line:
+        progress = None if args.json else _Progress(out, line)
+        run = _session().mission(command, world=args.world, domain=args.domain,
+                                 vehicles=args.vehicles, out=args.out, until=Stage(args.until),
+                                 order=TourOrder(args.order), delta=args.delta, seed=args.seed,
+                                 disturbances=tuple(args.disturbance),
+                                 on_step=None if progress is None else progress.show,
+                                 force=args.force)
     if args.json:
         _write_json(run.to_json(), out)
     else:
@@ -345,10 +356,11 @@ def _mission(args: argparse.Namespace, out: TextIO) -> int:
 
 class _Progress:
     """Each dispatched event as it happens: plain lines when piped; on a terminal, with a bar
-    of the events dispatched so far rewritten under them."""
+    of the events dispatched so far rewritten under them. The stages' progress line (``line``,
+    on stderr) gives way to them at the first event."""
 
-    def __init__(self, out: TextIO) -> None:
-        self.out = out
+    def __init__(self, out: TextIO, line: ProgressLine) -> None:
+        self.out, self.line = out, line
         self.terminal = hasattr(out, "isatty") and out.isatty()
         self.events = 0
         self.bar = False
@@ -356,6 +368,7 @@ class _Progress:
     def show(self, report: StepReport) -> None:
         from engine.session import ExecutionStatus
 
+        self.line.stop()
         text = render.execution_step(report)
         self.events += len(report.events)
         if self.terminal and self.bar:

@@ -3,7 +3,9 @@
 Owns the terminal side only: completion from the command words, the domain and the scene; the
 highlighting of commands, RMPL and node ids; input that continues while RMPL parentheses are open;
 the history file in the user's state folder; Ctrl-C to cancel a line (or a running command), Ctrl-D
-to leave. Piped input is read line by line the same way. No reasoning happens here.
+to leave; while a command works, the stage it is at on a line of its own (console.progress).
+Piped input is read line by line the same way, each error naming its line (``<stdin>:3:``).
+No reasoning happens here.
 """
 
 from __future__ import annotations
@@ -26,13 +28,14 @@ from prompt_toolkit.lexers import Lexer
 from prompt_toolkit.shortcuts import print_formatted_text
 from prompt_toolkit.styles import Style
 
-from console.commands import Console, OutcomeKind, open_parentheses, split_commands
+from console.commands import Console, Outcome, OutcomeKind, numbered_commands, open_parentheses
+from console.progress import ProgressLine
 from console.show import Vocabulary
 from grammar.command import next_words
 from grammar.symbols import Word
 
 __all__ = ["history_path", "ConsoleCompleter", "ConsoleLexer", "make_prompt", "loop",
-           "run_piped", "main"]
+           "located", "run_piped", "main"]
 
 STYLE = Style.from_dict({
     "command": "bold ansiblue", "keyword": "ansimagenta", "string": "ansigreen",
@@ -192,8 +195,22 @@ def _show(kind: OutcomeKind, text: str, output=None) -> None:
     print_formatted_text(FormattedText([(style, text)]), end="", style=STYLE, output=output)
 
 
-def loop(console: Console, prompt: PromptSession, output=None) -> int:
-    """Read, run and print until ``quit`` or Ctrl-D; Ctrl-C cancels the line or the command."""
+def _working(text: str, stream: TextIO | None) -> ProgressLine:
+    """The progress line of a command that takes a while, labelled with its first words."""
+    label = text.strip().splitlines()[0] if text.strip() else ""
+    label = label if len(label) <= 40 else label[:39] + "…"
+    if stream is None:
+        return ProgressLine(sys.stdout, label, terminal=False)
+    return ProgressLine(stream, label)
+
+
+def loop(console: Console, prompt: PromptSession, output=None,
+         progress: TextIO | None = None) -> int:
+    """Read, run and print until ``quit`` or Ctrl-D; Ctrl-C cancels the line or the command.
+
+    While a command runs, ``progress`` (a terminal; none by default) shows what it is doing:
+    the mission's stage and the cover's count, as the TUI's status line does.
+    """
     completer = prompt.completer
     while True:
         try:
@@ -203,7 +220,8 @@ def loop(console: Console, prompt: PromptSession, output=None) -> int:
         except EOFError:
             return 0
         try:
-            outcome = console.run(text)
+            with _working(text, progress):
+                outcome = console.run(text)
         except KeyboardInterrupt:
             _show(OutcomeKind.ERROR, "cancelled\n", output)
             continue
@@ -214,14 +232,37 @@ def loop(console: Console, prompt: PromptSession, output=None) -> int:
         _show(outcome.kind, outcome.text, output)
 
 
-def run_piped(console: Console, lines: Iterable[str], out: TextIO) -> int:
-    """Run commands read from a pipe; exit 0 unless a command failed (then 2, after the rest)."""
+# An error the console located in the command's own text (an RMPL form's <console>:LINE:COL).
+_LOCATED = re.compile(r"<console>:(\d+):")
+
+
+def located(outcome: Outcome, name: str, line: int) -> str:
+    """An error's text led by the input line it came from, ``NAME:LINE: error: ...``; a line
+    inside a multi-line command keeps its column: ``<console>:2:5:`` from line 7 is ``NAME:8:5:``.
+    Any other outcome's text as it is."""
+    text = outcome.text
+    if outcome.kind not in (OutcomeKind.ERROR, OutcomeKind.INTERNAL):
+        return text
+    found = _LOCATED.match(text)
+    if found:
+        return f"{name}:{line + int(found.group(1)) - 1}:" + text[found.end():]
+    return f"{name}:{line}: {text}"
+
+
+def run_piped(console: Console, lines: Iterable[str], out: TextIO, *, name: str = "<stdin>",
+              progress: TextIO | None = None) -> int:
+    """Run commands read from a pipe; exit 0 unless a command failed (then 2, after the rest).
+
+    Each error names the line its command starts on (``<stdin>:3: error: ...``); ``progress``
+    (a terminal, such as stderr when it is one) shows what a long command is doing.
+    """
     status = 0
-    for text in split_commands(list(lines)):
-        outcome = console.run(text)
+    for line, text in numbered_commands(list(lines)):
+        with _working(text, progress):
+            outcome = console.run(text)
         if outcome.kind is OutcomeKind.QUIT:
             break
-        out.write(outcome.text)
+        out.write(located(outcome, name, line))
         out.flush()
         if outcome.kind in (OutcomeKind.ERROR, OutcomeKind.INTERNAL):
             status = 2
@@ -232,10 +273,11 @@ def main(world: str = "office") -> int:
     """``groundplan repl``: the prompt on a terminal, the same commands from a pipe."""
     console = Console(world=world)
     if not sys.stdin.isatty():
-        return run_piped(console, sys.stdin, sys.stdout)
+        return run_piped(console, sys.stdin, sys.stdout, progress=sys.stderr)
     print(f"groundplan console on {world}: 'help' lists the commands, Tab completes, "
           "Ctrl-D leaves.")
-    loaded = console.run("world")   # the scene, loaded now, gives completion its names
+    with _working("loading the world", sys.stdout):
+        loaded = console.run("world")   # the scene, loaded now, gives completion its names
     if loaded.kind is not OutcomeKind.OK:
         _show(loaded.kind, loaded.text)
-    return loop(console, make_prompt(console))
+    return loop(console, make_prompt(console), progress=sys.stdout)

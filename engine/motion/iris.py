@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import logging
 import math
 import time
 from collections.abc import Sequence
@@ -43,6 +44,9 @@ __all__ = [
     "cover_key",
     "cached_cover",
 ]
+
+# The cover's count as it grows, for a face's progress line (engine.mission's logger).
+_PROGRESS = logging.getLogger("groundplan.progress")
 
 
 @dataclass(frozen=True, eq=False)
@@ -239,6 +243,8 @@ class _Growth:
     def add(self, region: SafeRegion) -> None:
         self.regions.append(region)
         self.samples.add(region)
+        _PROGRESS.info("safe regions: %d, %.0f%% of the free space covered", len(self.regions),
+                       100 * self.samples.covered_share)
         self.place_gap = np.minimum(self.place_gap,
                                     _excess(self.places[:, 0], self.places[:, 1], region))
 

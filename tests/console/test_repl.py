@@ -145,6 +145,62 @@ def test_piped_input_runs_every_command_and_reports_failure(console):
     assert "plant-10" in out.getvalue() and "quit — leave" in out.getvalue()
 
 
+def test_piped_errors_name_the_line_they_came_from(console):
+    out = io.StringIO()
+    lines = ["plants in kitchen?\n", "\n", "frobnicate\n", "(defclass g ()\n",
+             " (x :initform)))\n", "help zzz\n", "help quit\n"]
+    assert repl.run_piped(console, lines, out) == 2
+    text = out.getvalue()
+    assert "<stdin>:3: error: no class 'frobnicate'" in text
+    # an RMPL form's own line (its second) is the input's fifth, the column kept
+    assert "<stdin>:5:5: error: unexpected :initform" in text
+    assert "<stdin>:6: error: no command 'zzz'" in text
+    assert "<stdin>:1" not in text and "<stdin>:7" not in text   # answers are not errors
+    assert "<console>" not in text
+
+
+def test_a_piped_file_is_named_as_given(console):
+    out = io.StringIO()
+    repl.run_piped(console, ["help\n", "frobnicate\n"], out, name="script.txt")
+    assert "script.txt:2: error:" in out.getvalue()
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_the_loop_shows_what_a_mission_is_doing_then_only_its_answer(console):
+    """On a terminal the stages of a mission are drawn on a line of their own while it runs,
+    and erased before its answer is printed (the answer itself is the same as without)."""
+    from prompt_toolkit.output.plain_text import PlainTextOutput
+
+    out, progress = io.StringIO(), _Terminal()
+    mission = "plan mission robot move-and-water plant hallway within 0..3600"
+    with create_pipe_input() as inp, create_app_session(input=inp, output=DummyOutput()):
+        inp.send_text(mission + "\r\x04")
+        assert repl.loop(console, _prompt(console, inp), output=PlainTextOutput(out),
+                         progress=progress) == 0
+    label = mission[:39] + "…"
+    # the stages, in order, each as a line (a slow machine adds "working" and ticks between)
+    stages = [d.removeprefix(f"{label}: ").rsplit(" (", 1)[0]
+              for d in progress.getvalue().split("\r\x1b[K") if d]
+    stages = [s for i, s in enumerate(stages) if s != "working" and s not in stages[:i]]
+    assert stages == ["verifying and grounding", "planning"]
+    assert progress.getvalue().endswith("\r\x1b[K")    # erased before the answer
+    assert "plan: ok" in out.getvalue() and "planning" not in out.getvalue()
+
+
+def test_piped_commands_show_their_progress_on_a_terminal_only(console):
+    mission = ["plan mission robot move-and-water plant hallway within 0..3600\n"]
+    out, progress = io.StringIO(), _Terminal()
+    repl.run_piped(console, mission, out, progress=progress)
+    assert "planning" in progress.getvalue() and "planning" not in out.getvalue()
+    quiet = io.StringIO()
+    repl.run_piped(console, mission, io.StringIO(), progress=quiet)
+    assert quiet.getvalue() == ""
+
+
 def _read_until(fd: int, marker: bytes, timeout: float = 180.0) -> bytes:
     seen = b""
     end = time.monotonic() + timeout

@@ -11,6 +11,7 @@ import contextlib
 import dataclasses
 import functools
 import hashlib
+import logging
 import os
 import time
 from pathlib import Path
@@ -93,6 +94,9 @@ def _unknown_world(name: str) -> SceneGraphError:
 # Seconds after which another build's cache entry is removed.
 _STALE_AFTER = 24 * 3600.0
 
+# A build (a cold cache) takes seconds: said on the faces' progress logger (see engine.mission).
+_PROGRESS = logging.getLogger("groundplan.progress")
+
 
 def labels_path(scene: SceneGraph) -> Path | None:
     """The ``labels.yaml`` of a scene: its built-in world's, or the one beside its file."""
@@ -159,6 +163,8 @@ def load_world(name: str) -> SceneGraph:
             note = rebuilt_note(DamagedEntry(path, "spark-dsg cannot read it"))
     from engine.scene.worlds import builder
 
+    _PROGRESS.info("building the %s world (its cache is %s)", name,
+                   "damaged" if note else "empty or stale")
     scene = builder.build(builder.read_floor_plan(floor_plan_path(name)))
     try:
         dsg.write_spark(dsg.to_spark(scene.with_mesh(None)), path)
