@@ -154,8 +154,9 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 # ---------------------------------------------------------------- the interactive faces
-# No command opens the TUI; `repl` and `replay` are the console's other faces (console/repl.py,
-# console/replay.py). Their modules are imported only when used: `groundplan parse` stays light.
+# No command opens the TUI; `repl`, `serve` and `replay` are the console's other faces
+# (console/repl.py, console/serve.py, console/replay.py). Their modules are imported only when
+# used: `groundplan parse` stays light.
 
 def _add_console_commands(commands) -> None:
     repl = commands.add_parser("repl", help="the interactive console in the terminal (REPL)")
@@ -164,6 +165,18 @@ def _add_console_commands(commands) -> None:
     tui = commands.add_parser("tui", help="the full-screen console (what no command opens)")
     _world_option(tui)
     tui.set_defaults(handler=_tui)
+    serve = commands.add_parser("serve", help="the full-screen console in a web browser "
+                                "(textual-serve), on 127.0.0.1 unless --host says otherwise")
+    _world_option(serve)
+    serve.add_argument("--host", default="127.0.0.1", metavar="H",
+                       help="the address to listen on (default 127.0.0.1, this machine only; "
+                            "0.0.0.0 for every interface)")
+    serve.add_argument("--port", type=_port, default=8000, metavar="P",
+                       help="the port to listen on (default 8000)")
+    serve.add_argument("--public-url", metavar="URL",
+                       help="the address browsers open it by, when not http://H:P (a host "
+                            "bound to 0.0.0.0, a proxy)")
+    serve.set_defaults(handler=_serve)
     replay = commands.add_parser("replay", help="run a .session transcript; --check compares")
     replay.add_argument("file", metavar="FILE")
     mode = replay.add_mutually_exclusive_group()
@@ -187,6 +200,19 @@ def _tui(args: argparse.Namespace, out: TextIO) -> int:
     from console import tui
 
     return tui.main(world=args.world)
+
+
+def _serve(args: argparse.Namespace, out: TextIO) -> int:
+    from console import serve
+
+    _session().check_world(args.world)   # at once, not in every browser tab
+    return serve.serve(args.world, host=args.host, port=args.port, url=args.public_url)
+
+
+def _port(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number (1 to 65535)")
+    return int(text)
 
 
 def _replay(args: argparse.Namespace, out: TextIO) -> int:

@@ -30,7 +30,8 @@ class _Relay(logging.Handler):
 
 
 class ProgressLine:
-    """``LABEL: what the engine is doing (N s)`` (``working`` before it says) on ``stream`` while the ``with`` block runs.
+    """``LABEL: what the engine is doing (N s)`` on ``stream`` while the ``with`` block runs
+    (``working`` until the engine says what).
 
     The line appears with the first progress record or after ``delay`` seconds, whichever is
     first (a quick command draws nothing), is kept to the terminal's width, shows the seconds

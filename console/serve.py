@@ -1,0 +1,49 @@
+"""`groundplan serve`: the full-screen console (console.tui) in a web browser, by textual-serve.
+
+Owns the web face's setup only: the command each browser tab runs (this Python's `groundplan tui`
+on the chosen world, so a tab is the same app as the terminal's), and the address served,
+127.0.0.1 unless the operator names another. No reasoning happens here; the app is the TUI's.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+
+__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "app_command", "public_url", "serve"]
+
+DEFAULT_HOST = "127.0.0.1"   # loopback: reachable from another machine only when told so
+DEFAULT_PORT = 8000
+
+
+def app_command(world: str) -> str:
+    """The shell command textual-serve starts for each browser tab (quoted: a world may be any
+    file name)."""
+    return shlex.join([sys.executable, "-m", "console.cli", "tui", "--world", world])
+
+
+def public_url(host: str, port: int) -> str:
+    """The address the page tells the browser to open its terminal's websocket at: the host as
+    given (an IPv6 address in brackets), for a browser on the same machine or one that reaches
+    the host by that name."""
+    shown = f"[{host}]" if ":" in host and not host.startswith("[") else host
+    return f"http://{shown}:{port}"
+
+
+def serve(world: str = "office", *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
+          url: str | None = None) -> int:
+    """Serve the console until Ctrl-C (or SIGTERM); 0 then. ``url`` is the address browsers
+    use when it is not ``http://HOST:PORT`` (a proxy, or a host bound to every interface).
+
+    Raises
+    ------
+    OSError
+        When the address cannot be bound (in use, not this machine's): the command line's
+        exit 2, with the reason.
+    """
+    from textual_serve.server import Server
+
+    server = Server(app_command(world), host=host, port=port,
+                    title=f"groundplan on {world}", public_url=url or public_url(host, port))
+    server.serve()
+    return 0
