@@ -20,13 +20,13 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, TextIO
 
 from console import render
-from console.progress import ProgressLine
 from grammar import ast
 from grammar.command import parse_mission, parse_query
 from grammar.symbols import MISSION_EXAMPLE
 from grammar.errors import GroundplanError
 
 if TYPE_CHECKING:
+    from console.progress import ProgressLine
     from engine.session import Session, StepReport
 
 __all__ = ["main", "error_document", "UsageError", "EXIT_OK", "EXIT_INFEASIBLE",
@@ -251,6 +251,8 @@ def _session() -> Session:
 
 def _working(label: str) -> ProgressLine:
     """The progress line of long work on stderr, drawn only when stderr is a terminal."""
+    from console.progress import ProgressLine
+
     return ProgressLine(sys.stderr, f"groundplan {label}")
 
 

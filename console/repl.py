@@ -196,9 +196,11 @@ def _show(kind: OutcomeKind, text: str, output=None) -> None:
 
 
 def _working(text: str, stream: TextIO | None) -> ProgressLine:
-    """The progress line of a command that takes a while, labelled with its first words."""
-    label = text.strip().splitlines()[0] if text.strip() else ""
-    label = label if len(label) <= 40 else label[:39] + "…"
+    """The progress line of a command that takes a while, labelled with its verb (the list
+    form's is ``mission``, a typed RMPL form's ``rmpl``)."""
+    words = text.split()
+    first = words[0] if words else ""
+    label = "mission" if first.startswith("[") else "rmpl" if first.startswith("(") else first
     if stream is None:
         return ProgressLine(sys.stdout, label, terminal=False)
     return ProgressLine(stream, label)
@@ -276,7 +278,7 @@ def main(world: str = "office") -> int:
         return run_piped(console, sys.stdin, sys.stdout, progress=sys.stderr)
     print(f"groundplan console on {world}: 'help' lists the commands, Tab completes, "
           "Ctrl-D leaves.")
-    with _working("loading the world", sys.stdout):
+    with _working("world", sys.stdout):
         loaded = console.run("world")   # the scene, loaded now, gives completion its names
     if loaded.kind is not OutcomeKind.OK:
         _show(loaded.kind, loaded.text)

@@ -181,7 +181,7 @@ def test_the_loop_shows_what_a_mission_is_doing_then_only_its_answer(console):
         inp.send_text(mission + "\r\x04")
         assert repl.loop(console, _prompt(console, inp), output=PlainTextOutput(out),
                          progress=progress) == 0
-    label = mission[:39] + "…"
+    label = "plan"
     # the stages, in order, each as a line (a slow machine adds "working" and ticks between)
     stages = [d.removeprefix(f"{label}: ").rsplit(" (", 1)[0]
               for d in progress.getvalue().split("\r\x1b[K") if d]
@@ -201,23 +201,33 @@ def test_piped_commands_show_their_progress_on_a_terminal_only(console):
     assert quiet.getvalue() == ""
 
 
-def _read_until(fd: int, marker: bytes, timeout: float = 180.0) -> bytes:
-    seen = b""
-    end = time.monotonic() + timeout
-    while marker not in seen:
-        left = end - time.monotonic()
-        if left <= 0:
-            raise AssertionError(f"no {marker!r} in {seen[-2000:]!r}")
-        ready, _, _ = select.select([fd], [], [], left)
-        if ready:
-            try:
-                chunk = os.read(fd, 65536)
-            except OSError:
-                break
-            if not chunk:
-                break
-            seen += chunk
-    return seen
+class _Pty:
+    """The parent side of a pseudo-terminal, read up to a marker at a time; what came after the
+    marker in the same read is kept for the next (an answer and the prompt after it often come
+    in one chunk)."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd, self.pending = fd, b""
+
+    def until(self, marker: bytes, timeout: float = 180.0) -> bytes:
+        end = time.monotonic() + timeout
+        while marker not in self.pending:
+            left = end - time.monotonic()
+            if left <= 0:
+                raise AssertionError(f"no {marker!r} in {self.pending[-2000:]!r}")
+            ready, _, _ = select.select([self.fd], [], [], left)
+            if ready:
+                try:
+                    chunk = os.read(self.fd, 65536)
+                except OSError:
+                    break
+                if not chunk:
+                    break
+                self.pending += chunk
+        cut = self.pending.find(marker) + len(marker) if marker in self.pending else \
+            len(self.pending)
+        seen, self.pending = self.pending[:cut], self.pending[cut:]
+        return seen
 
 
 def _drain(fd: int, timeout: float = 120.0) -> None:
@@ -244,13 +254,14 @@ def test_the_real_groundplan_repl_in_a_pseudo_terminal(coarse_office_file, tmp_p
         close_fds=True)
     os.close(child)
     try:
-        _read_until(parent, b"groundplan>", timeout=180)   # a cold start on a busy machine
+        terminal = _Pty(parent)
+        terminal.until(b"groundplan>", timeout=180)   # a cold start on a busy machine
         os.write(parent, b"plants in kitchen?\r")
-        assert b"plant-10" in _read_until(parent, b"plant-10")
-        _read_until(parent, b"groundplan>")
+        assert b"plant-10" in terminal.until(b"plant-10")
+        terminal.until(b"groundplan>")
         os.write(parent, b"frobnicate\r")
-        assert b"error" in _read_until(parent, b"frobnicate'")
-        _read_until(parent, b"groundplan>")
+        assert b"error" in terminal.until(b"frobnicate'")
+        terminal.until(b"groundplan>")
         os.write(parent, b"\x04")
         _drain(parent)
         assert process.wait(timeout=120) == 0
