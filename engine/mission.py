@@ -64,7 +64,7 @@ if TYPE_CHECKING:
 # What a long mission is doing, for a face's progress line: one INFO record as each stage
 # starts, its message what the operator reads (a stage's own module may add its counts, as the
 # cover does). Nothing is printed unless a face listens (console/progress.py).
-PROGRESS = logging.getLogger("groundplan.progress")
+_PROGRESS = logging.getLogger("groundplan.progress")
 _DOING = {Stage.PLAN: "planning", Stage.MODEL: "the executive model",
           Stage.REGIONS: "safe regions", Stage.TRAJECTORY: "trajectory",
           Stage.EXECUTION: "execution"}
@@ -557,13 +557,13 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
 
 def _staged(setup: MissionSetup, until: Stage) -> MissionRun:
     """The stages up to ``until``, or up to the first that falls short; no map."""
-    PROGRESS.info("verifying and grounding")
+    _PROGRESS.info("verifying and grounding")
     run = _begin(setup)
     if run.problem.unreachable:
         # Infeasible before planning; the model still shows where the targets are.
         return _model(setup, run) if until is not Stage.PLAN else run
     for stage, step in STAGES:
-        PROGRESS.info("%s", _DOING[stage])
+        _PROGRESS.info("%s", _DOING[stage])
         run = step(setup, run)
         if stage is until or not run.feasible:
             break

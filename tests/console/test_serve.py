@@ -15,6 +15,7 @@ import itertools
 import json
 import os
 import re
+import shlex
 import shutil
 import socket
 import subprocess
@@ -59,9 +60,10 @@ def test_serve_listens_on_loopback_unless_told_otherwise():
 
 
 def test_each_tab_runs_this_pythons_tui_on_the_world_quoted():
-    command = serve.app_command("my world's file.sparkdsg")
-    assert command.startswith(sys.executable.replace("'", "") or "")
-    assert command.endswith("-m console.cli tui --world 'my world'\"'\"'s file.sparkdsg'")
+    name = "my world's $HOME; file.sparkdsg"
+    # the shell textual-serve starts it with reads back exactly these words, nothing expanded
+    assert shlex.split(serve.app_command(name)) == [sys.executable, "-m", "console.cli", "tui",
+                                                    "--world", name]
     assert serve.public_url("::1", 8000) == "http://[::1]:8000"
     assert serve.public_url("127.0.0.1", 8000) == "http://127.0.0.1:8000"
 
