@@ -17,6 +17,7 @@ import os
 import re
 import shlex
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -114,6 +115,45 @@ def _answers(url: str) -> bool:
         return False
 
 
+def _listening(port: int) -> set[str]:
+    """The IPv4 addresses listening on ``port``, read from the kernel's own table."""
+    found = set()
+    for row in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        local, state = row.split()[1], row.split()[3]
+        address, hex_port = local.split(":")
+        if state == "0A" and int(hex_port, 16) == port:   # 0A: LISTEN
+            found.add(socket.inet_ntoa(bytes.fromhex(address)[::-1]))
+    return found
+
+
+def _stop(process: subprocess.Popen | None) -> None:
+    if process is not None and process.poll() is None:
+        process.terminate()
+        try:
+            process.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/net/tcp").is_file(), reason="no /proc/net/tcp to read")
+def test_the_server_listens_on_loopback_only_and_ctrl_c_ends_it_with_0(tmp_path):
+    port = _free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "console.cli", "serve", "--port", str(port)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        cwd=tmp_path)
+    try:
+        _wait(lambda: _answers(f"http://127.0.0.1:{port}/") or server.poll() is not None,
+              "the server's page")
+        assert _listening(port) == {"127.0.0.1"}
+        server.send_signal(signal.SIGINT)
+        assert server.wait(timeout=READY) == 0
+    finally:
+        _stop(server)
+
+
 class _DevTools:
     """Just enough of the DevTools protocol: numbered commands, their results, over a websocket."""
 
@@ -205,11 +245,5 @@ def test_the_console_in_a_real_browser_answers_a_question(coarse_office_file, tm
         assert "is in R(5) (hallway-south, a hallway)" in seen   # the answer, in the log
         assert shot.stat().st_size > 10_000   # a real picture; looked at by the one who ran it
     finally:
-        for process in (browser, server):
-            if process is not None and process.poll() is None:
-                process.terminate()
-                try:
-                    process.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    process.kill()
-                    process.wait()
+        _stop(browser)
+        _stop(server)
