@@ -27,6 +27,7 @@ left from now (``what: plan``); when it finds no plan the execution fails with i
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -874,7 +875,7 @@ class Executive:
         left = sorted((a for a in self.view.activities if a.id not in self.finished),
                       key=lambda a: (a.id not in self.running, events[a.start].earliest,
                                      events[a.end].earliest))
-        steps = [RemainingStep(a.activity, a.args, self._need(a, estimates)) for a in left]
+        steps = [self._step_left(a, estimates) for a in left]
         horizon = self.deadline - self.time
         if horizon < 0:
             self._fail(f"{cause}: the deadline at {self.deadline:g} s has passed")
@@ -907,15 +908,22 @@ class Executive:
         self._replan(f"{cause}: the schedule of what is left was recomputed from "
                      f"{self.time:.1f} s", ReplanKind.PLAN)
 
-    def _need(self, activity: PlanActivity, estimates: dict[str, MoveEstimate]) -> float | None:
-        """The least seconds an activity still to do needs from now (None: its own bounds)."""
+    def _step_left(self, activity: PlanActivity, estimates: dict[str, MoveEstimate]
+                   ) -> RemainingStep:
+        """An activity still to do, with the least seconds it needs from now and why (no
+        seconds: its own bounds)."""
+        step = functools.partial(RemainingStep, activity.activity, activity.args)
         if activity.id in self.running and activity.destination is None:
-            return max(0.0, self.done_at[activity.id] - self.time)
+            left = max(0.0, self.done_at[activity.id] - self.time)
+            return step(left, f"{activity.text}, under way, has {left:.2f} s left")
         if self.leg_move is not None and activity.id == self.leg_move.id:
             # The move under way goes on from here: the time its leg has left.
             along, _ = self.leg.progress(self.plant.state.position)
-            return self.leg.duration - along
-        return estimates[activity.id].seconds if activity.id in estimates else None
+            left = self.leg.duration - along
+            return step(left, f"{activity.text}, under way, has {left:.2f} s of its leg left")
+        if activity.id in estimates:
+            return step(estimates[activity.id].seconds, estimates[activity.id].how)
+        return step()
 
     def _planning_world(self) -> dict[str, dict[str, Value]]:
         """The objects' attributes as the planner is to see them now."""

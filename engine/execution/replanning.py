@@ -4,9 +4,11 @@ where an execution stands.
 Owns the check (``remaining_network``: the plan's STN with the past pinned, the moves' least
 times and the clock) and the remaining problem, written as RMPL (through grammar.emit, so that
 a conflict names lines of the text planned): the objects' attributes now as the initial state,
-the activities not finished as ``main``'s steps in their planned order (each move bounded below
-by the time its new leg needs), and the time left until the mission's deadline as ``main``'s
-upper bound. engine.planning.planner plans it as it plans a mission. It decides nothing about
+the activities not finished as ``main``'s steps in their planned order, and the time left until the mission's deadline as ``main``'s
+upper bound. Each step's least time from now (a move's new leg, what is left of an activity
+under way) reaches the planner through the expansion's episode-bounds hook, with its reason, so
+that a conflict names the step and why, as a mission's names its legs.
+engine.planning.planner plans it as it plans a mission. It decides nothing about
 when to replan (engine.execution.executive does) and dispatches nothing.
 """
 
@@ -25,7 +27,7 @@ from engine.planning import stn as stnlib
 from engine.planning.domain import Domain, build_domain
 from engine.planning.planner import plan
 from engine.planning.qsp import PlanResult
-from engine.planning.tpn import expand
+from engine.planning.tpn import TPN, Episode, EpisodeBounds, expand
 from engine.planning.values import Symbol, Value
 
 __all__ = ["MoveEstimate", "travel_time", "remaining_network", "impossible", "RemainingStep",
@@ -78,12 +80,33 @@ def impossible(cause: str, cycle: Sequence[Hashable]) -> str:
 
 @dataclass(frozen=True)
 class RemainingStep:
-    """One activity still to do: its program, its arguments, and for a move the least seconds
-    it needs from now (None: the activity's own bounds)."""
+    """One activity still to do: its program, its arguments, and the least seconds it needs
+    from now (None: the activity's own bounds) with the reason, such as "the new 12.30 m leg
+    from (3.10, 8.00) to plant-2 at 1.00 m/s"."""
 
     activity: str
     args: tuple[Value, ...]
     lower: float | None = None
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class _StepBounds:
+    """The expansion's episode-bounds hook: the k-th episode of an activity on its arguments is
+    the k-th step that calls it (``main`` takes the steps in order), and gets that step's least
+    time, rounded down to the hundredth so that it stays below what can be done."""
+
+    steps: tuple[RemainingStep, ...]
+
+    def __call__(self, tpn: TPN, episode: Episode) -> EpisodeBounds | None:
+        key = (episode.activity, episode.args)
+        same = [s for s in self.steps if (s.activity, s.args) == key]
+        k = sum(1 for e in tpn.episodes if e.id < episode.id and (e.activity, e.args) == key)
+        if k >= len(same) or same[k].lower is None or same[k].lower <= 0:
+            return None
+        step = same[k]
+        return EpisodeBounds(math.floor(step.lower * 100) / 100, None,
+                             step.reason or f"what is left of {episode.text}")
 
 
 @dataclass(frozen=True)
@@ -153,19 +176,12 @@ def reschedule(programs: Sequence[ast.Program], domain: Domain,
     """
     names = sorted({a.name for step in steps for a in step.args if isinstance(a, Symbol)
                     and a.name in domain.objects})
-    body: list[ast.Body] = []
-    for step in steps:
-        call = ast.Call(step.activity, tuple(_literal(a) for a in step.args))
-        if step.lower is not None and step.lower > 0:
-            # Rounded down to the hundredth, so that the bound stays below what can be done.
-            body.append(ast.WithTemporalConstraint(call, lower=_seconds(
-                math.floor(step.lower * 100) / 100)))
-        else:
-            body.append(call)
+    body = [ast.Call(step.activity, tuple(_literal(a) for a in step.args)) for step in steps]
     upper = _seconds(math.floor(horizon * 1000) / 1000) if math.isfinite(horizon) else None
     main = ast.ControlProgram("main", tuple(names), ast.WithTemporalConstraint(
         ast.Sequence(tuple(body), slack=True), lower=0, upper=upper))
     text = emit(ast.Program((_initial_state(domain, world), main)))
     generated = parse(text, file)
-    result = plan(expand(build_domain([*programs, generated])))
+    result = plan(expand(build_domain([*programs, generated]),
+                         episode_bounds=_StepBounds(tuple(steps))))
     return Reschedule(result, text, file)

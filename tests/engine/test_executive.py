@@ -191,6 +191,7 @@ def test_a_slowed_actuator_that_misses_the_deadline_fails_cleanly(tight_office):
     assert execution.status is ExecutionStatus.FAILED
     # The planner, asked for what is left from now, explains why nothing fits.
     assert "actuator delivers" in execution.reason and "finds no plan" in execution.reason
+    assert "main needs" not in execution.reason, execution.reason   # each move by its leg
     assert re.search(r"allows at most [\d.]+ s between its start and end \(short by",
                      execution.reason), execution.reason
     # Stopped safely: at rest at the end, nowhere near an obstacle.

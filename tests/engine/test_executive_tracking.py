@@ -153,11 +153,18 @@ def test_a_schedule_replan_with_too_little_time_left_fails_with_the_planners_rea
         office_domain):
     programs, domain = office_domain
     world = {"plant-1": {"location": 11, "watered": False}, "robot1": {"id": 1, "location": 10}}
-    steps = [RemainingStep("move", (Symbol("robot1"), 11), 5.0),
+    steps = [RemainingStep("move", (Symbol("robot1"), 11), 5.0,
+                           "the new 5.00 m leg to plant-1 at 1.00 m/s"),
              RemainingStep("water", (Symbol("robot1"), Symbol("plant-1")))]
     outcome = reschedule(programs, domain, world, steps, 6.0, "replan-1.rmpl")
     assert outcome.result.status is PlanStatus.INFEASIBLE
-    assert "at most 6 s" in outcome.result.conflict.explanation
+    explanation = outcome.result.conflict.explanation
+    assert "at most 6 s" in explanation
+    # The move is named as the move, its bound by its reason (as a mission's legs are), not as
+    # a bound of main.
+    assert "the move needs at least 5 s" in explanation and "main needs" not in explanation
+    sources = {item.source for item in outcome.result.conflict.items}
+    assert "the new 5.00 m leg to plant-1 at 1.00 m/s" in sources, sources
 
 
 def test_the_monitor_finds_a_drift_a_weaker_actuator_and_a_late_move_and_sees_a_door_once():
