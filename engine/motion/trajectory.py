@@ -2,9 +2,9 @@
 
 Owns the timing of a tour (arrive inside each window, stay for the dwell, each leg's duration
 grown until its problem is feasible), the shortest path over the region graph that picks a
-leg's regions, the Trajectory type, trajectory.csv and the figure 6.2 drawing onto a given
-matplotlib Axes. The leg problems themselves (the thesis' MILP, the convex problem) and the State
-and Status they exchange are engine.motion.legs'. It computes no regions (engine.motion.iris does)
+leg's regions, the legs solved lately, the Trajectory type and trajectory.csv (engine.mapfigure
+draws it). The leg problems themselves (the thesis' MILP, the convex problem) and the State and
+Status they exchange are engine.motion.legs'. It computes no regions (engine.motion.iris does)
 and reads no files.
 """
 
@@ -46,7 +46,6 @@ __all__ = [
     "milp_regions",
     "plan_trajectory",
     "write_csv",
-    "plot",
 ]
 
 
@@ -603,20 +602,3 @@ def write_csv(trajectory: Trajectory, path: Path) -> Path:
         buffer.write(f"{t:.4f},{x:.4f},{y:.4f},{vx:.4f},{vy:.4f},{ax:.4f},{ay:.4f},{region}\n")
     return write_atomic(Path(path), buffer.getvalue().encode())
 
-
-def plot(axes, trajectory: Trajectory, *, colour: str = "#d62728") -> list:
-    """Draw a trajectory on ``axes`` like the thesis' figure 6.2.
-
-    Solid lines join the places of consecutive events (the start, each arrival and departure,
-    the end); a dashed line follows the sampled motion. Returns the artists added.
-    """
-    times = trajectory.times
-    events = np.concatenate([[times[0]], trajectory.arrivals, trajectory.departures, [times[-1]]])
-    events = np.unique(events)
-    where = np.stack([np.interp(events, times, trajectory.positions[:, k]) for k in (0, 1)], axis=1)
-    artists = axes.plot(where[:, 0], where[:, 1], "-", color=colour, linewidth=1.4, alpha=0.8,
-                        label="events")
-    artists += axes.plot(trajectory.positions[:, 0], trajectory.positions[:, 1], "--",
-                         color="black", linewidth=0.9, label="trajectory")
-    artists += axes.plot(where[:, 0], where[:, 1], "o", color=colour, markersize=3.5)
-    return artists

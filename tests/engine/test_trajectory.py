@@ -11,7 +11,6 @@ import pytest
 import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from matplotlib.figure import Figure
 from shapely.geometry import LineString, Point
 
 from engine.motion import iris
@@ -240,7 +239,7 @@ def test_the_corner_rule_forbids_cutting_the_corner(corner) -> None:
         assert LineString(slower.positions[i:i + 2]).intersection(wall).length < 1e-7
 
 
-def test_csv_and_plot(two_rooms, tmp_path) -> None:
+def test_csv(two_rooms, tmp_path) -> None:
     regions, graph, _, bounds = two_rooms
     waypoints = [Waypoint("far", shapely.box(8, 6, 9, 7), 0, 60, 3.0)]
     t = tr.plan_trajectory(regions, graph, State(np.array([1.0, 1.0])), waypoints, VEHICLE,
@@ -252,16 +251,6 @@ def test_csv_and_plot(two_rooms, tmp_path) -> None:
     assert len(rows) == len(t.times)
     assert np.allclose([float(r["x"]) for r in rows], t.positions[:, 0], atol=1e-4)
     assert [int(r["region"]) for r in rows] == t.regions.tolist()
-
-    figure = Figure()
-    axes = figure.add_subplot()
-    artists = tr.plot(axes, t)
-    solid, dashed = artists[0], artists[1]
-    assert solid.get_linestyle() == "-" and dashed.get_linestyle() == "--"
-    assert len(dashed.get_xdata()) == len(t.times)
-    # the solid line goes start -> arrival -> departure -> end
-    assert len(solid.get_xdata()) == len(np.unique([t.times[0], *t.arrivals, *t.departures,
-                                                    t.times[-1]]))
 
 
 @pytest.fixture(scope="module")
