@@ -53,7 +53,10 @@ class STN:
     is consistent when no cycle has negative total weight; a consistent network keeps a feasible
     potential (a schedule) that the incremental check repairs locally when one edge is added.
     Weights may be Python ints (exact at any size: engine.planning.planner works in integer ticks) or
-    floats; the network keeps whatever arithmetic its weights use.
+    floats; the network keeps whatever arithmetic its weights use. A ``slack`` (say an instant)
+    makes every full check keep a schedule with that much room on each ordering where the
+    network allows, so that orderings added one by one later mostly hold already or move few
+    events; it changes which schedule is kept, never which networks are consistent.
 
     Examples
     --------
@@ -68,7 +71,8 @@ class STN:
     (True, 4)
     """
 
-    def __init__(self, events: int = 0) -> None:
+    def __init__(self, events: int = 0, slack: int | float = 0) -> None:
+        self.slack = slack
         self.edges: list[Edge] = []
         self._out: list[list[int]] = [[] for _ in range(events)]
         self._in: list[list[int]] = [[] for _ in range(events)]
@@ -103,7 +107,7 @@ class STN:
 
     def copy(self) -> STN:
         """An independent copy (edges are immutable and shared)."""
-        other = STN(0)
+        other = STN(0, self.slack)
         other.edges = list(self.edges)
         other._out = [list(out) for out in self._out]
         other._in = [list(into) for into in self._in]
@@ -126,13 +130,61 @@ class STN:
         strongly connected set of admissible edges with a negative one is the cycle. Rigid
         [0, 0] links make zero-cost components, scanned to a fixpoint as one unit. The labels
         come in the order of the walk (each edge ends where the next starts). The schedule kept
-        from the last check answers at once unless ``recheck`` is set.
+        from the last check answers at once unless ``recheck`` is set; with a ``slack``, the
+        schedule kept is spread (``_spread``) where the network allows.
         """
         if self._potential_valid and not recheck:
             return None
-        n = self.size
+        arcs = self._arcs(0)
+        dist, parent, closing = self._settle(arcs)
+        if closing is not None:
+            return self._component_cycle(arcs, dist, closing)
+        if parent is not None:
+            return self._parent_cycle(parent)
+        if self.slack:
+            dist = self._spread(dist)
+        self._adopt(dist)
+        return None
+
+    def _arcs(self, slack: int | float) -> list[list[tuple[int, int | float, int]]]:
+        """The out-arcs (head, weight, edge index) of every event; with ``slack``, each
+        ordering edge (``x - y <= w``, ``w <= 0``) that no direct opposite bound holds within
+        ``slack`` of its own bound weighs ``slack`` less."""
         edges = self.edges
-        arcs = [[(edges[i].x, edges[i].weight, i) for i in out] for out in self._out]
+        if not slack:
+            return [[(edges[i].x, edges[i].weight, i) for i in out] for out in self._out]
+        opposite: dict[tuple[int, int], int | float] = {}
+        for edge in edges:
+            key = (edge.y, edge.x)
+            if edge.weight < opposite.get(key, INF):
+                opposite[key] = edge.weight
+        arcs = []
+        for out in self._out:
+            row = []
+            for i in out:
+                edge = edges[i]
+                w = edge.weight
+                if w <= 0 and opposite.get((edge.x, edge.y), INF) >= slack - w:
+                    w = w - slack
+                row.append((edge.x, w, i))
+            arcs.append(row)
+        return arcs
+
+    def _spread(self, tight: list[int | float]) -> list[int | float]:
+        """A schedule that keeps every ordering ``slack`` longer than it must where the network
+        allows, else ``tight``. A schedule whose orderings hold with room to spare absorbs the
+        small shifts that later orderings ask for (an instant apart, say): a repair stops at the
+        first event with room, where a tight schedule passes a shift down a whole chain."""
+        dist, parent, closing = self._settle(self._arcs(self.slack))
+        # Shorter orderings only: the spread schedule meets every edge as it stands. When the
+        # extra room closes a negative cycle (a deadline with none to spare), none is taken.
+        return dist if parent is None and closing is None else tight
+
+    def _settle(self, arcs) -> tuple[list[int | float], list[int] | None, _Closing | None]:
+        """Goldberg-Radzik over ``arcs`` from a virtual source: the distances, and on a negative
+        cycle either the closing edge of one (found inside an admissible component) or the
+        parent edges, which then hold one (n passes without settling)."""
+        n = len(arcs)
         dist: list[int | float] = [0] * n
         parent = [-1] * n
         labelled: Iterable[int] = range(n)
@@ -141,13 +193,12 @@ class STN:
         for _ in range(n + 1):
             roots = [u for u in labelled if any(dist[u] + w < dist[x] for x, w, _ in arcs[u])]
             if not roots:
-                self._adopt(dist)
-                return None
+                return dist, None, None
             components, closing = self._admissible_components(arcs, dist, roots)
             if closing is not None:
-                return self._component_cycle(arcs, dist, closing)
+                return dist, None, closing
             labelled = self._scan(arcs, dist, parent, components)
-        return self._parent_cycle(parent)
+        return dist, parent, None
 
     def _admissible_components(self, arcs, dist: list[float], roots: list[int]
                                ) -> tuple[list[list[int]], _Closing | None]:

@@ -71,10 +71,15 @@ class _Closure:
             return
         before = self._column(self.reach, a)
         strictly_before = self._column(self.strict, a)
+        # Closed rows: one that reaches b holds what follows b already, one that is strictly
+        # before b what follows it at all; only the others change (in a long sequence a few
+        # near a, where every ancestor of a would cost a row operation each).
+        reaches = before & ~self._column(self.reach, b)
+        strictly = (before if strict else strictly_before) & ~self._column(self.strict, b)
         follows, strictly_follows = self.reach[b].copy(), self.strict[b].copy()
-        self.strict[before] |= strictly_follows
-        self.strict[before if strict else strictly_before] |= follows
-        self.reach[before] |= follows
+        self.strict[reaches] |= strictly_follows
+        self.strict[strictly] |= follows
+        self.reach[reaches] |= follows
 
 
 def _value_key(value: Value) -> tuple:
@@ -264,7 +269,9 @@ class Candidate:
                 event = episode.start if effect.when is ast.When.AT_START else episode.end
                 self.writers.setdefault(effect.fluent, []).append(
                     Write(episode, event, effect.value))
-        self.stn = stnlib.STN(len(tpn.events))
+        # An instant of room on every ordering the network leaves room for: the search's
+        # strict orderings (an instant apart) then mostly hold in the schedule already.
+        self.stn = stnlib.STN(len(tpn.events), slack=self.instant)
         for c in self.constraints:
             self.add_constraint(self.stn, c)
         self._texts: dict[int, str] = {}
