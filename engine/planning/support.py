@@ -63,23 +63,39 @@ class _Closure:
         matrix = self.strict if strict else self.reach
         return ((matrix[a, b >> 6] >> (b & 63).astype(np.uint64)) & np.uint64(1)).astype(bool)
 
-    def _column(self, matrix: np.ndarray, a: int) -> np.ndarray:
-        return ((matrix[:, a >> 6] >> np.uint64(a & 63)) & np.uint64(1)).astype(bool)
-
     def add(self, a: int, b: int, strict: bool) -> None:
         if self.implies(a, b, strict):
             return
-        before = self._column(self.reach, a)
-        strictly_before = self._column(self.strict, a)
+        # Columns a and b of both matrices, as 0 or 1 per event (one gather each).
+        words, shifts = [a >> 6, b >> 6], np.array([a & 63, b & 63], np.uint64)
+        reach = (self.reach[:, words] >> shifts) & np.uint64(1)
+        strictly = (self.strict[:, words] >> shifts) & np.uint64(1)
         # Closed rows: one that reaches b holds what follows b already, one that is strictly
         # before b what follows it at all; only the others change (in a long sequence a few
         # near a, where every ancestor of a would cost a row operation each).
-        reaches = before & ~self._column(self.reach, b)
-        strictly = (before if strict else strictly_before) & ~self._column(self.strict, b)
-        follows, strictly_follows = self.reach[b].copy(), self.strict[b].copy()
-        self.strict[reaches] |= strictly_follows
-        self.strict[strictly] |= follows
-        self.reach[reaches] |= follows
+        reaches = np.flatnonzero(reach[:, 0] > reach[:, 1])
+        strict_rows = np.flatnonzero((reach[:, 0] if strict else strictly[:, 0]) >
+                                     strictly[:, 1])
+        # Only the words that hold something b is before (what follows b strictly is in what
+        # follows it): a few when b is the newest link of a growing chain.
+        changed = np.flatnonzero(self.reach[b])
+        follows, strictly_follows = self.reach[b, changed], self.strict[b, changed]
+        _or_into(self.strict, reaches, changed, strictly_follows)
+        _or_into(self.strict, strict_rows, changed, follows)
+        _or_into(self.reach, reaches, changed, follows)
+
+
+def _or_into(matrix: np.ndarray, rows: np.ndarray, words: np.ndarray, values: np.ndarray) -> None:
+    """``matrix[rows, words] |= values``: a word at a time when they are few (a 1-D gather per
+    word costs a quarter of one 2-D gather over all of them)."""
+    if not len(rows):
+        return
+    if len(words) > 8:
+        matrix[np.ix_(rows, words)] |= values
+        return
+    for word, value in zip(words.tolist(), values.tolist()):
+        column = matrix[:, word]
+        column[rows] |= np.uint64(value)
 
 
 def _value_key(value: Value) -> tuple:
@@ -144,6 +160,20 @@ def _resolved(finish: np.ndarray, event: np.ndarray, producer: np.ndarray, own: 
                      closure.implies_many(finish, event, True))
     linked = producer >= 0
     return after | linked & closure.implies_many(event, np.where(linked, producer, 0), True)
+
+
+def _resolved_pairs(finish: np.ndarray, event: np.ndarray, producer: np.ndarray,
+                    own: np.ndarray, closure: _Closure) -> np.ndarray:
+    """``_resolved`` for every link (``finish``, ``producer``: one entry each) against every
+    write (``event``) at once: a links-by-writes matrix, ``own`` alike. Taken some links at a
+    time, so that the words gathered from the closure stay a few megabytes."""
+    out = np.empty(own.shape, bool)
+    step = max(1, (1 << 17) // max(1, len(event)))
+    for first in range(0, len(finish), step):
+        part = slice(first, first + step)
+        out[part] = _resolved(finish[part, None], event[None, :], producer[part, None],
+                              own[part], closure)
+    return out
 
 
 class _Made:
@@ -521,8 +551,8 @@ class Candidate:
                 self.links.extend(task.links[0])
             else:
                 remaining.append(task)
-        rows = self.threats.of_links(tuple(self.links))
         program = _Closure(*self._static)
+        rows = self.threats.of_links(tuple(self.links), resolved_by=program)
         c = self.threats.table.columns
         finish, event, producer, own = (c["finish"][rows], c["event"][rows], c["producer"][rows],
                                         c["own"][rows])
@@ -572,6 +602,7 @@ class Candidate:
         self.stn.undo(stn_mark)
         del self.added[added:]
         del self.links[links:]
+        self.encoding.cut(links)
         if self._closed > added:
             self._closure = None  # it holds orderings that are gone
 
@@ -589,7 +620,10 @@ class _Encoding:
         self._codes: dict[tuple, int] = {}
         self._write_columns: dict[Fluent, tuple[np.ndarray, ...]] = {}
         self._link_rows: dict[int, tuple] = {}
-        self._link_cache = (np.zeros(0, np.int64), np.zeros((0, len(_LINK_NAMES)), np.int64))
+        # The rows of the candidate's first links, and how many of them still stand for the
+        # links in place (``cut`` lowers it when links are taken back).
+        self._link_matrix = np.zeros((0, len(_LINK_NAMES)), np.int64)
+        self._links_kept = 0
 
     def code(self, value: Value) -> int:
         """A small integer per value, equal exactly when ``same_value`` says so."""
@@ -625,20 +659,19 @@ class _Encoding:
 
     def link_columns(self, links: list[Link]) -> _LinkColumns:
         """``links`` (the candidate's, as they stand) as columns, from a matrix of ``link_row``
-        kept from call to call: links are only appended and cut back, so the rows of the links
-        still in place stay."""
-        ids = np.fromiter((id(link) for link in links), np.int64, len(links))
-        cached_ids, matrix = self._link_cache
-        common = min(len(ids), len(cached_ids))
-        differ = np.flatnonzero(ids[:common] != cached_ids[:common])
-        keep = int(differ[0]) if len(differ) else common
-        if keep < len(ids):
+        kept from call to call: links are only appended and cut back (``cut``), so the rows of
+        the links still in place stay and only the links after them are read."""
+        keep = min(self._links_kept, len(links))
+        matrix = self._link_matrix[:keep]
+        if keep < len(links):
             fresh = np.array([self.link_row(link) for link in links[keep:]], np.int64)
-            matrix = np.concatenate([matrix[:keep], fresh.reshape(-1, len(_LINK_NAMES))])
-        else:
-            matrix = matrix[:keep]
-        self._link_cache = (ids, matrix)
+            matrix = np.concatenate([matrix, fresh.reshape(-1, len(_LINK_NAMES))])
+        self._link_matrix, self._links_kept = matrix, len(links)
         return _LinkColumns.of(matrix)
+
+    def cut(self, count: int) -> None:
+        """The candidate's links were cut back to their first ``count``."""
+        self._links_kept = min(self._links_kept, count)
 
 
 class _Threats:
@@ -651,12 +684,15 @@ class _Threats:
         self.encoding = candidate.encoding
         self.table = _ThreatTable()
 
-    def of_links(self, links: tuple[Link, ...], unlinked: bool = False) -> np.ndarray:
+    def of_links(self, links: tuple[Link, ...], unlinked: bool = False,
+                 resolved_by: _Closure | None = None) -> np.ndarray:
         """Every write that could break one of ``links`` (``unlinked``: only writes that produce
         none of them), as rows of the threat table (``links`` are the candidate's); a threat
         between links that are neighbours in the current schedule first, so that ordering each
         link after its predecessor resolves the threats between links further apart through
-        the closure. Found a fluent at a time, every link against every write at once."""
+        the closure. Found a fluent at a time, every link against every write at once; those
+        ``resolved_by`` resolves already are left out before they become rows (in a long
+        sequence nearly all of the quadratically many pairs)."""
         potential = self.candidate.stn.schedule()
         order = sorted(range(len(links)), key=lambda i: (potential[links[i].begin], i))
         rank = np.empty(len(links), np.float64)
@@ -684,6 +720,10 @@ class _Threats:
             mask = np.where(of.equal[:, None], same, ~same)
             mask &= ~((episode[None, :] == producer[:, None]) &
                       (event[None, :] == producer_event[:, None]))
+            if resolved_by is not None:
+                mask &= ~_resolved_pairs(finish, event, np.where(producer == -2, -1,
+                                                                 producer_event),
+                                         episode[None, :] == consumer[:, None], resolved_by)
             places = list(zip(episode.tolist(), event.tolist()))
             if unlinked:
                 mask &= ~np.array([p in produces for p in places])[None, :]
@@ -936,7 +976,8 @@ class _Search:
         the writes that could still coincide."""
         self.phases.append(len(self.agenda))
         candidate = self.candidate
-        self.push(self.threats.of_links(tuple(candidate.links), unlinked=True)
+        self.push(self.threats.of_links(tuple(candidate.links), unlinked=True,
+                                        resolved_by=candidate.closure())
                   if len(self.phases) == 1 else self.threats.mutex_tasks())
 
     def _task_at(self, base: tuple[int, int, int]) -> Task | None:

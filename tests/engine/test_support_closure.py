@@ -69,9 +69,10 @@ def test_added_orderings_keep_the_closure_exact(case):
 
 
 def test_a_long_sequence_made_strict_link_by_link():
-    # 300 events in a program sequence (t_k <= t_k+1), each link then made strict: every event
-    # ends strictly before every later one that a strict link separates it from.
-    n = 300
+    # 640 events (10 words a row) in a program sequence (t_k <= t_k+1), every other link then made
+    # strict: every event ends strictly before every later one that a strict link separates it
+    # from. The first additions change every word of a row, the last ones only the last words.
+    n = 640
     program = [(k, k + 1, False) for k in range(n - 1)]
     reach, strict = brute(n, program)
     closure = _Closure(bits(reach), bits(strict))
