@@ -129,8 +129,9 @@ class _ThreatTable:
         self.columns = {name: np.zeros(1024, dtype) for name, dtype in self._COLUMNS}
         self.exact: dict[int, tuple[int, int]] = {}  # ranks a float would round
 
-    def extend(self, **values: np.ndarray) -> range:
-        """Append rows (``producer`` -1: the initial state); the rows made."""
+    def extend(self, order: np.ndarray | None = None, **values: np.ndarray) -> range:
+        """Append rows (``producer`` -1: the initial state), taken in ``order`` (a permutation
+        of them) when given; the rows made."""
         count = len(values["link"])
         need = self.size + count
         if need > len(self.columns["link"]):
@@ -140,7 +141,11 @@ class _ThreatTable:
                 grown[:self.size] = column[:self.size]
                 self.columns[name] = grown
         for name, column in self.columns.items():
-            column[self.size:need] = values[name]
+            if order is None:
+                column[self.size:need] = values[name]
+            else:   # straight into the table: no sorted copy of a column that may be large
+                np.take(values[name].astype(column.dtype, copy=False), order,
+                        out=column[self.size:need], mode="clip")
         rows = range(self.size, need)
         self.size = need
         return rows
@@ -226,9 +231,39 @@ class _MadePart(Sequence):
         return self.source.get(index)[self.which]
 
 
-def _ordered(key: np.ndarray, *ties: np.ndarray) -> np.ndarray:
-    """Indices sorted by ``key`` (stable: ``ties``, most significant first, break ties)."""
-    return np.lexsort(tuple(reversed(ties)) + (key,))
+def _ordered(key: np.ndarray, *ties: np.ndarray, in_order: bool = False) -> np.ndarray:
+    """Indices sorted by ``key`` (stable: ``ties``, most significant first, break ties).
+
+    Rows that come in the ties' order already (``in_order``: the threats of one fluent do) need
+    one stable sort by the key alone, a radix sort when the key is small whole numbers (a rank
+    distance); a sort over every key otherwise.
+    """
+    if not in_order:
+        return np.lexsort(tuple(reversed(ties)) + (key,))
+    finite = np.isfinite(key)
+    whole = key[finite]
+    if not len(whole) or (whole.min() >= 0 and whole.max() < _SMALL and
+                          (whole == np.floor(whole)).all()):
+        key = np.where(finite, key, _SMALL).astype(np.int16)
+    return np.argsort(key, kind="stable")
+
+
+# Whole numbers below this sort as 16-bit integers (numpy's stable sort is a radix sort there);
+# larger and infinite keys stand above them.
+_SMALL = 2 ** 15 - 1
+
+
+def _in_order(columns: tuple[np.ndarray, ...]) -> bool:
+    """Whether the rows are sorted by ``columns``, most significant first."""
+    if not columns or len(columns[0]) < 2:
+        return True
+    undecided = np.ones(len(columns[0]) - 1, bool)
+    for column in columns:
+        step = np.diff(column)
+        if (undecided & (step < 0)).any():
+            return False
+        undecided &= step == 0
+    return True
 
 
 @dataclass(frozen=True, slots=True)
@@ -734,45 +769,47 @@ class _Threats:
                           event[wj], np.where(producer[li] == -2, -1, producer_event[li]),
                           episode[wj] == consumer[li], rank[np.asarray(indices)[li]],
                           writer_rank[wj]))
-        return self._append(found, lambda link, write: (link, write), unresolved=unlinked)
+        # The threats of one fluent come in (link, write position) order.
+        return self._append(found, lambda link, write: (link, write), unresolved=unlinked,
+                            in_order=len(found) == 1)
 
-    def _append(self, found: list[tuple[np.ndarray, ...]], order,
-                    unresolved: bool = False, potential: list | None = None) -> np.ndarray:
+    def _append(self, found: list[tuple[np.ndarray, ...]], order, unresolved: bool = False,
+                potential: list | None = None, in_order: bool = False) -> np.ndarray:
         """Append ``found`` (columns: link, write position, write row, finish, event, producer
         event, own, rank, writer rank) to the threat table, nearest in the schedule first
         (ties in ``order(link, write position)`` order); the rows. ``unresolved``: only the
         threats the orderings so far leave open (those resolved stay so while these rows are
         on the agenda: undoing an ordering made before them also takes them off). With
         ``potential`` the ranks are events, ranked by their exact time in that schedule (ticks
-        may exceed what a float holds exactly)."""
+        may exceed what a float holds exactly). ``in_order``: ``found`` comes in the order of
+        its ties already."""
         if not found:
             return np.zeros(0, np.int64)
-        columns = [np.concatenate(parts, axis=-1) for parts in zip(*found)]
+        columns = [parts[0] if len(found) == 1 else np.concatenate(parts, axis=-1)
+                   for parts in zip(*found)]
         closure = self.candidate.closure() if unresolved else None
         if closure is not None:
             keep = ~_resolved(columns[3], columns[4], columns[5], columns[6], closure)
             columns = [column[..., keep] for column in columns]
         link, position, write, finish, event, producer, own, rank, writer_rank = columns
-        exact = None
-        if potential is not None:
-            exact = [(potential[a], potential[b])
-                     for a, b in zip(rank.tolist(), writer_rank.tolist())]
-            ties = list(zip(*(tie.tolist() for tie in order(link, position))))
-            sort = np.array(sorted(range(len(exact)), key=lambda i: (
-                abs(exact[i][0] - exact[i][1]), ties[i])), np.int64)
-            exact = [exact[i] for i in sort.tolist()]
-            rank = np.array([float(a) for a, _ in exact]) if exact else rank[sort]
-            writer_rank = np.array([float(b) for _, b in exact]) if exact else writer_rank[sort]
-        else:
+        if potential is None:
             distance = np.abs(rank - writer_rank)
             distance[np.isnan(distance)] = math.inf
-            sort = _ordered(distance, *order(link, position))
-            rank, writer_rank = rank[sort], writer_rank[sort]
+            sort = _ordered(distance, *order(link, position), in_order=in_order)
+            rows = self.table.extend(sort, link=link, write=write, finish=finish, event=event,
+                                     producer=producer, own=own, rank=rank,
+                                     writer_rank=writer_rank)
+            return np.arange(rows.start, rows.stop, dtype=np.int64)
+        exact = [(potential[a], potential[b])
+                 for a, b in zip(rank.tolist(), writer_rank.tolist())]
+        ties = list(zip(*(tie.tolist() for tie in order(link, position))))
+        sort = np.array(sorted(range(len(exact)), key=lambda i: (
+            abs(exact[i][0] - exact[i][1]), ties[i])), np.int64)
         rows = self.table.extend(
-            link=link[sort], write=write[sort], finish=finish[sort], event=event[sort],
-            producer=producer[sort], own=own[sort], rank=rank, writer_rank=writer_rank)
-        if exact:
-            self.table.exact.update(zip(rows, exact))
+            sort, link=link, write=write, finish=finish, event=event, producer=producer, own=own,
+            rank=np.array([float(a) for a, _ in exact], np.float64),
+            writer_rank=np.array([float(b) for _, b in exact], np.float64))
+        self.table.exact.update(zip(rows, (exact[i] for i in sort.tolist())))
         return np.arange(rows.start, rows.stop, dtype=np.int64)
 
     def link_threats(self, new: tuple[Link, ...]) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""The planner's ordering closure (support._Closure) against brute-force reachability.
+"""The threat search's bulk parts against plain oracles: the ordering closure (support._Closure)
+against brute-force reachability, the threat order (support._ordered) against numpy's lexsort.
 
 Orderings are added one at a time; after each, every pair's "before" and "strictly before" bits
 must equal what a Floyd-Warshall over booleans says of the orderings so far (a path; a path with
@@ -11,7 +12,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine.planning.support import _Closure
+from engine.planning.support import _Closure, _ordered
 
 orderings = st.integers(2, 70).flatmap(lambda n: st.tuples(
     st.just(n),
@@ -81,3 +82,22 @@ def test_a_long_sequence_made_strict_link_by_link():
     got_reach, got_strict = read(closure, n)
     _, want = brute(n, program + [(k, k + 1, True) for k in range(0, n - 1, 2)])
     assert (got_reach == reach).all() and (got_strict == want).all()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 300), st.sampled_from([4, 40_000]), st.booleans(), st.booleans(),
+       st.integers(0, 2 ** 32 - 1))
+def test_the_threat_order_is_lexsorts(n, spread, halves, presorted, seed):
+    # Keys: whole rank distances (small or too large for 16 bits), infinity for writes with no
+    # rank, or halves; ties already in order (one fluent's threats) or not.
+    rng = np.random.default_rng(seed)
+    key = rng.integers(0, spread, n).astype(float)
+    key[rng.random(n) < 0.1] = np.inf
+    if halves:
+        key += 0.5
+    link, position = rng.integers(0, 6, n), rng.integers(0, 6, n)
+    if presorted:
+        first = np.lexsort((position, link))
+        key, link, position = key[first], link[first], position[first]
+    assert (_ordered(key, link, position, in_order=presorted) ==
+            np.lexsort((position, link, key))).all()
