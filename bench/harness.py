@@ -1,7 +1,8 @@
 """The benchmark harness: register cases, time them against their baselines, yield one row each.
 
 A case is built once (its setup is not timed), then its run and its baseline are each timed
-``repeat`` times; the median is reported with the ratio to the baseline's median. A case that
+``repeat`` times; the median is reported with the ratio to the baseline's median, and for a case
+with a growth series the fitted exponent of its time over its sizes. A case that
 raises becomes a Failure row and the next case still runs. Timing lives here and only here: tests
 never time anything. Printing the rows is bench/report.py's work, the command line bench/__main__.py's.
 """
@@ -9,6 +10,7 @@ never time anything. Printing the rows is bench/report.py's work, the command li
 from __future__ import annotations
 
 import importlib
+import math
 import pkgutil
 import statistics
 import time
@@ -16,7 +18,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 
 __all__ = ["Case", "Result", "Failure", "Row", "register", "registered", "select", "run",
-           "discover"]
+           "discover", "growth_exponent"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,17 +33,24 @@ class Case:
         The work measured.
     baseline_name, baseline
         What the work is compared with (a physical floor or a naive version), or None.
+    scale, growth
+        The input's size as a number and the same work at other sizes, ``(size, run)`` each:
+        the harness times those too and fits how the time grows (``Result.exponent``).
     """
 
     size: str
     run: Callable[[], object]
     baseline_name: str | None = None
     baseline: Callable[[], object] | None = None
+    scale: float | None = None
+    growth: tuple[tuple[float, Callable[[], object]], ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
 class Result:
-    """A case that ran: its median time beside its baseline's."""
+    """A case that ran: its median time beside its baseline's; for a case with a ``growth``,
+    the exponent ``k`` of the least-squares fit ``time ~ size ** k`` over its sizes and its own
+    (1 is linear), and the sizes it spans."""
 
     name: str
     size: str
@@ -49,6 +58,8 @@ class Result:
     baseline: str | None
     baseline_median_s: float | None
     ratio: float | None
+    exponent: float | None = None
+    exponent_over: tuple[float, float] | None = None
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -131,6 +142,20 @@ def _median_time(work: Callable[[], object], repeat: int) -> float:
     return statistics.median(times)
 
 
+def growth_exponent(points: list[tuple[float, float]]) -> float:
+    """The slope of log time on log size (least squares) over ``(size, seconds)`` points.
+
+    >>> round(growth_exponent([(100, 1.0), (200, 4.0), (400, 16.0)]), 6)
+    2.0
+    """
+    xs = [math.log(size) for size, _ in points]
+    # A run too short for the clock to see counts as one nanosecond, not as a log of zero.
+    ys = [math.log(max(seconds, 1e-9)) for _, seconds in points]
+    mean_x, mean_y = statistics.fmean(xs), statistics.fmean(ys)
+    return (sum((x - mean_x) * (y - mean_y) for x, y in zip(xs, ys)) /
+            sum((x - mean_x) ** 2 for x in xs))
+
+
 def _one_line(error: Exception) -> str:
     message = " ".join(str(error).split())
     return f"{type(error).__name__}: {message}" if message else type(error).__name__
@@ -142,8 +167,12 @@ def _measure(entry: _Registered, repeat: int | None) -> Row:
         times = repeat or entry.repeat
         median = _median_time(case.run, times)
         base = _median_time(case.baseline, times) if case.baseline is not None else None
+        points = [(size, _median_time(work, times)) for size, work in case.growth]
     except Exception as error:   # one broken case must not cost the rows after it
         return Failure(entry.name, _one_line(error))
+    if points and case.scale is not None:
+        points.append((case.scale, median))
+    sizes = [size for size, _ in points]
     return Result(
         name=entry.name,
         size=case.size,
@@ -151,6 +180,8 @@ def _measure(entry: _Registered, repeat: int | None) -> Row:
         baseline=case.baseline_name,
         baseline_median_s=base,
         ratio=(median / base) if base else None,
+        exponent=growth_exponent(points) if len(points) > 1 else None,
+        exponent_over=(min(sizes), max(sizes)) if len(points) > 1 else None,
     )
 
 

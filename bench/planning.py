@@ -129,7 +129,8 @@ def _() -> Case:
     return _stn_case(10_000)
 
 
-def _mission_case(plants: int, shape: str) -> Case:
+def _mission_run(plants: int, shape: str):
+    """Planning the office mission of ``plants`` plants (parsed now, not timed)."""
     domain_ast = parse_file(_DOMAIN)
     mission = parse(office_mission(plants, shape), f"{shape}-{plants}.rmpl")
 
@@ -139,7 +140,12 @@ def _mission_case(plants: int, shape: str) -> Case:
             raise RuntimeError(f"the {plants}-plant {shape} did not plan")
         return result
 
-    return Case(size=f"{plants} plants, {4 * plants} events", run=run)
+    return run
+
+
+def _mission_case(plants: int, shape: str, growth: tuple[int, ...] = ()) -> Case:
+    return Case(size=f"{plants} plants, {4 * plants} events", run=_mission_run(plants, shape),
+                scale=plants, growth=tuple((n, _mission_run(n, shape)) for n in growth))
 
 
 def _short_deadline_case(plants: int) -> Case:
@@ -195,9 +201,12 @@ def _independent_choices_case(count: int) -> Case:
 register("plan-independent-choices-10", repeat=3)(lambda: _independent_choices_case(10))
 
 
-# 100 to 600 in steps of 100 as well: the growth exponent over that range is fitted from these
-# rows (issue 18: at most 1.2, and 600 of either shape under 2 s on a quiet machine).
+# 100 to 600 in steps of 100 as well; the 600 rows time 100 to 500 again and give the growth
+# exponent over 100-600 (issue 18: at most 1.2, and 600 of either shape under 2 s on a quiet
+# machine).
+_GROWTH = (100, 200, 300, 400, 500)
 for _plants in (6, 60, 100, 200, 300, 400, 500, 600):
     for _shape in ("sequence", "parallel"):
         register(f"plan-office-{_shape}-{_plants}", repeat=3 if _plants < 100 else 1)(
-            lambda plants=_plants, shape=_shape: _mission_case(plants, shape))
+            lambda plants=_plants, shape=_shape: _mission_case(
+                plants, shape, _GROWTH if plants == 600 else ()))

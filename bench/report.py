@@ -14,8 +14,8 @@ from bench.harness import Failure, Row
 
 __all__ = ["Table", "json_line"]
 
-_HEADER = ("size", "median", "baseline", "baseline median", "ratio")
-_WIDTHS = (26, 10, 42, 17)
+_HEADER = ("size", "median", "baseline", "baseline median", "ratio", "growth")
+_WIDTHS = (26, 10, 42, 17, 20)
 
 
 def _ratio(ratio: float) -> str:
@@ -23,6 +23,14 @@ def _ratio(ratio: float) -> str:
     if ratio < 1:
         return f"{ratio:.3g}x ({1 / ratio:.3g}x faster)"
     return f"{ratio:.3g}x"
+
+
+def _growth(row) -> str:
+    """``n^1.05 (100-600)``: the time's fitted exponent over the sizes it was fitted on."""
+    if row.exponent is None:
+        return "-"
+    low, high = row.exponent_over
+    return f"n^{row.exponent:.2f} ({low:g}-{high:g})"
 
 
 def _ms(seconds: float | None) -> str:
@@ -47,7 +55,7 @@ class Table:
             return f"{row.name.ljust(self._width)}  failed: {row.error}\n"
         return self._line(row.name, (
             row.size, _ms(row.median_s), row.baseline or "-", _ms(row.baseline_median_s),
-            "-" if row.ratio is None else _ratio(row.ratio)))
+            "-" if row.ratio is None else _ratio(row.ratio), _growth(row)))
 
 
 def json_line(row: Row) -> str:

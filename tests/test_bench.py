@@ -74,7 +74,8 @@ def test_json_is_one_object_per_line(events):
     assert bench_main.main(["--json", "c-last", "b-broken"], out) == bench_main.EXIT_FAILED
     rows = [json.loads(line) for line in out.getvalue().splitlines()]
     assert [r["name"] for r in rows] == ["c-last", "b-broken"]
-    assert set(rows[0]) == {"name", "size", "median_s", "baseline", "baseline_median_s", "ratio"}
+    assert set(rows[0]) == {"name", "size", "median_s", "baseline", "baseline_median_s", "ratio",
+                            "exponent", "exponent_over"}
     assert rows[1] == {"name": "b-broken", "error": "ValueError: no objective: the solver stopped"}
     assert events.index("write {\"name\":") < events.index("build b-broken")
 
@@ -103,3 +104,29 @@ def test_the_harness_yields_a_failure_row_for_a_broken_case(events):
     rows = list(harness.run(harness.select(["b-broken", "a-first"])))
     assert isinstance(rows[0], Failure) and isinstance(rows[1], Result)
     assert rows[0].name == "b-broken" and rows[1].baseline == "nothing"
+
+
+def test_growth_exponent_is_the_log_log_slope():
+    # Hand-derived: t = 3 n^1.5 at n = 1, 4, 9 (times 3, 24, 81), and a line through two points.
+    assert harness.growth_exponent([(1, 3.0), (4, 24.0), (9, 81.0)]) == pytest.approx(1.5)
+    assert harness.growth_exponent([(100, 0.2), (600, 1.2)]) == pytest.approx(1.0)
+
+
+def test_a_case_with_a_growth_series_reports_its_exponent_and_span(monkeypatch):
+    monkeypatch.setattr(harness, "_REGISTRY", {})
+    monkeypatch.setattr(harness, "discover", lambda: None)
+    ran: list[int] = []
+    harness.register("grows", repeat=1)(lambda: Case(
+        size="3 things", run=lambda: ran.append(3), scale=3,
+        growth=((1, lambda: ran.append(1)), (2, lambda: ran.append(2)))))
+    harness.register("flat", repeat=1)(lambda: Case(size="1 thing", run=lambda: None))
+    grows, flat = harness.run(["grows", "flat"])
+    assert sorted(ran) == [1, 2, 3]
+    assert grows.exponent is not None and grows.exponent_over == (1, 3)
+    assert flat.exponent is None and flat.exponent_over is None
+    out = io.StringIO()
+    assert bench_main.main(["grows", "flat"], out) == bench_main.EXIT_OK
+    header, grows_line, flat_line = out.getvalue().splitlines()
+    assert header.split()[-1] == "growth"
+    assert grows_line.split()[-2].startswith("n^") and grows_line.split()[-1] == "(1-3)"
+    assert flat_line.split()[-1] == "-"

@@ -587,20 +587,16 @@ class Candidate:
             else:
                 remaining.append(task)
         program = _Closure(*self._static)
+        # Only the threats the program leaves open: each goes after the check or before its
+        # producer.
         rows = self.threats.of_links(tuple(self.links), resolved_by=program)
         c = self.threats.table.columns
-        finish, event, producer, own = (c["finish"][rows], c["event"][rows], c["producer"][rows],
-                                        c["own"][rows])
+        event, producer = c["event"][rows], c["producer"][rows]
         linked = producer >= 0
-        before = np.where(linked, producer, 0)
-        later = np.where(own, program.implies_many(finish, event, False),
-                         program.implies_many(finish, event, True))
-        earlier = linked & program.implies_many(event, before, True)
-        possible = linked & ~program.implies_many(before, event, False)
-        open_ = ~(later | earlier | own & (event == finish))  # not resolved already
+        possible = linked & ~program.implies_many(np.where(linked, producer, 0), event, False)
         # One that could still go before its producer is a decision; the others go after.
-        pending = rows[open_ & possible]
-        for row in rows[open_ & ~possible].tolist():
+        pending = rows[possible]
+        for row in rows[~possible].tolist():
             threat = self.threats.threat(row)
             self.added.append(next(o for (o,) in self.threats.threat_task(threat).options
                                    if o.start == threat.link.finish))
