@@ -135,7 +135,9 @@ class _ThreatTable:
         count = len(values["link"])
         need = self.size + count
         if need > len(self.columns["link"]):
-            capacity = max(need, 2 * len(self.columns["link"]))
+            # Room for as many again: the few rows appended next (a new link's threats) then
+            # cost no copy of a large table; untouched zeros cost no memory until written.
+            capacity = 2 * need
             for name, column in self.columns.items():
                 grown = np.zeros(capacity, column.dtype)
                 grown[:self.size] = column[:self.size]
