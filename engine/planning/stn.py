@@ -94,7 +94,10 @@ class STN:
         self._out[y].append(len(self.edges))
         self._in[x].append(len(self.edges))
         self.edges.append(Edge(x, y, b, label))
-        if self._potential_valid and self._potential[y] + b < self._potential[x]:
+        # With a slack, an ordering the schedule meets without room asks for a check too: the
+        # check spreads the schedule (or finds it cannot).
+        room = self.slack if b <= 0 else 0
+        if self._potential_valid and self._potential[y] + b - room < self._potential[x]:
             self._potential_valid = False
 
     def add_interval(self, start: int, end: int, lb: float | None, ub: float | None,

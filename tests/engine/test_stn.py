@@ -365,3 +365,55 @@ def test_try_add_repairs_on_whichever_side_moves_less():
     edges.pop()
     schedule = stn.schedule()
     assert all(schedule[x] - schedule[y] <= b for x, y, b in edges)
+
+
+@settings(max_examples=150, deadline=None)
+@given(edges_strategy, st.integers(1, 3))
+def test_a_slack_changes_the_schedule_never_the_verdict(case, slack):
+    # The oracle decides consistency; a network with a slack must agree, keep a schedule that
+    # meets every edge, and after each try_add too.
+    n, edges = case
+    stn = STN(n, slack=slack)
+    for index, (x, y, b) in enumerate(edges):
+        stn.add(x, y, b, label=index)
+    consistent = bool((np.diag(oracle(n, edges)) >= 0).all())
+    assert (stn.negative_cycle() is None) == consistent
+    if consistent:
+        schedule = stn.schedule()
+        assert all(schedule[x] - schedule[y] <= b for x, y, b in edges)
+    incremental = STN(n, slack=slack)
+    kept: list[tuple[int, int, int]] = []
+    for index, (x, y, b) in enumerate(edges):
+        if incremental.try_add(x, y, b, label=index) is None:
+            kept.append((x, y, b))
+        assert bool((np.diag(oracle(n, kept)) >= 0).all())
+        schedule = incremental.schedule()
+        assert all(schedule[kx] - schedule[ky] <= kb for kx, ky, kb in kept)
+
+
+def test_a_slack_spreads_a_chain_where_there_is_room_and_not_where_there_is_none():
+    # Ten events in order (t_k <= t_k+1, no upper bound): with a slack of 1 each comes at least
+    # 1 after the one before, so an ordering "1 apart" added later holds already. Under a
+    # deadline t_9 - t_0 <= 0 there is no room: the schedule stays tight and valid.
+    roomy = STN(10, slack=1)
+    for k in range(9):
+        roomy.add(k, k + 1, 0)
+    assert roomy.is_consistent()
+    schedule = roomy.schedule()
+    assert all(schedule[k + 1] - schedule[k] >= 1 for k in range(9))
+    assert roomy.schedule_meets(4, 5, -1)
+    tight = STN(10, slack=1)
+    for k in range(9):
+        tight.add(k, k + 1, 0)
+    tight.add(9, 0, 0)
+    assert tight.is_consistent()
+    schedule = tight.schedule()
+    assert len(set(schedule)) == 1
+    # A rigid [0, 0] pair has no room either, but the orderings around it still get theirs.
+    rigid = STN(4, slack=1)
+    rigid.add_interval(0, 1, 0, None)
+    rigid.add_interval(1, 2, 0, 0)
+    rigid.add_interval(2, 3, 0, None)
+    assert rigid.is_consistent()
+    t = rigid.schedule()
+    assert t[1] - t[0] >= 1 and t[2] == t[1] and t[3] - t[2] >= 1
