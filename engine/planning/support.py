@@ -63,18 +63,39 @@ class _Closure:
         matrix = self.strict if strict else self.reach
         return ((matrix[a, b >> 6] >> (b & 63).astype(np.uint64)) & np.uint64(1)).astype(bool)
 
-    def _column(self, matrix: np.ndarray, a: int) -> np.ndarray:
-        return ((matrix[:, a >> 6] >> np.uint64(a & 63)) & np.uint64(1)).astype(bool)
-
     def add(self, a: int, b: int, strict: bool) -> None:
         if self.implies(a, b, strict):
             return
-        before = self._column(self.reach, a)
-        strictly_before = self._column(self.strict, a)
-        follows, strictly_follows = self.reach[b].copy(), self.strict[b].copy()
-        self.strict[before] |= strictly_follows
-        self.strict[before if strict else strictly_before] |= follows
-        self.reach[before] |= follows
+        # Columns a and b of both matrices, as 0 or 1 per event (one gather each).
+        words, shifts = [a >> 6, b >> 6], np.array([a & 63, b & 63], np.uint64)
+        reach = (self.reach[:, words] >> shifts) & np.uint64(1)
+        strictly = (self.strict[:, words] >> shifts) & np.uint64(1)
+        # Closed rows: one that reaches b holds what follows b already, one that is strictly
+        # before b what follows it at all; only the others change (in a long sequence a few
+        # near a, where every ancestor of a would cost a row operation each).
+        reaches = np.flatnonzero(reach[:, 0] > reach[:, 1])
+        strict_rows = np.flatnonzero((reach[:, 0] if strict else strictly[:, 0]) >
+                                     strictly[:, 1])
+        # Only the words that hold something b is before (what follows b strictly is in what
+        # follows it): a few when b is the newest link of a growing chain.
+        changed = np.flatnonzero(self.reach[b])
+        follows, strictly_follows = self.reach[b, changed], self.strict[b, changed]
+        _or_into(self.strict, reaches, changed, strictly_follows)
+        _or_into(self.strict, strict_rows, changed, follows)
+        _or_into(self.reach, reaches, changed, follows)
+
+
+def _or_into(matrix: np.ndarray, rows: np.ndarray, words: np.ndarray, values: np.ndarray) -> None:
+    """``matrix[rows, words] |= values``: a word at a time when they are few (a 1-D gather per
+    word costs a quarter of one 2-D gather over all of them)."""
+    if not len(rows):
+        return
+    if len(words) > 8:
+        matrix[np.ix_(rows, words)] |= values
+        return
+    for word, value in zip(words.tolist(), values.tolist()):
+        column = matrix[:, word]
+        column[rows] |= np.uint64(value)
 
 
 def _value_key(value: Value) -> tuple:
@@ -108,18 +129,25 @@ class _ThreatTable:
         self.columns = {name: np.zeros(1024, dtype) for name, dtype in self._COLUMNS}
         self.exact: dict[int, tuple[int, int]] = {}  # ranks a float would round
 
-    def extend(self, **values: np.ndarray) -> range:
-        """Append rows (``producer`` -1: the initial state); the rows made."""
+    def extend(self, order: np.ndarray | None = None, **values: np.ndarray) -> range:
+        """Append rows (``producer`` -1: the initial state), taken in ``order`` (a permutation
+        of them) when given; the rows made."""
         count = len(values["link"])
         need = self.size + count
         if need > len(self.columns["link"]):
-            capacity = max(need, 2 * len(self.columns["link"]))
+            # Room for as many again: the few rows appended next (a new link's threats) then
+            # cost no copy of a large table; untouched zeros cost no memory until written.
+            capacity = 2 * need
             for name, column in self.columns.items():
                 grown = np.zeros(capacity, column.dtype)
                 grown[:self.size] = column[:self.size]
                 self.columns[name] = grown
         for name, column in self.columns.items():
-            column[self.size:need] = values[name]
+            if order is None:
+                column[self.size:need] = values[name]
+            else:   # straight into the table: no sorted copy of a column that may be large
+                np.take(values[name].astype(column.dtype, copy=False), order,
+                        out=column[self.size:need], mode="clip")
         rows = range(self.size, need)
         self.size = need
         return rows
@@ -139,6 +167,20 @@ def _resolved(finish: np.ndarray, event: np.ndarray, producer: np.ndarray, own: 
                      closure.implies_many(finish, event, True))
     linked = producer >= 0
     return after | linked & closure.implies_many(event, np.where(linked, producer, 0), True)
+
+
+def _resolved_pairs(finish: np.ndarray, event: np.ndarray, producer: np.ndarray,
+                    own: np.ndarray, closure: _Closure) -> np.ndarray:
+    """``_resolved`` for every link (``finish``, ``producer``: one entry each) against every
+    write (``event``) at once: a links-by-writes matrix, ``own`` alike. Taken some links at a
+    time, so that the words gathered from the closure stay a few megabytes."""
+    out = np.empty(own.shape, bool)
+    step = max(1, (1 << 17) // max(1, len(event)))
+    for first in range(0, len(finish), step):
+        part = slice(first, first + step)
+        out[part] = _resolved(finish[part, None], event[None, :], producer[part, None],
+                              own[part], closure)
+    return out
 
 
 class _Made:
@@ -191,9 +233,39 @@ class _MadePart(Sequence):
         return self.source.get(index)[self.which]
 
 
-def _ordered(key: np.ndarray, *ties: np.ndarray) -> np.ndarray:
-    """Indices sorted by ``key`` (stable: ``ties``, most significant first, break ties)."""
-    return np.lexsort(tuple(reversed(ties)) + (key,))
+def _ordered(key: np.ndarray, *ties: np.ndarray, in_order: bool = False) -> np.ndarray:
+    """Indices sorted by ``key`` (stable: ``ties``, most significant first, break ties).
+
+    Rows that come in the ties' order already (``in_order``: the threats of one fluent do) need
+    one stable sort by the key alone, a radix sort when the key is small whole numbers (a rank
+    distance); a sort over every key otherwise.
+    """
+    if not in_order:
+        return np.lexsort(tuple(reversed(ties)) + (key,))
+    finite = np.isfinite(key)
+    whole = key[finite]
+    if not len(whole) or (whole.min() >= 0 and whole.max() < _SMALL and
+                          (whole == np.floor(whole)).all()):
+        key = np.where(finite, key, _SMALL).astype(np.int16)
+    return np.argsort(key, kind="stable")
+
+
+# Whole numbers below this sort as 16-bit integers (numpy's stable sort is a radix sort there);
+# larger and infinite keys stand above them.
+_SMALL = 2 ** 15 - 1
+
+
+def _in_order(columns: tuple[np.ndarray, ...]) -> bool:
+    """Whether the rows are sorted by ``columns``, most significant first."""
+    if not columns or len(columns[0]) < 2:
+        return True
+    undecided = np.ones(len(columns[0]) - 1, bool)
+    for column in columns:
+        step = np.diff(column)
+        if (undecided & (step < 0)).any():
+            return False
+        undecided &= step == 0
+    return True
 
 
 @dataclass(frozen=True, slots=True)
@@ -264,7 +336,9 @@ class Candidate:
                 event = episode.start if effect.when is ast.When.AT_START else episode.end
                 self.writers.setdefault(effect.fluent, []).append(
                     Write(episode, event, effect.value))
-        self.stn = stnlib.STN(len(tpn.events))
+        # An instant of room on every ordering the network leaves room for: the search's
+        # strict orderings (an instant apart) then mostly hold in the schedule already.
+        self.stn = stnlib.STN(len(tpn.events), slack=self.instant)
         for c in self.constraints:
             self.add_constraint(self.stn, c)
         self._texts: dict[int, str] = {}
@@ -514,21 +588,17 @@ class Candidate:
                 self.links.extend(task.links[0])
             else:
                 remaining.append(task)
-        rows = self.threats.of_links(tuple(self.links))
         program = _Closure(*self._static)
+        # Only the threats the program leaves open: each goes after the check or before its
+        # producer.
+        rows = self.threats.of_links(tuple(self.links), resolved_by=program)
         c = self.threats.table.columns
-        finish, event, producer, own = (c["finish"][rows], c["event"][rows], c["producer"][rows],
-                                        c["own"][rows])
+        event, producer = c["event"][rows], c["producer"][rows]
         linked = producer >= 0
-        before = np.where(linked, producer, 0)
-        later = np.where(own, program.implies_many(finish, event, False),
-                         program.implies_many(finish, event, True))
-        earlier = linked & program.implies_many(event, before, True)
-        possible = linked & ~program.implies_many(before, event, False)
-        open_ = ~(later | earlier | own & (event == finish))  # not resolved already
+        possible = linked & ~program.implies_many(np.where(linked, producer, 0), event, False)
         # One that could still go before its producer is a decision; the others go after.
-        pending = rows[open_ & possible]
-        for row in rows[open_ & ~possible].tolist():
+        pending = rows[possible]
+        for row in rows[~possible].tolist():
             threat = self.threats.threat(row)
             self.added.append(next(o for (o,) in self.threats.threat_task(threat).options
                                    if o.start == threat.link.finish))
@@ -565,6 +635,7 @@ class Candidate:
         self.stn.undo(stn_mark)
         del self.added[added:]
         del self.links[links:]
+        self.encoding.cut(links)
         if self._closed > added:
             self._closure = None  # it holds orderings that are gone
 
@@ -582,7 +653,10 @@ class _Encoding:
         self._codes: dict[tuple, int] = {}
         self._write_columns: dict[Fluent, tuple[np.ndarray, ...]] = {}
         self._link_rows: dict[int, tuple] = {}
-        self._link_cache = (np.zeros(0, np.int64), np.zeros((0, len(_LINK_NAMES)), np.int64))
+        # The rows of the candidate's first links, and how many of them still stand for the
+        # links in place (``cut`` lowers it when links are taken back).
+        self._link_matrix = np.zeros((0, len(_LINK_NAMES)), np.int64)
+        self._links_kept = 0
 
     def code(self, value: Value) -> int:
         """A small integer per value, equal exactly when ``same_value`` says so."""
@@ -618,20 +692,19 @@ class _Encoding:
 
     def link_columns(self, links: list[Link]) -> _LinkColumns:
         """``links`` (the candidate's, as they stand) as columns, from a matrix of ``link_row``
-        kept from call to call: links are only appended and cut back, so the rows of the links
-        still in place stay."""
-        ids = np.fromiter((id(link) for link in links), np.int64, len(links))
-        cached_ids, matrix = self._link_cache
-        common = min(len(ids), len(cached_ids))
-        differ = np.flatnonzero(ids[:common] != cached_ids[:common])
-        keep = int(differ[0]) if len(differ) else common
-        if keep < len(ids):
+        kept from call to call: links are only appended and cut back (``cut``), so the rows of
+        the links still in place stay and only the links after them are read."""
+        keep = min(self._links_kept, len(links))
+        matrix = self._link_matrix[:keep]
+        if keep < len(links):
             fresh = np.array([self.link_row(link) for link in links[keep:]], np.int64)
-            matrix = np.concatenate([matrix[:keep], fresh.reshape(-1, len(_LINK_NAMES))])
-        else:
-            matrix = matrix[:keep]
-        self._link_cache = (ids, matrix)
+            matrix = np.concatenate([matrix, fresh.reshape(-1, len(_LINK_NAMES))])
+        self._link_matrix, self._links_kept = matrix, len(links)
         return _LinkColumns.of(matrix)
+
+    def cut(self, count: int) -> None:
+        """The candidate's links were cut back to their first ``count``."""
+        self._links_kept = min(self._links_kept, count)
 
 
 class _Threats:
@@ -644,12 +717,15 @@ class _Threats:
         self.encoding = candidate.encoding
         self.table = _ThreatTable()
 
-    def of_links(self, links: tuple[Link, ...], unlinked: bool = False) -> np.ndarray:
+    def of_links(self, links: tuple[Link, ...], unlinked: bool = False,
+                 resolved_by: _Closure | None = None) -> np.ndarray:
         """Every write that could break one of ``links`` (``unlinked``: only writes that produce
         none of them), as rows of the threat table (``links`` are the candidate's); a threat
         between links that are neighbours in the current schedule first, so that ordering each
         link after its predecessor resolves the threats between links further apart through
-        the closure. Found a fluent at a time, every link against every write at once."""
+        the closure. Found a fluent at a time, every link against every write at once; those
+        ``resolved_by`` resolves already are left out before they become rows (in a long
+        sequence nearly all of the quadratically many pairs)."""
         potential = self.candidate.stn.schedule()
         order = sorted(range(len(links)), key=lambda i: (potential[links[i].begin], i))
         rank = np.empty(len(links), np.float64)
@@ -677,6 +753,10 @@ class _Threats:
             mask = np.where(of.equal[:, None], same, ~same)
             mask &= ~((episode[None, :] == producer[:, None]) &
                       (event[None, :] == producer_event[:, None]))
+            if resolved_by is not None:
+                mask &= ~_resolved_pairs(finish, event, np.where(producer == -2, -1,
+                                                                 producer_event),
+                                         episode[None, :] == consumer[:, None], resolved_by)
             places = list(zip(episode.tolist(), event.tolist()))
             if unlinked:
                 mask &= ~np.array([p in produces for p in places])[None, :]
@@ -687,45 +767,47 @@ class _Threats:
                           event[wj], np.where(producer[li] == -2, -1, producer_event[li]),
                           episode[wj] == consumer[li], rank[np.asarray(indices)[li]],
                           writer_rank[wj]))
-        return self._append(found, lambda link, write: (link, write), unresolved=unlinked)
+        # The threats of one fluent come in (link, write position) order.
+        return self._append(found, lambda link, write: (link, write), unresolved=unlinked,
+                            in_order=len(found) == 1)
 
-    def _append(self, found: list[tuple[np.ndarray, ...]], order,
-                    unresolved: bool = False, potential: list | None = None) -> np.ndarray:
+    def _append(self, found: list[tuple[np.ndarray, ...]], order, unresolved: bool = False,
+                potential: list | None = None, in_order: bool = False) -> np.ndarray:
         """Append ``found`` (columns: link, write position, write row, finish, event, producer
         event, own, rank, writer rank) to the threat table, nearest in the schedule first
         (ties in ``order(link, write position)`` order); the rows. ``unresolved``: only the
         threats the orderings so far leave open (those resolved stay so while these rows are
         on the agenda: undoing an ordering made before them also takes them off). With
         ``potential`` the ranks are events, ranked by their exact time in that schedule (ticks
-        may exceed what a float holds exactly)."""
+        may exceed what a float holds exactly). ``in_order``: ``found`` comes in the order of
+        its ties already."""
         if not found:
             return np.zeros(0, np.int64)
-        columns = [np.concatenate(parts, axis=-1) for parts in zip(*found)]
+        columns = [parts[0] if len(found) == 1 else np.concatenate(parts, axis=-1)
+                   for parts in zip(*found)]
         closure = self.candidate.closure() if unresolved else None
         if closure is not None:
             keep = ~_resolved(columns[3], columns[4], columns[5], columns[6], closure)
             columns = [column[..., keep] for column in columns]
         link, position, write, finish, event, producer, own, rank, writer_rank = columns
-        exact = None
-        if potential is not None:
-            exact = [(potential[a], potential[b])
-                     for a, b in zip(rank.tolist(), writer_rank.tolist())]
-            ties = list(zip(*(tie.tolist() for tie in order(link, position))))
-            sort = np.array(sorted(range(len(exact)), key=lambda i: (
-                abs(exact[i][0] - exact[i][1]), ties[i])), np.int64)
-            exact = [exact[i] for i in sort.tolist()]
-            rank = np.array([float(a) for a, _ in exact]) if exact else rank[sort]
-            writer_rank = np.array([float(b) for _, b in exact]) if exact else writer_rank[sort]
-        else:
+        if potential is None:
             distance = np.abs(rank - writer_rank)
             distance[np.isnan(distance)] = math.inf
-            sort = _ordered(distance, *order(link, position))
-            rank, writer_rank = rank[sort], writer_rank[sort]
+            sort = _ordered(distance, *order(link, position), in_order=in_order)
+            rows = self.table.extend(sort, link=link, write=write, finish=finish, event=event,
+                                     producer=producer, own=own, rank=rank,
+                                     writer_rank=writer_rank)
+            return np.arange(rows.start, rows.stop, dtype=np.int64)
+        exact = [(potential[a], potential[b])
+                 for a, b in zip(rank.tolist(), writer_rank.tolist())]
+        ties = list(zip(*(tie.tolist() for tie in order(link, position))))
+        sort = np.array(sorted(range(len(exact)), key=lambda i: (
+            abs(exact[i][0] - exact[i][1]), ties[i])), np.int64)
         rows = self.table.extend(
-            link=link[sort], write=write[sort], finish=finish[sort], event=event[sort],
-            producer=producer[sort], own=own[sort], rank=rank, writer_rank=writer_rank)
-        if exact:
-            self.table.exact.update(zip(rows, exact))
+            sort, link=link, write=write, finish=finish, event=event, producer=producer, own=own,
+            rank=np.array([float(a) for a, _ in exact], np.float64),
+            writer_rank=np.array([float(b) for _, b in exact], np.float64))
+        self.table.exact.update(zip(rows, (exact[i] for i in sort.tolist())))
         return np.arange(rows.start, rows.stop, dtype=np.int64)
 
     def link_threats(self, new: tuple[Link, ...]) -> np.ndarray:
@@ -929,7 +1011,8 @@ class _Search:
         the writes that could still coincide."""
         self.phases.append(len(self.agenda))
         candidate = self.candidate
-        self.push(self.threats.of_links(tuple(candidate.links), unlinked=True)
+        self.push(self.threats.of_links(tuple(candidate.links), unlinked=True,
+                                        resolved_by=candidate.closure())
                   if len(self.phases) == 1 else self.threats.mutex_tasks())
 
     def _task_at(self, base: tuple[int, int, int]) -> Task | None:
