@@ -44,8 +44,9 @@ __all__ = ["parse", "parse_file", "GRAMMAR", "FormWordsAsNames", "MAX_FILE_BYTES
            "RMPLTooLargeError"]
 
 MAX_FILE_BYTES = 8_000_000
-"""The largest RMPL file parse_file reads: the parser goes at well under 1 MB/s of CPU, so a
-larger file would run for minutes with no word; it is refused up front instead."""
+"""The largest RMPL file parse_file reads: the parser goes at about 2 MB/s of CPU (bench row
+parse-initial-state), and what a larger file holds would take minutes to ground and plan with no
+word; it is refused up front instead."""
 
 
 class RMPLTooLargeError(GroundplanError, ValueError):
@@ -105,7 +106,7 @@ def parse_file(path: str | Path) -> ast.Program:
     if size > MAX_FILE_BYTES:
         raise RMPLTooLargeError(
             f"{path}: error: the file is {size / 1e6:.1f} MB; groundplan reads RMPL files of up "
-            f"to {MAX_FILE_BYTES / 1e6:g} MB (parsing goes at under 1 MB/s): split it, or give "
+            f"to {MAX_FILE_BYTES / 1e6:g} MB (larger ones take minutes to parse and plan): split it, or give "
             "a large initial state fewer objects")
     data = path.read_bytes()
     try:
