@@ -21,6 +21,7 @@ import shapely.ops
 from shapely.geometry import MultiPolygon, Point, Polygon
 
 from engine.files import write_atomic
+from grammar.errors import GroundplanError
 from engine.motion.geometry import (VisibilityGraph, fill_narrow_holes, floor_height, interest_region,
                                     obstacle_polygons, obstacles_from_boxes, polygons,
                                     project_triangles, relevant_faces, simplify_outward,
@@ -28,7 +29,8 @@ from engine.motion.geometry import (VisibilityGraph, fill_narrow_holes, floor_he
 from engine.motion.vehicles import Vehicle, vehicles_to_data
 from engine.scene.dsg import Layer, SceneGraph
 
-__all__ = ["ConfigurationSpace", "configuration_space", "InterestRegion", "target_box", "region_of"]
+__all__ = ["ConfigurationSpace", "configuration_space", "VehicleFitsNowhereError", "InterestRegion",
+           "target_box", "region_of"]
 
 # How much of each circular arc of a dilation the exact free space keeps: 8 segments a quarter
 # (the polygon lies within 2.2 mm of the exact disc buffer for a 0.45 m robot).
@@ -202,9 +204,49 @@ def _obstacles(scene: SceneGraph, height: float, radius: float
             f"objects, so walls are missing", floor, floor_source)
 
 
+class VehicleFitsNowhereError(GroundplanError, ValueError):
+    """A vehicle too wide for every free spot of the building: it has no configuration space.
+
+    ``widest`` is the largest radius (m) that still fits somewhere, 0 when none does.
+    """
+
+    def __init__(self, vehicle: Vehicle, widest: float) -> None:
+        self.vehicle, self.widest = vehicle, widest
+        super().__init__(
+            f"vehicle {vehicle.name} (radius {vehicle.radius:g} m) fits nowhere in the building: "
+            f"no point is {vehicle.radius:g} m from every obstacle and wall"
+            + (f"; the widest spot takes a radius of at most {widest:.2f} m: give the vehicle "
+               f"a smaller radius in the vehicles file" if widest > 0 else ""))
+
+
+def _widest_radius(space: ConfigurationSpace) -> float:
+    """The largest radius, to a centimetre below, whose free space (built as ``_space`` builds
+    it) is not empty; found by bisection, 0 when even a point has nowhere to be."""
+    undilated = shapely.union_all(np.array(space.obstacles, dtype=object)) if space.obstacles \
+        else Polygon()
+
+    def fits(radius: float) -> bool:
+        grown = undilated.buffer(radius, quad_segs=_QUAD_SEGMENTS) if radius > 0 else undilated
+        return space.footprint.difference(grown).area > 0
+
+    low, high = 0.0, space.vehicle.radius
+    if not fits(low):
+        return 0.0
+    while high - low > 0.005:
+        middle = (low + high) / 2
+        low, high = (middle, high) if fits(middle) else (low, middle)
+    return float(np.floor(low * 100) / 100)
+
+
 def configuration_space(scene: SceneGraph, vehicle: Vehicle) -> ConfigurationSpace:
-    """The configuration space of ``vehicle`` in ``scene`` (kept: every mission needs it)."""
-    return _space(scene, vehicle.radius, vehicle.height, _VehicleKey(vehicle))
+    """The configuration space of ``vehicle`` in ``scene`` (kept: every mission needs it).
+
+    Raises VehicleFitsNowhereError when the vehicle's centre has nowhere to be.
+    """
+    space = _space(scene, vehicle.radius, vehicle.height, _VehicleKey(vehicle))
+    if space.free.is_empty or space.free.area <= 0:
+        raise VehicleFitsNowhereError(vehicle, _widest_radius(space))
+    return space
 
 
 @dataclass(frozen=True)

@@ -221,3 +221,42 @@ def test_a_scene_files_configuration_space_is_kept_on_disk_and_read_back(coarse_
     executive_model._space.cache_clear()
     assert configuration_space(scene, ROBOT).free.equals(built.free)   # rebuilt
     executive_model._space.cache_clear()
+
+
+def _vehicles_file(path, radius: float):
+    import yaml
+
+    from engine.scene import worlds
+
+    data = yaml.safe_load(worlds.vehicles_path().read_text())
+    for entry in data["vehicles"].values():
+        entry["bounding_box"] = radius
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_a_vehicle_too_wide_for_every_spot_is_told_it_fits_nowhere(coarse_office_file, index,
+                                                                   tmp_path, capsys):
+    from console.cli import EXIT_BAD_INPUT, main
+    from engine.grounding.space import VehicleFitsNowhereError
+
+    vehicles = _vehicles_file(tmp_path / "wide.yaml", 50.0)
+    code = main(["mission", '["robot","move-and-water","plant","hallway",(0,3600)]',
+                 "--world", str(coarse_office_file), "--vehicles", str(vehicles),
+                 "--out", str(tmp_path / "run"), "--until", "plan"])
+    error = capsys.readouterr().err
+    assert code == EXIT_BAD_INPUT
+    assert "fits nowhere" in error and "nearest free point" not in error
+    # Acting on the advice: the widest radius it names fits (some free space is left), and 2 cm
+    # more does not (an independent shapely check: nothing of the building is that far from
+    # every obstacle).
+    scene = index.scene
+    with pytest.raises(VehicleFitsNowhereError) as caught:
+        configuration_space(scene, robot(50.0))
+    widest = caught.value.widest
+    assert f"{widest:.2f} m" in error
+    assert configuration_space(scene, robot(widest)).free.area > 0
+    obstacles = shapely.union_all(np.array(configuration_space(scene, ROBOT).obstacles,
+                                           dtype=object))
+    footprint = configuration_space(scene, ROBOT).footprint
+    assert footprint.difference(obstacles.buffer(widest + 0.02)).area == 0
