@@ -10,6 +10,7 @@ knows nothing of scene graphs, vehicles files or missions.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -28,7 +29,7 @@ from shapely.geometry import MultiPolygon, Polygon
 import engine.motion.geometry
 import engine.motion.iris_region
 from engine.files import write_atomic
-from engine.motion.geometry import ccw_vertices, polygons
+from engine.motion.geometry import ccw_vertices, polygons, visibility_graph
 from engine.motion.iris_region import (Bounds, SafeRegion, SeedError, chebyshev_ball, halfspaces,
                                        iris_region, obstacle_edges)
 
@@ -128,6 +129,10 @@ class _Uncovered:
 PLACE_SHARE = 0.99
 """A place seeds the next region when its disc is this share of the largest uncovered disc."""
 
+NARROW_RADIUS = 1e-3
+"""The least Chebyshev radius (m) of an overlap that joins two parts of the region graph no
+wider overlap joins: the width of a gap the free space passes through and nothing else does."""
+
 
 def _excess(x: np.ndarray, y: np.ndarray, region: SafeRegion) -> np.ndarray:
     """``max_i (a_i . p - b_i)`` for each point p = (x, y): one row at a time, which on tens
@@ -215,8 +220,103 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
             break
         # The samples overrate the coverage (uncovered slivers along walls fall between them).
         goal = min(1.0, goal + (target_fraction - covered) + 1e-3)
-    return RegionCover(tuple(regions), covered, float(reachable.area),
-                       time.perf_counter() - started, tuple(float(v) for v in bounds))
+    regions = _distinct(regions + _bridge(regions, edges, reachable, bounds, min_radius=min_radius,
+                                          tolerance=tolerance))
+    return RegionCover(tuple(regions), _covered_fraction(reachable, regions),
+                       float(reachable.area), time.perf_counter() - started,
+                       tuple(float(v) for v in bounds))
+
+
+def _distinct(regions: Sequence[SafeRegion]) -> list[SafeRegion]:
+    """The regions less every one contained in another (of two equal ones the first stays),
+    numbered again by position. The first, grown from the start, always stays."""
+    polygons_ = [r.polygon for r in regions]
+    tree = shapely.STRtree(polygons_)
+    dropped: set[int] = set()
+    for i, polygon in enumerate(polygons_[1:], start=1):
+        for j in tree.query(polygon.buffer(-1e-7) if polygon.area > 1e-10 else polygon,
+                            predicate="within").tolist():
+            if j != i and j not in dropped and (polygons_[j].area > polygon.area + 1e-12 or j < i):
+                dropped.add(i)
+                break
+    kept = [r for i, r in enumerate(regions) if i not in dropped]
+    return [dataclasses.replace(r, id=k) for k, r in enumerate(kept)]
+
+
+def _bridge(regions: list[SafeRegion], edges: np.ndarray, reachable, bounds: Bounds, *,
+            min_radius: float, tolerance: float, step: float = 0.1,
+            budget: int = 60) -> list[SafeRegion]:
+    """Regions along the free space's shortest path from the start's part of the region graph
+    to each part it does not reach, until the region graph joins them.
+
+    The reachable free space is connected, so every part of the graph is joined to the start's
+    by a free path; where that path squeezes through a gap or a channel narrower than the
+    regions reach, the seeds are the middles of the path's cross-sections there (every ``step``
+    metres), whose regions are the strips through the gap; elsewhere the path's points outside
+    every region.
+    """
+    added: list[SafeRegion] = []
+    failed: set[int] = set()
+    graph_of_free = None
+    while len(added) < budget:
+        everything = regions + added
+        graph = region_graph(everything, min_radius=min_radius)
+        components = sorted(nx.connected_components(graph), key=min)
+        apart = [c for c in components[1:] if min(c) not in failed]
+        if not apart:
+            break
+        target = max(apart, key=lambda c: sum(everything[i].area for i in c))
+        failed.add(min(target))
+        graph_of_free = graph_of_free or visibility_graph(reachable)
+        lengths, paths = graph_of_free.shortest_paths(
+            np.array([everything[min(components[0])].seed, everything[min(target)].seed]))
+        if not np.isfinite(lengths[0, 1]):
+            continue
+        line = shapely.LineString(paths[0][1])
+        union = shapely.union_all([r.polygon for r in everything])
+        for along in np.arange(step / 2, line.length, step):
+            if len(added) >= budget:
+                break
+            point = line.interpolate(along)
+            narrow = shapely.distance(point, reachable.boundary) < 2 * min_radius
+            if not narrow and union.contains(point):
+                continue
+            seed = _across(reachable, line, along) if narrow else np.asarray(point.coords[0])
+            if seed is None or any(np.linalg.norm(seed - r.seed) < 1e-4 for r in added):
+                continue
+            try:
+                region = iris_region(edges, seed, bounds, region_id=len(regions) + len(added),
+                                     tolerance=tolerance)
+            except SeedError:
+                continue
+            added.append(region)
+            union = union.union(region.polygon)
+        if nx.has_path(region_graph(regions + added, min_radius=min_radius),
+                       min(components[0]), min(target)):
+            failed.discard(min(target))
+    return added
+
+
+def _across(free, line: shapely.LineString, along: float, reach: float = 0.5,
+            eps: float = 1e-3) -> np.ndarray | None:
+    """The middle of the cross-section of ``free`` square to ``line`` at ``along`` metres on it
+    (the middle of a gap or channel the line runs through), or None when there is none."""
+    before = np.asarray(line.interpolate(max(along - eps, 0.0)).coords[0])
+    after = np.asarray(line.interpolate(min(along + eps, line.length)).coords[0])
+    here = np.asarray(line.interpolate(along).coords[0])
+    tangent = after - before
+    if not np.linalg.norm(tangent) > 0:
+        return None
+    normal = np.array([-tangent[1], tangent[0]]) / np.linalg.norm(tangent)
+    cut = shapely.LineString([here - reach * normal, here + reach * normal]).intersection(free)
+    where = shapely.Point(*here)
+    for piece in getattr(cut, "geoms", [cut]):
+        if isinstance(piece, shapely.LineString) and not piece.is_empty and \
+                piece.distance(where) < 1e-7 and piece.length > 1e-6:
+            ends = np.asarray(piece.coords)
+            middle = (ends[0] + ends[-1]) / 2
+            return middle if shapely.contains_xy(free, *middle) else None
+    return None
 
 
 class _Growth:
@@ -462,11 +562,25 @@ def region_graph(regions: Sequence[SafeRegion], *, min_radius: float = 0.05) -> 
     polygons = [r.polygon for r in regions]
     tree = shapely.STRtree(polygons)
     left, right = tree.query(polygons, predicate="intersects")
+    narrow = []
     for i, j in zip(left.tolist(), right.tolist()):
         if i < j:
-            data = _overlap(regions[i], regions[j], min_radius)
-            if data is not None:
+            data = _overlap(regions[i], regions[j], min(min_radius, NARROW_RADIUS))
+            if data is None:
+                continue
+            if data["radius"] > min_radius:
                 graph.add_edge(regions[i].id, regions[j].id, **data)
+            else:
+                narrow.append((data["radius"], regions[i].id, regions[j].id, data))
+    # A narrow overlap is an edge only where no wide one joins its two regions: the gap it
+    # crosses is the free space's only way there (Kruskal's order: widest first).
+    parts = nx.utils.UnionFind(graph.nodes)
+    for i, j in graph.edges:
+        parts.union(i, j)
+    for _, i, j, data in sorted(narrow, key=lambda e: (-e[0], e[1], e[2])):
+        if parts[i] != parts[j]:
+            parts.union(i, j)
+            graph.add_edge(i, j, **data)
     return graph
 
 

@@ -143,3 +143,64 @@ def test_the_region_graph_reaches_every_room_the_robot_can_drive_into(regions_ru
         rooms += 1
         assert union.intersection(rect).area > 0.6 * drivable, room.name
     assert rooms == 18   # the office's 18 rooms, every one with a door the robot fits through
+
+
+@pytest.fixture(scope="module")
+def office_regions():
+    from engine.grounding.space import configuration_space
+    from engine.mission import safe_regions
+
+    scene = worlds.load_world("office")
+    space = configuration_space(scene, ROBOT)
+    return scene, space, safe_regions(scene, space, ROBOT.start)
+
+
+def test_every_target_the_free_space_reaches_is_reached_through_the_region_graph(office_regions):
+    """For every object of every class in the office: when the free space (shapely's connected
+    part holding the start) meets its standing area, the region graph joins a region holding the
+    start to a region meeting that area (issue 18: the lobby painting's pocket joined nothing)."""
+    import networkx as nx
+
+    from engine.grounding.space import region_of
+    from engine.scene.dsg import Layer
+
+    scene, space, found = office_regions
+    start = shapely.Point(ROBOT.start)
+    home = space.component_of(ROBOT.start)
+    regions = found.cover.regions
+    holding = [r.id for r in regions if r.polygon.covers(start)]
+    assert holding
+    joined = set().union(*(nx.node_connected_component(found.graph, i) for i in holding))
+    checked = 0
+    for node in scene.layer(Layer.OBJECTS):
+        if node.box is None:
+            continue
+        standing = region_of(space, scene, node.name, node.id, 1.0, home).polygon
+        if standing.is_empty or not space.components[home].intersects(standing):
+            continue
+        checked += 1
+        meeting = {r.id for r in regions if r.polygon.intersection(standing).area >= 1e-4}
+        assert meeting & joined, node.name
+    assert checked > 50
+
+
+def test_no_safe_region_lies_inside_another(office_regions):
+    regions = office_regions[2].cover.regions
+    assert [r.id for r in regions] == list(range(len(regions)))
+    tree = shapely.STRtree([r.polygon for r in regions])
+    # The first region, grown from the start, stays whatever holds it.
+    for region in regions[1:]:
+        inside = [j for j in tree.query(region.polygon.buffer(-1e-6), predicate="within").tolist()
+                  if j != region.id]
+        assert not inside, (region.id, inside)
+
+
+def test_the_lobby_painting_mission_runs_to_execution(tmp_path):
+    from engine.scene.query import SceneIndex
+
+    command = parse_mission('["robot","move-and-inspect","painting","lobby",(0,3600)]')
+    run = run_mission(MissionSetup(command, DOMAIN, SceneIndex(worlds.load_world("office")),
+                                   (ROBOT,), tmp_path), Stage.EXECUTION)
+    assert run.feasible, run.to_json()
+    assert run.execution is not None
+    assert run.to_json()["execution"]["status"] == "succeeded"
