@@ -158,7 +158,9 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
     disc (see _Growth.fill). Coverage is followed on a grid of samples (see ``resolution``) and
     checked exactly with shapely at the end; a shortfall found then resumes the greedy loop.
     Where the regions fall apart into pieces the region graph does not join, regions are added
-    between them (seeded nearest both sides) until it is connected.
+    between them (seeded nearest both sides) until it is connected; a piece that leaves apart
+    (behind a gap narrower than the overlap threshold) gets regions along the free space's
+    shortest path to it (see _bridge). A region inside another is dropped (see _distinct).
 
     Parameters
     ----------
@@ -267,7 +269,8 @@ def _bridge(regions: list[SafeRegion], edges: np.ndarray, reachable, bounds: Bou
             break
         target = max(apart, key=lambda c: sum(everything[i].area for i in c))
         failed.add(min(target))
-        graph_of_free = graph_of_free or visibility_graph(reachable)
+        if graph_of_free is None:
+            graph_of_free = visibility_graph(reachable)
         lengths, paths = graph_of_free.shortest_paths(
             np.array([everything[min(components[0])].seed, everything[min(target)].seed]))
         if not np.isfinite(lengths[0, 1]):
@@ -537,8 +540,10 @@ def region_graph(regions: Sequence[SafeRegion], *, min_radius: float = 0.05) -> 
     """The graph of convex sets: one node per region, one edge per usable overlap.
 
     Two regions are joined when their intersection holds a disc of radius above ``min_radius``
-    (its Chebyshev radius): a narrower overlap is no place to change regions in. Candidate pairs
-    come from an STRtree of the regions.
+    (its Chebyshev radius): a narrower overlap is no place to change regions in, unless it is
+    the only way between two parts that no wider overlap joins (a gap the free space passes
+    through and nothing else does): then it is an edge if its disc is above NARROW_RADIUS, the
+    widest such overlaps first. Candidate pairs come from an STRtree of the regions.
 
     Returns
     -------
