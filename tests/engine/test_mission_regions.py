@@ -64,7 +64,10 @@ def test_the_regions_are_written_into_the_model_file_and_drawn(regions_run):
         A, b = np.array(entry["A"]), np.array(entry["b"])
         assert A.shape == (len(b), 2)
         assert (np.array(entry["vertices"]) @ A.T <= b + 1e-3).all()
-        assert Polygon(entry["vertices"]).area == pytest.approx(region.area, rel=1e-3)
+        # The file rounds each vertex to a millimetre: the area moves by at most the perimeter
+        # times that (a strip through a centimetre-wide gap moves by more than 0.1 % of it).
+        assert abs(Polygon(entry["vertices"]).area - region.area) <= \
+            region.polygon.length * 1e-3
     assert len(data["region_edges"]) == regions_run.model.region_graph.number_of_edges()
     pixels = imread(regions_run.files["map.png"])[..., :3]
     # The regions' translucent blue over white: light blue pixels.
