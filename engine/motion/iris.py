@@ -229,16 +229,20 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
                        tuple(float(v) for v in bounds))
 
 
-def _distinct(regions: Sequence[SafeRegion]) -> list[SafeRegion]:
-    """The regions less every one contained in another (of two equal ones the first stays),
-    numbered again by position. The first, grown from the start, always stays."""
+def _distinct(regions: Sequence[SafeRegion], tolerance: float = 1e-6) -> list[SafeRegion]:
+    """The regions less every one contained in another to ``tolerance`` metres (of two that
+    hold each other, the first stays), numbered again by position. The first, grown from the
+    start, always stays."""
     polygons_ = [r.polygon for r in regions]
     tree = shapely.STRtree(polygons_)
+    shrunk = [p.buffer(-tolerance) if p.area > tolerance ** 2 else p for p in polygons_]
     dropped: set[int] = set()
-    for i, polygon in enumerate(polygons_[1:], start=1):
-        for j in tree.query(polygon.buffer(-1e-7) if polygon.area > 1e-10 else polygon,
-                            predicate="within").tolist():
-            if j != i and j not in dropped and (polygons_[j].area > polygon.area + 1e-12 or j < i):
+    for i in range(1, len(regions)):
+        for j in tree.query(shrunk[i], predicate="within").tolist():
+            if j == i or j in dropped:
+                continue
+            # Two regions equal to the tolerance hold each other: the later one goes.
+            if j < i or not shrunk[j].within(polygons_[i]):
                 dropped.add(i)
                 break
     kept = [r for i, r in enumerate(regions) if i not in dropped]
