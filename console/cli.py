@@ -22,8 +22,6 @@ from typing import TYPE_CHECKING, TextIO
 from console import render
 from grammar import ast
 from grammar.command import parse_mission, parse_query
-from grammar.emit import emit
-from grammar.parse import parse_file
 from grammar.symbols import MISSION_EXAMPLE
 from grammar.errors import GroundplanError
 
@@ -48,7 +46,12 @@ class UsageError(GroundplanError):
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is a UsageError: exit 2, and under --json a JSON error."""
+    """argparse, but a usage error is a UsageError: exit 2, and under --json a JSON error; and
+    no abbreviations, so that ``--js`` is an error rather than ``--json`` (or another option)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         self.print_usage(sys.stderr)
@@ -125,7 +128,11 @@ def _build_parser() -> argparse.ArgumentParser:
     mission.add_argument("--vehicles", metavar="FILE",
                          help="the vehicles file (default: the office's)")
     mission.add_argument("--out", metavar="DIR",
-                         help="where to write (default: a new ./runs/ folder)")
+                         help="where to write (default: a new ./runs/ folder); a folder that "
+                              "is not empty must be an earlier run's")
+    mission.add_argument("--force", action="store_true",
+                         help="write into --out even when groundplan did not write it, "
+                              "replacing the files a run writes")
     mission.add_argument("--until", choices=["plan", "model", "regions", "trajectory",
                                              "execution"],
                          default="execution",
@@ -163,12 +170,15 @@ def _add_console_commands(commands) -> None:
                       help="exit 1 with a unified diff at the first output that differs")
     mode.add_argument("--update", action="store_true",
                       help="rewrite the file's expected output with what the commands print")
+    replay.add_argument("--allow", action="append", default=[], metavar="DIR",
+                        help="a folder besides the session's that its source and export may use")
     replay.set_defaults(handler=_replay)
 
 
 def _repl(args: argparse.Namespace, out: TextIO) -> int:
     from console import repl
 
+    _session().check_world(args.world)   # at once, not after the first command (or none)
     return repl.main(world=args.world)
 
 
@@ -181,7 +191,8 @@ def _tui(args: argparse.Namespace, out: TextIO) -> int:
 def _replay(args: argparse.Namespace, out: TextIO) -> int:
     from console import replay
 
-    return replay.run_file(args.file, out, check=args.check, update=args.update)
+    return replay.run_file(args.file, out, check=args.check, update=args.update,
+                           allow=tuple(args.allow))
 
 
 def _metres(text: str) -> float:
@@ -220,6 +231,9 @@ def _show(result, args: argparse.Namespace, out: TextIO, text: Callable[[], str]
 
 
 def _parse(args: argparse.Namespace, out: TextIO) -> int:
+    from grammar.emit import emit
+    from grammar.parse import parse_file
+
     programs = [parse_file(path) for path in args.files]   # RMPL alone: no engine
     if args.json:
         _write_json([{"file": name, "ast": ast.to_data(program)}
@@ -289,7 +303,10 @@ def _world(args: argparse.Namespace, out: TextIO) -> int:
 
 def _query(args: argparse.Namespace, out: TextIO) -> int:
     found = _session().ask(parse_query(args.text), args.world)
-    _show(found, args, out, lambda: render.answer(found))
+    if args.json:   # the sentence first, as the document always had it
+        _write_json({"answer": render.answer_sentence(found), **found.to_json()}, out)
+    else:
+        out.write(render.answer(found))
     return EXIT_OK
 
 
@@ -311,7 +328,8 @@ def _mission(args: argparse.Namespace, out: TextIO) -> int:
                              vehicles=args.vehicles, out=args.out, until=Stage(args.until),
                              order=TourOrder(args.order), delta=args.delta, seed=args.seed,
                              disturbances=tuple(args.disturbance),
-                             on_step=None if progress is None else progress.show)
+                             on_step=None if progress is None else progress.show,
+                             force=args.force)
     if args.json:
         _write_json(run.to_json(), out)
     else:
@@ -410,6 +428,10 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         if args.command is None:   # `groundplan` alone opens the TUI on the built-in office
+            if not (sys.stdin.isatty() and sys.stdout.isatty()):
+                # A full-screen app with nothing to draw on, or no one to type, never ends.
+                raise UsageError("groundplan: no terminal: use `groundplan repl` or a "
+                                 "subcommand", "try 'groundplan --help'")
             args = _build_parser().parse_args(["tui"])
         return args.handler(args, out)
     except SystemExit as exit_:   # --help, --version: argparse has printed what was asked

@@ -19,21 +19,26 @@ import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from console import mapview, render, show
 from console.render import ConsoleState
 from console.show import SceneOutline, Vocabulary
-from engine.session import (Execution, ExecutionStatus, PlanStatus, Session, SessionStateError,
-                            Stage, StepReport)
-from grammar.command import (Command, CommandError, CommandSyntaxError, MissionCommand, Verb,
-                             parse_command, parse_mission, parse_query)
-from grammar.errors import GroundplanError
+from engine.session import ExecutionStatus, PlanStatus, Session, SessionStateError, Stage
+from grammar.command import (Command, CommandError, CommandSyntaxError, MissionCommand, Topic,
+                             Verb, parse_command, parse_mission, parse_query)
+from grammar.errors import GroundplanError, utf8_text
 from grammar.parse import parse
 from grammar.symbols import MISSION_EXAMPLE
 from grammar.words import did_you_mean
 
+if TYPE_CHECKING:
+    import numpy as np
+
+    from engine.session import Execution, StepReport
+
 __all__ = ["OutcomeKind", "Outcome", "CommandInfo", "COMMANDS", "Console", "open_parentheses",
-           "split_commands", "prompt_lines"]
+           "split_commands", "numbered_commands", "prompt_lines", "SourceLine", "SandboxError"]
 
 
 class OutcomeKind(enum.Enum):
@@ -156,17 +161,44 @@ def split_commands(lines: list[str]) -> Iterator[str]:
     >>> list(split_commands(["plants?", "(defclass a ()", "  ())", "# note", "map"]))
     ['plants?', '(defclass a ()\\n  ())', 'map']
     """
+    return (text for _, text in numbered_commands(lines))
+
+
+def numbered_commands(lines: list[str]) -> Iterator[tuple[int, str]]:
+    """``split_commands`` with the 1-based line each command starts on.
+
+    >>> list(numbered_commands(["", "(defclass a ()", "  ())", "map"]))
+    [(2, '(defclass a ()\\n  ())'), (4, 'map')]
+    """
     pending: list[str] = []
-    for line in lines:
+    start = 0
+    for number, line in enumerate(lines, 1):
         if not pending and (not line.strip() or line.lstrip().startswith("#")):
             continue
+        if not pending:
+            start = number
         pending.append(line.rstrip("\n"))
         text = "\n".join(pending)
         if not text.lstrip().startswith("(") or open_parentheses(text) <= 0:
-            yield text.strip()
+            yield start, text.strip()
             pending = []
     if pending:
-        yield "\n".join(pending).strip()
+        yield start, "\n".join(pending).strip()
+
+
+@dataclass(frozen=True)
+class SourceLine:
+    """Where a command was read from: a file (resolved) and the line it starts on."""
+
+    path: Path
+    line: int
+
+    def __str__(self) -> str:
+        return f"{self.path}:{self.line}"
+
+
+class SandboxError(GroundplanError, ValueError):
+    """A ``source`` or ``export`` outside the folders a replay allows, or a ``source`` cycle."""
 
 
 @dataclass
@@ -196,6 +228,9 @@ class Console:
         pick one under ``./runs/`` named for the time.
     base
         The folder relative paths in commands are read from (a session file's folder).
+    confine
+        When given, the only folders ``source`` may read from and ``export`` write into (a
+        replay's sandbox: the session's folder and those its command line names).
     width
         The width of ``map`` pictures, in characters.
 
@@ -215,10 +250,13 @@ class Console:
     """
 
     def __init__(self, session: Session | None = None, *, world: str | Path = "office",
-                 runs: Path | None = None, base: Path | None = None, width: int = 72) -> None:
+                 runs: Path | None = None, base: Path | None = None,
+                 confine: tuple[Path, ...] | None = None, width: int = 72) -> None:
         self.session = session or Session(world)
         self.runs = runs
         self.base = base or Path.cwd()
+        self.confine = None if confine is None else tuple(p.resolve() for p in confine)
+        self._reading: list[SourceLine] = []   # the files whose commands are running, outermost first
         self.width = width
         self.mission_stage = Stage.TRAJECTORY
         self.state = _State()
@@ -234,9 +272,15 @@ class Console:
 
     # ------------------------------------------------------------ the one entry point
 
-    def run(self, text: str) -> Outcome:
-        """Run one command; every failure is an Outcome, never an exception."""
+    def run(self, text: str, *, at: SourceLine | None = None) -> Outcome:
+        """Run one command; every failure is an Outcome, never an exception.
+
+        ``at`` is the file and line the command was read from: a ``source`` of a file that is
+        already being read is then a cycle, named by its chain of lines.
+        """
         command = text.strip()
+        if at is not None:
+            self._reading.append(at)
         try:
             return self._dispatch(command)
         except GroundplanError as error:
@@ -252,6 +296,9 @@ class Console:
                            "error: the input nests too deeply to read\n")
         except Exception as error:  # the boundary: a bug must not end the operator's session
             return Outcome(command, OutcomeKind.INTERNAL, _internal(error))
+        finally:
+            if at is not None:
+                self._reading.pop()
 
     def _dispatch(self, command: str) -> Outcome:
         if not command or command.startswith("#"):
@@ -387,10 +434,10 @@ class Console:
                        result.conflict)
 
     def _show(self, command: Command) -> Outcome:
-        if command.topic == "state":
+        if command.topic is Topic.STATE:
             return Outcome(command.source, OutcomeKind.OK,
                            render.console_state(self.state_summary()))
-        if command.topic == "plan":
+        if command.topic is Topic.PLAN:
             return self._plan(dataclasses.replace(command, verb=Verb.PLAN))
         text, value = show.topic(self.session, command.topic)
         return Outcome(command.source, OutcomeKind.OK, text, value)
@@ -402,18 +449,22 @@ class Console:
         self.state.dispatched = {}
         self.state.trail = []
 
-    def _record(self, report: StepReport | Execution) -> None:
-        """Keep what the map and the plan table show of an execution: events and the path."""
+    def _record_step(self, report: StepReport) -> None:
+        """Keep what the map and the plan table show of a step: its events, the path so far."""
         self.state.execution = report
-        if isinstance(report, Execution):   # every event, the executed path
-            self.state.dispatched = {e.id: e.time for e in report.events}
-            samples = report.samples
-        else:
-            self.state.dispatched.update({e.id: e.time for e in report.events})
-            samples = self.session.execution_record().samples   # the record so far
-        self.state.trail = [row[1:3] for row in samples]
-        if not self.state.trail and isinstance(report, StepReport):
+        self.state.dispatched.update({e.id: e.time for e in report.events})
+        self._trail(self.session.execution_record().samples)
+        if not self.state.trail:
             self.state.trail = [report.state.position[:2]]
+
+    def _record_execution(self, execution: Execution) -> None:
+        """Keep what the map and the plan table show of a run: every event, the executed path."""
+        self.state.execution = execution
+        self.state.dispatched = {e.id: e.time for e in execution.events}
+        self._trail(execution.samples)
+
+    def _trail(self, samples: np.ndarray) -> None:
+        self.state.trail = [row[1:3] for row in samples]
 
     def _started(self) -> None:
         if self.session.execution_state() is None:
@@ -435,7 +486,7 @@ class Console:
         self.session.mission_model()
         report = self.session.execute(seed, disturbances)
         self._forget_execution()
-        self._record(report)
+        self._record_step(report)
         said = f", disturbances {' '.join(disturbances)}" if disturbances else ""
         return Outcome(command.source, OutcomeKind.OK,
                        f"execution ready (seed {seed}{said}): {report.remaining} events to "
@@ -445,7 +496,7 @@ class Console:
     def _step(self, command: Command) -> Outcome:
         self._started()
         report = self.session.step(command.number or 1)
-        self._record(report)
+        self._record_step(report)
         kind, text = self._ended(render.execution_step(report)
                                  + f"t = {report.time:.2f} s, {report.remaining} events to go\n")
         return Outcome(command.source, kind, text, report)
@@ -453,7 +504,7 @@ class Console:
     def _run(self, command: Command) -> Outcome:
         self._started()
         execution = self.session.run_execution()
-        self._record(execution)
+        self._record_execution(execution)
         if execution.status is ExecutionStatus.RUNNING:
             paused = self.session.execution_state()
             return Outcome(command.source, OutcomeKind.OK,
@@ -469,13 +520,13 @@ class Console:
 
     def _resume(self, command: Command) -> Outcome:
         execution = self.session.resume()
-        self._record(execution)
+        self._record_execution(execution)
         kind, text = self._ended("")
         return Outcome(command.source, kind, text, execution)
 
     def _abort(self, command: Command) -> Outcome:
         report = self.session.abort()
-        self._record(report)
+        self._record_step(report)
         kind, text = self._ended(render.execution_step(report))
         return Outcome(command.source, kind, text, report)
 
@@ -499,16 +550,16 @@ class Console:
 
     def _load(self, command: Command) -> Outcome:
         kind, paths = command.topic, command.paths
-        if kind == "domain":
+        if kind is Topic.DOMAIN:
             domain = self.session.load_domain([self._path(p) for p in paths])
             return Outcome(command.source, OutcomeKind.OK, render.domain_summary(domain),
                            domain)
-        if kind == "vehicles":
+        if kind is Topic.VEHICLES:
             path = self._path(paths[0])
             fleet = self.session.read_vehicles(path)
             self.state.vehicles = path
             return Outcome(command.source, OutcomeKind.OK, render.fleet(fleet), fleet)
-        world = self._world_name(paths[0]) if kind == "world" else str(self._path(paths[0]))
+        world = self._world_name(paths[0]) if kind is Topic.WORLD else str(self._path(paths[0]))
         described = self.session.describe_world(world)
         self.session.world = world
         self._forget_execution()
@@ -523,22 +574,45 @@ class Console:
                        described)
 
     def _export(self, command: Command) -> Outcome:
-        folder = self._path(command.paths[0])
-        written = self.session.export(folder)
+        folder = self._confined(self._path(command.paths[0]), "export")
+        exported = self.session.export(folder, within=self.confine)
+        notes = ""
+        if exported.replaced:
+            notes += "  note: these replace the earlier export there\n"
+        if exported.outside:
+            notes += f"  note: {exported.folder} is outside the working folder {Path.cwd()}\n"
         return Outcome(command.source, OutcomeKind.OK,
-                       f"wrote {folder}: {', '.join(p.name for p in written)}\n", written)
+                       f"wrote {exported.folder}: {', '.join(p.name for p in exported.files)}\n"
+                       + notes, exported)
 
     def _map(self, command: Command) -> Outcome:
-        scene = self.map_scene(regions=command.topic == "regions")
+        scene = self.map_scene(regions=command.topic is Topic.REGIONS)
         picture = mapview.draw(scene, self.width, max(8, self.width * 3 // 8))
         return Outcome(command.source, OutcomeKind.OK,
                        picture.text() + mapview.legend(picture), picture)
 
+    def _confined(self, path: Path, verb: str) -> Path:
+        """``path`` itself, when the sandbox (if any) holds it; else a SandboxError."""
+        if self.confine is None:
+            return path
+        resolved = path.resolve()
+        if any(resolved.is_relative_to(folder) for folder in self.confine):
+            return path
+        allowed = ", ".join(str(folder) for folder in self.confine)
+        raise SandboxError(f"{verb} {path}: outside the folders this replay may use ({allowed}); "
+                           "name its folder with --allow DIR")
+
     def _source(self, command: Command) -> Outcome:
-        lines = self._path(command.paths[0]).read_text(encoding="utf-8").splitlines()
+        path = self._confined(self._path(command.paths[0]), "source")
+        resolved = path.resolve()
+        reading = [place.path for place in self._reading]
+        if resolved in reading:
+            raise SandboxError("source cycle: " + " -> ".join(str(p) for p in self._reading)
+                               + f" -> {resolved}, which is already being read")
+        lines = utf8_text(path.read_bytes(), str(path)).splitlines()
         texts, kind = [], OutcomeKind.OK
-        for text in split_commands(lines):
-            outcome = self.run(text)
+        for line, text in numbered_commands(lines):
+            outcome = self.run(text, at=SourceLine(resolved, line))
             texts.append("".join(f"{line}\n" for line in prompt_lines(text)) + outcome.text)
             if outcome.kind is OutcomeKind.QUIT:
                 break
@@ -547,15 +621,15 @@ class Console:
         return Outcome(command.source, kind, "".join(texts))
 
     def _help(self, command: Command) -> Outcome:
-        if command.topic is None:
+        if command.subject is None:
             return Outcome(command.source, OutcomeKind.OK, render.command_list(COMMANDS))
-        name = command.topic.lower()
+        name = command.subject.lower()
         name = {"exit": "quit", "?": "help", "rmpl": "("}.get(name, name)
         info = _BY_NAME.get(name)
         if info is None:
             close = did_you_mean(name, [c.name for c in COMMANDS if c.name.isalpha()])
             raise SessionStateError(
-                f"no command '{command.topic}'"
+                f"no command '{command.subject}'"
                 + (f" (did you mean '{close}'?)" if close else "") + "; 'help' lists them")
         return Outcome(command.source, OutcomeKind.OK, render.command_help(info))
 

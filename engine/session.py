@@ -10,7 +10,7 @@ answers for and never hands out; nothing here prints or formats text.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -18,34 +18,37 @@ from typing import TYPE_CHECKING
 from grammar import ast
 from grammar.command import MissionCommand, Query
 from grammar.errors import GroundplanError
-from grammar.parse import parse, parse_file
 from grammar.symbols import MISSION_EXAMPLE
+from grammar.words import did_you_mean
 
-# The door's imports are the engine's whole graph: the faces' names come from here. `groundplan
-# parse` (grammar alone) never imports this module; the executive's own (cvxpy, MPC) wait for
-# engine.mission.prepare_execution.
-from engine.execution.record import Execution, ExecutionStatus, StepReport
-from engine.execution.simulation import Disturbance, parse_disturbance
-from engine.files import new_run_folder, refuse_inputs, remove_stale, write_atomic
-from engine.grounding.ground import TourOrder, vehicle_start
-from engine.grounding.model import ExecutiveModel
-from engine.grounding.space import configuration_space
-from engine.grounding.verify import VerifiedMission, verify
-from engine.mission import (MissionRun, MissionSetup, OUTPUT_FILES, STAGES, SafeRegions, Stage,
-                            prepare_execution, ready_for_execution, run_mission, safe_regions,
-                            write_execution_files)
-from engine.motion.vehicles import Vehicle, load_vehicles
-from engine.planning.domain import Domain, build_domain
-from engine.planning.networks import NetworkReport, analyse, read_network
-from engine.planning.planner import Control, plan
-from engine.planning.qsp import PlanResult, PlanStatus
-from engine.planning.tpn import TPN, ConstraintKind, expand
-from engine.scene.dsg import save_scene_graph, symbol
-from engine.scene.query import Answer, Description, SceneIndex, answer, describe
-from engine.scene.worlds import domain_path, open_scene, vehicles_path
+# The names the faces need when they are imported come from the rooms' light modules; each
+# heavy module (the scene and geometry stacks, the planner, the pipeline) is imported in the
+# method that needs it, so a question loads the scene alone and `groundplan parse` no engine.
+from engine.execution.kinds import ExecutionStatus
+from engine.files import (FolderKind, check_target, new_run_folder, open_folder, record_folder,
+                          refuse_inputs, write_atomic)
+from engine.grounding.kinds import TourOrder
+from engine.planning.kinds import ConstraintKind, Control, PlanStatus
+from engine.scene.ids import symbol
+from engine.stage import Stage
 
+# The types of the values the Session returns, named for the faces' annotations too.
 if TYPE_CHECKING:
     from engine.execution.executive import Executive
+    from engine.execution.record import Execution, StepReport
+    from engine.execution.simulation import Disturbance
+    from engine.grounding.model import ExecutiveModel
+    from engine.grounding.verify import VerifiedMission
+    from engine.mission import MissionRun, MissionSetup, SafeRegions
+    from engine.motion.vehicles import Vehicle
+    from engine.planning.domain import Domain
+    from engine.planning.networks import NetworkReport
+    from engine.planning.qsp import PlanResult
+    from engine.planning.tpn import TPN
+    from engine.scene.query import Answer, Description, Found, RoomScope, SceneIndex
+
+__all__ = ["Session", "SessionStateError", "ExecutionError", "ExecutionState", "ExecutionStatus",
+           "TourOrder", "ConstraintKind", "Control", "PlanStatus", "Stage", "symbol"]
 
 
 class ExecutionError(GroundplanError, RuntimeError):
@@ -59,6 +62,21 @@ def _shown(path: Path) -> Path:
         return path.relative_to(Path.cwd())
     except ValueError:
         return path
+
+
+@dataclass(frozen=True)
+class Export:
+    """What ``export`` wrote: the folder (absolute), the files, whether they replaced an
+    earlier export there, and whether the folder is outside the working folder."""
+
+    folder: Path
+    files: tuple[Path, ...]
+    replaced: bool
+    outside: bool
+
+    def to_json(self) -> dict:
+        return {"folder": str(self.folder), "files": [p.name for p in self.files],
+                "replaced": self.replaced, "outside": self.outside}
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,6 +117,8 @@ class Session:
         OSError
             For a file that cannot be read.
         """
+        from grammar.parse import parse_file
+
         return [parse_file(path) for path in paths]
 
     def load_domain(self, paths: list[str | Path]) -> Domain:
@@ -110,6 +130,7 @@ class Session:
             When a file does not parse or the files do not make a usable domain (then the
             session keeps the domain it had).
         """
+        from engine.planning.domain import build_domain
 
         programs = tuple(self.parse_rmpl(paths))
         domain = build_domain(list(programs))
@@ -127,6 +148,8 @@ class Session:
             When the text does not parse or the domain it makes is unusable (then the session
             keeps the domain it had).
         """
+        from engine.planning.domain import build_domain
+        from grammar.parse import parse
 
         added = parse(text, source)
         names = {form.name for form in added.forms if hasattr(form, "name")}
@@ -141,6 +164,8 @@ class Session:
 
     def _domain_programs(self) -> tuple[ast.Program, ...]:
         if not self.domain_programs:
+            from engine.scene.worlds import domain_path
+            from grammar.parse import parse_file
 
             self.domain_programs = (parse_file(_shown(domain_path())),)
         return self.domain_programs
@@ -161,6 +186,10 @@ class Session:
         engine.planning.domain.DomainError
             For RMPL that parses but that the planner cannot use (each problem at file:line).
         """
+        from engine.planning.domain import build_domain
+        from engine.planning.planner import plan
+        from engine.planning.tpn import expand
+
         domain = build_domain(self.parse_rmpl(paths))
         return plan(expand(domain, program), controllability=controllability or Control.DYNAMIC)
 
@@ -172,6 +201,7 @@ class Session:
         engine.planning.networks.NetworkFormatError
             For a file that is not MERS TPN XML, CCTP XML or HEATlab STNU JSON.
         """
+        from engine.planning.networks import analyse, read_network
 
         return analyse(read_network(path))
 
@@ -188,13 +218,34 @@ class Session:
         engine.scene.dsg.SceneGraphError
             For an unknown world (with a did-you-mean) or a file that cannot be used.
         """
+        from engine.scene.query import SceneIndex
+        from engine.scene.worlds import open_scene
+
         key = str(self.world if world is None else world)
         if key not in self.scenes:
             self.scenes[key] = SceneIndex(open_scene(key))
         return self.scenes[key]
 
+    @staticmethod
+    def check_world(world: str | Path) -> None:
+        """Raise as opening ``world`` would when it is neither a built-in world nor a file,
+        without building or reading it: a face checks its world before it starts.
+
+        Raises
+        ------
+        engine.scene.dsg.SceneGraphError
+            For an unknown name (with a did-you-mean).
+        FileNotFoundError
+            For a path that names no file.
+        """
+        from engine.scene.worlds import open_scene, world_names
+
+        if str(world) not in world_names() and not Path(world).is_file():
+            open_scene(world)   # neither a world nor a file: it raises the error to give
+
     def describe_world(self, world: str | Path | None = None) -> Description:
         """What a scene graph holds (``engine.scene.query.Description``): layers, rooms, classes."""
+        from engine.scene.query import describe
 
         return describe(self.scene(world))
 
@@ -206,6 +257,7 @@ class Session:
         engine.scene.dsg.SceneGraphError
             When ``path`` is the file the scene graph was read from.
         """
+        from engine.scene.dsg import save_scene_graph
 
         return save_scene_graph(self.scene(world).scene, path)
 
@@ -217,6 +269,7 @@ class Session:
         engine.scene.query.UnknownWordError
             For a word the scene does not know (a grammar.command.CommandError).
         """
+        from engine.scene.query import answer
 
         return answer(self.scene(world), query)
 
@@ -227,7 +280,8 @@ class Session:
                 out: str | Path | None = None, until: Stage | None = None,
                 order: TourOrder | None = None, delta: float = 1.0, seed: int = 0,
                 disturbances: tuple[str | Disturbance, ...] = (),
-                on_step: Callable[[StepReport], None] | None = None) -> MissionRun:
+                on_step: Callable[[StepReport], None] | None = None,
+                force: bool = False) -> MissionRun:
         """Run a mission through the stages of ``engine.mission`` up to ``until``.
 
         The domain is ``domain`` when given, else the session's (``load_domain``, ``define``),
@@ -235,16 +289,26 @@ class Session:
         into ``out``, default a new folder under ``./runs/`` named for the mission. An infeasible
         plan is a result, not an exception. With ``until`` EXECUTION the mission is run in
         simulation with ``seed`` and ``disturbances`` (``noise:SIGMA``, ``push``, ``slow:F``,
-        ``block:A/B``), ``on_step`` seeing each step's report as it happens.
+        ``block:A/B``), ``on_step`` seeing each step's report as it happens; a ``block`` is
+        checked against the scene before any stage runs. A folder groundplan did not write is
+        refused unless ``force`` (``engine.files.open_folder``).
 
         Raises
         ------
         grammar.command.CommandError
             A command the domain or the scene cannot carry out (engine.grounding.verify's
             typed errors).
+        engine.execution.simulation.DisturbanceError
+            A disturbance the simulation does not know, or a ``block`` of a room or door the
+            scene does not have (with a did-you-mean).
         grammar.errors.GroundplanError
-            Bad domain, vehicles or scene-graph files; an output that would replace an input.
+            Bad domain, vehicles or scene-graph files; an output that would replace an input;
+            a folder that holds files groundplan did not write.
         """
+        from engine.mission import MissionSetup, run_mission
+        from engine.motion.vehicles import load_vehicles
+        from engine.scene.worlds import vehicles_path
+
         world = self.world if world is None else world
         domain_programs = (tuple(self.parse_rmpl([domain])) if domain is not None
                            else self._domain_programs())
@@ -255,11 +319,13 @@ class Session:
             Path("runs"), f"{command.action.text}-{command.target.text}"))
         inputs = tuple(Path(p.file) for p in domain_programs if Path(p.file).is_file())
         world_file = (Path(world),) if Path(world).is_file() else ()
+        parsed = self._disturbances(disturbances)
+        _check_doors(scene, parsed)
         setup = MissionSetup(
             command, domain_programs, scene, fleet, folder,
             inputs=(*inputs, vehicles_file, *world_file),
             order=order or TourOrder.SHORTEST, delta=delta, seed=seed,
-            disturbances=self._disturbances(disturbances), on_step=on_step)
+            disturbances=parsed, on_step=on_step, force=force)
         self._executive = None
         self.last_setup = setup
         self.last_run = run_mission(setup, until or Stage.MODEL)
@@ -277,9 +343,12 @@ class Session:
         SessionStateError
             No mission yet.
         """
+        from engine.mission import OUTPUT_FILES, STAGES
+
         run, setup = self._last_run(), self.last_setup
         ran = {Stage.PLAN: run.plan, Stage.MODEL: run.model, Stage.REGIONS: run.cover,
                Stage.TRAJECTORY: run.trajectory, Stage.EXECUTION: run.execution}
+        record_folder(setup.out, FolderKind.RUN, OUTPUT_FILES)
         for stage, step in STAGES:
             if not run.feasible:
                 break
@@ -287,7 +356,7 @@ class Session:
                 run = step(setup, run)
             if stage is until:
                 break
-        remove_stale(setup.out, OUTPUT_FILES, run.files)
+        record_folder(setup.out, FolderKind.RUN, run.files)
         self.last_run = run
         return run
 
@@ -303,6 +372,12 @@ class Session:
         grammar.errors.GroundplanError
             Bad vehicles or scene-graph files.
         """
+        from engine.grounding.ground import vehicle_start
+        from engine.grounding.space import configuration_space
+        from engine.mission import safe_regions
+        from engine.motion.vehicles import load_vehicles
+        from engine.scene.worlds import vehicles_path
+
         vehicles_file = Path(vehicles) if vehicles is not None else vehicles_path()
         vehicle = load_vehicles(vehicles_file)[0]
         scene = self.scene(world).scene
@@ -333,6 +408,7 @@ class Session:
         SessionStateError
             No mission yet, or one that stopped before its executive model.
         """
+        from engine.mission import SafeRegions, safe_regions
 
         model = self.mission_model()
         run = self.last_run
@@ -348,6 +424,7 @@ class Session:
     def _disturbances(items: tuple[str | Disturbance, ...]) -> tuple[Disturbance, ...]:
         if not items:
             return ()   # the simulation (and scipy) are not imported for a mission without any
+        from engine.execution.simulation import parse_disturbance
 
         return tuple(parse_disturbance(item) if isinstance(item, str) else item for item in items)
 
@@ -367,6 +444,8 @@ class Session:
         engine.execution.simulation.DisturbanceError
             For a disturbance the simulation does not know, or a door the scene does not have.
         """
+        from engine.mission import prepare_execution, ready_for_execution
+
         run, setup = self.last_run, self.last_setup
         if run is None or setup is None or not run.feasible or run.model is None:
             raise ExecutionError("nothing to execute: run a mission to a feasible plan and its "
@@ -456,6 +535,8 @@ class Session:
         return report
 
     def _write_if_done(self) -> None:
+        from engine.mission import write_execution_files
+
         executive = self._under_way()
         if executive.status is ExecutionStatus.RUNNING:
             return
@@ -466,6 +547,7 @@ class Session:
 
     def domain(self) -> Domain:
         """The domain missions use now: the session's files and definitions, else the world's."""
+        from engine.planning.domain import build_domain
 
         return build_domain(list(self._domain_programs()))
 
@@ -477,6 +559,7 @@ class Session:
         engine.grounding.verify.MissionError
             A command the domain cannot carry out (a grammar.command.CommandError).
         """
+        from engine.grounding.verify import verify
 
         return verify(command, self.domain())
 
@@ -489,6 +572,7 @@ class Session:
         engine.motion.vehicles.VehiclesError
             For a file that is not a usable vehicles file.
         """
+        from engine.motion.vehicles import load_vehicles
 
         return load_vehicles(path)
 
@@ -518,23 +602,37 @@ class Session:
         return "".join(Path(run.files[name]).read_text(encoding="utf-8")
                        for name in ("initial-state.rmpl", "main.rmpl"))
 
-    def export(self, folder: str | Path) -> tuple[Path, ...]:
-        """Copy the files of the last mission into ``folder`` (atomic writes).
+    def export(self, folder: str | Path, *, within: Sequence[Path] | None = None) -> Export:
+        """Copy the files of the last mission into ``folder`` (atomic writes), with the
+        manifest that makes it an export folder.
+
+        ``folder`` may be new, empty or an earlier export (whose files it replaces); a relative
+        one is taken from the current folder, and one outside it is written all the same,
+        which the result says, unless ``within`` names the only folders it may be in (a
+        replayed session's).
 
         Raises
         ------
         SessionStateError
             When no mission has run yet.
         engine.files.OverwriteError
-            When a copy would replace one of the mission's inputs or its own source.
+            When a copy would replace one of the mission's inputs or its own source;
+            ``engine.files.FolderError`` for an existing folder that is not an earlier export.
+        engine.files.TargetError
+            For a folder outside ``within``.
         """
+        from engine.mission import OUTPUT_FILES
 
         run = self._last_run()
-        folder = Path(folder)
-        targets = {name: folder / Path(path).name for name, path in run.files.items()}
-        refuse_inputs(targets.values(), [*run.files.values(), *self._input_files()])
-        return tuple(write_atomic(targets[name], Path(path).read_bytes())
-                     for name, path in run.files.items())
+        target = check_target(folder, within=within)
+        names = tuple(Path(path).name for path in run.files.values())
+        refuse_inputs([target.path / name for name in names],
+                      [*run.files.values(), *self._input_files()])
+        earlier = open_folder(target.path, FolderKind.EXPORT, OUTPUT_FILES)
+        written = tuple(write_atomic(target.path / Path(path).name, Path(path).read_bytes())
+                        for path in run.files.values())
+        record_folder(target.path, FolderKind.EXPORT, names)
+        return Export(target.path, written, earlier is not None, target.outside)
 
     def reset(self) -> None:
         """Forget the last mission, its execution and the RMPL typed in; loaded scenes stay
@@ -547,7 +645,6 @@ class Session:
     @staticmethod
     def write_text(path: str | Path, text: str) -> Path:
         """Write a text file atomically (``engine.files``), such as a rewritten transcript."""
-
         return write_atomic(Path(path), text.encode("utf-8"))
 
     def _last_run(self) -> MissionRun:
@@ -561,3 +658,23 @@ class Session:
 
 class SessionStateError(GroundplanError, RuntimeError):
     """A command that needs something the session does not have yet (a mission, a plan)."""
+
+
+def _check_doors(scene: SceneIndex, disturbances: tuple[Disturbance, ...]) -> None:
+    """Each ``block``'s rooms and door in the scene, checked as the mission is (the
+    execution would find them only once it started)."""
+    from engine.execution.simulation import DisturbanceError, DisturbanceKind, door_blocker
+    from engine.scene.dsg import Layer
+
+    rooms = sorted(node.name for node in scene.scene.layer(Layer.ROOMS))
+    for disturbance in disturbances:
+        if disturbance.kind is not DisturbanceKind.BLOCK:
+            continue
+        for name in disturbance.rooms:
+            if name not in rooms:
+                close = did_you_mean(name, rooms)
+                raise DisturbanceError(
+                    f"{disturbance}: no room {name!r} in this scene graph"
+                    + (f" (did you mean {close!r}?)" if close else "")
+                    + f"; rooms are {', '.join(rooms)}")
+        door_blocker(scene.scene, *disturbance.rooms)

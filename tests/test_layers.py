@@ -1,8 +1,9 @@
 """The rules of the house, checked on the source: arrows point down, no cycles, the Session is the door.
 
 The layers, lowest first (docs/layout.md): grammar; engine.files; the engine's rooms planning,
-motion, scene, grounding, execution; the map picture (engine.mapfigure); the pipeline
-(engine.mission); the door (engine.session); the console; bench, a face above the console. A
+motion, scene, grounding, execution; the map picture (engine.mapfigure); the stages' names
+(engine.stage); the advice loop (engine.advice); the pipeline (engine.mission); the door
+(engine.session); the console; bench, a face above the console. A
 module imports only its own room or a lower layer, every import counted, wherever it stands (typing-only and function-local
 ones too); the module graph has no cycle; the console reaches the engine only through the Session.
 """
@@ -22,12 +23,15 @@ PACKAGES = ("grammar", "engine", "console", "bench")
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("grammar",),
     ("engine.files",),
+    ("engine.cache",),
     ("engine.planning",),
     ("engine.motion",),
     ("engine.scene",),
     ("engine.grounding",),
     ("engine.execution",),
     ("engine.mapfigure",),
+    ("engine.stage",),
+    ("engine.advice",),
     ("engine.mission",),
     ("engine.session",),
     ("console",),

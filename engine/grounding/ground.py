@@ -7,7 +7,6 @@ generated files. It does not plan, builds no executive model and writes no files
 
 from __future__ import annotations
 
-import enum
 import math
 import re
 from dataclasses import dataclass
@@ -19,38 +18,40 @@ import shapely.ops
 from grammar import ast
 from grammar.errors import GroundplanError
 from grammar.symbols import is_name
+from grammar.words import plural
 
 from engine.planning.domain import Domain
-from engine.scene.dsg import Layer, SceneGraph, symbol
+from engine.scene.dsg import Layer, SceneGraph
+from engine.scene.ids import symbol
 from engine.grounding.space import ConfigurationSpace, configuration_space, region_of
-from engine.scene.query import SceneIndex, plural
+from engine.scene.query import SceneIndex
 from engine.planning.tpn import TPN, Episode, EpisodeBounds, Fluent
 from engine.motion.vehicles import Vehicle
 from engine.grounding.verify import NoTargetsError, VerifiedMission, mission_error
+from engine.grounding.kinds import TourOrder
 
 __all__ = [
+    "MAX_TARGETS",
     "GroundingError",
-    "TourOrder",
     "Target",
     "PlannerProblem",
     "Unreachable",
     "ground_mission",
     "vehicle_start",
+    "MoveLeg",
     "MoveBounds",
     "move_bounds",
     "generated_comments",
 ]
 
 
+MAX_TARGETS = 1000
+"""The most targets one mission grounds: each needs its interest region, a standing place and a
+leg of the tour (10,006 targets ran for minutes saying nothing); more are refused up front."""
+
+
 class GroundingError(GroundplanError, ValueError):
     """The scene graph or the vehicles cannot ground a verified mission (no start, no path)."""
-
-
-class TourOrder(enum.Enum):
-    """The order of the calls in ``main``."""
-
-    SHORTEST = "shortest"
-    AS_FOUND = "as-found"
 
 
 @dataclass(frozen=True, slots=True)
@@ -237,11 +238,18 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
     """
     scene = index.scene
     found = _find_targets(verified, index)
+    if len(found) > MAX_TARGETS:
+        raise GroundingError(f"the mission names {len(found):,} targets; one mission grounds at "
+                             f"most {MAX_TARGETS:,} (each needs its interest region and a leg "
+                             "of the tour): narrow it to a room or a class")
     start, start_source = vehicle_start(scene, vehicle)
-    places = [node.id for node in scene.layer(Layer.PLACES)]
+    layer = scene.layer(Layer.PLACES)
+    places = [node.id for node in layer if np.isfinite(node.position).all()]
     if not places:
-        raise GroundingError("the scene graph has no places: targets cannot be mapped to "
-                             "locations the planner can use")
+        where = (f"its {len(layer)} places have no finite position (NaN or infinite)" if layer
+                 else "the scene graph has no places")
+        raise GroundingError(f"{where}: targets cannot be mapped to locations the planner "
+                             "can use")
     space = space if space is not None else configuration_space(scene, vehicle)
     start = (float(start[0]), float(start[1]))
     start_component = _start_component(space, vehicle, start, start_source)
@@ -478,26 +486,36 @@ def _whole(value: float) -> int | float:
     return int(value) if float(value).is_integer() else value
 
 
+@dataclass(frozen=True, slots=True)
+class MoveLeg:
+    """One leg of the tour as the planner bounds it: the place the move goes to, its least
+    seconds, and why (the conflict's name for that bound)."""
+
+    place: int
+    seconds: float
+    reason: str
+
+
 @dataclass(frozen=True)
 class MoveBounds:
     """Each leg's least duration, as the TPN expansion's episode-bounds hook
     (``engine.planning.tpn.expand(..., episode_bounds=...)``).
 
-    ``legs`` are, in the tour's order, the place each move goes to, its least seconds and why
-    (the conflict's name for that bound). A move episode is one that sets ``(location agent)``
-    at its end. When the TPN has one move episode a leg (the generated ``main`` takes the
-    targets in the tour's order, one move each), the k-th of them gets the k-th leg's bound:
-    the robot comes to each target from the one before it, so the bound is a true lower bound
-    of that move. Otherwise a move gets the least bound of the legs that end where it does.
+    ``legs`` are the tour's legs in its order. A move episode is one that sets
+    ``(location agent)`` at its end. When the TPN has one move episode a leg (the generated
+    ``main`` takes the targets in the tour's order, one move each), the k-th of them gets the
+    k-th leg's bound: the robot comes to each target from the one before it, so the bound is a
+    true lower bound of that move. Otherwise a move gets the least bound of the legs that end
+    where it does.
     """
 
     agent: str
-    legs: tuple[tuple[int, float, str], ...]
+    legs: tuple[MoveLeg, ...]
 
     @property
     def reasons(self) -> tuple[str, ...]:
         """Each leg's reason, in the tour's order."""
-        return tuple(reason for _, _, reason in self.legs)
+        return tuple(leg.reason for leg in self.legs)
 
     def _destination(self, episode: Episode) -> frozenset:
         location = Fluent("location", self.agent)
@@ -510,10 +528,10 @@ class MoveBounds:
             return None
         moves = [e.id for e in tpn.episodes if self._destination(e)]
         if len(moves) == len(self.legs):
-            place, seconds, reason = self.legs[moves.index(episode.id)]
-            if place in places:
-                return EpisodeBounds(seconds, None, reason)
-        bounds = [(seconds, reason) for place, seconds, reason in self.legs if place in places]
+            leg = self.legs[moves.index(episode.id)]
+            if leg.place in places:
+                return EpisodeBounds(leg.seconds, None, leg.reason)
+        bounds = [(leg.seconds, leg.reason) for leg in self.legs if leg.place in places]
         if not bounds:
             return None
         seconds, reason = min(bounds)
@@ -525,8 +543,8 @@ def move_bounds(problem: PlannerProblem, vehicle: Vehicle) -> MoveBounds:
     free path at the vehicle's top speed, rounded down to the hundredth)."""
     stops = ["the start", *(t.name for t in problem.targets)]
     return MoveBounds(problem.agent, tuple(
-        (target.place, move, f"the {leg:.2f} m free path from {here} to {target.name} at "
-                             f"{vehicle.top_speed:.2f} m/s")
+        MoveLeg(target.place, move, f"the {leg:.2f} m free path from {here} to {target.name} "
+                                    f"at {vehicle.top_speed:.2f} m/s")
         for target, here, leg, move in zip(problem.targets, stops, problem.legs,
                                            problem.move_seconds)))
 
@@ -552,7 +570,7 @@ def generated_comments(problem: PlannerProblem, vehicle: Vehicle) -> tuple[str, 
             f"Each move's lower bound is the shortest free path for {vehicle.name} "
             f"({2 * vehicle.radius:.2f} m across) at its top speed, {vehicle.top_speed:.2f} m/s; "
             "the planner gets it through the TPN expansion (it is not written below):"]
-    for _, lower, reason in move_bounds(problem, vehicle).legs:
-        main.append(f"  {reason}: at least {lower:g} s")
+    for leg in move_bounds(problem, vehicle).legs:
+        main.append(f"  {leg.reason}: at least {leg.seconds:g} s")
     main += [f"  unreachable: {u.name}: {u.cause}" for u in problem.unreachable]
     return tuple("".join(f";;; {line}\n" for line in lines) for lines in (state, main))

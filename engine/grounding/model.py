@@ -24,7 +24,8 @@ from engine.grounding.space import (ConfigurationSpace, InterestRegion, configur
 from engine.grounding.verify import VerifiedMission
 from engine.motion.vehicles import Vehicle, vehicles_to_data
 from engine.motion.geometry import polygons
-from engine.scene.dsg import Layer, SceneGraph, symbol
+from engine.scene.dsg import Layer, SceneGraph
+from engine.scene.ids import symbol
 from engine.scene.query import SceneIndex
 
 if TYPE_CHECKING:
@@ -100,7 +101,7 @@ def build_model(verified: VerifiedMission, index: SceneIndex, vehicles: tuple[Ve
     spaces = {v.name: configuration_space(scene, v) for v in vehicles}
     space = spaces[agent.name]
     source, faces, filtered = space.obstacle_source, space.mesh_faces, space.kept_faces
-    warnings: list[str] = [space.note] if space.note else []
+    warnings: list[str] = [w for w in (space.note, space.cache_note) if w]
     start_component = space.component_of(problem.start)
     regions = []
     lost = {u.object_id for u in problem.unreachable}

@@ -8,7 +8,6 @@ plans nothing: engine.planning.planner fills these in; the console renders them.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -17,10 +16,10 @@ from fractions import Fraction
 from engine.planning import stnu
 from engine.planning.values import Symbol, Value
 from engine.planning.stn import STN, DispatchableNetwork, minimal_dispatchable
-from engine.planning.tpn import ConstraintKind, Episode, Requirement
+from engine.planning.tpn import Episode, Requirement
+from engine.planning.kinds import ConstraintKind, PlanStatus
 
 __all__ = [
-    "PlanStatus",
     "EventWindow",
     "PlannedConstraint",
     "CausalLink",
@@ -33,14 +32,6 @@ __all__ = [
     "Tightening",
     "tighten",
 ]
-
-
-class PlanStatus(enum.Enum):
-    """How a planning run ended: ``INFEASIBLE`` is proven; ``GAVE_UP`` hit the search budget."""
-
-    OK = "ok"
-    INFEASIBLE = "infeasible"
-    GAVE_UP = "gave-up"
 
 
 def _number(value: float | Fraction | None) -> float | int | None:
@@ -365,14 +356,14 @@ def _controllability(qsp: QSP, constraints: Sequence[PlannedConstraint], index: 
     if not contingent:
         return None, None
     spans = {(e.start, e.end, e.lb, e.ub) for e in contingent}
+    # The exact bounds, not floats: a float would merge 2**53 and 2**53 + 1.
     requirements = [stnu.RequirementLink(index[c.source_event], index[c.target_event],
-                                         float(c.lb), None if c.ub == math.inf else float(c.ub))
+                                         c.lb, None if c.ub == math.inf else c.ub)
                     for c in constraints
                     if c.source_event in index and c.target_event in index
                     and not (c.kind is ConstraintKind.EPISODE
                              and (c.source_event, c.target_event, c.lb, c.ub) in spans)]
-    links = [stnu.ContingentLink(index[e.start], index[e.end], float(e.lb), float(e.ub))
-             for e in contingent]
+    links = [stnu.ContingentLink(index[e.start], index[e.end], e.lb, e.ub) for e in contingent]
     strong = stnu.strongly_controllable(len(index), requirements, links).controllable
     dynamic = qsp.dynamically_controllable
     if dynamic is not None:

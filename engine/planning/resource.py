@@ -20,7 +20,8 @@ from grammar import ast
 from engine.planning.values import Value, format_value, same_value
 from engine.planning.labels import BoundLabel, Label, Side
 from engine.planning.support import Candidate
-from engine.planning.tpn import Const, ConstraintKind, Episode, Fluent
+from engine.planning.tpn import Const, Episode, Fluent
+from engine.planning.kinds import ConstraintKind
 
 __all__ = ["Claim", "Overload", "unary_overload", "transit_value"]
 
@@ -65,7 +66,7 @@ def _claims(candidate: Candidate) -> dict[Fluent, list[Claim]]:
     ticks = candidate.timebase.ticks
     claims: dict[Fluent, list[Claim]] = {}
     for episode in candidate.episodes:
-        for requirement in episode.requirements:
+        for requirement in candidate.requirements_of(episode):
             if not requirement.positive:
                 continue
             left, right = candidate.resolve(requirement.left), candidate.resolve(requirement.right)
@@ -103,7 +104,7 @@ def transit_value(candidate: Candidate, fluent: Fluent) -> Value | None:
         if transit is not None and not same_value(value, transit):
             return None
         if not any(_forbids_at_start(candidate, episode, r, fluent, value)
-                   for r in episode.requirements):
+                   for r in candidate.requirements_of(episode)):
             return None
         transit = value
     return transit

@@ -26,7 +26,8 @@ from grammar import ast
 from engine.planning import stn as stnlib
 from engine.planning.labels import (BoundLabel, Failure, FailureKind, GaveUp, Label, Link, Ordering,
                            Side, Task, Threat, Timebase, Write)
-from engine.planning.tpn import TPN, Const, Constraint, ConstraintKind, Episode, Fluent, Requirement
+from engine.planning.tpn import TPN, Const, Constraint, Episode, Fluent, Requirement
+from engine.planning.kinds import ConstraintKind
 from engine.planning.values import Value, format_value, same_value
 
 __all__ = ["Candidate"]
@@ -241,9 +242,12 @@ class Candidate:
     ``_Threats``', the search over its decisions a ``_Search``'s."""
 
     def __init__(self, tpn: TPN, assignment: frozenset[tuple[int, int]], timebase: Timebase,
-                 max_attempts: int) -> None:
+                 max_attempts: int, checked: frozenset[int] | None = None) -> None:
         self.tpn = tpn
         self.assignment = assignment
+        # The episodes whose requirements are checked (None: all): a conflict is proven on the
+        # requirements its failure involves alone.
+        self.checked = checked
         self.timebase = timebase
         self.instant = timebase.instant
         self.episodes = [e for e in tpn.episodes if e.guard <= assignment]
@@ -275,6 +279,12 @@ class Candidate:
         ticks = self.timebase.ticks
         stn.add(c.end, c.start, ticks(c.ub if ub is None else ub), BoundLabel(c.id, Side.UPPER))
         stn.add(c.start, c.end, -ticks(c.lb if lb is None else lb), BoundLabel(c.id, Side.LOWER))
+
+    def requirements_of(self, episode: Episode) -> tuple[Requirement, ...]:
+        """The requirements of ``episode`` this candidate checks."""
+        if self.checked is None or episode.id in self.checked:
+            return episode.requirements
+        return ()
 
     def text(self, episode: Episode) -> str:
         """``episode.text``, formatted once: threat texts repeat it quadratically often."""
@@ -430,7 +440,7 @@ class Candidate:
         """The support tasks; a requirement that can never hold fails the candidate at once."""
         tasks = []
         for episode in self.episodes:
-            for requirement in episode.requirements:
+            for requirement in self.requirements_of(episode):
                 begin = episode.end if requirement.when is ast.When.AT_END else episode.start
                 finish = episode.start if requirement.when is ast.When.AT_START else episode.end
                 left, right = self.resolve(requirement.left), self.resolve(requirement.right)
@@ -440,9 +450,31 @@ class Candidate:
                     if same_value(left.value, right.value) != requirement.positive:
                         raise Failure(FailureKind.NEVER_HOLDS, episode=episode,
                                       requirement=requirement)
+                    self._link_initial(episode, requirement, begin, finish)
                     continue
                 tasks.append(self.support_task(episode, requirement, begin, finish, left, right))
         return tasks
+
+    def _link_initial(self, episode: Episode, requirement: Requirement, begin: int,
+                      finish: int) -> None:
+        """Link a requirement that only attributes nobody writes support to the initial state:
+        no write can threaten it, so the link and its ordering are decided at once."""
+        forbidden = None
+        for term in (requirement.left, requirement.right):
+            if not isinstance(term, Fluent):
+                continue
+            if not requirement.positive:
+                other = requirement.right if term is requirement.left else requirement.left
+                resolved = self.resolve(other)
+                forbidden = resolved.value if isinstance(resolved, Const) else None
+            text = f"{self.text(episode)} requires {requirement}"
+            ordering = Ordering(self.tpn.start, begin, 0, ConstraintKind.CAUSAL_LINK,
+                                f"causal link for {text}", requirement.span)
+            self.links.append(Link(term, None, self.tpn.start, self.tpn.initial[term], episode,
+                                   begin, finish, requirement, forbidden))
+            cycle = self.apply((ordering,))
+            if cycle is not None:
+                raise Failure(FailureKind.TEMPORAL, cycle=tuple(cycle))
 
     # -------------------------------------------------------- deciding
 

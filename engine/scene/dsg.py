@@ -23,18 +23,17 @@ import spark_dsg
 
 from grammar.errors import GroundplanError
 
+from engine.cache import DamagedEntry, check_arrays, read_arrays, write_arrays
 from engine.files import atomic_output
 from engine.scene.native_output import native_output
+from engine.scene.ids import make_symbol, symbol
 
 __all__ = [
     "Layer", "Capability", "Limitation", "Box", "Node", "Mesh", "MeshFile", "SceneGraph",
-    "SceneGraphError",
-    "symbol", "parse_symbol", "make_symbol", "write_spark", "from_spark", "to_spark",
+    "SceneGraphError", "parse_symbol", "write_spark", "from_spark", "to_spark",
     "load_scene_graph", "save_scene_graph",
 ]
 
-_INDEX_BITS = 56
-_INDEX_MASK = (1 << _INDEX_BITS) - 1
 _SYMBOL = re.compile(r"([A-Za-z])\((\d+)\)")
 _LAYERS_READ = {2: (0,), 3: None, 4: None, 5: None}   # layer -> partitions kept (None: all)
 
@@ -165,13 +164,26 @@ class Mesh:
 
 @dataclass(frozen=True)
 class MeshFile:
-    """A mesh kept in a numpy ``.npz`` file beside a scene graph, read when first asked for.
+    """A mesh kept in a checked cache entry (engine.cache, a numpy ``.npz``) beside a scene
+    graph, read when first asked for.
 
     Questions about a building never need its mesh, and reading a large one is most of the time
-    a load takes; the world cache keeps it apart for that reason (engine.scene.worlds).
+    a load takes; the world cache keeps it apart for that reason (engine.scene.worlds). ``key``
+    is the entry's: a mesh stored for another key is not this one.
     """
 
     path: Path
+    key: str
+
+    def check(self) -> bool:
+        """Whether the entry is there and is this key's, without reading the mesh.
+
+        Raises
+        ------
+        engine.cache.DamagedEntry
+            When it is not an npz archive (truncated, random bytes, empty) or another key's.
+        """
+        return check_arrays(self.path, self.key)
 
     def read(self) -> Mesh:
         """The mesh in the file.
@@ -179,20 +191,32 @@ class MeshFile:
         Raises
         ------
         SceneGraphError
-            When the file is missing or damaged.
+            When the file is missing, or damaged: then it is removed, so that the next load
+            builds it again.
         """
         try:
-            with np.load(self.path) as arrays:
-                return Mesh(arrays["vertices"], arrays["faces"], arrays["colors"])
-        except (OSError, KeyError, ValueError) as error:
-            raise SceneGraphError(f"{self.path}: the mesh cannot be read ({error})") from None
+            arrays = read_arrays(self.path, self.key)
+        except DamagedEntry as damage:
+            self.path.unlink(missing_ok=True)
+            raise SceneGraphError(f"{self.path}: the mesh cannot be read ({damage.reason}); the "
+                                  f"entry is removed and the next command builds it again"
+                                  ) from None
+        if arrays is None:
+            raise SceneGraphError(f"{self.path}: the mesh cannot be read (no such file)")
+        try:
+            return Mesh(arrays["vertices"], arrays["faces"], arrays["colors"])
+        except KeyError as error:
+            raise SceneGraphError(f"{self.path}: the mesh cannot be read (no {error})") from None
 
     @staticmethod
-    def write(mesh: Mesh, path: Path) -> MeshFile:
-        """Store ``mesh`` in ``path`` atomically (engine.files)."""
-        with atomic_output(path) as temporary, open(temporary, "wb") as stream:
-            np.savez(stream, vertices=mesh.vertices, faces=mesh.faces, colors=mesh.colors)
-        return MeshFile(path)
+    def write(mesh: Mesh, path: Path, key: str) -> MeshFile:
+        """Store ``mesh`` in ``path`` as the entry for ``key``, atomically.
+
+        Raises OSError when the folder cannot be written.
+        """
+        write_arrays(path, key, {"vertices": mesh.vertices, "faces": mesh.faces,
+                                 "colors": mesh.colors})
+        return MeshFile(path, key)
 
 
 # Two workers asking for a stored mesh at once read it once.
@@ -368,15 +392,6 @@ class SceneGraph:
                 and self.mesh == other.mesh)
 
 
-def symbol(node_id: int) -> str:
-    """The NodeSymbol text of an id, as spark-dsg and the console write it.
-
-    >>> symbol(8070450532247991688)
-    'p(62856)'
-    """
-    return f"{chr(node_id >> _INDEX_BITS)}({node_id & _INDEX_MASK})"
-
-
 def parse_symbol(text: str) -> int:
     """The id of a NodeSymbol written as text, or of a plain integer.
 
@@ -392,19 +407,10 @@ def parse_symbol(text: str) -> int:
     """
     match = _SYMBOL.fullmatch(text.strip())
     if match:
-        return (ord(match.group(1)) << _INDEX_BITS) | int(match.group(2))
+        return make_symbol(match.group(1), int(match.group(2)))
     if text.strip().isdigit():
         return int(text)
     raise SceneGraphError(f"{text!r} is not a node id (write it like O(12) or p(62856))")
-
-
-def make_symbol(category: str, index: int) -> int:
-    """The id of the NodeSymbol with this category letter and index.
-
-    >>> make_symbol("p", 62856)
-    8070450532247991688
-    """
-    return (ord(category) << _INDEX_BITS) | index
 
 
 def _clean_note(line: str) -> str:
@@ -536,7 +542,11 @@ def from_spark(graph: spark_dsg.DynamicSceneGraph, *, source: Path | None = None
             agents[int(latest.id.value)] = _position(latest.attributes)
         if kept is not None and partition not in kept:
             continue
-        names = dict(graph.get_labelspace(layer.id, partition).labels_to_names)
+        try:
+            names = dict(graph.get_labelspace(layer.id, partition).labels_to_names)
+        except (RuntimeError, TypeError, ValueError) as error:   # metadata is read only here
+            raise SceneGraphError(f"{where}the labelspace of layer {int(layer.id)} partition "
+                                  f"{partition} in its metadata cannot be read ({error})") from None
         if names:
             labelspaces[(int(layer.id), partition)] = names
         for spark_node in sorted(layer.nodes, key=lambda n: n.id.value):

@@ -23,9 +23,10 @@ import office_case
 from engine.planning import stn as stnlib
 from engine.execution.dispatch import IncrementalDispatcher, plan_view
 from engine.execution.executive import Executive, Settings
-from engine.execution.record import ExecutionStatus, ReplanKind, plot_execution
+from engine.execution.record import ReplanKind, plot_execution
+from engine.execution.kinds import ExecutionStatus
 from engine.grounding.model import ExecutiveModel
-from engine.mission import Stage
+from engine.stage import Stage
 from engine.planning.qsp import QSP, EventWindow, PlannedConstraint
 from engine.planning.tpn import Episode
 from grammar import ast
@@ -358,8 +359,8 @@ def _empty_model() -> ExecutiveModel:
 @st.composite
 def random_plans(draw):
     """A consistent random STN as a QSP: constraints drawn around a hidden schedule, some of
-    them activities (their durations drawn by the simulation inside their bounds), some of
-    those contingent (their end observed when it comes)."""
+    them activities (a controllable one's duration chosen by the executive, a contingent
+    one's drawn by the simulation inside its bounds and its end observed when it comes)."""
     n = draw(st.integers(2, 7))
     times = [0.0] + [draw(st.integers(0, 40)) / 4 for _ in range(n - 1)]
     constraints, episodes = [], []
@@ -468,7 +469,10 @@ def test_an_execution_draws_its_planned_and_executed_paths(office):
     assert len(artists) == len(execution.planned) + 2
     drawn = artists[-2].get_xydata()
     assert np.array_equal(drawn, execution.samples[:, 1:3])
-    assert len(execution.planned) == 2        # the tour's trajectory and the push's replan
+    # The tour's trajectory, then one path per trajectory replan: the push's, and those it
+    # leads to (the vehicle now holds inside its standing area, so it may replan again).
+    replanned = [r for r in execution.replans if r.what is ReplanKind.TRAJECTORY]
+    assert len(replanned) >= 1 and len(execution.planned) == 1 + len(replanned)
 
 
 def test_schedule_replans_asked_for_twice_mid_move_still_succeed(office):

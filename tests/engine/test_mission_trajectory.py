@@ -10,21 +10,22 @@ import numpy as np
 import pytest
 import shapely
 
-from grammar.command import parse_mission
 from grammar.parse import parse_file
 from engine.scene import worlds
-from engine.mission import MissionSetup, Stage, run_mission
+from engine.mission import MissionSetup, run_mission
+from engine.stage import Stage
 from engine.planning.qsp import QSP, EventWindow, PlannedConstraint, tighten
-from engine.planning.tpn import ConstraintKind
+from engine.planning.kinds import ConstraintKind
 from engine.motion.vehicles import load_vehicles
+from office_case import mission as office_mission
 
 DOMAIN = (parse_file(worlds.domain_path()),)
 (ROBOT,) = load_vehicles(worlds.vehicles_path())
 
 
 def mission(index, out, upper: float):
-    command = parse_mission(f'["robot", "move-and-water", "plant", "hallway", (0,{upper})]')
-    return run_mission(MissionSetup(command, DOMAIN, index, (ROBOT,), out), Stage.TRAJECTORY)
+    return run_mission(MissionSetup(office_mission(upper=upper), DOMAIN, index, (ROBOT,), out),
+                       Stage.TRAJECTORY)
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +51,10 @@ def test_the_trajectory_stays_in_each_plants_region_in_its_window_for_its_dwell(
         inside = shapely.contains_xy(regions[target.id].buffer(1e-4),
                                      trajectory.positions[held, 0], trajectory.positions[held, 1])
         assert inside.all(), target.name
+        # Not on the edge: a vehicle stopping near the goal, or drifting there, stays inside.
+        depth = shapely.distance(regions[target.id].boundary,
+                                 shapely.points(trajectory.positions[held]))
+        assert depth.min() >= 0.1, (target.name, depth.min())
     assert trajectory.times[-1] <= flown.command.upper
 
 
@@ -87,8 +92,7 @@ def test_a_deadline_the_plan_meets_and_the_trajectory_does_not_is_infeasible(
 @pytest.fixture(scope="module")
 def planned(coarse_office_index, tmp_path_factory):
     """The same mission stopped before the trajectory: the plan as the planner made it."""
-    command = parse_mission('["robot", "move-and-water", "plant", "hallway", (0,3600)]')
-    return run_mission(MissionSetup(command, DOMAIN, coarse_office_index, (ROBOT,),
+    return run_mission(MissionSetup(office_mission(), DOMAIN, coarse_office_index, (ROBOT,),
                                     tmp_path_factory.mktemp("regions")), Stage.REGIONS)
 
 
