@@ -35,6 +35,14 @@ __all__ = ["ConfigurationSpace", "configuration_space", "VehicleFitsNowhereError
 # (the polygon lies within 2.2 mm of the exact disc buffer for a 0.45 m robot).
 _QUAD_SEGMENTS = 8
 
+# A vertical face projects to a segment; it stands for a strip this wide (m), and outlines are
+# simplified to within _SIMPLIFY (m), never shrinking. Both keep the free space within 0.02 % of
+# the one the mesh's exact projection leaves (737.46 of 737.56 m2 in the office for the shipped
+# robot; a 2 cm strip and 1 cm simplification lost 14.5 m2, 2 %, so the cover's share of it was
+# overstated): the free space is what a user measures from the mesh.
+_WALL_STRIP = 0.001
+_SIMPLIFY = 0.003
+
 
 @dataclass(frozen=True)
 class ConfigurationSpace:
@@ -198,7 +206,8 @@ def _obstacles(scene: SceneGraph, height: float, radius: float
         floor, floor_source = floor_height(mesh.vertices, bottoms)
         kept = relevant_faces(mesh.vertices, mesh.faces, height, floor=floor)
         obstacles = simplify_outward(fill_narrow_holes(obstacle_polygons(
-            project_triangles(mesh.vertices, mesh.faces[kept])), radius))
+            project_triangles(mesh.vertices, mesh.faces[kept]), thickness=_WALL_STRIP), radius),
+            tolerance=_SIMPLIFY)
         return obstacles, "mesh", len(mesh.faces), len(kept), "", floor, floor_source
     floor, floor_source = floor_height(None, bottoms)
     low = np.array([n.box.min for n in boxed], dtype=float).reshape(-1, 3)

@@ -252,20 +252,23 @@ def _distinct(regions: Sequence[SafeRegion], tolerance: float = 1e-6) -> list[Sa
 
 
 def _bridge(regions: list[SafeRegion], edges: np.ndarray, reachable, bounds: Bounds, *,
-            min_radius: float, tolerance: float, step: float = 0.1,
+            min_radius: float, tolerance: float, step: float = 0.1, narrow_step: float = 0.02,
             budget: int = 60) -> list[SafeRegion]:
     """Regions along the free space's shortest path from the start's part of the region graph
     to each part it does not reach, until the region graph joins them.
 
     The reachable free space is connected, so every part of the graph is joined to the start's
     by a free path; where that path squeezes through a gap or a channel narrower than the
-    regions reach, the seeds are the middles of the path's cross-sections there (every ``step``
-    metres), whose regions are the strips through the gap; elsewhere the path's points outside
-    every region.
+    regions reach, the seeds are the middles of the path's cross-sections there, whose regions
+    are the strips through the gap; elsewhere the path's points outside every region, every
+    ``step`` metres. In a gap the path is walked every ``narrow_step`` metres, skipping points
+    whose free surroundings (that far) the regions already hold: a strip through a pinch a few centimetres wide is
+    hardly longer than it is wide, and strips seeded further apart touch without overlapping.
     """
     added: list[SafeRegion] = []
     failed: set[int] = set()
     graph_of_free = None
+    wide = reachable.buffer(-min_radius)
     while len(added) < budget:
         everything = regions + added
         graph = region_graph(everything, min_radius=min_radius)
@@ -283,15 +286,29 @@ def _bridge(regions: list[SafeRegion], edges: np.ndarray, reachable, bounds: Bou
             continue
         line = shapely.LineString(paths[0][1])
         union = shapely.union_all([r.polygon for r in everything])
-        for along in np.arange(step / 2, line.length, step):
-            if len(added) >= budget:
-                break
-            point = line.interpolate(along)
-            narrow = shapely.distance(point, reachable.boundary) < 2 * min_radius
+        along = step / 2
+        while along < line.length and len(added) < budget:
+            here = along
+            point = line.interpolate(here)
+            # In a gap narrower than an overlap needs, the free space shrunk by that much is
+            # farther away than it is from a wall the path runs along.
+            narrow = shapely.distance(point, wide) > min_radius + 5e-3
+            along += narrow_step if narrow else step
             if not narrow and union.contains(point):
                 continue
-            seed = _across(reachable, line, along) if narrow else np.asarray(point.coords[0])
-            if seed is None or any(np.linalg.norm(seed - r.seed) < 1e-4 for r in added):
+            if narrow:
+                # Seeded unless the regions already hold the free space around the point.
+                around = reachable.intersection(point.buffer(narrow_step))
+                if around.difference(union).area <= 0.05 * around.area:
+                    continue
+            seed = _across(reachable, line, here) if narrow else None
+            if seed is None:
+                # The path runs along the boundary here (it bends round a corner): a free point
+                # beside it.
+                seed = np.asarray(reachable.intersection(point.buffer(narrow_step))
+                                  .representative_point().coords[0]) if narrow else \
+                    np.asarray(point.coords[0])
+            if any(np.linalg.norm(seed - r.seed) < 1e-4 for r in added):
                 continue
             try:
                 region = iris_region(edges, seed, bounds, region_id=len(regions) + len(added),
