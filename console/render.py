@@ -386,7 +386,8 @@ def later_stages(run: MissionRun) -> str:
     text = ""
     if run.cover is not None:
         text += (f"regions: {_count(len(run.cover.regions), 'safe region')} covering "
-                 f"{run.cover.covered_fraction:.0%} of the free space reachable from the start\n")
+                 f"{run.cover.covered_fraction:.1%} of the {run.cover.reachable_area:.1f} m2 of "
+                 f"free space reachable from the start\n")
     if run.unsafe_targets:
         text += (f"infeasible: {len(run.unsafe_targets)} of {len(run.problem.targets)} targets "
                  f"cannot be reached safely: no safe region meets their interest region\n")
@@ -492,8 +493,8 @@ def region_cover(found: SafeRegions) -> str:
     neighbours in the region graph."""
     cover, graph = found.cover, found.graph
     text = (f"{_count(len(cover.regions), 'safe region')} for {found.vehicle} covering "
-            f"{cover.covered_fraction:.1%} of the {cover.reachable_area:.1f} m2 reachable from "
-            f"its start; {_count(graph.number_of_edges(), 'overlap')} in the region graph; "
+            f"{cover.covered_fraction:.1%} of the {cover.reachable_area:.1f} m2 of free space "
+            f"its centre can reach from its start; {_count(graph.number_of_edges(), 'overlap')} in the region graph; "
             f"computed in {cover.seconds:.1f} s\n")
     rows = [("region", "vertices", "area", "seed", "overlaps")]
     for region in cover.regions:

@@ -210,3 +210,46 @@ def test_the_lobby_painting_mission_runs_to_execution(tmp_path):
     assert run.feasible, run.to_json()
     assert run.execution is not None
     assert run.to_json()["execution"]["status"] == "succeeded"
+
+
+def _free_space_from_the_mesh(scene, vehicle) -> Polygon:
+    """The part of the free space holding the vehicle's start, recomputed from the mesh as a user
+    would, without the code under test: the faces with a vertex between 0.05 m above the floor
+    (the lowest vertex: the built office's floor is flat) and the vehicle's height, each
+    projected triangle's outline (a vertical face projects to a segment) grown by the radius,
+    the building's box less that."""
+    from engine.scene.dsg import Layer
+
+    vertices, faces = scene.mesh.vertices, scene.mesh.faces
+    floor = float(vertices[:, 2].min())
+    heights = vertices[faces][:, :, 2]
+    touching = ((heights >= floor + 0.05) & (heights <= floor + vehicle.height)).any(axis=1)
+    triangles = vertices[faces[touching]][:, :, :2]
+    segments = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    # A finely tessellated wall repeats its edges: each segment once (to a micrometre).
+    keys = np.round(segments.reshape(-1, 4) * 1e6).astype(np.int64)
+    backwards = (keys[:, 0] > keys[:, 2]) | ((keys[:, 0] == keys[:, 2]) & (keys[:, 1] > keys[:, 3]))
+    keys[backwards] = keys[backwards][:, [2, 3, 0, 1]]
+    _, first = np.unique(keys, axis=0, return_index=True)
+    grown = shapely.union_all(shapely.buffer(shapely.linestrings(segments[first]), vehicle.radius,
+                                             quad_segs=16))
+    solid = shapely.polygons(np.concatenate([triangles, triangles[:, :1]], axis=1))
+    grown = shapely.union_all(np.concatenate([[grown], solid[shapely.area(solid) > 0]]))
+    (building,) = scene.layer(Layer.BUILDINGS)
+    free = shapely.box(building.box.min[0], building.box.min[1], building.box.max[0],
+                       building.box.max[1]).difference(grown)
+    start = shapely.Point(vehicle.start)
+    (home,) = [p for p in getattr(free, "geoms", [free]) if p.covers(start)]
+    return home
+
+
+def test_the_cover_fraction_is_the_share_of_the_free_space_a_user_measures(office_regions):
+    """Issue 18: the cover said 95.45 % of a free space 14 m2 (2 %) smaller than the mesh's.
+    The reported fraction and area are those of the free space recomputed from the mesh."""
+    scene, _, found = office_regions
+    home = _free_space_from_the_mesh(scene, ROBOT)
+    union = shapely.union_all([r.polygon for r in found.cover.regions])
+    measured = home.intersection(union).area / home.area
+    assert abs(found.cover.reachable_area - home.area) <= 1e-3 * home.area
+    assert abs(found.cover.covered_fraction - measured) <= 1e-3
+    assert found.cover.covered_fraction >= 0.95
