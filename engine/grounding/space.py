@@ -217,6 +217,47 @@ def _obstacles(scene: SceneGraph, height: float, radius: float
             f"objects, so walls are missing", floor, floor_source)
 
 
+PLACE_GRAPH_CLEARANCE = 0.25
+"""How far (m) the centre of a vehicle may stray from the places graph of a scene graph whose
+places carry no distance to the nearest obstacle (Hydra's 2D places): its edges join places
+the mapper found a free way between, and nothing else in such a file says what is free."""
+
+
+def _shown_free(scene: SceneGraph, radius: float) -> tuple[Polygon | MultiPolygon | None, str]:
+    """Where the places of a scene graph without a mesh show a vehicle of ``radius`` free, and a
+    sentence saying how; (None, "") for a scene with a mesh or without places.
+
+    A place with a distance (Hydra's 3D places) shows free the disc of that radius around it,
+    projected onto the floor: the vehicle's centre may be wherever its own disc lies inside the
+    union of those discs (the union shrunk by its radius). When no place has a distance, the
+    centre stays within PLACE_GRAPH_CLEARANCE of the places and of the edges between them.
+    """
+    if scene.mesh is not None and len(scene.mesh.faces):
+        return None, ""
+    places = [n for n in scene.layer(Layer.PLACES) if np.isfinite(n.position[:2]).all()]
+    if not places:
+        return None, ""
+    xy = np.array([n.position[:2] for n in places], dtype=float)
+    distance = np.array([n.distance if n.distance is not None else np.nan for n in places])
+    measured = np.isfinite(distance)
+    if measured.any():
+        discs = shapely.union_all(shapely.buffer(shapely.points(xy[measured]), distance[measured],
+                                                 quad_segs=_QUAD_SEGMENTS))
+        shown = discs.buffer(-radius, quad_segs=_QUAD_SEGMENTS)
+        return shown, (f"the free space is what its {int(measured.sum())} places show free: "
+                       f"the discs of their distance to the nearest obstacle")
+    index = {n.id: k for k, n in enumerate(places)}
+    pairs = np.array([(index[a], index[b]) for a, b in scene.adjacency.edges
+                      if a in index and b in index], dtype=int).reshape(-1, 2)
+    graph = shapely.union_all(np.concatenate([
+        shapely.points(xy), shapely.linestrings(np.stack([xy[pairs[:, 0]], xy[pairs[:, 1]]],
+                                                         axis=1))]))
+    shown = graph.buffer(PLACE_GRAPH_CLEARANCE, quad_segs=_QUAD_SEGMENTS)
+    return shown, (f"its places carry no distance to the nearest obstacle: the free space is "
+                   f"taken as the places graph ({len(places)} places, {len(pairs)} edges) "
+                   f"widened by {PLACE_GRAPH_CLEARANCE:g} m")
+
+
 class VehicleFitsNowhereError(GroundplanError, ValueError):
     """A vehicle too wide for every free spot of the building: it has no configuration space.
 
@@ -301,10 +342,15 @@ def _space(scene: SceneGraph, radius: float, height: float, key: _VehicleKey
         relaxed = shapely.union_all(shapely.buffer(array, radius, quad_segs=1))
     else:
         dilated = relaxed = Polygon()
-    free = footprint.difference(dilated)
+    free, relaxed_free = footprint.difference(dilated), footprint.difference(relaxed)
+    shown, shown_note = _shown_free(scene, radius)
+    if shown is not None:
+        # Without a mesh the boxes miss the walls: only what the places show free is free.
+        free, relaxed_free = free.intersection(shown), relaxed_free.intersection(shown)
+        obstacle_note = f"{obstacle_note}; {shown_note}"
     space = ConfigurationSpace(vehicle, obstacles, dilated, free, polygons(free), footprint,
-                               floor, floor_source, footprint.difference(relaxed), source, faces,
-                               kept, obstacle_note)
+                               floor, floor_source, relaxed_free, source, faces, kept,
+                               obstacle_note)
     if entry is not None:
         path, digest = entry
         try:
@@ -384,6 +430,9 @@ def _cache_file(scene: SceneGraph, radius: float, height: float) -> tuple[Path, 
                             f"{radius!r}|{height!r}|{len(scene.nodes)}".encode())
     digest.update(scene.mesh_fingerprint())
     digest.update(repr(sorted((n.id, n.box) for n in scene.layer(Layer.OBJECTS))).encode())
+    digest.update(repr(sorted((n.id, n.position, n.distance)
+                              for n in scene.layer(Layer.PLACES))).encode())
+    digest.update(repr(sorted(tuple(sorted(e)) for e in scene.adjacency.edges)).encode())
     digest.update(library_versions("numpy", "shapely").encode())
     for path in _CODE:
         digest.update(path.read_bytes())

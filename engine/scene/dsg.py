@@ -112,6 +112,10 @@ class Node:
         Metres, world frame.
     box
         The bounding box, or None when the file gives none.
+    distance
+        A place's distance (m) to the nearest obstacle, as Hydra's 3D places carry it (the ball
+        of that radius around the place is free), or None when the file gives none (2D places,
+        other layers, or a distance of 0: spark-dsg's default for "not measured").
     """
 
     id: int
@@ -122,6 +126,7 @@ class Node:
     label_name: str | None
     position: tuple[float, float, float]
     box: Box | None = None
+    distance: float | None = None
 
     @property
     def symbol(self) -> str:
@@ -510,6 +515,13 @@ def _box(attributes) -> Box | None:
     return Box(tuple(float(v) for v in center - half), tuple(float(v) for v in center + half))
 
 
+def _distance(attributes) -> float | None:
+    distance = getattr(attributes, "distance", None)
+    if distance is None or not np.isfinite(distance) or distance <= 0:
+        return None
+    return float(distance)
+
+
 def from_spark(graph: spark_dsg.DynamicSceneGraph, *, source: Path | None = None,
                notes: tuple[str, ...] = (), mesh_file: MeshFile | None = None) -> SceneGraph:
     """Convert a ``spark_dsg.DynamicSceneGraph`` into a SceneGraph (the only conversion).
@@ -564,7 +576,8 @@ def from_spark(graph: spark_dsg.DynamicSceneGraph, *, source: Path | None = None
                 else:
                     name = symbol(node_id)
             nodes[node_id] = Node(node_id, Layer(layer.id), partition, name, label, label_name,
-                                  _position(attributes), _box(attributes))
+                                  _position(attributes), _box(attributes),
+                                  _distance(attributes) if layer.id == Layer.PLACES else None)
     containment = nx.DiGraph()
     containment.add_nodes_from(nodes)
     for edge in graph.interlayer_edges:
@@ -615,6 +628,8 @@ def to_spark(scene: SceneGraph) -> spark_dsg.DynamicSceneGraph:
         attributes.position = np.array(node.position, dtype=float)
         if node.label is not None:
             attributes.semantic_label = node.label
+        if node.distance is not None and hasattr(attributes, "distance"):
+            attributes.distance = node.distance
         if node.box is not None:
             attributes.bounding_box = spark_dsg.BoundingBox(
                 np.array(node.box.dimensions, dtype=np.float32),
