@@ -71,6 +71,11 @@ def _ring(polygon) -> np.ndarray:
     return np.asarray(polygon.exterior.coords, dtype=float)[:, :2]
 
 
+def _rings(area) -> tuple[np.ndarray, ...]:
+    """The outline of each part of an area: a standing area may come in pieces, or be empty."""
+    return tuple(_ring(p) for p in getattr(area, "geoms", [area]) if not p.is_empty)
+
+
 def _path(value) -> np.ndarray | None:
     """An (N, 2) float array of a path's points: the array itself when it is one already, so
     that the static layers' cache knows a path it has drawn."""
@@ -91,8 +96,10 @@ def _model_geometry(model) -> tuple:
         _last_model[:] = [model, (
             tuple(_ring(p) for p in model.obstacles),
             tuple(_ring(getattr(r, "polygon", r)) for r in regions),
-            tuple(_ring(r.polygon) for r in model.interest_regions),
-            tuple(tuple(np.asarray(r.polygon.centroid.coords[0], dtype=float)[:2])
+            tuple(ring for r in model.interest_regions for ring in _rings(r.polygon)),
+            # An empty standing area (an unreachable target) has no middle: its box has.
+            tuple(tuple(np.asarray((r.box if r.polygon.is_empty else r.polygon).centroid
+                                   .coords[0], dtype=float)[:2])
                   for r in model.interest_regions))]
     return _last_model[1]
 
