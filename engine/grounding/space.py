@@ -273,7 +273,7 @@ class VehicleFitsNowhereError(GroundplanError, ValueError):
                f"a smaller radius in the vehicles file" if widest > 0 else ""))
 
 
-def _widest_radius(space: ConfigurationSpace) -> float:
+def _widest_radius(space: ConfigurationSpace, scene: SceneGraph) -> float:
     """The largest radius, to a centimetre below, whose free space (built as ``_space`` builds
     it) is not empty; found by bisection, 0 when even a point has nowhere to be."""
     undilated = shapely.union_all(np.array(space.obstacles, dtype=object)) if space.obstacles \
@@ -281,7 +281,9 @@ def _widest_radius(space: ConfigurationSpace) -> float:
 
     def fits(radius: float) -> bool:
         grown = undilated.buffer(radius, quad_segs=_QUAD_SEGMENTS) if radius > 0 else undilated
-        return space.footprint.difference(grown).area > 0
+        free = space.footprint.difference(grown)
+        shown, _ = _shown_free(scene, radius)
+        return (free if shown is None else free.intersection(shown)).area > 0
 
     low, high = 0.0, space.vehicle.radius
     if not fits(low):
@@ -299,7 +301,7 @@ def configuration_space(scene: SceneGraph, vehicle: Vehicle) -> ConfigurationSpa
     """
     space = _space(scene, vehicle.radius, vehicle.height, _VehicleKey(vehicle))
     if space.free.is_empty or space.free.area <= 0:
-        raise VehicleFitsNowhereError(vehicle, _widest_radius(space))
+        raise VehicleFitsNowhereError(vehicle, _widest_radius(space, scene))
     return space
 
 

@@ -36,7 +36,9 @@ def test_the_regions_document_is_the_cover_and_its_graph(coarse_office_file):
     for region, polygon in zip(document["regions"], polygons):
         A, b = np.array(region["A"]), np.array(region["b"])
         assert (np.array(polygon.exterior.coords) @ A.T <= b + 1e-4).all()   # six digits rounded
-        assert polygon.area == pytest.approx(region["area"], rel=1e-4)
+        # Vertices and area are rounded to a micrometre: a strip through a narrow gap has an
+        # area of a few square centimetres, so the error is its perimeter's, not a share of it.
+        assert polygon.area == pytest.approx(region["area"], abs=polygon.length * 1e-6 + 5e-7)
     code, text = run("regions", "--world", str(coarse_office_file))
     assert code == EXIT_OK and text.startswith(f"{len(polygons)} safe regions for robot1")
     assert f"S{len(polygons) - 1} " in text

@@ -135,3 +135,16 @@ def test_building45_paths_stay_on_its_places_graph(building45, tmp_path):
     graph = _place_graph_from_the_file(building45)
     far = shapely.distance(graph, shapely.points(path))
     assert far.max() <= PLACE_GRAPH_CLEARANCE + 1e-6, far.max()
+
+
+def test_a_vehicle_wider_than_every_place_disc_fits_nowhere():
+    import dataclasses
+
+    from engine.grounding.space import VehicleFitsNowhereError
+
+    wide = dataclasses.replace(ROBOT, name="wide", radius=1.0)
+    with pytest.raises(VehicleFitsNowhereError) as raised:
+        configuration_space(_corridor(), wide)
+    # The discs reach 0.8 m from the corridor's line (a little more where it turns): nothing
+    # of 1 m fits, and the widest that does is found in the discs, not in the box-less room.
+    assert 0.75 <= raised.value.widest < 1.0
