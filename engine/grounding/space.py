@@ -58,7 +58,8 @@ class ConfigurationSpace:
         The obstacles grown by the vehicle's radius (a shapely buffer, arcs as 8 chords a
         quarter circle).
     free
-        The building's footprint minus ``dilated``: a (Multi)Polygon.
+        The building's footprint minus ``dilated``: a (Multi)Polygon; without a mesh, only the
+        part of it the scene graph's places show free (see _shown_free).
     components
         The connected parts of ``free``, largest first.
     footprint
