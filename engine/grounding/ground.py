@@ -270,8 +270,10 @@ def ground_mission(verified: VerifiedMission, index: SceneIndex, domain: Domain,
     speed = vehicle.top_speed
     # Rounded down to the hundredth, so that a bound stays below what any robot can do.
     move_seconds = tuple(math.floor(leg.length / speed * 100) / 100 for leg in legs)
-    lower_bounds = tuple(math.floor(_shortest_call(domain, verified.program, move) * 100) / 100
-                         for move in move_seconds)
+    # A sum of hundredths is not one in binary (6.31 + 2 is 8.30999...): rounded to a millionth
+    # of a hundredth before the floor, so that it is not a hundredth short.
+    lower_bounds = tuple(math.floor(round(_shortest_call(domain, verified.program, move) * 100,
+                                          6)) / 100 for move in move_seconds)
 
     initial_state = _initial_state(verified, domain, vehicle, start_place,
                                    ordered + [_placeholder(u, scene) for u in unreachable])
