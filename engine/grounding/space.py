@@ -26,12 +26,22 @@ from engine.motion.geometry import (VisibilityGraph, fill_narrow_holes, floor_he
                                     visibility_graph)
 from engine.motion.vehicles import Vehicle, vehicles_to_data
 from engine.scene.dsg import Layer, SceneGraph
+from grammar.errors import GroundplanError
 
-__all__ = ["ConfigurationSpace", "configuration_space", "InterestRegion", "target_box", "region_of"]
+__all__ = ["ConfigurationSpace", "configuration_space", "VehicleFitsNowhereError", "InterestRegion",
+           "target_box", "region_of"]
 
 # How much of each circular arc of a dilation the exact free space keeps: 8 segments a quarter
 # (the polygon lies within 2.2 mm of the exact disc buffer for a 0.45 m robot).
 _QUAD_SEGMENTS = 8
+
+# A vertical face projects to a segment; it stands for a strip this wide (m), and outlines are
+# simplified to within _SIMPLIFY (m), never shrinking. Both keep the free space within 0.02 % of
+# the one the mesh's exact projection leaves (737.46 of 737.56 m2 in the office for the shipped
+# robot; a 2 cm strip and 1 cm simplification lost 14.5 m2, 2 %, so the cover's share of it was
+# overstated): the free space is what a user measures from the mesh.
+_WALL_STRIP = 0.001
+_SIMPLIFY = 0.003
 
 
 @dataclass(frozen=True)
@@ -48,7 +58,8 @@ class ConfigurationSpace:
         The obstacles grown by the vehicle's radius (a shapely buffer, arcs as 8 chords a
         quarter circle).
     free
-        The building's footprint minus ``dilated``: a (Multi)Polygon.
+        The building's footprint minus ``dilated``: a (Multi)Polygon; without a mesh, only the
+        part of it the scene graph's places show free (see _shown_free).
     components
         The connected parts of ``free``, largest first.
     footprint
@@ -196,7 +207,8 @@ def _obstacles(scene: SceneGraph, height: float, radius: float
         floor, floor_source = floor_height(mesh.vertices, bottoms)
         kept = relevant_faces(mesh.vertices, mesh.faces, height, floor=floor)
         obstacles = simplify_outward(fill_narrow_holes(obstacle_polygons(
-            project_triangles(mesh.vertices, mesh.faces[kept])), radius))
+            project_triangles(mesh.vertices, mesh.faces[kept]), thickness=_WALL_STRIP), radius),
+            tolerance=_SIMPLIFY)
         return obstacles, "mesh", len(mesh.faces), len(kept), "", floor, floor_source
     floor, floor_source = floor_height(None, bottoms)
     low = np.array([n.box.min for n in boxed], dtype=float).reshape(-1, 3)
@@ -206,9 +218,92 @@ def _obstacles(scene: SceneGraph, height: float, radius: float
             f"objects, so walls are missing", floor, floor_source)
 
 
+PLACE_GRAPH_CLEARANCE = 0.25
+"""How far (m) the centre of a vehicle may stray from the places graph of a scene graph whose
+places carry no distance to the nearest obstacle (Hydra's 2D places): its edges join places
+the mapper found a free way between, and nothing else in such a file says what is free."""
+
+
+def _shown_free(scene: SceneGraph, radius: float) -> tuple[Polygon | MultiPolygon | None, str]:
+    """Where the places of a scene graph without a mesh show a vehicle of ``radius`` free, and a
+    sentence saying how; (None, "") for a scene with a mesh or without places.
+
+    A place with a distance (Hydra's 3D places) shows free the disc of that radius around it,
+    projected onto the floor: the vehicle's centre may be wherever its own disc lies inside the
+    union of those discs (the union shrunk by its radius). When no place has a distance, the
+    centre stays within PLACE_GRAPH_CLEARANCE of the places and of the edges between them.
+    """
+    if scene.mesh is not None and len(scene.mesh.faces):
+        return None, ""
+    places = [n for n in scene.layer(Layer.PLACES) if np.isfinite(n.position[:2]).all()]
+    if not places:
+        return None, ""
+    xy = np.array([n.position[:2] for n in places], dtype=float)
+    distance = np.array([n.distance if n.distance is not None else np.nan for n in places])
+    measured = np.isfinite(distance)
+    if measured.any():
+        discs = shapely.union_all(shapely.buffer(shapely.points(xy[measured]), distance[measured],
+                                                 quad_segs=_QUAD_SEGMENTS))
+        shown = discs.buffer(-radius, quad_segs=_QUAD_SEGMENTS)
+        return shown, (f"the free space is what its {int(measured.sum())} places show free: "
+                       f"the discs of their distance to the nearest obstacle")
+    index = {n.id: k for k, n in enumerate(places)}
+    pairs = np.array([(index[a], index[b]) for a, b in scene.adjacency.edges
+                      if a in index and b in index], dtype=int).reshape(-1, 2)
+    graph = shapely.union_all(np.concatenate([
+        shapely.points(xy), shapely.linestrings(np.stack([xy[pairs[:, 0]], xy[pairs[:, 1]]],
+                                                         axis=1))]))
+    shown = graph.buffer(PLACE_GRAPH_CLEARANCE, quad_segs=_QUAD_SEGMENTS)
+    return shown, (f"its places carry no distance to the nearest obstacle: the free space is "
+                   f"taken as the places graph ({len(places)} places, {len(pairs)} edges) "
+                   f"widened by {PLACE_GRAPH_CLEARANCE:g} m")
+
+
+class VehicleFitsNowhereError(GroundplanError, ValueError):
+    """A vehicle too wide for every free spot of the building: it has no configuration space.
+
+    ``widest`` is the largest radius (m) that still fits somewhere, 0 when none does.
+    """
+
+    def __init__(self, vehicle: Vehicle, widest: float) -> None:
+        self.vehicle, self.widest = vehicle, widest
+        super().__init__(
+            f"vehicle {vehicle.name} (radius {vehicle.radius:g} m) fits nowhere in the building: "
+            f"no point is {vehicle.radius:g} m from every obstacle and wall"
+            + (f"; the widest spot takes a radius of at most {widest:.2f} m: give the vehicle "
+               f"a smaller radius in the vehicles file" if widest > 0 else ""))
+
+
+def _widest_radius(space: ConfigurationSpace, scene: SceneGraph) -> float:
+    """The largest radius, to a centimetre below, whose free space (built as ``_space`` builds
+    it) is not empty; found by bisection, 0 when even a point has nowhere to be."""
+    undilated = shapely.union_all(np.array(space.obstacles, dtype=object)) if space.obstacles \
+        else Polygon()
+
+    def fits(radius: float) -> bool:
+        grown = undilated.buffer(radius, quad_segs=_QUAD_SEGMENTS) if radius > 0 else undilated
+        free = space.footprint.difference(grown)
+        shown, _ = _shown_free(scene, radius)
+        return (free if shown is None else free.intersection(shown)).area > 0
+
+    low, high = 0.0, space.vehicle.radius
+    if not fits(low):
+        return 0.0
+    while high - low > 0.005:
+        middle = (low + high) / 2
+        low, high = (middle, high) if fits(middle) else (low, middle)
+    return float(np.floor(low * 100) / 100)
+
+
 def configuration_space(scene: SceneGraph, vehicle: Vehicle) -> ConfigurationSpace:
-    """The configuration space of ``vehicle`` in ``scene`` (kept: every mission needs it)."""
-    return _space(scene, vehicle.radius, vehicle.height, _VehicleKey(vehicle))
+    """The configuration space of ``vehicle`` in ``scene`` (kept: every mission needs it).
+
+    Raises VehicleFitsNowhereError when the vehicle's centre has nowhere to be.
+    """
+    space = _space(scene, vehicle.radius, vehicle.height, _VehicleKey(vehicle))
+    if space.free.is_empty or space.free.area <= 0:
+        raise VehicleFitsNowhereError(vehicle, _widest_radius(space, scene))
+    return space
 
 
 @dataclass(frozen=True)
@@ -250,10 +345,15 @@ def _space(scene: SceneGraph, radius: float, height: float, key: _VehicleKey
         relaxed = shapely.union_all(shapely.buffer(array, radius, quad_segs=1))
     else:
         dilated = relaxed = Polygon()
-    free = footprint.difference(dilated)
+    free, relaxed_free = footprint.difference(dilated), footprint.difference(relaxed)
+    shown, shown_note = _shown_free(scene, radius)
+    if shown is not None:
+        # Without a mesh the boxes miss the walls: only what the places show free is free.
+        free, relaxed_free = free.intersection(shown), relaxed_free.intersection(shown)
+        obstacle_note = f"{obstacle_note}; {shown_note}"
     space = ConfigurationSpace(vehicle, obstacles, dilated, free, polygons(free), footprint,
-                               floor, floor_source, footprint.difference(relaxed), source, faces,
-                               kept, obstacle_note)
+                               floor, floor_source, relaxed_free, source, faces, kept,
+                               obstacle_note)
     if entry is not None:
         path, digest = entry
         try:
@@ -333,6 +433,9 @@ def _cache_file(scene: SceneGraph, radius: float, height: float) -> tuple[Path, 
                             f"{radius!r}|{height!r}|{len(scene.nodes)}".encode())
     digest.update(scene.mesh_fingerprint())
     digest.update(repr(sorted((n.id, n.box) for n in scene.layer(Layer.OBJECTS))).encode())
+    digest.update(repr(sorted((n.id, n.position, n.distance)
+                              for n in scene.layer(Layer.PLACES))).encode())
+    digest.update(repr(sorted(tuple(sorted(e)) for e in scene.adjacency.edges)).encode())
     digest.update(library_versions("numpy", "shapely").encode())
     for path in _CODE:
         digest.update(path.read_bytes())

@@ -30,7 +30,7 @@ import engine.motion.geometry
 import engine.motion.iris_region
 from engine.cache import (DamagedEntry, library_versions, read_document, rebuilt_note,
                           unwritable_note, write_document)
-from engine.motion.geometry import ccw_vertices, polygons
+from engine.motion.geometry import ccw_vertices, polygons, visibility_graph
 from engine.motion.iris_region import (Bounds, SafeRegion, SeedError, chebyshev_ball, halfspaces,
                                        iris_region, obstacle_edges)
 
@@ -135,6 +135,10 @@ class _Uncovered:
 PLACE_SHARE = 0.99
 """A place seeds the next region when its disc is this share of the largest uncovered disc."""
 
+NARROW_RADIUS = 1e-3
+"""The least Chebyshev radius (m) of an overlap that joins two parts of the region graph no
+wider overlap joins: the width of a gap the free space passes through and nothing else does."""
+
 
 def _excess(x: np.ndarray, y: np.ndarray, region: SafeRegion) -> np.ndarray:
     """``max_i (a_i . p - b_i)`` for each point p = (x, y): one row at a time, which on tens
@@ -160,7 +164,9 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
     disc (see _Growth.fill). Coverage is followed on a grid of samples (see ``resolution``) and
     checked exactly with shapely at the end; a shortfall found then resumes the greedy loop.
     Where the regions fall apart into pieces the region graph does not join, regions are added
-    between them (seeded nearest both sides) until it is connected.
+    between them (seeded nearest both sides) until it is connected; a piece that leaves apart
+    (behind a gap narrower than the overlap threshold) gets regions along the free space's
+    shortest path to it (see _bridge). A region inside another is dropped (see _distinct).
 
     Parameters
     ----------
@@ -222,8 +228,125 @@ def cover(free, seeds: np.ndarray, bounds: Bounds, *, origin: np.ndarray | None 
             break
         # The samples overrate the coverage (uncovered slivers along walls fall between them).
         goal = min(1.0, goal + (target_fraction - covered) + 1e-3)
-    return RegionCover(tuple(regions), covered, float(reachable.area),
-                       time.perf_counter() - started, tuple(float(v) for v in bounds))
+    regions = _distinct(regions + _bridge(regions, edges, reachable, bounds, min_radius=min_radius,
+                                          tolerance=tolerance))
+    return RegionCover(tuple(regions), _covered_fraction(reachable, regions),
+                       float(reachable.area), time.perf_counter() - started,
+                       tuple(float(v) for v in bounds))
+
+
+def _distinct(regions: Sequence[SafeRegion], tolerance: float = 1e-6) -> list[SafeRegion]:
+    """The regions less every one contained in another to ``tolerance`` metres (of two that
+    hold each other, the first stays), numbered again by position. The first, grown from the
+    start, always stays."""
+    polygons_ = [r.polygon for r in regions]
+    tree = shapely.STRtree(polygons_)
+    shrunk = [p.buffer(-tolerance) if p.area > tolerance ** 2 else p for p in polygons_]
+    dropped: set[int] = set()
+    for i in range(1, len(regions)):
+        for j in tree.query(shrunk[i], predicate="within").tolist():
+            if j == i or j in dropped:
+                continue
+            # Two regions equal to the tolerance hold each other: the later one goes.
+            if j < i or not shrunk[j].within(polygons_[i]):
+                dropped.add(i)
+                break
+    kept = [r for i, r in enumerate(regions) if i not in dropped]
+    return [dataclasses.replace(r, id=k) for k, r in enumerate(kept)]
+
+
+def _bridge(regions: list[SafeRegion], edges: np.ndarray, reachable, bounds: Bounds, *,
+            min_radius: float, tolerance: float, step: float = 0.1, narrow_step: float = 0.02,
+            budget: int = 60) -> list[SafeRegion]:
+    """Regions along the free space's shortest path from the start's part of the region graph
+    to each part it does not reach, until the region graph joins them.
+
+    The reachable free space is connected, so every part of the graph is joined to the start's
+    by a free path; where that path squeezes through a gap or a channel narrower than the
+    regions reach, the seeds are the middles of the path's cross-sections there, whose regions
+    are the strips through the gap; elsewhere the path's points outside every region, every
+    ``step`` metres. In a gap the path is walked every ``narrow_step`` metres, skipping points
+    whose free surroundings (that far) the regions already hold: a strip through a pinch a few centimetres wide is
+    hardly longer than it is wide, and strips seeded further apart touch without overlapping.
+    """
+    added: list[SafeRegion] = []
+    failed: set[int] = set()
+    graph_of_free = None
+    wide = reachable.buffer(-min_radius)
+    while len(added) < budget:
+        everything = regions + added
+        graph = region_graph(everything, min_radius=min_radius)
+        components = sorted(nx.connected_components(graph), key=min)
+        apart = [c for c in components[1:] if min(c) not in failed]
+        if not apart:
+            break
+        target = max(apart, key=lambda c: sum(everything[i].area for i in c))
+        failed.add(min(target))
+        if graph_of_free is None:
+            graph_of_free = visibility_graph(reachable)
+        lengths, paths = graph_of_free.shortest_paths(
+            np.array([everything[min(components[0])].seed, everything[min(target)].seed]))
+        if not np.isfinite(lengths[0, 1]):
+            continue
+        line = shapely.LineString(paths[0][1])
+        union = shapely.union_all([r.polygon for r in everything])
+        along = step / 2
+        while along < line.length and len(added) < budget:
+            here = along
+            point = line.interpolate(here)
+            # In a gap narrower than an overlap needs, the free space shrunk by that much is
+            # farther away than it is from a wall the path runs along.
+            narrow = shapely.distance(point, wide) > min_radius + 5e-3
+            along += narrow_step if narrow else step
+            if not narrow and union.contains(point):
+                continue
+            if narrow:
+                # Seeded unless the regions already hold the free space around the point.
+                around = reachable.intersection(point.buffer(narrow_step))
+                if around.difference(union).area <= 0.05 * around.area:
+                    continue
+            seed = _across(reachable, line, here) if narrow else None
+            if seed is None:
+                # The path runs along the boundary here (it bends round a corner): a free point
+                # beside it.
+                seed = np.asarray(reachable.intersection(point.buffer(narrow_step))
+                                  .representative_point().coords[0]) if narrow else \
+                    np.asarray(point.coords[0])
+            if any(np.linalg.norm(seed - r.seed) < 1e-4 for r in added):
+                continue
+            try:
+                region = iris_region(edges, seed, bounds, region_id=len(regions) + len(added),
+                                     tolerance=tolerance)
+            except SeedError:
+                continue
+            added.append(region)
+            union = union.union(region.polygon)
+        if nx.has_path(region_graph(regions + added, min_radius=min_radius),
+                       min(components[0]), min(target)):
+            failed.discard(min(target))
+    return added
+
+
+def _across(free, line: shapely.LineString, along: float, reach: float = 0.5,
+            eps: float = 1e-3) -> np.ndarray | None:
+    """The middle of the cross-section of ``free`` square to ``line`` at ``along`` metres on it
+    (the middle of a gap or channel the line runs through), or None when there is none."""
+    before = np.asarray(line.interpolate(max(along - eps, 0.0)).coords[0])
+    after = np.asarray(line.interpolate(min(along + eps, line.length)).coords[0])
+    here = np.asarray(line.interpolate(along).coords[0])
+    tangent = after - before
+    if not np.linalg.norm(tangent) > 0:
+        return None
+    normal = np.array([-tangent[1], tangent[0]]) / np.linalg.norm(tangent)
+    cut = shapely.LineString([here - reach * normal, here + reach * normal]).intersection(free)
+    where = shapely.Point(*here)
+    for piece in getattr(cut, "geoms", [cut]):
+        if isinstance(piece, shapely.LineString) and not piece.is_empty and \
+                piece.distance(where) < 1e-7 and piece.length > 1e-6:
+            ends = np.asarray(piece.coords)
+            middle = (ends[0] + ends[-1]) / 2
+            return middle if shapely.contains_xy(free, *middle) else None
+    return None
 
 
 class _Growth:
@@ -446,8 +569,10 @@ def region_graph(regions: Sequence[SafeRegion], *, min_radius: float = 0.05) -> 
     """The graph of convex sets: one node per region, one edge per usable overlap.
 
     Two regions are joined when their intersection holds a disc of radius above ``min_radius``
-    (its Chebyshev radius): a narrower overlap is no place to change regions in. Candidate pairs
-    come from an STRtree of the regions.
+    (its Chebyshev radius): a narrower overlap is no place to change regions in, unless it is
+    the only way between two parts that no wider overlap joins (a gap the free space passes
+    through and nothing else does): then it is an edge if its disc is above NARROW_RADIUS, the
+    widest such overlaps first. Candidate pairs come from an STRtree of the regions.
 
     Returns
     -------
@@ -471,11 +596,25 @@ def region_graph(regions: Sequence[SafeRegion], *, min_radius: float = 0.05) -> 
     polygons = [r.polygon for r in regions]
     tree = shapely.STRtree(polygons)
     left, right = tree.query(polygons, predicate="intersects")
+    narrow = []
     for i, j in zip(left.tolist(), right.tolist()):
         if i < j:
-            data = _overlap(regions[i], regions[j], min_radius)
-            if data is not None:
+            data = _overlap(regions[i], regions[j], min(min_radius, NARROW_RADIUS))
+            if data is None:
+                continue
+            if data["radius"] > min_radius:
                 graph.add_edge(regions[i].id, regions[j].id, **data)
+            else:
+                narrow.append((data["radius"], regions[i].id, regions[j].id, data))
+    # A narrow overlap is an edge only where no wide one joins its two regions: the gap it
+    # crosses is the free space's only way there (Kruskal's order: widest first).
+    parts = nx.utils.UnionFind(graph.nodes)
+    for i, j in graph.edges:
+        parts.union(i, j)
+    for _, i, j, data in sorted(narrow, key=lambda e: (-e[0], e[1], e[2])):
+        if parts[i] != parts[j]:
+            parts.union(i, j)
+            graph.add_edge(i, j, **data)
     return graph
 
 
