@@ -12,7 +12,7 @@ import spark_dsg
 from hypothesis import given, strategies as st
 
 from engine.scene.dsg import (Capability, Layer, Mesh, SceneGraphError, load_scene_graph,
-                              parse_symbol, save_scene_graph)
+                              parse_symbol, save_scene_graph, to_spark)
 from engine.scene.ids import make_symbol, symbol
 from engine.scene.worlds import builder, floor_plan_path
 
@@ -262,3 +262,17 @@ def test_a_mesh_file_reads_back_its_mesh_and_only_its_keys(tmp_path):
     with pytest.raises(SceneGraphError, match="another key's entry"):
         MeshFile(stored.path, "key 2").read()
     assert not MeshFile(tmp_path / "none.mesh.npz", "key 1").check()
+
+
+def test_an_object_node_among_the_agents_is_no_agent_and_no_crash(small_office, tmp_path):
+    # Found by the fuzz test: a node of an object's kind in a partition of the objects layer
+    # (where Hydra keeps the agents' poses) has no timestamp; reading it was an internal error.
+    graph = to_spark(small_office)
+    stray = spark_dsg.ObjectNodeAttributes()
+    stray.position = np.array([1.0, 2.0, 0.0])
+    graph.add_node(Layer.OBJECTS, spark_dsg.NodeSymbol("a", 7).value, stray, 1)
+    path = tmp_path / "stray.json"
+    graph.save(str(path), False)
+    scene = load_scene_graph(path)
+    assert scene.agents == {}
+    assert len(scene.layer(Layer.OBJECTS)) == len(small_office.layer(Layer.OBJECTS))
