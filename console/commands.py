@@ -401,6 +401,9 @@ class Console:
                 break
         if not ran:
             return None
+        # the trajectory stage may move the plan's windows: 'show plan' and the TUI's plan
+        # table give the plan the mission now has, as the REPL's whole mission does
+        self.state.last_plan = run.plan
         kind = OutcomeKind.OK if run.feasible else OutcomeKind.INFEASIBLE
         return Outcome("mission", kind, render.later_stages(run), run)
 
@@ -527,7 +530,8 @@ class Console:
     def _abort(self, command: Command) -> Outcome:
         report = self.session.abort()
         self._record_step(report)
-        kind, text = self._ended(render.execution_step(report))
+        kind, text = self._ended(render.execution_step(report)
+                                 + render.not_run(self.session.execution_state().not_run))
         return Outcome(command.source, kind, text, report)
 
     # ------------------------------------------------------------ files and state

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 
 __all__ = ["ConsoleState", "ProgramSummary", "table", "seconds", "summary", "plan_result", "network_report", "description",
            "answer", "answer_sentence", "mission_run", "later_stages", "execution_step",
-           "execution_summary", "command_list", "command_help", "defined", "domain_summary",
+           "not_run", "execution_summary", "command_list", "command_help", "defined", "domain_summary",
            "fleet", "verified", "explanation", "tpn", "executive_model", "region_cover",
            "console_state"]
 
@@ -529,6 +529,13 @@ def execution_step(report: StepReport) -> str:
     if report.status is not ExecutionStatus.RUNNING:
         lines.append(f"execution {report.status.value}: {report.reason}")
     return "".join(line + "\n" for line in lines)
+
+
+def not_run(events: tuple[str, ...]) -> str:
+    """The line naming the plan's events an ended execution never dispatched (none: empty)."""
+    if not events:
+        return ""
+    return f"not run: {_count(len(events), 'event')} ({', '.join(events)})\n"
 
 
 def execution_summary(execution: Execution) -> str:

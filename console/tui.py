@@ -2,53 +2,73 @@
 
 Owns the screen: the map pane (console.mapview's braille cells, coloured by layer; zoom and
 pan), the plan table, the scene tree, the log, the command line with completion, the footer's
-key bindings and the command palette. Every command runs through console.commands in a worker
-thread, one at a time, so the screen never waits for the engine; Escape cancels the wait (the
-engine finishes the step it is in, and its result is dropped). It decides nothing itself.
+keys of the focused pane, the keys screen (``?``, F1), the viewer of long results and the
+command palette. Every command runs through console.commands on one engine thread, in the order
+typed, so the screen never waits for the engine; Escape cancels the wait (the engine finishes
+the step it is in, and its text is dropped). It decides nothing itself.
+
+The first frame is drawn before the engine is imported: the command layer, the world and the
+completion's vocabulary load on the engine thread, with their stage on the status line. That
+thread is a daemon and quitting never waits for it.
 """
 
 from __future__ import annotations
 
+import asyncio
+import functools
+import queue
 import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.segment import Segment
 from rich.style import Style
 from rich.text import Text
-from textual import on, work
+from textual import events, on
 from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.command import DiscoveryHit, Hit, Hits, Provider
-from textual.content import Content
 from textual.containers import Horizontal, Vertical
-from textual.message import Message
+from textual.content import Content
 from textual.geometry import Region
+from textual.message import Message
 from textual.reactive import reactive
+from textual.screen import ModalScreen
+from textual.strip import Strip
 from textual.suggester import Suggester
 from textual.widget import Widget
-from textual.widgets import DataTable, Footer, Header, Input, RichLog, Static
-from textual.widgets import Tree
-from textual.strip import Strip
-from textual.worker import get_current_worker
+from textual.widgets import DataTable, Footer, Header, Input, RichLog, Static, Tree
 
-from console import mapview
-from console.commands import COMMANDS, Console, Outcome, OutcomeKind
-from console.repl import ConsoleCompleter
-from console.show import SceneOutline
-from engine.session import ExecutionStatus, Stage
-from grammar.command import CommandSyntaxError, Verb, parse_command
 from grammar.symbols import MISSION_EXAMPLE
 
-__all__ = ["GroundplanApp", "ConsoleCommands", "MapPane", "CommandSuggester", "main"]
+if TYPE_CHECKING:
+    from console import mapview
+    from console.commands import Console, Outcome
+    from console.show import SceneOutline, Vocabulary
 
-_LAYER_STYLES = {layer: Style.parse(style) for layer, style in {
-    mapview.Layer.EMPTY: "none",
-    mapview.Layer.OBSTACLE: "grey70", mapview.Layer.SAFE_REGION: "dodger_blue2",
-    mapview.Layer.INTEREST: "yellow", mapview.Layer.PLANNED: "cyan",
-    mapview.Layer.EXECUTED: "bold magenta", mapview.Layer.TARGET: "bold yellow",
-    mapview.Layer.HIGHLIGHT: "bold red", mapview.Layer.VEHICLE: "bold bright_white on blue",
-}.items()}
+__all__ = ["GroundplanApp", "ConsoleCommands", "MapPane", "CommandSuggester", "CommandLine",
+           "CommandDone", "TextViewer", "KeysScreen", "main"]
+
+# The map's colours by layer value (console.mapview.Layer), read when the map is first drawn
+# so that the first frame does not wait for numpy.
+_LAYER_COLOURS = ("none", "grey70", "dodger_blue2", "yellow", "cyan", "bold magenta",
+                  "bold yellow", "bold red", "bold bright_white on blue")
+_LAYER_STYLES = tuple(Style.parse(style) for style in _LAYER_COLOURS)
 _HINT = Style.parse("italic grey50")
+_STAGE_LABELS = {"regions": "safe regions (stage 1 of 2)",
+                 "trajectory": "trajectory (stage 2 of 2)"}
+_SPINNER = "⠋⠙⠹⠸⠼⠴⠦⠧⠇⠏"
+_IDLE = "ready"
+_OUTLINE_CHANGES = frozenset({"world", "load", "reset"})   # the scene tree follows these verbs
+_VIEWED = frozenset({"show", "help", "plan", "explain"})   # long answers open in the viewer
+_STATUS_WIDTH = len("done at 99999.99 s")
+
+
+def _first_word(text: str) -> str:
+    words = text.split(None, 1)
+    return words[0].lower() if words else ""
 
 
 class _MapRow(Strip):
@@ -62,26 +82,11 @@ class _MapRow(Strip):
         segments, start = [], 0
         for i in range(1, len(row) + 1):
             if i == len(row) or layers[i] != layers[start]:
-                segments.append(Segment(row[start:i],
-                                        _LAYER_STYLES[mapview.Layer(int(layers[start]))]))
+                segments.append(Segment(row[start:i], _LAYER_STYLES[int(layers[start])]))
                 start = i
         strip = cls(segments, len(row))
         strip.row, strip.layer_bytes = row, layers.tobytes()
         return strip
-_STAGE_LABELS = {Stage.REGIONS: "safe regions (stage 1 of 2)",
-                 Stage.TRAJECTORY: "trajectory (stage 2 of 2)"}
-_SPINNER = "⠋⠙⠹⠸⠼⠴⠦⠧⠇⠏"
-_IDLE = "ready"
-_OUTLINE_CHANGES = frozenset({Verb.WORLD, Verb.LOAD, Verb.RESET})   # the scene tree follows
-
-
-def _verb(text: str) -> Verb | None:
-    """What a command line asks for; None for a line the grammar does not read (the console
-    says why when it runs it)."""
-    try:
-        return parse_command(text).verb
-    except CommandSyntaxError:
-        return None
 
 
 class MapPane(Widget, can_focus=True):
@@ -92,13 +97,13 @@ class MapPane(Widget, can_focus=True):
     """
 
     BINDINGS = [
-        Binding("plus,equals_sign", "zoom(1.5)", "zoom in", show=False),
-        Binding("minus", "zoom(0.6667)", "zoom out", show=False),
-        Binding("left", "pan(-1, 0)", "pan", show=False),
+        Binding("plus,equals_sign", "zoom(1.5)", "zoom in", key_display="+"),
+        Binding("minus", "zoom(0.6667)", "zoom out", key_display="-"),
+        Binding("left", "pan(-1, 0)", "pan", key_display="←↑↓→"),
         Binding("right", "pan(1, 0)", "pan", show=False),
         Binding("up", "pan(0, 1)", "pan", show=False),
         Binding("down", "pan(0, -1)", "pan", show=False),
-        Binding("0", "reset_view", "whole map", show=False),
+        Binding("0", "reset_view", "whole map"),
     ]
 
     scene: reactive[mapview.MapScene | None] = reactive(None, repaint=False)
@@ -120,6 +125,8 @@ class MapPane(Widget, can_focus=True):
             lines = ["no map yet: give a mission, such as", MISSION_EXAMPLE]
             strips = [Strip([Segment(line, _HINT)]) for line in lines]
         else:
+            from console import mapview
+
             picture = mapview.draw(self.scene, max(width, 1), max(height - 1, 1),
                                    zoom=self.zoom, centre=self.centre)
             kept = {(s.row, s.layer_bytes): s for s in self._strips if isinstance(s, _MapRow)}
@@ -162,38 +169,195 @@ class MapPane(Widget, can_focus=True):
         self.zoom, self.centre = 1.0, None
 
 
-class CommandSuggester(Suggester):
-    """The REPL's completion as Textual's inline suggestion (the right arrow accepts it)."""
+_NEXT_PANE = Binding("tab", "app.focus_next", "next pane")
 
-    def __init__(self, console: Console) -> None:
+
+class PlanTable(DataTable):
+    """The plan's events: windows, activities and each event's status."""
+
+    BINDINGS = [Binding("up", "cursor_up", "rows", key_display="↑↓"),
+                Binding("down", "cursor_down", "rows", show=False), _NEXT_PANE]
+
+
+class SceneTree(Tree):
+    """The world as buildings, rooms and objects; Enter on an object shows it on the map."""
+
+    BINDINGS = [Binding("up", "cursor_up", "move", key_display="↑↓"),
+                Binding("down", "cursor_down", "move", show=False),
+                Binding("enter", "select_cursor", "show on the map"), _NEXT_PANE]
+
+
+class LogPane(RichLog, can_focus=True):
+    """The log: every command and its answer, wrapped to the pane's width."""
+
+    BINDINGS = [Binding("c", "app.copy_last", "copy last answer"),
+                Binding("o", "app.open_log", "open in a window"), _NEXT_PANE]
+
+
+class CommandLine(Input):
+    """The command line: Enter hands the line over and empties it at once (typing ahead is
+    never merged into it); a paste of several lines runs each (RMPL until it balances)."""
+
+    BINDINGS = [Binding("right", "cursor_right", "accept suggestion", key_display="→"),
+                _NEXT_PANE]
+
+    class Lines(Message):
+        """Commands to run in order, from Enter or a paste."""
+
+        def __init__(self, commands: list[str]) -> None:
+            super().__init__()
+            self.commands = commands
+
+    async def action_submit(self) -> None:
+        text, self.value = self.value, ""
+        if text.strip():
+            self.post_message(self.Lines([text.strip()]))
+
+    def _on_paste(self, event: events.Paste) -> None:
+        if "\n" not in event.text.strip("\r\n"):
+            super()._on_paste(events.Paste(event.text.strip("\r\n")))
+            event.stop()
+            return
+        event.stop()
+        from console.commands import split_commands
+
+        before, after = self.value[:self.cursor_position], self.value[self.cursor_position:]
+        self.value = ""
+        lines = (before + event.text + after).replace("\r\n", "\n").split("\n")
+        self.post_message(self.Lines(list(split_commands(lines))))
+
+
+class CommandSuggester(Suggester):
+    """The REPL's completion as Textual's inline suggestion (the right arrow accepts it).
+
+    Completion runs off the event loop (a thread, one at a time), on the vocabulary the engine
+    thread read after the last command: it never touches the Session, and a suggestion that
+    comes back after the line changed is dropped by the Input.
+    """
+
+    def __init__(self) -> None:
         super().__init__(use_cache=False, case_sensitive=True)
-        self.completer = ConsoleCompleter(console)
+        self.words: Vocabulary | None = None
+        self._completer = None
+        self._lock = threading.Lock()
+
+    def vocabulary(self) -> Vocabulary:
+        """The words to complete from (ConsoleCompleter asks its console for them)."""
+        from console.show import Vocabulary
+
+        return self.words or Vocabulary(commands=())
+
+    def update(self, words: Vocabulary) -> None:
+        self.words = words
+        if self._completer is not None:
+            self._completer.refresh()
 
     async def get_suggestion(self, value: str) -> str | None:
+        if not value or value.endswith(" "):
+            return None
+        return await asyncio.to_thread(self._suggest, value)
+
+    def _suggest(self, value: str) -> str | None:
         from prompt_toolkit.completion import CompleteEvent
         from prompt_toolkit.document import Document
 
-        if not value or value.endswith(" "):
-            return None
-        for completion in self.completer.get_completions(Document(value), CompleteEvent()):
-            return value[:len(value) + completion.start_position] + completion.text
+        with self._lock:
+            if self._completer is None:
+                from console.repl import ConsoleCompleter
+
+                self._completer = ConsoleCompleter(self)
+            for completion in self._completer.get_completions(Document(value),
+                                                              CompleteEvent()):
+                return value[:len(value) + completion.start_position] + completion.text
         return None
 
 
+@dataclass(frozen=True)
+class PanesUpdate:
+    """What the panes show after a command, read on the engine thread: the plan (by identity),
+    each event's dispatch time, the events an ended execution never dispatched (the Session's
+    ``not_run``), and a new map scene when the model or the execution changed."""
+
+    plan: object
+    dispatched: dict[str, float]
+    not_run: frozenset[str]
+    scene_changed: bool
+    scene: mapview.MapScene | None
+    title: str
+
+
 class CommandDone(Message):
-    """A command's Outcome, posted from the worker thread."""
+    """A command's Outcome, posted from the engine thread, with what the panes show after it."""
 
-    def __init__(self, outcome: Outcome) -> None:
+    def __init__(self, outcome: Outcome | None, panes: PanesUpdate | None = None, *,
+                 outline: SceneOutline | None = None, words: Vocabulary | None = None,
+                 job: _Job | None = None, echo: str = "") -> None:
         super().__init__()
-        self.outcome = outcome
+        self.outcome, self.panes, self.outline, self.words, self.job = (
+            outcome, panes, outline, words, job)
+        self.echo = echo   # a command about to run, for the log (no outcome yet)
 
 
-class OutlineReady(Message):
-    """The scene tree's content, read in a worker after the world loaded."""
+class StageStarted(Message):
+    """A mission stage (or the console's loading) began on the engine thread."""
 
-    def __init__(self, outline: SceneOutline) -> None:
+    def __init__(self, label: str) -> None:
         super().__init__()
-        self.outline = outline
+        self.label = label
+
+
+class JobDone(Message):
+    """The engine thread finished a job (or dropped a cancelled one)."""
+
+    def __init__(self, job: _Job) -> None:
+        super().__init__()
+        self.job = job
+
+
+class JobFailed(Message):
+    """A job raised on the engine thread (a bug: Console.run itself never raises)."""
+
+    def __init__(self, job: _Job, error: BaseException) -> None:
+        super().__init__()
+        self.job, self.error = job, error
+
+
+@dataclass(eq=False)
+class _Job:
+    """One piece of engine work: the command it runs (as the status line shows it)."""
+
+    text: str
+    run: Callable[[_Job], None]
+    stage: bool = False   # a mission's later stages, not a command typed
+    cancelled: threading.Event = field(default_factory=threading.Event)
+
+
+class _EngineThread:
+    """The one thread that uses the Session: it runs the jobs in the order they come.
+
+    A daemon, so that quitting never waits for a stage or a step under way.
+    """
+
+    def __init__(self, done: Callable[[_Job], None],
+                 failed: Callable[[_Job, BaseException], None]) -> None:
+        self._jobs: queue.SimpleQueue[_Job] = queue.SimpleQueue()
+        self._done, self._failed = done, failed
+        self._thread = threading.Thread(target=self._loop, name="groundplan-engine",
+                                        daemon=True)
+        self._thread.start()
+
+    def submit(self, job: _Job) -> None:
+        self._jobs.put(job)
+
+    def _loop(self) -> None:
+        while True:
+            job = self._jobs.get()
+            try:
+                if not job.cancelled.is_set():
+                    job.run(job)
+            except Exception as error:   # Console.run never raises: this is a bug of ours
+                self._failed(job, error)
+            self._done(job)
 
 
 class ConsoleCommands(Provider):
@@ -204,6 +368,8 @@ class ConsoleCommands(Provider):
     """
 
     def _entries(self):
+        from console.commands import COMMANDS
+
         app = self.app
         for info in COMMANDS:
             if not info.name.isalpha():
@@ -229,13 +395,67 @@ class ConsoleCommands(Provider):
                 yield Hit(score, shown, action, text=info.usage, help=info.summary)
 
 
+class TextViewer(ModalScreen):
+    """A long answer in a window of its own: scrolls, selects (mouse or shift and the arrows,
+    Ctrl-C copies the selection), ``c`` copies all of it; Escape closes."""
+
+    BINDINGS = [Binding("escape,q", "dismiss", "close"),
+                Binding("c", "copy_all", "copy all"),
+                Binding("ctrl+c", "copy_selection", "copy selection", show=False)]
+
+    def __init__(self, title: str, text: str) -> None:
+        super().__init__()
+        self.title_text, self.text = title, text
+
+    def compose(self) -> ComposeResult:
+        from textual.widgets import TextArea
+
+        area = TextArea(self.text, read_only=True, soft_wrap=True, show_cursor=True,
+                        id="viewer")
+        area.border_title = self.title_text
+        area.border_subtitle = "Esc closes · c copies all · shift+arrows select"
+        yield area
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.query_one("#viewer").focus()
+
+    def action_copy_all(self) -> None:
+        self.app.copy_to_clipboard(self.text)
+        self.notify("copied to the clipboard", timeout=2)
+
+    def action_copy_selection(self) -> None:
+        area = self.query_one("#viewer")
+        self.app.copy_to_clipboard(area.selected_text or self.text)
+
+
+class KeysScreen(TextViewer):
+    """The keys of the pane that had the focus, and the console's own (``?`` or F1)."""
+
+
+def _keys_text(app: App, pane: Widget | None) -> str:
+    """A line per key the focused pane and the app answer to, the pane's first."""
+    name = pane.border_title if pane is not None and pane.border_title else (
+        type(pane).__name__ if pane is not None else "screen")
+    own, general = [], []
+    for key, active in app.active_bindings.items():
+        binding = active.binding
+        if not binding.description:
+            continue
+        shown = binding.key_display or app.get_key_display(binding)
+        (own if active.node is pane else general).append(f"  {shown:<12} {binding.description}")
+    return (f"{name}:\n" + "\n".join(dict.fromkeys(own) or ["  (no keys of its own)"])
+            + "\n\neverywhere:\n" + "\n".join(dict.fromkeys(general)) + "\n")
+
+
 class GroundplanApp(App):
     """The mission console: map, plan, scene tree, log and a command line.
 
     Parameters
     ----------
     console
-        The command layer to drive (a new one on ``world`` when None).
+        The command layer to drive (a new one on ``world``, made on the engine thread, when
+        None).
     world
         The world to open.
     load_world
@@ -252,40 +472,56 @@ class GroundplanApp(App):
         Binding("f8", "command('plan')", "plan"),
         Binding("f9", "mission", "mission"),
         Binding("f2", "focus_map", "map"),
-        Binding("escape", "cancel", "cancel", show=False),
-        Binding("ctrl+l", "clear_log", "clear log", show=False),
+        Binding("f1", "keys", "keys"),
+        Binding("question_mark", "keys", "keys", show=False),
+        Binding("escape", "cancel", "cancel", key_display="Esc"),
+        Binding("ctrl+l", "clear_log", "clear log", key_display="^L"),
     ]
 
     busy: reactive[str] = reactive("")    # the command under way
-    stage: reactive[str] = reactive("")   # the mission stage under way after its command
+    stage: reactive[str] = reactive("")   # the mission stage (or loading) under way
 
     def __init__(self, console: Console | None = None, *, world: str | Path = "office",
                  load_world: bool = True) -> None:
         super().__init__()
-        self.commands = console or Console(world=world)
-        # A mission command stops at its model so that the plan shows at once; its safe regions
-        # and trajectory follow in a worker of their own (``_finish_mission``).
-        self.commands.mission_stage = Stage.MODEL
+        self.commands: Console | None = console
+        self.world = world
+        if console is not None:
+            self._prepare(console)
         self.load_world = load_world
-        self._engine_lock = threading.Lock()   # the Session is used by one thread at a time
-        self._shown: tuple = (None, None, None)   # the plan, model and execution on screen
-        self._pause_requested = False
+        self._jobs: list[_Job] = []   # submitted, not yet done, oldest first
+        self._engine: _EngineThread | None = None
+        self._run_job: _Job | None = None   # the run (or resume) under way or waiting
+        self._pause_requested = threading.Event()   # set here, read on the engine thread
         self._frame = 0
-        self._statuses: dict[str, float | None] = {}   # event id -> the time its row shows
-        self.sub_title = str(Path(str(self.commands.session.world)).name)
+        self._shown_plan: object = None
+        self._statuses: dict[str, str] = {}   # event id -> the status its row shows
+        self._basis: tuple = (None, None)     # engine thread: the model and execution drawn
+        self._last_answer = ""
+        self.command_suggester = CommandSuggester()
+        self.sub_title = Path(str(console.session.world if console else world)).name
+
+    @staticmethod
+    def _prepare(console: Console) -> None:
+        from engine.session import Stage
+
+        # A mission command stops at its model so that the plan shows at once; its safe regions
+        # and trajectory follow as a job of their own (``_finish_mission``).
+        console.mission_stage = Stage.MODEL
 
     def compose(self) -> ComposeResult:
         yield Header()
         with Horizontal(id="main"):
             with Vertical(id="left"):
                 yield MapPane(id="map")
-                yield DataTable(id="plan", cursor_type="row", zebra_stripes=True)
+                yield PlanTable(id="plan", cursor_type="row", zebra_stripes=True)
             with Vertical(id="right"):
-                yield Tree("scene", id="scene")
-                yield RichLog(id="log", wrap=False, markup=False, highlight=False)
+                yield SceneTree("scene", id="scene")
+                yield LogPane(id="log", wrap=True, min_width=1, markup=False,
+                              highlight=False)
         yield Static(_IDLE, id="status")
-        yield Input(placeholder="a question, a mission or a command (help lists them)",
-                    id="command", suggester=CommandSuggester(self.commands))
+        yield CommandLine(placeholder="a question, a mission or a command (help lists them)",
+                          id="command", suggester=self.command_suggester)
         yield Footer()
 
     def on_mount(self) -> None:
@@ -293,169 +529,247 @@ class GroundplanApp(App):
         for label in ("event", "earliest", "latest", "activity"):
             table.add_column(label, key=label)
         # wide enough for any status, so that a step never changes the table's layout
-        table.add_column("status", key="status", width=len("done at 99999.99 s"))
-        self.query_one("#map").border_title = "map"
-        table.border_title = "plan"
-        self.query_one("#scene").border_title = "scene"
-        self.query_one("#log").border_title = "log"
+        table.add_column("status", key="status", width=_STATUS_WIDTH)
+        for pane, title in (("#map", "map"), ("#plan", "plan"), ("#scene", "scene"),
+                            ("#log", "log")):
+            self.query_one(pane).border_title = title
+        self.query_one("#command", Input).border_title = "command"
         self.query_one("#command", Input).focus()
         self.set_interval(0.1, self._spin)
-        if self.load_world:
+        self._engine = _EngineThread(lambda job: self.post_message(JobDone(job)),
+                                     lambda job, error: self.post_message(JobFailed(job, error)))
+        if self.commands is None:
+            self.call_after_refresh(self._submit, _Job(f"opening {Path(str(self.world)).name}",
+                                                       self._open, stage=True))
+        elif self.load_world:
             self.run_command("world", echo=False)
+
+    @property
+    def working(self) -> bool:
+        """Whether a command or a stage is under way or waiting."""
+        return bool(self._jobs)
 
     # ------------------------------------------------------------ running commands
 
+    def _submit(self, job: _Job) -> None:
+        self._jobs.append(job)
+        self._show_status()
+        self._engine.submit(job)
+
     def run_command(self, text: str, *, echo: bool = True) -> None:
-        """Run one command in the worker; the log shows it, the panes follow its Outcome.
+        """Run one command on the engine thread, after those typed before it.
 
-        ``run`` and ``resume`` step the execution in the worker, one event instant at a time,
-        so that the plan table and the map follow it; ``pause`` stops that loop at once.
+        ``run`` and ``resume`` step the execution one event instant at a time, so that the
+        plan table and the map follow it; ``pause`` during one stops it after the step under
+        way and says where it stopped then; ``quit`` leaves at once.
         """
-        if echo:
-            self.query_one("#log", RichLog).write(Text(f"> {text}", style="bold"))
-        verb = _verb(text)
-        if verb is Verb.PAUSE:
-            self._pause_requested = True
-            outcome = self.commands.run(text)   # a flag: it never waits for the engine's lock
-            self.post_message(CommandDone(outcome))
+        word = _first_word(text)
+        if word in ("quit", "exit") and text.split() == [word]:
+            self.exit()
             return
-        self.busy = text
-        if verb in (Verb.RUN, Verb.RESUME):
-            self._pause_requested = False
-            self._run_steps()
+        run = self._run_job
+        if word == "pause" and run is not None and not run.cancelled.is_set():
+            if echo:
+                self._write(Text(f"> {text}", style="bold"))
+            self._pause_requested.set()
+            self._write(Text("pausing: the run stops after the step under way", style="grey70"))
+            return
+        if word in ("run", "resume"):
+            self._pause_requested.clear()
+            job = self._run_job = _Job(text, functools.partial(self._run_steps, echo=echo))
         else:
-            self._work(text, verb)
+            job = _Job(text, functools.partial(self._command, text, echo=echo))
+        self._submit(job)
 
-    @work(thread=True, exclusive=True, group="command")
-    def _run_steps(self) -> None:
-        worker = get_current_worker()
-        while not worker.is_cancelled and not self._pause_requested:
-            with self._engine_lock:
-                outcome = self.commands.run("step")
-            if worker.is_cancelled:
+    # -- on the engine thread
+
+    def _post(self, outcome: Outcome, job: _Job, **extra) -> None:
+        self.post_message(CommandDone(outcome, self._panes(), job=job, **extra))
+
+    def _open(self, job: _Job) -> None:
+        """Make the command layer (importing the engine), then load the world."""
+        from console.commands import Console
+
+        console = Console(world=self.world)
+        self._prepare(console)
+        self.commands = console
+        if self.load_world:
+            self.post_message(StageStarted(f"loading the world {Path(str(self.world)).name}"))
+            self._command("world", job, echo=False)
+        else:
+            self.post_message(CommandDone(None, job=job, words=console.vocabulary()))
+
+    def _command(self, text: str, job: _Job, *, echo: bool = True) -> None:
+        if echo:
+            self.post_message(CommandDone(None, job=job, echo=text))
+        outcome = self.commands.run(text)
+        verb = _first_word(text)
+        outline = (self.commands.scene_outline()
+                   if outcome.ok and verb in _OUTLINE_CHANGES else None)
+        self._post(outcome, job, outline=outline, words=self.commands.vocabulary())
+
+    def _run_steps(self, job: _Job, *, echo: bool = True) -> None:
+        if echo:
+            self.post_message(CommandDone(None, job=job, echo=job.text))
+        from engine.session import ExecutionStatus
+
+        while not job.cancelled.is_set():
+            if self._pause_requested.is_set():
+                # where the run really stopped: no event is dispatched after this message
+                self._post(self.commands.run("pause"), job)
                 return
-            self.post_message(CommandDone(outcome))
+            outcome = self.commands.run("step")
+            self._post(outcome, job)
             report = outcome.value
-            if outcome.kind is not OutcomeKind.OK or report is None or \
-                    report.status is not ExecutionStatus.RUNNING:
+            if not outcome.ok or report is None or report.status is not ExecutionStatus.RUNNING:
                 return
 
-    @work(thread=True, exclusive=True, group="command")
-    def _work(self, text: str, verb: Verb | None) -> None:
-        worker = get_current_worker()
-        with self._engine_lock:
-            if worker.is_cancelled:
-                return
-            outcome = self.commands.run(text)
-            outline = (self.commands.scene_outline()
-                       if outcome.ok and verb in _OUTLINE_CHANGES else None)
-        if not worker.is_cancelled:
-            self.post_message(CommandDone(outcome))
-            if outline is not None:
-                self.post_message(OutlineReady(outline))
-
-    @work(thread=True, exclusive=True, group="stages")
-    def _finish_mission(self) -> None:
+    def _finish_mission(self, job: _Job) -> None:
         """The last mission's safe regions, then its trajectory; Escape stops between them."""
-        worker = get_current_worker()
+        def starting(stage) -> None:
+            self.post_message(StageStarted(_STAGE_LABELS[stage.value]))
 
-        def starting(stage: Stage) -> None:
-            label = _STAGE_LABELS[stage]
-            self.call_from_thread(setattr, self, "stage", label)
+        outcome = self.commands.finish_mission(on_stage=starting,
+                                               cancelled=job.cancelled.is_set)
+        if outcome is not None:
+            self._post(outcome, job)
 
-        with self._engine_lock:
-            outcome = self.commands.finish_mission(on_stage=starting,
-                                                   cancelled=lambda: worker.is_cancelled)
-        if outcome is not None and not worker.is_cancelled:
-            self.post_message(CommandDone(outcome))
-        else:
-            self.call_from_thread(setattr, self, "stage", "")
+    def _panes(self) -> PanesUpdate:
+        """What the panes show now (on the engine thread, which alone uses the Session)."""
+        console = self.commands
+        run = console.session.last_run
+        state = console.state
+        model = run.model if run is not None else None
+        basis = (model, state.execution)
+        changed = basis[0] is not self._basis[0] or basis[1] is not self._basis[1]
+        scene = console.map_scene() if changed and model is not None else None
+        self._basis = basis
+        execution = console.session.execution_state()
+        not_run = frozenset(execution.not_run if execution is not None else ())
+        title = (Path(str(console.session.world)).name
+                 + (f" — {run.command.source}" if run is not None else ""))
+        return PanesUpdate(state.last_plan, dict(state.dispatched), not_run, changed, scene,
+                           title)
 
-    def watch_busy(self, busy: str) -> None:
+    # -- on the screen's thread
+
+    def on_command_done(self, message: CommandDone) -> None:
+        job, outcome = message.job, message.outcome
+        if message.words is not None:
+            self.command_suggester.update(message.words)
+        if message.panes is not None:
+            self._follow(message.panes)   # the panes show the truth, a cancelled job's too
+        if message.outline is not None:
+            self._fill_tree(message.outline)
+        if job is not None and job.cancelled.is_set():
+            return
+        if outcome is None:
+            if message.echo:
+                self._write(Text(f"> {message.echo}", style="bold"))
+            return
+        self._answer(outcome)
+        run = self.commands.session.last_run
+        if (job is not None and not job.stage and outcome.value is run is not None
+                and run.feasible and run.model is not None and run.trajectory is None):
+            self._submit(_Job("mission", self._finish_mission, stage=True))
+
+    def _answer(self, outcome: Outcome) -> None:
+        """The log gets every answer, wrapped; a long one of ``show``, ``help``, ``plan`` or
+        ``explain`` opens in the viewer as well."""
+        from console.commands import OutcomeKind
+
+        style = {OutcomeKind.ERROR: "red", OutcomeKind.INTERNAL: "bold red",
+                 OutcomeKind.INFEASIBLE: "yellow"}.get(outcome.kind, "")
+        text = outcome.text.rstrip("\n")
+        if not text:
+            return
+        self._last_answer = text
+        self._write(Text(text, style=style))
+        log = self.query_one("#log", RichLog)
+        if (_first_word(outcome.command) in _VIEWED and outcome.kind is OutcomeKind.OK
+                and text.count("\n") + 1 > max(log.scrollable_content_region.height - 2, 4)):
+            self._write(Text("(opened in a window: Esc closes it; 'o' on the log opens the "
+                             "log)", style="grey50"))
+            self.push_screen(TextViewer(outcome.command, text + "\n"))
+
+    def _write(self, text: Text) -> None:
+        self.query_one("#log", RichLog).write(text)
+
+    def on_job_failed(self, message: JobFailed) -> None:
+        self._write(Text(f"internal error in {message.job.text.splitlines()[0]!r}: "
+                         f"{type(message.error).__name__}: {message.error}", style="bold red"))
+
+    def on_stage_started(self, message: StageStarted) -> None:
+        self.stage = message.label
+
+    def on_job_done(self, message: JobDone) -> None:
+        if message.job in self._jobs:
+            self._jobs.remove(message.job)
+        if message.job is self._run_job:
+            self._run_job = None
+        if message.job.stage:
+            self.stage = ""
         self._show_status()
 
     def watch_stage(self, stage: str) -> None:
         self._show_status()
 
     def _spin(self) -> None:
-        if self.busy or self.stage:
+        if self._jobs:
             self._frame = (self._frame + 1) % len(_SPINNER)
             self._show_status()
 
     def _show_status(self) -> None:
-        """The status line: what runs (with a spinner), or that nothing does. Its text changes,
-        never its size: a layout pass redraws the whole screen."""
+        """The status line: what runs (with a spinner) and how many wait, or that nothing
+        does. Its text changes, never its size: a layout pass redraws the whole screen."""
+        live = [job for job in self._jobs if not job.cancelled.is_set()]
+        commands = [job for job in live if not job.stage]
+        self.busy = commands[0].text if commands else ""
         doing = [text.splitlines()[0] for text in (self.stage, self.busy) if text]
-        text = (f"{_SPINNER[self._frame]} running: {'; then '.join(doing)}  (Escape cancels)"
+        waiting = len(commands) - 1
+        text = (f"{_SPINNER[self._frame]} running: {'; then '.join(doing)}"
+                + (f" (+{waiting} waiting)" if waiting > 0 else "") + "  (Escape cancels)"
                 if doing else _IDLE)
         self.query_one("#status", Static).update(text, layout=False)
 
-    def on_command_done(self, message: CommandDone) -> None:
-        outcome = message.outcome
-        run = self.commands.session.last_run   # a mission's outcome carries the session's run
-        finished = outcome.value is run is not None and run.trajectory is not None
-        if finished:
-            self.stage = ""
-        elif not (outcome.command == "step" and self.busy in ("run", "resume")
-                  and not self._pause_requested and outcome.ok and outcome.value is not None
-                  and outcome.value.status is ExecutionStatus.RUNNING):
-            self.busy = ""
-        log = self.query_one("#log", RichLog)
-        style = {OutcomeKind.ERROR: "red", OutcomeKind.INTERNAL: "bold red",
-                 OutcomeKind.INFEASIBLE: "yellow"}.get(outcome.kind, "")
-        if outcome.text:
-            log.write(Text(outcome.text.rstrip("\n"), style=style))
-        if outcome.kind is OutcomeKind.QUIT:
-            self.exit()
-            return
-        self._follow(outcome)
-        if (outcome.value is run is not None and run is self.commands.session.last_run
-                and run.feasible and run.model is not None and run.trajectory is None):
-            self._finish_mission()
-
-    def _follow(self, outcome: Outcome) -> None:
+    def _follow(self, panes: PanesUpdate) -> None:
         """Update the panes from what the command changed (the plan, the model, the execution).
 
         A new plan refills the plan table; otherwise only the status cells that changed are
         rewritten. The map gets a new scene when the model or the execution changed (its
         static layers stay drawn: console.mapview caches them).
         """
-        run = self.commands.session.last_run
-        state = self.commands.state
-        shown = (state.last_plan, run.model if run else None, state.execution)
-        if shown[0] is not self._shown[0]:
-            self._fill_plan(state.last_plan)
-        elif shown[2] is not self._shown[2]:
-            self._update_statuses()
-        if shown[1] is not self._shown[1] or shown[2] is not self._shown[2]:
-            pane = self.query_one(MapPane)
-            pane.scene = self.commands.map_scene() if shown[1] is not None else None
-        self._shown = shown
-        title = (f"{Path(str(self.commands.session.world)).name}"
-                 + (f" — {run.command.source}" if run else ""))
-        if title != self.sub_title:
-            self.sub_title = title
+        if panes.plan is not self._shown_plan:
+            self._fill_plan(panes.plan, panes)
+        else:
+            self._update_statuses(panes)
+        if panes.scene_changed:
+            self.query_one(MapPane).scene = panes.scene
+        if panes.title != self.sub_title:
+            self.sub_title = panes.title
 
     @staticmethod
-    def _status(time: float | None) -> Text:
-        if time is None:
-            return Text("planned", style="grey50")
-        return Text(f"done at {time:.2f} s", style="green")
+    def _status(time: float | None, not_run: bool) -> Text:
+        if time is not None:
+            return Text(f"done at {time:.2f} s", style="green")
+        if not_run:
+            return Text("not run", style="yellow")
+        return Text("planned", style="grey50")
 
-    def _update_statuses(self) -> None:
+    def _update_statuses(self, panes: PanesUpdate) -> None:
         """Rewrite the status cells whose event was dispatched (or forgotten) since last time."""
         table = self.query_one("#plan", DataTable)
-        dispatched = self.commands.state.dispatched
         for event_id, shown in self._statuses.items():
-            now = dispatched.get(event_id)
-            if now != shown:
-                table.update_cell(event_id, "status", self._status(now))
-                self._statuses[event_id] = now
+            now = self._status(panes.dispatched.get(event_id), event_id in panes.not_run)
+            if now.plain != shown:
+                table.update_cell(event_id, "status", now)
+                self._statuses[event_id] = now.plain
 
-    def _fill_plan(self, result) -> None:
+    def _fill_plan(self, result, panes: PanesUpdate) -> None:
         table = self.query_one("#plan", DataTable)
         table.clear()
         self._statuses = {}
+        self._shown_plan = result
         qsp = getattr(result, "qsp", None)
         if qsp is None:
             if result is not None and result.conflict is not None:
@@ -466,19 +780,17 @@ class GroundplanApp(App):
         for episode in qsp.episodes:
             starts.setdefault(episode.start, []).append(f"{episode.text} starts")
             starts.setdefault(episode.end, []).append(f"{episode.text} ends")
-        dispatched = self.commands.state.dispatched
         for event in sorted(qsp.events, key=lambda e: (e.earliest, e.latest, e.id)):
-            time = dispatched.get(event.label)
-            self._statuses[event.label] = time
+            status = self._status(panes.dispatched.get(event.label),
+                                  event.label in panes.not_run)
+            self._statuses[event.label] = status.plain
             table.add_row(event.label, f"{event.earliest:g}", f"{event.latest:g}",
-                          "; ".join(starts.get(event.id, [])) or event.name,
-                          self._status(time), key=event.label)
+                          "; ".join(starts.get(event.id, [])) or event.name, status,
+                          key=event.label)
 
-    @on(OutlineReady)
-    def _fill_tree(self, message: OutlineReady) -> None:
+    def _fill_tree(self, outline: SceneOutline) -> None:
         tree = self.query_one("#scene", Tree)
         tree.clear()
-        outline = message.outline
         tree.root.set_label(Path(outline.world).name)
         for building in outline.buildings:
             branch = tree.root.add(f"{building.name} ({len(building.rooms)} rooms)",
@@ -500,20 +812,14 @@ class GroundplanApp(App):
             return
         pane = self.query_one(MapPane)
         if pane.scene is not None:
-            from dataclasses import replace
-
             pane.scene = replace(pane.scene, highlight=obj.position)
-        self.query_one("#log", RichLog).write(
-            Text(f"selected {obj.name} ({obj.cls}, {obj.symbol}) at "
-                 f"({obj.position[0]:.2f}, {obj.position[1]:.2f})", style="grey70"))
+        self._write(Text(f"selected {obj.name} ({obj.cls}, {obj.symbol}) at "
+                         f"({obj.position[0]:.2f}, {obj.position[1]:.2f})", style="grey70"))
 
-    @on(Input.Submitted, "#command")
-    def _submitted(self, event: Input.Submitted) -> None:
-        text = event.value.strip()
-        if not text:
-            return
-        event.input.value = ""
-        self.run_command(text)
+    @on(CommandLine.Lines)
+    def _typed(self, message: CommandLine.Lines) -> None:
+        for text in message.commands:
+            self.run_command(text)
 
     # ------------------------------------------------------------ actions and palette
 
@@ -521,10 +827,7 @@ class GroundplanApp(App):
         self.run_command(text)
 
     def action_mission(self) -> None:
-        command = self.query_one("#command", Input)
-        command.value = MISSION_EXAMPLE
-        command.cursor_position = len(MISSION_EXAMPLE)
-        command.focus()
+        self.prefill(MISSION_EXAMPLE)
 
     def action_focus_map(self) -> None:
         self.query_one(MapPane).focus()
@@ -532,17 +835,37 @@ class GroundplanApp(App):
     def action_clear_log(self) -> None:
         self.query_one("#log", RichLog).clear()
 
-    def action_cancel(self) -> None:
+    def action_keys(self) -> None:
+        if isinstance(self.screen, ModalScreen):
+            return
+        focused = self.focused
+        self.push_screen(KeysScreen("keys", _keys_text(self, focused)))
+
+    def action_copy_last(self) -> None:
+        if self._last_answer:
+            self.copy_to_clipboard(self._last_answer)
+            self.notify("the last answer is on the clipboard", timeout=2)
+
+    def action_open_log(self) -> None:
         log = self.query_one("#log", RichLog)
-        if self.busy:
-            self.workers.cancel_group(self, "command")
-            log.write(Text(f"cancelled: {self.busy.splitlines()[0]}", style="yellow"))
-            self.busy = ""
-        elif self.stage:
-            self.workers.cancel_group(self, "stages")
-            log.write(Text(f"cancelled: {self.stage} (a stage under way finishes; the mission "
-                           "stops there)", style="yellow"))
+        self.push_screen(TextViewer("log", "\n".join(line.text for line in log.lines) + "\n"))
+
+    def action_cancel(self) -> None:
+        """Stop waiting: the commands under way and waiting are dropped (the engine finishes
+        the step it is in), or else the mission's later stages stop after the one running."""
+        commands = [job for job in self._jobs if not job.stage and not job.cancelled.is_set()]
+        stages = [job for job in self._jobs if job.stage and not job.cancelled.is_set()]
+        if commands:
+            for job in commands:
+                job.cancelled.set()
+                self._write(Text(f"cancelled: {job.text.splitlines()[0]}", style="yellow"))
+        elif stages:
+            for job in stages:
+                job.cancelled.set()
+            self._write(Text(f"cancelled: {self.stage or 'the later stages'} (a stage under "
+                             "way finishes; the mission stops there)", style="yellow"))
             self.stage = ""
+        self._show_status()
         self.query_one("#command", Input).focus()
 
     def prefill(self, text: str) -> None:

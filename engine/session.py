@@ -81,10 +81,12 @@ class Export:
 
 @dataclass(frozen=True, slots=True)
 class ExecutionState:
-    """Where the execution under way stands: its status and its clock, in seconds."""
+    """Where the execution under way stands: its status, its clock in seconds, and once it
+    has ended (aborted, failed or done) the ids of the plan's events it never dispatched."""
 
     status: ExecutionStatus
     time: float
+    not_run: tuple[str, ...] = ()
 
 
 class Session:
@@ -471,9 +473,14 @@ class Session:
 
     def execution_state(self) -> ExecutionState | None:
         """Where the execution under way stands (None when none has started)."""
-        if self._executive is None:
+        executive = self._executive
+        if executive is None:
             return None
-        return ExecutionState(self._executive.status, self._executive.time)
+        not_run: tuple[str, ...] = ()
+        if executive.status is not ExecutionStatus.RUNNING:
+            dispatched = {event.id for event in executive.events}
+            not_run = tuple(e.id for e in executive.view.events if e.id not in dispatched)
+        return ExecutionState(executive.status, executive.time, not_run)
 
     def execution_record(self) -> Execution:
         """The record of the execution under way so far: its events, samples, routes planned.

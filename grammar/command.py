@@ -19,7 +19,7 @@ from lark import Lark, Token, Transformer, Tree, UnexpectedCharacters, Unexpecte
 from lark import UnexpectedInput, UnexpectedToken, v_args
 from lark.exceptions import VisitError
 
-from grammar.errors import GroundplanError, tail_lines
+from grammar.errors import GroundplanError, display_width, tail_lines
 from grammar.symbols import MISSION_EXAMPLE
 from grammar.words import did_you_mean
 
@@ -54,7 +54,11 @@ class CommandError(GroundplanError, ValueError):
 
     @property
     def caret(self) -> str:
-        return " " * (self.column - 1) + "^" * self.width
+        """Carets under the trouble, in display cells (a wide character takes two); past the
+        end of the text, one per character of ``width`` left."""
+        span = self.text[self.column - 1: self.column - 1 + self.width]
+        return (" " * display_width(self.text[: self.column - 1])
+                + "^" * (display_width(span) + self.width - len(span)))
 
     def __str__(self) -> str:
         return "\n".join([f"error: {self.message}", f"    {self.text}", f"    {self.caret}",

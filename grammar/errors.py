@@ -6,20 +6,37 @@ This module formats messages; it does not decide what went wrong (grammar/parse.
 
 from __future__ import annotations
 
-__all__ = ["GroundplanError", "RMPLSyntaxError", "NotUTF8Error", "caret_under", "tail_lines",
-           "utf8_text"]
+import unicodedata
+
+__all__ = ["GroundplanError", "RMPLSyntaxError", "NotUTF8Error", "caret_under", "display_width",
+           "tail_lines", "utf8_text"]
+
+
+def display_width(text: str) -> int:
+    """How many terminal cells ``text`` takes: two for a wide (CJK) character, none for a
+    combining mark or a format character, one for the rest.
+
+    >>> display_width("植物 ok"), display_width("é")
+    (7, 1)
+    """
+    return sum(0 if unicodedata.combining(ch) or unicodedata.category(ch) in ("Mn", "Me", "Cf")
+               else 2 if unicodedata.east_asian_width(ch) in ("W", "F") else 1 for ch in text)
 
 
 def caret_under(source_line: str, column: int, width: int) -> str:
-    r"""Spaces (tabs where the source has tabs) up to ``column``, then ``width`` carets, kept
-    within the line.
+    r"""Spaces (tabs where the source has tabs) up to ``column``, then carets under the
+    ``width`` characters from there, kept within the line; both in display cells, so that a
+    wide character gets two carets.
 
     >>> caret_under("\tab cd", 5, 2)
     '\t   ^^'
+    >>> caret_under("(a 植物)", 4, 2)
+    '   ^^^^'
     """
     prefix = source_line[: column - 1]
-    pad = "".join("\t" if ch == "\t" else " " for ch in prefix)
-    return pad + "^" * min(max(1, width), max(1, len(source_line) - column + 1))
+    pad = "".join("\t" if ch == "\t" else " " * display_width(ch) for ch in prefix)
+    span = source_line[column - 1: column - 1 + max(1, width)]
+    return pad + "^" * max(1, display_width(span))
 
 
 def tail_lines(expected: str, hint: str) -> list[str]:

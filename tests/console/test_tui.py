@@ -11,7 +11,11 @@ The trajectory stage runs on them: a convex problem per leg, the same on every r
 
 from __future__ import annotations
 
+import asyncio
 import json
+import re
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -40,12 +44,12 @@ def app(coarse_office_file, coarse_office_index, tmp_path, monkeypatch) -> Groun
 
 
 async def _settle(pilot) -> None:
-    """Wait until no worker runs, the ones a finished command starts included (a mission's
-    safe regions and trajectory follow its command in a worker of their own)."""
+    """Wait until no job runs or waits on the engine thread, the ones a finished command
+    starts included (a mission's safe regions and trajectory follow its command as a job of
+    their own), and the screen has taken in what they posted."""
     await pilot.pause()
-    while any(not w.is_finished for w in pilot.app.workers):
-        await pilot.app.workers.wait_for_complete()
-        await pilot.pause()
+    while pilot.app.working or any(not w.is_finished for w in pilot.app.workers):
+        await pilot.pause(0.01)
     await pilot.pause()
 
 
@@ -315,26 +319,94 @@ async def test_a_step_updates_the_plan_table_and_the_map(app):
         assert "events to go" in _log(app)
 
 
+def _gate_steps(app) -> tuple[threading.Event, threading.Event]:
+    """Make each ``step`` of the console wait for a gate: (entered, gate). ``entered`` is set
+    when a step is under way on the engine thread; the step goes on once ``gate`` is set."""
+    entered, gate = threading.Event(), threading.Event()
+    real = app.commands.run
+
+    def run(text: str, **kwargs) -> Outcome:
+        if text == "step":
+            entered.set()
+            gate.wait()
+        return real(text, **kwargs)
+
+    app.commands.run = run
+    return entered, gate
+
+
+async def _until(pilot, condition) -> None:
+    while not condition():
+        await pilot.pause(0.01)
+
+
 @pytest.mark.asyncio
-async def test_run_steps_to_the_end_and_pause_stops_it(app):
+async def test_pause_during_a_run_says_where_the_run_really_stopped(app):
     async with app.run_test(size=SIZE) as pilot:
         await _settle(pilot)
         await _type(pilot, MISSION_EXAMPLE)
-        # The executive runs a step in milliseconds: hold its lock so that the pause lands
-        # while the run is under way, as an operator's would on a longer mission.
-        with app._engine_lock:
+        entered, gate = _gate_steps(app)
+        try:
             await pilot.press("f6")   # run
+            await _until(pilot, entered.is_set)   # a step is under way
             await pilot.press("f7")   # pause, while it runs
+        finally:
+            gate.set()
         await _settle(pilot)
-        paused_at = len(app.commands.state.dispatched)
-        assert paused_at < len(app.commands.session.last_run.plan.qsp.events)
+        log = _log(app).splitlines()
+        pausing = log.index("pausing: the run stops after the step under way")
+        paused = [i for i, line in enumerate(log) if line.startswith("paused at t = ")]
+        assert len(paused) == 1 and paused[0] > pausing
+        # the message comes after the last event dispatched, and gives the engine's clock then
+        events = [i for i, line in enumerate(log) if re.match(r"\s*\d+\.\d\d s  ", line)]
+        assert all(i < paused[0] for i in events)
+        state = app.commands.session.execution_state()
+        assert log[paused[0]].startswith(f"paused at t = {state.time:.2f} s")
+        assert max(app.commands.state.dispatched.values()) <= state.time
+        total = len(app.commands.session.last_run.plan.qsp.events)
+        assert len(app.commands.state.dispatched) < total
         assert app.busy == ""
         await _type(pilot, "resume")
-        await app.workers.wait_for_complete()
         await _settle(pilot)
-        assert len(app.commands.state.dispatched) == len(
-            app.commands.session.last_run.plan.qsp.events)
+        assert len(app.commands.state.dispatched) == total
         assert "execution: succeeded" in _log(app)
+
+
+@pytest.mark.asyncio
+async def test_abort_marks_the_events_never_run(app):
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, MISSION_EXAMPLE)
+        await _type(pilot, "step 2")
+        await _type(pilot, "abort")
+        table = app.query_one("#plan")
+        dispatched = app.commands.state.dispatched
+        state = app.commands.session.execution_state()
+        planned = {e.label for e in app.commands.session.last_run.plan.qsp.events}
+        assert set(state.not_run) == planned - set(dispatched) and state.not_run
+        for key in table.rows:
+            status = str(table.get_cell(key.value, "status"))
+            assert status == ("not run" if key.value in state.not_run
+                              else f"done at {dispatched[key.value]:.2f} s")
+        assert f"not run: {len(state.not_run)} events" in _log(app)
+
+
+@pytest.mark.asyncio
+async def test_the_plan_table_follows_the_trajectory_stage(app, coarse_office_file,
+                                                           coarse_office_index, tmp_path):
+    """The plan table's end is the 'can end from' figure of the same mission run whole, as the
+    REPL runs it (a console of its own, not the TUI's)."""
+    whole = _console(coarse_office_file, coarse_office_index, tmp_path / "whole")
+    said = whole.run(MISSION_EXAMPLE).text
+    can_end = float(re.search(r"can end from (\S+) s", said).group(1))
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, MISSION_EXAMPLE)
+        assert app.commands.session.last_run.trajectory is not None
+        table = app.query_one("#plan")
+        ends = [float(table.get_row_at(i)[1]) for i in range(table.row_count)]
+        assert max(ends) == pytest.approx(can_end, abs=1e-3)
+        assert app.commands.state.last_plan is app.commands.session.last_run.plan
 
 
 def test_snapshot_while_stepping(snap_compare, coarse_office_file, coarse_office_index, tmp_path,
@@ -348,3 +420,163 @@ def test_snapshot_while_stepping(snap_compare, coarse_office_file, coarse_office
         await _type(pilot, "step 4")
 
     assert snap_compare(app, terminal_size=SIZE, run_before=stepped)
+
+
+# ---------------------------------------------------------------- readable, responsive, keys
+
+async def _type_ahead(pilot, lines: list[str], gap: float) -> None:
+    """Type each line and Enter as a terminal would deliver the keys, ``gap`` seconds apart,
+    without waiting for the screen between them."""
+    from textual import events
+    from textual.keys import _character_to_key
+
+    for line in lines:
+        for char in line:
+            pilot.app.post_message(events.Key(_character_to_key(char), char))
+        pilot.app.post_message(events.Key("enter", "\r"))
+        await asyncio.sleep(gap)
+
+
+@pytest.mark.asyncio
+async def test_typing_ahead_never_merges_or_loses_a_command(app):
+    questions = [f"where is plant-{i}?" for i in range(1, 6)]
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type_ahead(pilot, questions, 0.02)
+        await _settle(pilot)
+        log = _log(app).splitlines()
+        echoed = [line for line in log if line.startswith("> ")]
+        assert echoed == [f"> {q}" for q in questions]
+        # each answer follows its own question, in order
+        answers = [next(line for line in log[log.index(f"> {q}") + 1:]
+                        if f"plant-{q.split('-')[1][:-1]}" in line) for q in questions]
+        positions = [log.index(a, log.index(f"> {q}")) for a, q in zip(answers, questions)]
+        assert positions == sorted(positions)
+        assert app.query_one("#command").value == ""
+
+
+@pytest.mark.asyncio
+async def test_pasting_two_lines_runs_each(app):
+    from textual import events
+
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        app.query_one("#command").post_message(
+            events.Paste("where is plant-1?\nwhere is plant-2?\n"))
+        await _settle(pilot)
+        echoed = [line for line in _log(app).splitlines() if line.startswith("> ")]
+        assert echoed == ["> where is plant-1?", "> where is plant-2?"]
+
+
+@pytest.mark.asyncio
+async def test_the_log_wraps_and_long_answers_open_in_a_viewer(app):
+    from console.commands import COMMANDS
+    from console.tui import TextViewer
+
+    async with app.run_test(size=(78, 30)) as pilot:
+        await _settle(pilot)
+        await _type(pilot, "help")
+        assert isinstance(app.screen, TextViewer)
+        viewer = app.screen.query_one("#viewer")
+        for info in COMMANDS:   # every summary whole in the viewer
+            assert info.summary in viewer.text
+        await pilot.press("escape")
+        assert not isinstance(app.screen, TextViewer)
+        log = app.query_one("#log")
+        assert log.virtual_size.width <= log.scrollable_content_region.width   # no sideways
+        joined = " ".join(" ".join(line.text.split()) for line in log.lines)
+        summary = " ".join(COMMANDS[2].summary.split())
+        assert summary in joined   # wrapped onto several rows, nothing cut
+        await _type(pilot, "where is plant-1?")
+        # new output after the long one shows at the bottom, in words, not blank rows
+        tail = [line.text for line in log.lines[-4:]]
+        assert "plant-1" in " ".join(tail) and all(t.strip() for t in tail)
+        assert log.scroll_offset.y == log.max_scroll_y
+
+
+@pytest.mark.asyncio
+async def test_a_cjk_word_gets_carets_as_wide_as_it_shows(app):
+    from rich.cells import cell_len
+
+    async with app.run_test(size=SIZE) as pilot:
+        await _settle(pilot)
+        await _type(pilot, "植物 in hallway?")
+        lines = _log(app).splitlines()
+        caret = next(line for line in lines if line.strip().startswith("^"))
+        source = lines[lines.index(caret) - 1]
+        assert caret.strip() == "^^^^"
+        start = source.index("植物")
+        assert caret.index("^") == cell_len(source[:start])   # under the word, in cells
+
+
+@pytest.mark.asyncio
+async def test_every_pane_shows_its_focus_and_its_keys(app):
+    from textual.widgets import Footer
+    from textual.widgets._footer import FooterKey
+
+    from console.tui import KeysScreen
+
+    async with app.run_test(size=(200, 55)) as pilot:
+        await _settle(pilot)
+        for pane, keys in (("#map", {"zoom in", "pan", "whole map"}),
+                           ("#plan", {"rows", "next pane"}),
+                           ("#scene", {"show on the map", "next pane"}),
+                           ("#log", {"copy last answer", "open in a window"}),
+                           ("#command", {"accept suggestion", "next pane"})):
+            widget = app.query_one(pane)
+            before = widget.styles.border_top
+            widget.focus()
+            await pilot.pause()
+            assert widget.has_focus and widget.styles.border_top != before, pane
+            shown = {key.description for key in app.screen.query_one(Footer).query(FooterKey)}
+            assert keys | {"cancel", "clear log", "keys"} <= shown, pane
+            await pilot.press("f1")
+            assert isinstance(app.screen, KeysScreen)
+            text = app.screen.text
+            assert all(key in text.split("everywhere:")[0] for key in keys - {"next pane"})
+            await pilot.press("escape")
+            assert not isinstance(app.screen, KeysScreen)
+        app.query_one("#map").focus()
+        await pilot.press("question_mark")   # ? on a pane that does not type it
+        assert isinstance(app.screen, KeysScreen) and "zoom in" in app.screen.text
+
+
+def test_importing_the_tui_loads_no_engine():
+    """The first frame waits for Textual alone: the engine comes on the engine thread."""
+    code = ("import sys, console.tui; heavy = [m for m in ('numpy', 'console.commands', "
+            "'engine.session', 'prompt_toolkit') if m in sys.modules]; print(heavy)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip() == "[]"
+
+
+_QUIT_WHILE_BUSY = '''
+import sys, threading
+from console.commands import Console, Outcome, OutcomeKind
+from console.tui import GroundplanApp
+
+class Stuck(Console):
+    def run(self, text, **kwargs):
+        if text == "mission":
+            threading.Event().wait()   # a mission that never finishes
+        return super().run(text, **kwargs)
+
+app = GroundplanApp(Stuck(runs=sys.argv[1]), load_world=False)
+
+async def drive(pilot):
+    app.run_command("mission")
+    while app.busy != "mission":
+        await pilot.pause(0.01)
+    app.run_command("quit")
+
+app.run(headless=True, auto_pilot=drive)
+print("left")
+'''
+
+
+def test_quit_does_not_wait_for_a_running_mission(tmp_path):
+    """A process whose engine thread never finishes its mission still leaves on quit."""
+    done = subprocess.run([sys.executable, "-c", _QUIT_WHILE_BUSY, str(tmp_path / "runs")],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().endswith("left")
