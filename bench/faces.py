@@ -1,5 +1,11 @@
-"""The console's faces, timed as an operator feels them (DESIGN.md's targets, issue 13 section 7).
+"""The console's faces, timed as an operator feels them (DESIGN.md's targets, issues 13 and 20).
 
+- ``tui-first-frame``: ``groundplan tui`` as a whole process in a pseudo-terminal (140 x 45), from
+  exec to its first frame on the terminal (the command line's placeholder drawn); beside it a
+  bare ``python -c pass``, the floor any process starts from. Target under 1 s on a quiet
+  machine.
+- ``tui-quit``: the same process, its world loaded and the screen ready, from ``quit`` typed
+  (and Enter) to the process's exit; target under 0.5 s.
 - ``tui-first-screen``: a new TUI on the office (world in the user cache) until its first screen
   is drawn and the scene tree is filled, then closed; target under 1.5 s.
 - ``tui-step``: one ``step`` typed into a live TUI until the screen shows it: the engine's
@@ -15,8 +21,17 @@
 from __future__ import annotations
 
 import asyncio
+import atexit
 import concurrent.futures
+import fcntl
+import os
+import pty
+import select
+import struct
+import subprocess
+import sys
 import tempfile
+import termios
 import threading
 from pathlib import Path
 
@@ -37,11 +52,117 @@ def _office_console() -> Console:
     return console
 
 
+class _TerminalProcess:
+    """``groundplan tui`` in a pseudo-terminal of ``_SIZE``, read until it has drawn a text."""
+
+    _PLACEHOLDER = b"a question, a mission or a command"
+
+    def __init__(self, folder: str) -> None:
+        master, slave = pty.openpty()
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", _SIZE[1], _SIZE[0], 0, 0))
+        env = dict(os.environ, TERM="xterm-256color", COLUMNS=str(_SIZE[0]),
+                   LINES=str(_SIZE[1]))
+        self.master, self.seen = master, b""
+        self.process = subprocess.Popen([sys.executable, "-m", "console.cli", "tui"],
+                                        stdin=slave, stdout=slave, stderr=slave, cwd=folder,
+                                        env=env, start_new_session=True)
+        os.close(slave)
+
+    def wait_for(self, text: bytes, timeout: float = 120.0) -> None:
+        """Read the terminal until ``text`` has been drawn (or the process ended)."""
+        while text not in self.seen:
+            ready, _, _ = select.select([self.master], [], [], timeout)
+            if not ready:
+                raise TimeoutError(f"no {text!r} on the terminal after {timeout} s")
+            try:
+                chunk = os.read(self.master, 65536)
+            except OSError:   # the process closed the terminal
+                chunk = b""
+            if not chunk:
+                raise RuntimeError(f"the TUI ended before drawing {text!r}")
+            self.seen = self.seen[-4096:] + chunk
+
+    def first_frame(self) -> None:
+        self.wait_for(self._PLACEHOLDER)
+
+    def type(self, text: str) -> None:
+        os.write(self.master, text.encode())
+
+    def wait_exit(self) -> None:
+        """Drain the terminal (a full one would hold the process) until the process ends."""
+        while self.process.poll() is None:
+            ready, _, _ = select.select([self.master], [], [], 0.01)
+            if ready:
+                try:
+                    os.read(self.master, 65536)
+                except OSError:
+                    pass
+        self.close()
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+        self.process.wait()
+        try:
+            os.close(self.master)
+        except OSError:
+            pass
+
+
+class _Processes:
+    """The TUI processes a case starts: each ready before its timed run, all gone at exit."""
+
+    def __init__(self) -> None:
+        self.folder = tempfile.mkdtemp(prefix="groundplan-bench-tui-")
+        self.current: _TerminalProcess | None = None
+        atexit.register(self.close)
+
+    def start(self) -> _TerminalProcess:
+        self.close()
+        self.current = _TerminalProcess(self.folder)
+        return self.current
+
+    def close(self) -> None:
+        if self.current is not None:
+            self.current.close()
+            self.current = None
+
+
+@register("tui-first-frame", repeat=5)
+def tui_first_frame() -> Case:
+    _office_console()    # the world in the cache, as after the first use
+    processes = _Processes()
+    return Case(size=f"groundplan tui, exec to first frame, {_SIZE[0]} x {_SIZE[1]} cells",
+                run=lambda: processes.start().first_frame(), prepare=processes.close,
+                baseline_name="python -c pass",
+                baseline=lambda: subprocess.run([sys.executable, "-c", "pass"], check=False))
+
+
+@register("tui-quit", repeat=5)
+def tui_quit() -> Case:
+    _office_console()
+    processes = _Processes()
+
+    def ready() -> None:
+        terminal = processes.start()
+        terminal.first_frame()
+        terminal.wait_for(b"objects by class")   # the world loaded: the engine has imported
+
+    def quit_() -> None:
+        terminal = processes.current
+        terminal.type("quit\r")
+        terminal.wait_exit()
+
+    return Case(size="groundplan tui, 'quit' and Enter to the process's exit", run=quit_,
+                prepare=ready)
+
+
 async def _first_screen() -> None:
     app = GroundplanApp(Console())
     async with app.run_test(size=_SIZE) as pilot:
         await pilot.pause()
-        await app.workers.wait_for_complete()
+        while app.working:
+            await asyncio.sleep(0.005)
         await pilot.pause()
 
 
@@ -60,8 +181,10 @@ class _TimedApp(GroundplanApp):
 
     @on(CommandDone)
     def _after_result(self, message: CommandDone) -> None:
-        # Textual runs the app's own CommandDone handler as well; the refresh follows both
-        self.call_after_refresh(self.drawn.set)
+        # Textual runs the app's own CommandDone handler as well; the refresh follows both.
+        # A command's echo comes first, with no outcome: the result is what is timed.
+        if message.outcome is not None:
+            self.call_after_refresh(self.drawn.set)
 
 
 class _LiveApp:
@@ -84,19 +207,19 @@ class _LiveApp:
     async def _serve(self, ready: concurrent.futures.Future) -> None:
         self.requests = asyncio.Queue()
         async with self.app.run_test(size=_SIZE):
-            await self.app.workers.wait_for_complete()
+            while self.app.working:
+                await asyncio.sleep(0.005)
             ready.set_result(None)
             while True:
                 text, done, outcome = await self.requests.get()
                 self.app.drawn.clear()
-                if outcome is not None:   # a result arrives, as from the worker
-                    self.app.post_message(CommandDone(outcome))
+                if outcome is not None:   # a result arrives, as from the engine thread
+                    self.app.post_message(CommandDone(outcome, self.app.panes_now()))
                 else:
                     self.app.run_command(text)      # what Enter on the command line does
                 await self.app.drawn.wait()
-                while self.app.stage or any(not w.is_finished for w in self.app.workers):
-                    await self.app.workers.wait_for_complete()   # a mission's later stages
-                    await asyncio.sleep(0.01)
+                while self.app.working:   # a mission's later stages
+                    await asyncio.sleep(0.005)
                 done.set_result(None)
 
     def command(self, text: str) -> None:
@@ -107,7 +230,8 @@ class _LiveApp:
         done.result()
 
     def show(self, outcome: Outcome) -> None:
-        """Hand the screen a command's result, as its worker does; return when it shows it."""
+        """Hand the screen a command's result, as the engine thread does; return when it
+        shows it."""
         done = concurrent.futures.Future()
         self.loop.call_soon_threadsafe(self.requests.put_nowait, (outcome.command, done,
                                                                   outcome))

@@ -31,12 +31,16 @@ class Case:
         The work measured.
     baseline_name, baseline
         What the work is compared with (a physical floor or a naive version), or None.
+    prepare
+        What each run of ``run`` needs first and is not part of what it times (a process
+        started and ready, for the time it takes to quit), or None.
     """
 
     size: str
     run: Callable[[], object]
     baseline_name: str | None = None
     baseline: Callable[[], object] | None = None
+    prepare: Callable[[], object] | None = None   # before each timed run of ``run``, untimed
 
 
 @dataclass(frozen=True, slots=True)
@@ -122,9 +126,12 @@ def select(names: list[str] | None = None) -> list[str]:
     return chosen
 
 
-def _median_time(work: Callable[[], object], repeat: int) -> float:
+def _median_time(work: Callable[[], object], repeat: int,
+                 prepare: Callable[[], object] | None = None) -> float:
     times = []
     for _ in range(repeat):
+        if prepare is not None:
+            prepare()
         start = time.perf_counter()
         work()
         times.append(time.perf_counter() - start)
@@ -140,7 +147,7 @@ def _measure(entry: _Registered, repeat: int | None) -> Row:
     try:
         case = entry.build()
         times = repeat or entry.repeat
-        median = _median_time(case.run, times)
+        median = _median_time(case.run, times, case.prepare)
         base = _median_time(case.baseline, times) if case.baseline is not None else None
     except Exception as error:   # one broken case must not cost the rows after it
         return Failure(entry.name, _one_line(error))

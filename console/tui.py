@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import asyncio
 import functools
+import os
 import queue
+import sys
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from rich.segment import Segment
 from rich.style import Style
@@ -257,17 +259,26 @@ class CommandSuggester(Suggester):
             return None
         return await asyncio.to_thread(self._suggest, value)
 
+    def warm(self) -> None:
+        """Make the completer now (it imports prompt_toolkit), off the event loop, so that the
+        first keystroke's suggestion and a quit right after it wait for nothing."""
+        with self._lock:
+            self._completer_made()
+
+    def _completer_made(self):
+        if self._completer is None:
+            from console.repl import ConsoleCompleter
+
+            self._completer = ConsoleCompleter(self)
+        return self._completer
+
     def _suggest(self, value: str) -> str | None:
         from prompt_toolkit.completion import CompleteEvent
         from prompt_toolkit.document import Document
 
         with self._lock:
-            if self._completer is None:
-                from console.repl import ConsoleCompleter
-
-                self._completer = ConsoleCompleter(self)
-            for completion in self._completer.get_completions(Document(value),
-                                                              CompleteEvent()):
+            for completion in self._completer_made().get_completions(Document(value),
+                                                                     CompleteEvent()):
                 return value[:len(value) + completion.start_position] + completion.text
         return None
 
@@ -526,10 +537,12 @@ class GroundplanApp(App):
 
     def on_mount(self) -> None:
         table = self.query_one("#plan", DataTable)
-        for label in ("event", "earliest", "latest", "activity"):
-            table.add_column(label, key=label)
-        # wide enough for any status, so that a step never changes the table's layout
+        # the status second, wide enough for any status, so that it shows in a narrow pane and
+        # a step never changes the table's layout
+        table.add_column("event", key="event")
         table.add_column("status", key="status", width=_STATUS_WIDTH)
+        for label in ("earliest", "latest", "activity"):
+            table.add_column(label, key=label)
         for pane, title in (("#map", "map"), ("#plan", "plan"), ("#scene", "scene"),
                             ("#log", "log")):
             self.query_one(pane).border_title = title
@@ -584,7 +597,7 @@ class GroundplanApp(App):
     # -- on the engine thread
 
     def _post(self, outcome: Outcome, job: _Job, **extra) -> None:
-        self.post_message(CommandDone(outcome, self._panes(), job=job, **extra))
+        self.post_message(CommandDone(outcome, self.panes_now(), job=job, **extra))
 
     def _open(self, job: _Job) -> None:
         """Make the command layer (importing the engine), then load the world."""
@@ -593,6 +606,7 @@ class GroundplanApp(App):
         console = Console(world=self.world)
         self._prepare(console)
         self.commands = console
+        self.command_suggester.warm()
         if self.load_world:
             self.post_message(StageStarted(f"loading the world {Path(str(self.world)).name}"))
             self._command("world", job, echo=False)
@@ -634,7 +648,7 @@ class GroundplanApp(App):
         if outcome is not None:
             self._post(outcome, job)
 
-    def _panes(self) -> PanesUpdate:
+    def panes_now(self) -> PanesUpdate:
         """What the panes show now (on the engine thread, which alone uses the Session)."""
         console = self.commands
         run = console.session.last_run
@@ -773,8 +787,9 @@ class GroundplanApp(App):
         qsp = getattr(result, "qsp", None)
         if qsp is None:
             if result is not None and result.conflict is not None:
-                table.add_row("-", "-", "-", Text("infeasible: " + result.conflict.explanation,
-                                                  style="yellow"), "infeasible")
+                table.add_row("-", "infeasible", "-", "-",
+                              Text("infeasible: " + result.conflict.explanation,
+                                   style="yellow"))
             return
         starts: dict[str, list[str]] = {}
         for episode in qsp.episodes:
@@ -784,9 +799,8 @@ class GroundplanApp(App):
             status = self._status(panes.dispatched.get(event.label),
                                   event.label in panes.not_run)
             self._statuses[event.label] = status.plain
-            table.add_row(event.label, f"{event.earliest:g}", f"{event.latest:g}",
-                          "; ".join(starts.get(event.id, [])) or event.name, status,
-                          key=event.label)
+            table.add_row(event.label, status, f"{event.earliest:g}", f"{event.latest:g}",
+                          "; ".join(starts.get(event.id, [])) or event.name, key=event.label)
 
     def _fill_tree(self, outline: SceneOutline) -> None:
         tree = self.query_one("#scene", Tree)
@@ -876,7 +890,14 @@ class GroundplanApp(App):
         command.focus()
 
 
-def main(world: str = "office") -> int:
-    """``groundplan`` (and ``groundplan tui``): the full-screen console on a world."""
+def main(world: str = "office") -> NoReturn:
+    """``groundplan`` (and ``groundplan tui``): the full-screen console on a world.
+
+    Ends the process when the screen closes, without tearing the heap down (a loaded world
+    takes a second to free) and without waiting for the engine thread: every file the
+    console writes was written whole (atomically) when it was made, so nothing is pending.
+    """
     GroundplanApp(world=world).run()
-    return 0
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)

@@ -126,8 +126,8 @@ async def test_an_infeasible_mission_says_so_in_the_plan_table(app):
     async with app.run_test(size=SIZE) as pilot:
         await _settle(pilot)
         await _type(pilot, '["robot", "move-and-water", "plant", "hallway", (0,10)]')
-        row = app.query_one("#plan").get_row_at(0)
-        assert str(row[-1]) == "infeasible"
+        table = app.query_one("#plan")
+        assert str(table.get_cell_at((0, table.get_column_index("status")))) == "infeasible"
 
 
 @pytest.mark.asyncio
@@ -404,8 +404,11 @@ async def test_the_plan_table_follows_the_trajectory_stage(app, coarse_office_fi
         await _type(pilot, MISSION_EXAMPLE)
         assert app.commands.session.last_run.trajectory is not None
         table = app.query_one("#plan")
-        ends = [float(table.get_row_at(i)[1]) for i in range(table.row_count)]
+        ends = [float(table.get_cell(key.value, "earliest")) for key in table.rows]
         assert max(ends) == pytest.approx(can_end, abs=1e-3)
+        # and the trajectory did move it: the mission's first answer (at its model) said less
+        first = float(re.search(r"can end from (\S+) s", _log(app)).group(1))
+        assert first < can_end
         assert app.commands.state.last_plan is app.commands.session.last_run.plan
 
 
