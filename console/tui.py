@@ -210,6 +210,17 @@ class CommandLine(Input):
             super().__init__()
             self.commands = commands
 
+    async def _on_key(self, event: events.Key) -> None:
+        # Enter is taken here, in the order the keys came: left to the bindings, it would
+        # bubble to the app and run after the keys typed behind it (a burst of typing, or keys
+        # queued while the screen was busy, merged two commands into one).
+        if event.key == "enter":
+            event.stop()
+            event.prevent_default()
+            await self.action_submit()
+            return
+        await super()._on_key(event)
+
     async def action_submit(self) -> None:
         text, self.value = self.value, ""
         if text.strip():
@@ -799,7 +810,7 @@ class GroundplanApp(App):
             status = self._status(panes.dispatched.get(event.label),
                                   event.label in panes.not_run)
             self._statuses[event.label] = status.plain
-            table.add_row(event.label, status, f"{event.earliest:g}", f"{event.latest:g}",
+            table.add_row(event.label, status, f"{event.earliest + 0.0:g}", f"{event.latest + 0.0:g}",
                           "; ".join(starts.get(event.id, [])) or event.name, key=event.label)
 
     def _fill_tree(self, outline: SceneOutline) -> None:

@@ -441,11 +441,14 @@ async def _type_ahead(pilot, lines: list[str], gap: float) -> None:
 
 
 @pytest.mark.asyncio
-async def test_typing_ahead_never_merges_or_loses_a_command(app):
+@pytest.mark.parametrize("gap", [0.02, 0.0], ids=["20ms-apart", "one-burst"])
+async def test_typing_ahead_never_merges_or_loses_a_command(app, gap):
+    """Five questions typed ahead, 20 ms apart or all at once (as a terminal delivers keys
+    that queued while the screen was busy): five answers, in order."""
     questions = [f"where is plant-{i}?" for i in range(1, 6)]
     async with app.run_test(size=SIZE) as pilot:
         await _settle(pilot)
-        await _type_ahead(pilot, questions, 0.02)
+        await _type_ahead(pilot, questions, gap)
         await _settle(pilot)
         log = _log(app).splitlines()
         echoed = [line for line in log if line.startswith("> ")]
