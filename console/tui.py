@@ -459,15 +459,17 @@ def _keys_text(app: App, pane: Widget | None) -> str:
     """A line per key the focused pane and the app answer to, the pane's first."""
     name = pane.border_title if pane is not None and pane.border_title else (
         type(pane).__name__ if pane is not None else "screen")
-    own, general = [], []
-    for key, active in app.active_bindings.items():
+    own: dict[str, str] = {}       # description -> keys, the first (shown) binding's
+    general: dict[str, str] = {}
+    for active in app.active_bindings.values():
         binding = active.binding
-        if not binding.description:
-            continue
-        shown = binding.key_display or app.get_key_display(binding)
-        (own if active.node is pane else general).append(f"  {shown:<12} {binding.description}")
-    return (f"{name}:\n" + "\n".join(dict.fromkeys(own) or ["  (no keys of its own)"])
-            + "\n\neverywhere:\n" + "\n".join(dict.fromkeys(general)) + "\n")
+        if binding.description:
+            keys = own if active.node is pane else general
+            keys.setdefault(binding.description,
+                            binding.key_display or app.get_key_display(binding))
+    lines = [[f"  {key:<12} {what}" for what, key in keys.items()] for keys in (own, general)]
+    return (f"{name}:\n" + "\n".join(lines[0] or ["  (no keys of its own)"])
+            + "\n\neverywhere:\n" + "\n".join(lines[1]) + "\n")
 
 
 class GroundplanApp(App):
