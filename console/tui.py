@@ -34,7 +34,7 @@ from textual.binding import Binding
 from textual.command import DiscoveryHit, Hit, Hits, Provider
 from textual.containers import Horizontal, Vertical
 from textual.content import Content
-from textual.geometry import Region
+from textual.geometry import Region, Size
 from textual.message import Message
 from textual.reactive import reactive
 from textual.screen import ModalScreen
@@ -42,6 +42,7 @@ from textual.strip import Strip
 from textual.suggester import Suggester
 from textual.widget import Widget
 from textual.widgets import DataTable, Footer, Header, Input, RichLog, Static, Tree
+from textual.widgets.data_table import ColumnKey, RowKey
 
 from grammar.symbols import MISSION_EXAMPLE
 
@@ -180,6 +181,15 @@ class PlanTable(DataTable):
     BINDINGS = [Binding("up", "cursor_up", "rows", key_display="↑↓"),
                 Binding("down", "cursor_down", "rows", show=False), _NEXT_PANE]
 
+    def set_status(self, row: str, status: Text) -> None:
+        """``update_cell`` of a row's status, repainting that row alone: update_cell repaints
+        the whole table, most of a step's time on the screen. (It reaches into DataTable's
+        data as update_cell does; the column keeps its fixed width.)"""
+        key = RowKey(row)
+        self._data[key][ColumnKey("status")] = status
+        self._update_count += 1   # the rendered rows' cache is keyed by it
+        self.refresh_row(self.get_row_index(key))
+
 
 class SceneTree(Tree):
     """The world as buildings, rooms and objects; Enter on an object shows it on the map."""
@@ -190,10 +200,20 @@ class SceneTree(Tree):
 
 
 class LogPane(RichLog, can_focus=True):
-    """The log: every command and its answer, wrapped to the pane's width."""
+    """The log: every command and its answer, wrapped to the pane's width.
+
+    A line written makes the log taller, and a widget's new virtual size asks for a layout
+    pass of the whole screen (every pane drawn again, most of a step's time on the screen):
+    here it updates the log's own scrollbar and repaints the log alone.
+    """
 
     BINDINGS = [Binding("c", "app.copy_last", "copy last answer"),
                 Binding("o", "app.open_log", "open in a window"), _NEXT_PANE]
+
+    virtual_size = reactive(Size(0, 0), layout=False)
+
+    def watch_virtual_size(self, size: Size) -> None:
+        self._scroll_update(size)
 
 
 class CommandLine(Input):
@@ -785,11 +805,11 @@ class GroundplanApp(App):
 
     def _update_statuses(self, panes: PanesUpdate) -> None:
         """Rewrite the status cells whose event was dispatched (or forgotten) since last time."""
-        table = self.query_one("#plan", DataTable)
+        table = self.query_one("#plan", PlanTable)
         for event_id, shown in self._statuses.items():
             now = self._status(panes.dispatched.get(event_id), event_id in panes.not_run)
             if now.plain != shown:
-                table.update_cell(event_id, "status", now)
+                table.set_status(event_id, now)
                 self._statuses[event_id] = now.plain
 
     def _fill_plan(self, result, panes: PanesUpdate) -> None:
