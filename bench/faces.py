@@ -4,8 +4,9 @@
   exec to its first frame on the terminal (the command line's placeholder drawn); beside it a
   bare ``python -c pass``, the floor any process starts from. Target under 1 s on a quiet
   machine.
-- ``tui-quit``: the same process, its world loaded and the screen ready, from ``quit`` typed
-  (and Enter) to the process's exit; target under 0.5 s.
+- ``tui-quit``: the same process, once its engine has imported (numpy, shapely, yaml mapped)
+  and its world is loading on the engine thread, from ``quit`` typed (and Enter) to the
+  process's exit; target under 0.5 s.
 - ``tui-first-screen``: a new TUI on the office (world in the user cache) until its first screen
   is drawn and the scene tree is filled, then closed; target under 1.5 s.
 - ``tui-step``: one ``step`` typed into a live TUI until the screen shows it: the engine's
@@ -26,6 +27,7 @@ import concurrent.futures
 import fcntl
 import os
 import pty
+import re
 import select
 import struct
 import subprocess
@@ -33,6 +35,7 @@ import sys
 import tempfile
 import termios
 import threading
+import time
 from pathlib import Path
 
 from textual import on
@@ -52,6 +55,13 @@ def _office_console() -> Console:
     return console
 
 
+def _own_terminal() -> None:
+    """In the child: a session of its own whose controlling terminal is the pty (its stdin),
+    as a terminal emulator sets it up."""
+    os.setsid()
+    fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+
+
 class _TerminalProcess:
     """``groundplan tui`` in a pseudo-terminal of ``_SIZE``, read until it has drawn a text."""
 
@@ -65,15 +75,21 @@ class _TerminalProcess:
         self.master, self.seen = master, b""
         self.process = subprocess.Popen([sys.executable, "-m", "console.cli", "tui"],
                                         stdin=slave, stdout=slave, stderr=slave, cwd=folder,
-                                        env=env, start_new_session=True)
+                                        env=env, preexec_fn=_own_terminal)
         os.close(slave)
 
     def wait_for(self, text: bytes, timeout: float = 120.0) -> None:
-        """Read the terminal until ``text`` has been drawn (or the process ended)."""
+        """Read the terminal until ``text`` has been drawn (or the process ended, or
+        ``timeout`` seconds passed: a bound for a broken case, not a measure)."""
+        deadline = time.monotonic() + timeout
         while text not in self.seen:
-            ready, _, _ = select.select([self.master], [], [], timeout)
+            left = deadline - time.monotonic()
+            ready, _, _ = select.select([self.master], [], [], max(left, 0))
             if not ready:
-                raise TimeoutError(f"no {text!r} on the terminal after {timeout} s")
+                self.close()
+                shown = re.sub(rb"\x1b\[[0-9;?]*[A-Za-z]", b" ", self.seen)[-300:]
+                raise TimeoutError(f"no {text!r} on the terminal after {timeout} s; it "
+                                   f"showed last: {shown.decode(errors='replace')}")
             try:
                 chunk = os.read(self.master, 65536)
             except OSError:   # the process closed the terminal
@@ -84,6 +100,21 @@ class _TerminalProcess:
 
     def first_frame(self) -> None:
         self.wait_for(self._PLACEHOLDER)
+
+    def wait_mapped(self, names: tuple[str, ...], timeout: float = 120.0) -> None:
+        """Drain the terminal until the process has mapped a library of each of ``names``."""
+        deadline = time.monotonic() + timeout
+        maps = Path(f"/proc/{self.process.pid}/maps")
+        while not all(name in maps.read_text(errors="replace") for name in names):
+            if time.monotonic() > deadline:
+                self.close()
+                raise TimeoutError(f"the TUI did not load {', '.join(names)} in {timeout} s")
+            ready, _, _ = select.select([self.master], [], [], 0.05)
+            if ready:
+                try:
+                    os.read(self.master, 65536)
+                except OSError:
+                    pass
 
     def type(self, text: str) -> None:
         os.write(self.master, text.encode())
@@ -144,9 +175,12 @@ def tui_quit() -> Case:
     processes = _Processes()
 
     def ready() -> None:
+        # The engine's imports read from outside (the process's mapped libraries): in a bare
+        # pseudo-terminal, which answers none of Textual's queries, the screen now and then
+        # stops after its first frame (main's TUI's too), so the screen cannot say it.
         terminal = processes.start()
         terminal.first_frame()
-        terminal.wait_for(b"objects by class")   # the world loaded: the engine has imported
+        terminal.wait_mapped(("_multiarray_umath", "shapely", "_yaml"))
 
     def quit_() -> None:
         terminal = processes.current

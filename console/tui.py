@@ -584,11 +584,14 @@ class GroundplanApp(App):
         self.set_interval(0.1, self._spin)
         self._engine = _EngineThread(lambda job: self.post_message(JobDone(job)),
                                      lambda job, error: self.post_message(JobFailed(job, error)))
-        if self.commands is None:
-            self.call_after_refresh(self._submit, _Job(f"opening {Path(str(self.world)).name}",
-                                                       self._open, stage=True))
-        elif self.load_world:
+        if self.commands is not None and self.load_world:
             self.run_command("world", echo=False)
+
+    def on_ready(self) -> None:
+        """The first frame is on the terminal: now the engine may load (its imports would
+        only slow that frame down)."""
+        if self.commands is None:
+            self._submit(_Job(f"opening {Path(str(self.world)).name}", self._open, stage=True))
 
     @property
     def working(self) -> bool:
