@@ -26,6 +26,7 @@ from grammar.symbols import MISSION_EXAMPLE
 from grammar.errors import GroundplanError
 
 if TYPE_CHECKING:
+    from console.progress import ProgressLine
     from engine.session import Session, StepReport
 
 __all__ = ["main", "error_document", "UsageError", "EXIT_OK", "EXIT_INFEASIBLE",
@@ -153,8 +154,9 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 # ---------------------------------------------------------------- the interactive faces
-# No command opens the TUI; `repl` and `replay` are the console's other faces (console/repl.py,
-# console/replay.py). Their modules are imported only when used: `groundplan parse` stays light.
+# No command opens the TUI; `repl`, `serve` and `replay` are the console's other faces
+# (console/repl.py, console/serve.py, console/replay.py). Their modules are imported only when
+# used: `groundplan parse` stays light.
 
 def _add_console_commands(commands) -> None:
     repl = commands.add_parser("repl", help="the interactive console in the terminal (REPL)")
@@ -163,6 +165,18 @@ def _add_console_commands(commands) -> None:
     tui = commands.add_parser("tui", help="the full-screen console (what no command opens)")
     _world_option(tui)
     tui.set_defaults(handler=_tui)
+    serve = commands.add_parser("serve", help="the full-screen console in a web browser "
+                                "(textual-serve), on 127.0.0.1 unless --host says otherwise")
+    _world_option(serve)
+    serve.add_argument("--host", default="127.0.0.1", metavar="H",
+                       help="the address to listen on (default 127.0.0.1, this machine only; "
+                            "0.0.0.0 for every interface)")
+    serve.add_argument("--port", type=_port, default=8000, metavar="P",
+                       help="the port to listen on (default 8000)")
+    serve.add_argument("--public-url", metavar="URL",
+                       help="the address browsers open it by, when not http://H:P (a host "
+                            "bound to 0.0.0.0, a proxy)")
+    serve.set_defaults(handler=_serve)
     replay = commands.add_parser("replay", help="run a .session transcript; --check compares")
     replay.add_argument("file", metavar="FILE")
     mode = replay.add_mutually_exclusive_group()
@@ -186,6 +200,19 @@ def _tui(args: argparse.Namespace, out: TextIO) -> int:
     from console import tui
 
     return tui.main(world=args.world)
+
+
+def _serve(args: argparse.Namespace, out: TextIO) -> int:
+    from console import serve
+
+    _session().check_world(args.world)   # at once, not in every browser tab
+    return serve.serve(args.world, host=args.host, port=args.port, url=args.public_url)
+
+
+def _port(text: str) -> int:
+    if not text.isdigit() or not 1 <= int(text) <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a port number (1 to 65535)")
+    return int(text)
 
 
 def _replay(args: argparse.Namespace, out: TextIO) -> int:
@@ -220,6 +247,13 @@ def _session() -> Session:
     from engine.session import Session
 
     return Session()
+
+
+def _working(label: str) -> ProgressLine:
+    """The progress line of long work on stderr, drawn only when stderr is a terminal."""
+    from console.progress import ProgressLine
+
+    return ProgressLine(sys.stderr, f"groundplan {label}")
 
 
 def _show(result, args: argparse.Namespace, out: TextIO, text: Callable[[], str]) -> None:
@@ -267,8 +301,9 @@ def _relay(source: TextIO, target: TextIO) -> None:
 def _plan(args: argparse.Namespace, out: TextIO) -> int:
     from engine.session import Control, PlanStatus
 
-    result = _session().plan(args.files, args.program,
-                             controllability=Control(args.controllability))
+    with _working("plan"):
+        result = _session().plan(args.files, args.program,
+                                 controllability=Control(args.controllability))
     if args.json:
         _write_json(result.to_json(), out)
     else:
@@ -296,13 +331,15 @@ def _world(args: argparse.Namespace, out: TextIO) -> int:
         raise UsageError("groundplan world: give one world name or file (or: world export NAME "
                          "FILE)")
     name = target[0] if target else "office"
-    described = session.describe_world(name)
+    with _working("world"):
+        described = session.describe_world(name)
     _show(described, args, out, lambda: render.description(described, name))
     return EXIT_OK
 
 
 def _query(args: argparse.Namespace, out: TextIO) -> int:
-    found = _session().ask(parse_query(args.text), args.world)
+    with _working("query"):
+        found = _session().ask(parse_query(args.text), args.world)
     if args.json:   # the sentence first, as the document always had it
         _write_json({"answer": render.answer_sentence(found), **found.to_json()}, out)
     else:
@@ -311,7 +348,8 @@ def _query(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _regions(args: argparse.Namespace, out: TextIO) -> int:
-    found = _session().regions(args.world, args.vehicles)
+    with _working("regions"):
+        found = _session().regions(args.world, args.vehicles)
     _show(found, args, out, lambda: render.region_cover(found))
     return EXIT_OK
 
@@ -323,13 +361,14 @@ def _mission(args: argparse.Namespace, out: TextIO) -> int:
     from engine.session import Stage, TourOrder
 
     command = parse_mission(args.command)
-    progress = None if args.json else _Progress(out)
-    run = _session().mission(command, world=args.world, domain=args.domain,
-                             vehicles=args.vehicles, out=args.out, until=Stage(args.until),
-                             order=TourOrder(args.order), delta=args.delta, seed=args.seed,
-                             disturbances=tuple(args.disturbance),
-                             on_step=None if progress is None else progress.show,
-                             force=args.force)
+    with _working("mission") as line:
+        progress = None if args.json else _Progress(out, line)
+        run = _session().mission(command, world=args.world, domain=args.domain,
+                                 vehicles=args.vehicles, out=args.out, until=Stage(args.until),
+                                 order=TourOrder(args.order), delta=args.delta, seed=args.seed,
+                                 disturbances=tuple(args.disturbance),
+                                 on_step=None if progress is None else progress.show,
+                                 force=args.force)
     if args.json:
         _write_json(run.to_json(), out)
     else:
@@ -345,10 +384,11 @@ def _mission(args: argparse.Namespace, out: TextIO) -> int:
 
 class _Progress:
     """Each dispatched event as it happens: plain lines when piped; on a terminal, with a bar
-    of the events dispatched so far rewritten under them."""
+    of the events dispatched so far rewritten under them. The stages' progress line (``line``,
+    on stderr) gives way to them at the first event."""
 
-    def __init__(self, out: TextIO) -> None:
-        self.out = out
+    def __init__(self, out: TextIO, line: ProgressLine) -> None:
+        self.out, self.line = out, line
         self.terminal = hasattr(out, "isatty") and out.isatty()
         self.events = 0
         self.bar = False
@@ -356,6 +396,7 @@ class _Progress:
     def show(self, report: StepReport) -> None:
         from engine.session import ExecutionStatus
 
+        self.line.stop()
         text = render.execution_step(report)
         self.events += len(report.events)
         if self.terminal and self.bar:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import logging
 import math
 import tempfile
 from collections.abc import Callable, Mapping
@@ -59,6 +60,15 @@ if TYPE_CHECKING:
     from engine.motion.iris import RegionCover
     from engine.motion.trajectory import TrajectoryResult, Waypoint
     from engine.execution.simulation import Disturbance
+    from shapely.geometry import Polygon
+
+# What a long mission is doing, for a face's progress line: one INFO record as each stage
+# starts, its message what the operator reads (a stage's own module may add its counts, as the
+# cover does). Nothing is printed unless a face listens (console/progress.py).
+_PROGRESS = logging.getLogger("groundplan.progress")
+_DOING = {Stage.PLAN: "planning", Stage.MODEL: "the executive model",
+          Stage.REGIONS: "safe regions", Stage.TRAJECTORY: "trajectory",
+          Stage.EXECUTION: "execution"}
 
 __all__ = ["MissionSetup", "UnsafeTarget", "MissionRun", "SafeRegions", "safe_regions",
            "tour_waypoints", "STAGES", "OUTPUT_FILES", "run_mission",
@@ -459,7 +469,6 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
     # The execution stack is imported only by a run that executes.
     from engine.execution.dispatch import plan_view
     from engine.execution.executive import Executive
-    from engine.execution.simulation import DisturbanceKind, door_blocker
 
     generated = [parse_file(run.files[name]) for name in ("initial-state.rmpl", "main.rmpl")]
     domain = build_domain([*setup.domain, *generated])
@@ -468,8 +477,7 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
     places = {a.destination: np.array(scene.nodes[a.destination].position[:2])
               for a in view.activities
               if a.destination is not None and a.destination in scene.nodes}
-    doors = {f"{d.rooms[0]}/{d.rooms[1]}": door_blocker(scene, *d.rooms)
-             for d in setup.disturbances if d.kind is DisturbanceKind.BLOCK}
+    doors = _closed_doors(setup)
     # A move ends in the interest region of the target its place was chosen for.
     region_of = {r.object_id: r.polygon for r in model.interest_regions}
     standing = {t.place: region_of[t.id] for t in run.problem.targets if t.id in region_of}
@@ -477,6 +485,17 @@ def prepare_execution(setup: MissionSetup, run: MissionRun) -> Executive:
     return Executive(view, model, places, _initial_values(domain), seed=setup.seed,
                      disturbances=setup.disturbances, doors=doors, standing=standing,
                      trajectory=trajectory, programs=setup.domain, domain=domain)
+
+
+def _closed_doors(setup: MissionSetup) -> dict[str, Polygon]:
+    """The doors the mission's ``block`` disturbances close, by name (``lobby/hallway-south``)."""
+    if not setup.disturbances:
+        return {}
+    # A disturbance is the simulation's: with one, the simulation is loaded already.
+    from engine.execution.simulation import DisturbanceKind, door_blocker
+
+    return {f"{d.rooms[0]}/{d.rooms[1]}": door_blocker(setup.scene.scene, *d.rooms)
+            for d in setup.disturbances if d.kind is DisturbanceKind.BLOCK}
 
 
 def write_execution_files(setup: MissionSetup, run: MissionRun,
@@ -548,11 +567,13 @@ def run_mission(setup: MissionSetup, until: Stage = Stage.MODEL) -> MissionRun:
 
 def _staged(setup: MissionSetup, until: Stage) -> MissionRun:
     """The stages up to ``until``, or up to the first that falls short; no map."""
+    _PROGRESS.info("verifying and grounding")
     run = _begin(setup)
     if run.problem.unreachable:
         # Infeasible before planning; the model still shows where the targets are.
         return _model(setup, run) if until is not Stage.PLAN else run
     for stage, step in STAGES:
+        _PROGRESS.info("%s", _DOING[stage])
         run = step(setup, run)
         if stage is until or not run.feasible:
             break
@@ -565,13 +586,8 @@ def _draw_map(setup: MissionSetup, run: MissionRun) -> MissionRun:
     if run.model is None:
         return run
     flown = run.trajectory.trajectory if run.trajectory is not None else None
-    overlay = None
-    if run.execution is not None:
-        from engine.execution.record import plot_execution
-
-        overlay = functools.partial(plot_execution, execution=run.execution, colour="#9467bd",
-                                    first_plan=flown is None)
-    drawn = write_map(run.model, setup.out / "map.png", setup.command.source, flown, overlay)
+    drawn = write_map(run.model, setup.out / "map.png", setup.command.source, flown,
+                      run.execution, _closed_doors(setup))
     files: dict[str, Path] = {}
     for name, path in run.files.items():   # listed beside the model, where it always was
         files[name] = path

@@ -145,23 +145,89 @@ def test_piped_input_runs_every_command_and_reports_failure(console):
     assert "plant-10" in out.getvalue() and "quit — leave" in out.getvalue()
 
 
-def _read_until(fd: int, marker: bytes, timeout: float = 180.0) -> bytes:
-    seen = b""
-    end = time.monotonic() + timeout
-    while marker not in seen:
-        left = end - time.monotonic()
-        if left <= 0:
-            raise AssertionError(f"no {marker!r} in {seen[-2000:]!r}")
-        ready, _, _ = select.select([fd], [], [], left)
-        if ready:
-            try:
-                chunk = os.read(fd, 65536)
-            except OSError:
-                break
-            if not chunk:
-                break
-            seen += chunk
-    return seen
+def test_piped_errors_name_the_line_they_came_from(console):
+    out = io.StringIO()
+    lines = ["plants in kitchen?\n", "\n", "frobnicate\n", "(defclass g ()\n",
+             " (x :initform)))\n", "help zzz\n", "help quit\n"]
+    assert repl.run_piped(console, lines, out) == 2
+    text = out.getvalue()
+    assert "<stdin>:3: error: no class 'frobnicate'" in text
+    # an RMPL form's own line (its second) is the input's fifth, the column kept
+    assert "<stdin>:5:5: error: unexpected :initform" in text
+    assert "<stdin>:6: error: no command 'zzz'" in text
+    assert "<stdin>:1" not in text and "<stdin>:7" not in text   # answers are not errors
+    assert "<console>" not in text
+
+
+def test_a_piped_file_is_named_as_given(console):
+    out = io.StringIO()
+    repl.run_piped(console, ["help\n", "frobnicate\n"], out, name="script.txt")
+    assert "script.txt:2: error:" in out.getvalue()
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_the_loop_shows_what_a_mission_is_doing_then_only_its_answer(console):
+    """On a terminal the stages of a mission are drawn on a line of their own while it runs,
+    and erased before its answer is printed (the answer itself is the same as without)."""
+    from prompt_toolkit.output.plain_text import PlainTextOutput
+
+    out, progress = io.StringIO(), _Terminal()
+    mission = "plan mission robot move-and-water plant hallway within 0..3600"
+    with create_pipe_input() as inp, create_app_session(input=inp, output=DummyOutput()):
+        inp.send_text(mission + "\r\x04")
+        assert repl.loop(console, _prompt(console, inp), output=PlainTextOutput(out),
+                         progress=progress) == 0
+    label = "plan"
+    # the stages, in order, each as a line (a slow machine adds "working" and ticks between)
+    stages = [d.removeprefix(f"{label}: ").rsplit(" (", 1)[0]
+              for d in progress.getvalue().split("\r\x1b[K") if d]
+    stages = [s for i, s in enumerate(stages) if s != "working" and s not in stages[:i]]
+    assert stages == ["verifying and grounding", "planning"]
+    assert progress.getvalue().endswith("\r\x1b[K")    # erased before the answer
+    assert "plan: ok" in out.getvalue() and "planning" not in out.getvalue()
+
+
+def test_piped_commands_show_their_progress_on_a_terminal_only(console):
+    mission = ["plan mission robot move-and-water plant hallway within 0..3600\n"]
+    out, progress = io.StringIO(), _Terminal()
+    repl.run_piped(console, mission, out, progress=progress)
+    assert "planning" in progress.getvalue() and "planning" not in out.getvalue()
+    quiet = io.StringIO()
+    repl.run_piped(console, mission, io.StringIO(), progress=quiet)
+    assert quiet.getvalue() == ""
+
+
+class _Pty:
+    """The parent side of a pseudo-terminal, read up to a marker at a time; what came after the
+    marker in the same read is kept for the next (an answer and the prompt after it often come
+    in one chunk)."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd, self.pending = fd, b""
+
+    def until(self, marker: bytes, timeout: float = 180.0) -> bytes:
+        end = time.monotonic() + timeout
+        while marker not in self.pending:
+            left = end - time.monotonic()
+            if left <= 0:
+                raise AssertionError(f"no {marker!r} in {self.pending[-2000:]!r}")
+            ready, _, _ = select.select([self.fd], [], [], left)
+            if ready:
+                try:
+                    chunk = os.read(self.fd, 65536)
+                except OSError:
+                    break
+                if not chunk:
+                    break
+                self.pending += chunk
+        cut = self.pending.find(marker) + len(marker) if marker in self.pending else \
+            len(self.pending)
+        seen, self.pending = self.pending[:cut], self.pending[cut:]
+        return seen
 
 
 def _drain(fd: int, timeout: float = 120.0) -> None:
@@ -188,13 +254,14 @@ def test_the_real_groundplan_repl_in_a_pseudo_terminal(coarse_office_file, tmp_p
         close_fds=True)
     os.close(child)
     try:
-        _read_until(parent, b"groundplan>", timeout=180)   # a cold start on a busy machine
+        terminal = _Pty(parent)
+        terminal.until(b"groundplan>", timeout=180)   # a cold start on a busy machine
         os.write(parent, b"plants in kitchen?\r")
-        assert b"plant-10" in _read_until(parent, b"plant-10")
-        _read_until(parent, b"groundplan>")
+        assert b"plant-10" in terminal.until(b"plant-10")
+        terminal.until(b"groundplan>")
         os.write(parent, b"frobnicate\r")
-        assert b"error" in _read_until(parent, b"frobnicate'")
-        _read_until(parent, b"groundplan>")
+        assert b"error" in terminal.until(b"frobnicate'")
+        terminal.until(b"groundplan>")
         os.write(parent, b"\x04")
         _drain(parent)
         assert process.wait(timeout=120) == 0

@@ -13,6 +13,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from engine.scene.dsg import Box, Layer, Mesh
 from engine.grounding.model import build_model
+import engine.grounding.space as space_module
 from engine.grounding.space import configuration_space
 from engine.motion.geometry import (fill_narrow_holes, obstacle_polygons, project_triangles,
                              relevant_faces)
@@ -191,15 +192,16 @@ def _edges(polygons) -> np.ndarray:
 def test_obstacle_outlines_are_simplified_without_shrinking(space, index):
     mesh = index.scene.mesh
     kept = relevant_faces(mesh.vertices, mesh.faces, ROBOT.height, floor=space.floor)
-    raw = fill_narrow_holes(obstacle_polygons(project_triangles(mesh.vertices,
-                                                                mesh.faces[kept])), ROBOT.radius)
+    raw = fill_narrow_holes(obstacle_polygons(project_triangles(
+        mesh.vertices, mesh.faces[kept]), thickness=space_module._WALL_STRIP), ROBOT.radius)
     before, after = _edges(raw), _edges(space.obstacles)
-    assert (before < 0.02).sum() > 0.3 * len(before)   # stair steps and round pots
-    assert (after < 0.02).sum() < 0.05 * len(after) and len(after) < len(before)
+    # Walls project to 1 mm strips, whose ends leave few stair steps; simplified to 3 mm (the
+    # free space stays within 0.02 % of the exact one), no outline gains edges or short ones.
+    assert len(after) <= len(before) and (after < 0.02).sum() <= (before < 0.02).sum()
     assert len(raw) == len(space.obstacles)
     for outline, simple in zip(raw, space.obstacles):
         assert simple.buffer(1e-7).contains(outline)
-        assert shapely.hausdorff_distance(simple, outline, densify=0.05) < 0.03
+        assert shapely.hausdorff_distance(simple, outline, densify=0.05) < 0.01
 
 
 def test_a_scene_files_configuration_space_is_kept_on_disk_and_read_back(coarse_office_file,
@@ -221,3 +223,42 @@ def test_a_scene_files_configuration_space_is_kept_on_disk_and_read_back(coarse_
     executive_model._space.cache_clear()
     assert configuration_space(scene, ROBOT).free.equals(built.free)   # rebuilt
     executive_model._space.cache_clear()
+
+
+def _vehicles_file(path, radius: float):
+    import yaml
+
+    from engine.scene import worlds
+
+    data = yaml.safe_load(worlds.vehicles_path().read_text())
+    for entry in data["vehicles"].values():
+        entry["bounding_box"] = radius
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_a_vehicle_too_wide_for_every_spot_is_told_it_fits_nowhere(coarse_office_file, index,
+                                                                   tmp_path, capsys):
+    from console.cli import EXIT_BAD_INPUT, main
+    from engine.grounding.space import VehicleFitsNowhereError
+
+    vehicles = _vehicles_file(tmp_path / "wide.yaml", 50.0)
+    code = main(["mission", '["robot","move-and-water","plant","hallway",(0,3600)]',
+                 "--world", str(coarse_office_file), "--vehicles", str(vehicles),
+                 "--out", str(tmp_path / "run"), "--until", "plan"])
+    error = capsys.readouterr().err
+    assert code == EXIT_BAD_INPUT
+    assert "fits nowhere" in error and "nearest free point" not in error
+    # Acting on the advice: the widest radius it names fits (some free space is left), and 2 cm
+    # more does not (an independent shapely check: nothing of the building is that far from
+    # every obstacle).
+    scene = index.scene
+    with pytest.raises(VehicleFitsNowhereError) as caught:
+        configuration_space(scene, robot(50.0))
+    widest = caught.value.widest
+    assert f"{widest:.2f} m" in error
+    assert configuration_space(scene, robot(widest)).free.area > 0
+    obstacles = shapely.union_all(np.array(configuration_space(scene, ROBOT).obstacles,
+                                           dtype=object))
+    footprint = configuration_space(scene, ROBOT).footprint
+    assert footprint.difference(obstacles.buffer(widest + 0.02)).area == 0

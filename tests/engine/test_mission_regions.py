@@ -66,7 +66,10 @@ def test_the_regions_are_written_into_the_model_file_and_drawn(regions_run):
         A, b = np.array(entry["A"]), np.array(entry["b"])
         assert A.shape == (len(b), 2)
         assert (np.array(entry["vertices"]) @ A.T <= b + 1e-3).all()
-        assert Polygon(entry["vertices"]).area == pytest.approx(region.area, rel=1e-3)
+        # The file rounds each vertex to a millimetre: the area moves by at most the perimeter
+        # times that (a strip through a centimetre-wide gap moves by more than 0.1 % of it).
+        assert abs(Polygon(entry["vertices"]).area - region.area) <= \
+            region.polygon.length * 1e-3
     assert len(data["region_edges"]) == regions_run.model.region_graph.number_of_edges()
     pixels = imread(regions_run.files["map.png"])[..., :3]
     # The regions' translucent blue over white: light blue pixels.
@@ -146,3 +149,107 @@ def test_the_region_graph_reaches_every_room_the_robot_can_drive_into(regions_ru
         rooms += 1
         assert union.intersection(rect).area > 0.6 * drivable, room.name
     assert rooms == 18   # the office's 18 rooms, every one with a door the robot fits through
+
+
+@pytest.fixture(scope="module")
+def office_regions():
+    from engine.grounding.space import configuration_space
+    from engine.mission import safe_regions
+
+    scene = worlds.load_world("office")
+    space = configuration_space(scene, ROBOT)
+    return scene, space, safe_regions(scene, space, ROBOT.start)
+
+
+def test_every_target_the_free_space_reaches_is_reached_through_the_region_graph(office_regions):
+    """For every object of every class in the office: when the free space (shapely's connected
+    part holding the start) meets its standing area, the region graph joins a region holding the
+    start to a region meeting that area (issue 18: the lobby painting's pocket joined nothing)."""
+    import networkx as nx
+
+    from engine.grounding.space import region_of
+    from engine.scene.dsg import Layer
+
+    scene, space, found = office_regions
+    start = shapely.Point(ROBOT.start)
+    home = space.component_of(ROBOT.start)
+    regions = found.cover.regions
+    holding = [r.id for r in regions if r.polygon.covers(start)]
+    assert holding
+    joined = set().union(*(nx.node_connected_component(found.graph, i) for i in holding))
+    checked = 0
+    for node in scene.layer(Layer.OBJECTS):
+        if node.box is None:
+            continue
+        standing = region_of(space, scene, node.name, node.id, 1.0, home).polygon
+        if standing.is_empty or not space.components[home].intersects(standing):
+            continue
+        checked += 1
+        meeting = {r.id for r in regions if r.polygon.intersection(standing).area >= 1e-4}
+        assert meeting & joined, node.name
+    assert checked > 50
+
+
+def test_no_safe_region_lies_inside_another(office_regions):
+    regions = office_regions[2].cover.regions
+    assert [r.id for r in regions] == list(range(len(regions)))
+    tree = shapely.STRtree([r.polygon for r in regions])
+    # The first region, grown from the start, stays whatever holds it.
+    for region in regions[1:]:
+        inside = [j for j in tree.query(region.polygon.buffer(-1e-6), predicate="within").tolist()
+                  if j != region.id]
+        assert not inside, (region.id, inside)
+
+
+def test_the_lobby_painting_mission_runs_to_execution(tmp_path):
+    from engine.scene.query import SceneIndex
+
+    command = parse_mission('["robot","move-and-inspect","painting","lobby",(0,3600)]')
+    run = run_mission(MissionSetup(command, DOMAIN, SceneIndex(worlds.load_world("office")),
+                                   (ROBOT,), tmp_path), Stage.EXECUTION)
+    assert run.feasible, run.to_json()
+    assert run.execution is not None
+    assert run.to_json()["execution"]["status"] == "succeeded"
+
+
+def _free_space_from_the_mesh(scene, vehicle) -> Polygon:
+    """The part of the free space holding the vehicle's start, recomputed from the mesh as a user
+    would, without the code under test: the faces with a vertex between 0.05 m above the floor
+    (the lowest vertex: the built office's floor is flat) and the vehicle's height, each
+    projected triangle's outline (a vertical face projects to a segment) grown by the radius,
+    the building's box less that."""
+    from engine.scene.dsg import Layer
+
+    vertices, faces = scene.mesh.vertices, scene.mesh.faces
+    floor = float(vertices[:, 2].min())
+    heights = vertices[faces][:, :, 2]
+    touching = ((heights >= floor + 0.05) & (heights <= floor + vehicle.height)).any(axis=1)
+    triangles = vertices[faces[touching]][:, :, :2]
+    segments = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    # A finely tessellated wall repeats its edges: each segment once (to a micrometre).
+    keys = np.round(segments.reshape(-1, 4) * 1e6).astype(np.int64)
+    backwards = (keys[:, 0] > keys[:, 2]) | ((keys[:, 0] == keys[:, 2]) & (keys[:, 1] > keys[:, 3]))
+    keys[backwards] = keys[backwards][:, [2, 3, 0, 1]]
+    _, first = np.unique(keys, axis=0, return_index=True)
+    grown = shapely.union_all(shapely.buffer(shapely.linestrings(segments[first]), vehicle.radius,
+                                             quad_segs=16))
+    solid = shapely.polygons(np.concatenate([triangles, triangles[:, :1]], axis=1))
+    grown = shapely.union_all(np.concatenate([[grown], solid[shapely.area(solid) > 0]]))
+    (building,) = scene.layer(Layer.BUILDINGS)
+    free = shapely.box(building.box.min[0], building.box.min[1], building.box.max[0],
+                       building.box.max[1]).difference(grown)
+    start = shapely.Point(vehicle.start)
+    (home,) = [p for p in getattr(free, "geoms", [free]) if p.covers(start)]
+    return home
+
+
+def test_the_cover_fraction_is_the_share_of_the_free_space_a_user_measures(office_regions):
+    """Issue 18: the cover said 95.45 % of a free space 14 m2 (2 %) smaller than the mesh's.
+    The reported fraction and area are those of the free space recomputed from the mesh."""
+    scene, _, found = office_regions
+    home = _free_space_from_the_mesh(scene, ROBOT)
+    union = shapely.union_all([r.polygon for r in found.cover.regions])
+    measured = home.intersection(union).area / home.area
+    assert abs(found.cover.reachable_area - home.area) <= 1e-3 * home.area
+    assert abs(found.cover.covered_fraction - measured) <= 1e-3
+    assert found.cover.covered_fraction >= 0.95

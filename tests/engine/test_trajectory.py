@@ -11,7 +11,6 @@ import pytest
 import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from matplotlib.figure import Figure
 from shapely.geometry import LineString, Point
 
 from engine.motion import iris
@@ -104,6 +103,30 @@ def test_two_rooms_tour_is_safe_and_on_time(two_rooms) -> None:
     t = _check(result, regions, walls)
     _check_visits(t, waypoints)
     assert len(result.legs) == 2 and all(leg.status is Status.OPTIMAL for leg in result.legs)
+
+
+def test_a_leg_solved_again_is_the_leg_a_fresh_solve_gives(two_rooms, monkeypatch) -> None:
+    """The memo of solved legs answers only the problem it solved: the same tour under another
+    deadline, answered from it, equals a solve from nothing; another vehicle is solved anew."""
+    regions, graph, walls, bounds = two_rooms
+    waypoints = [Waypoint("far", shapely.box(8, 6, 9, 7), 5, 60, 3.0),
+                 Waypoint("back", shapely.box(1, 5, 2, 6), 0, 120, 2.0)]
+    start = State(np.array([1.0, 1.0]))
+    monkeypatch.setattr(tr, "_SOLVED_LEGS", type(tr._SOLVED_LEGS)())
+    fresh = tr.plan_trajectory(regions, graph, start, waypoints, VEHICLE, bounds=bounds)
+    assert len(tr._SOLVED_LEGS) == 2
+    again = tr.plan_trajectory(regions, graph, start, waypoints, VEHICLE, bounds=bounds,
+                               end_window=(0, 500))
+    assert len(tr._SOLVED_LEGS) == 2   # both legs answered from the memo
+    assert [leg.duration for leg in again.legs] == [leg.duration for leg in fresh.legs]
+    assert np.array_equal(again.trajectory.positions, fresh.trajectory.positions)
+    assert np.array_equal(again.trajectory.times, fresh.trajectory.times)
+    _check(again, regions, walls)
+    slower = Vehicle("robot", VEHICLE.accel_bounds / 2, VEHICLE.velocity_bounds, RADIUS, 1.0,
+                     VEHICLE.rmpl_vars)
+    slow = tr.plan_trajectory(regions, graph, start, waypoints, slower, bounds=bounds)
+    assert len(tr._SOLVED_LEGS) == 4 and slow.legs[0].duration > fresh.legs[0].duration
+    _check(slow, regions, walls, vehicle=slower)
 
 
 def test_a_late_window_makes_the_vehicle_wait_and_arrive_when_it_opens(two_rooms) -> None:
@@ -216,7 +239,7 @@ def test_the_corner_rule_forbids_cutting_the_corner(corner) -> None:
         assert LineString(slower.positions[i:i + 2]).intersection(wall).length < 1e-7
 
 
-def test_csv_and_plot(two_rooms, tmp_path) -> None:
+def test_csv(two_rooms, tmp_path) -> None:
     regions, graph, _, bounds = two_rooms
     waypoints = [Waypoint("far", shapely.box(8, 6, 9, 7), 0, 60, 3.0)]
     t = tr.plan_trajectory(regions, graph, State(np.array([1.0, 1.0])), waypoints, VEHICLE,
@@ -228,16 +251,6 @@ def test_csv_and_plot(two_rooms, tmp_path) -> None:
     assert len(rows) == len(t.times)
     assert np.allclose([float(r["x"]) for r in rows], t.positions[:, 0], atol=1e-4)
     assert [int(r["region"]) for r in rows] == t.regions.tolist()
-
-    figure = Figure()
-    axes = figure.add_subplot()
-    artists = tr.plot(axes, t)
-    solid, dashed = artists[0], artists[1]
-    assert solid.get_linestyle() == "-" and dashed.get_linestyle() == "--"
-    assert len(dashed.get_xdata()) == len(t.times)
-    # the solid line goes start -> arrival -> departure -> end
-    assert len(solid.get_xdata()) == len(np.unique([t.times[0], *t.arrivals, *t.departures,
-                                                    t.times[-1]]))
 
 
 @pytest.fixture(scope="module")
