@@ -36,6 +36,9 @@ class Case:
     scale, growth
         The input's size as a number and the same work at other sizes, ``(size, run)`` each:
         the harness times those too and fits how the time grows (``Result.exponent``).
+    prepare
+        What each run of ``run`` needs first and is not part of what it times (a process
+        started and ready, for the time it takes to quit), or None.
     """
 
     size: str
@@ -44,6 +47,7 @@ class Case:
     baseline: Callable[[], object] | None = None
     scale: float | None = None
     growth: tuple[tuple[float, Callable[[], object]], ...] = ()
+    prepare: Callable[[], object] | None = None   # before each timed run of ``run``, untimed
 
 
 @dataclass(frozen=True, slots=True)
@@ -133,9 +137,12 @@ def select(names: list[str] | None = None) -> list[str]:
     return chosen
 
 
-def _median_time(work: Callable[[], object], repeat: int) -> float:
+def _median_time(work: Callable[[], object], repeat: int,
+                 prepare: Callable[[], object] | None = None) -> float:
     times = []
     for _ in range(repeat):
+        if prepare is not None:
+            prepare()
         start = time.perf_counter()
         work()
         times.append(time.perf_counter() - start)
@@ -165,7 +172,7 @@ def _measure(entry: _Registered, repeat: int | None) -> Row:
     try:
         case = entry.build()
         times = repeat or entry.repeat
-        median = _median_time(case.run, times)
+        median = _median_time(case.run, times, case.prepare)
         base = _median_time(case.baseline, times) if case.baseline is not None else None
         points = [(size, _median_time(work, times)) for size, work in case.growth]
     except Exception as error:   # one broken case must not cost the rows after it
