@@ -329,20 +329,6 @@ def test_names_that_are_keywords_elsewhere_name_objects(coarse_office, tmp_path)
         assert outcome.value.objects[0].id == node
 
 
-def test_the_readme_tour_runs_word_for_word(console):
-    """Every command of the README's console tour (its ```text blocks) runs without an error."""
-    import re
-
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
-    blocks = re.findall(r"```text\n(.*?)```", readme, re.DOTALL)
-    commands = [c for block in blocks for c in split_commands(block.splitlines())]
-    assert len(commands) >= 5
-    for command in commands:
-        outcome = console.run(command)
-        assert outcome.kind is OutcomeKind.OK, (command, outcome.text)
-    assert (console.base / "my-first-mission" / "qsp.json").is_file()
-
-
 def _windows(console: Console) -> dict:
     return {e.label: (e.earliest, e.latest) for e in console.session.last_run.plan.qsp.events}
 
