@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import weakref
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, fields
 from fractions import Fraction
@@ -713,7 +714,9 @@ class _Threats:
     decisions that order a threat or keep two writes apart. It takes no decision itself."""
 
     def __init__(self, candidate: Candidate) -> None:
-        self.candidate = candidate
+        # Its candidate owns it (``Candidate.threats``): a strong reference back would make
+        # every candidate a cycle, freed only by a pass of the garbage collector.
+        self.candidate = weakref.proxy(candidate)
         self.encoding = candidate.encoding
         self.table = _ThreatTable()
 
@@ -948,8 +951,8 @@ class _Search:
     between its links and the links before it; then the threats of writes that produce no
     link (neighbours in the current schedule first, so that a few orderings resolve the
     rest through the closure); then writes that could still coincide. A threat stands on
-    the agenda as its row of the threat table (``rows`` says which, -1 for a task), so that
-    a run of threats the orderings so far resolve is skipped in one step.
+    the agenda as None until reached, its row of the threat table in ``rows`` (-1 for a
+    task), so that a run of threats the orderings so far resolve is skipped in one step.
 
     Owns the agenda and the trail; the decisions it takes go into its candidate."""
 
@@ -957,7 +960,9 @@ class _Search:
         self.candidate = candidate
         self.threats = candidate.threats
         self.tasks = tasks
-        self.agenda: list[Task | int] = []
+        # A threat's entry is None until it is reached (its row is in ``rows``): hundreds of
+        # thousands of them are pushed at once, and most are skipped in runs unread.
+        self.agenda: list[Task | None] = []
         self.rows = np.full(max(1024, 2 * len(pending)), -1, np.int64)
         # A trail entry: where the agenda stood (position, requirements taken, length), the
         # candidate's mark, and the option taken.
@@ -976,7 +981,7 @@ class _Search:
                                                            np.int64)])
         if isinstance(entries, np.ndarray):
             self.rows[len(agenda):need] = entries
-            agenda.extend(entries.tolist())
+            agenda.extend(itertools.repeat(None, len(entries)))
         else:
             self.rows[len(agenda):need] = -1
             agenda.extend(entries)
@@ -1019,7 +1024,7 @@ class _Search:
         """The task at the agenda's position, a threat made a decision when first reached; None
         when a run of threats the orderings so far resolve was skipped instead."""
         entry = self.agenda[self.position]
-        if not isinstance(entry, int):
+        if entry is not None:
             return entry
         run = self._resolved_run(self.position, len(self.agenda)) if self.option == 0 else 0
         if run:
@@ -1028,7 +1033,8 @@ class _Search:
             self.position += run
             self.trail.append((base, self.candidate.mark(), 2))
             return None
-        task = self.agenda[self.position] = self.threats.threat_task(self.threats.threat(entry))
+        task = self.agenda[self.position] = self.threats.threat_task(
+            self.threats.threat(int(self.rows[self.position])))
         self.rows[self.position] = -1
         return task
 
@@ -1106,8 +1112,8 @@ class _Search:
             self.deepest = (len(self.trail), tuple(self.tried), task)
         if not self.trail:
             raise Failure(FailureKind.SEARCH, task=self.deepest[2], cycles=self.deepest[1],
-                          involved=tuple(self.threats.threat(t) if isinstance(t, int) else t
-                                         for t in self.agenda))
+                          involved=tuple(self.threats.threat(int(self.rows[i])) if t is None
+                                         else t for i, t in enumerate(self.agenda)))
         (self.position, self.requirement, size), mark, last = self.trail.pop()
         self.candidate.undo(mark)
         del self.agenda[size:]
