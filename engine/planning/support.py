@@ -36,10 +36,11 @@ __all__ = ["Candidate"]
 
 def _rows(bitsets: list[int], n: int) -> np.ndarray:
     """Python-int bitsets as the rows of a matrix of 64-bit words (bit b of row a: word b >> 6,
-    bit b & 63)."""
+    bit b & 63), stored a column after another: ``_Closure.add`` reads and updates a word of
+    every row (a column) per ordering, and reads one row only."""
     words = (n + 63) // 64
     data = b"".join(bits.to_bytes(8 * words, "little") for bits in bitsets)
-    return np.frombuffer(data, dtype="<u8").reshape(n, words).astype(np.uint64)
+    return np.frombuffer(data, dtype="<u8").reshape(n, words).astype(np.uint64, order="F")
 
 
 class _Closure:
@@ -67,16 +68,17 @@ class _Closure:
     def add(self, a: int, b: int, strict: bool) -> None:
         if self.implies(a, b, strict):
             return
-        # Columns a and b of both matrices, as 0 or 1 per event (one gather each).
-        words, shifts = [a >> 6, b >> 6], np.array([a & 63, b & 63], np.uint64)
-        reach = (self.reach[:, words] >> shifts) & np.uint64(1)
-        strictly = (self.strict[:, words] >> shifts) & np.uint64(1)
+        # Columns a and b of both matrices, as 0 or 1 per event (each word column is contiguous).
+        one, shift_a, shift_b = np.uint64(1), np.uint64(a & 63), np.uint64(b & 63)
+        reach_a = (self.reach[:, a >> 6] >> shift_a) & one
+        reach_b = (self.reach[:, b >> 6] >> shift_b) & one
+        strictly_b = (self.strict[:, b >> 6] >> shift_b) & one
         # Closed rows: one that reaches b holds what follows b already, one that is strictly
         # before b what follows it at all; only the others change (in a long sequence a few
         # near a, where every ancestor of a would cost a row operation each).
-        reaches = np.flatnonzero(reach[:, 0] > reach[:, 1])
-        strict_rows = np.flatnonzero((reach[:, 0] if strict else strictly[:, 0]) >
-                                     strictly[:, 1])
+        reaches = np.flatnonzero(reach_a > reach_b)
+        before_a = reach_a if strict else (self.strict[:, a >> 6] >> shift_a) & one
+        strict_rows = np.flatnonzero(before_a > strictly_b)
         # Only the words that hold something b is before (what follows b strictly is in what
         # follows it): a few when b is the newest link of a growing chain.
         changed = np.flatnonzero(self.reach[b])
