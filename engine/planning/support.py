@@ -123,8 +123,10 @@ class _ThreatTable:
     names them by row, so that the runs an ordering resolves are checked and skipped in bulk
     and a threat object is made only for a decision."""
 
-    _COLUMNS = (("link", np.int64), ("write", np.int64), ("finish", np.int64),
-                ("event", np.int64), ("producer", np.int64), ("own", bool),
+    # Indices and events fit 32 bits (they count objects in memory): hundreds of thousands of
+    # rows are written at once, and half the bytes is half the fresh pages to fault in.
+    _COLUMNS = (("link", np.int32), ("write", np.int32), ("finish", np.int32),
+                ("event", np.int32), ("producer", np.int32), ("own", bool),
                 ("rank", np.float64), ("writer_rank", np.float64))
 
     def __init__(self) -> None:
