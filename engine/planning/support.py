@@ -168,8 +168,14 @@ def _resolved(finish: np.ndarray, event: np.ndarray, producer: np.ndarray, own: 
               closure: _Closure) -> np.ndarray:
     """Which threats (check ends at ``finish``, write at ``event``, producer's write at
     ``producer`` or -1, the consumer's ``own`` write) the closure resolves already."""
-    after = np.where(own, (event == finish) | closure.implies_many(finish, event, False),
-                     closure.implies_many(finish, event, True))
+    after = closure.implies_many(finish, event, True)
+    if own.any():
+        # The consumer's own writes need only come no earlier than the check's end (one at
+        # its last instant is not seen there), the others strictly after it: the weaker test
+        # is made for the few own writes alone, not both for every row.
+        f = np.broadcast_to(finish, after.shape)[own]
+        e = np.broadcast_to(event, after.shape)[own]
+        after[own] = (e == f) | closure.implies_many(f, e, False)
     linked = producer >= 0
     return after | linked & closure.implies_many(event, np.where(linked, producer, 0), True)
 
