@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import weakref
 from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, fields
 from fractions import Fraction
@@ -35,10 +36,11 @@ __all__ = ["Candidate"]
 
 def _rows(bitsets: list[int], n: int) -> np.ndarray:
     """Python-int bitsets as the rows of a matrix of 64-bit words (bit b of row a: word b >> 6,
-    bit b & 63)."""
+    bit b & 63), stored a column after another: ``_Closure.add`` reads and updates a word of
+    every row (a column) per ordering, and reads one row only."""
     words = (n + 63) // 64
     data = b"".join(bits.to_bytes(8 * words, "little") for bits in bitsets)
-    return np.frombuffer(data, dtype="<u8").reshape(n, words).astype(np.uint64)
+    return np.frombuffer(data, dtype="<u8").reshape(n, words).astype(np.uint64, order="F")
 
 
 class _Closure:
@@ -66,16 +68,17 @@ class _Closure:
     def add(self, a: int, b: int, strict: bool) -> None:
         if self.implies(a, b, strict):
             return
-        # Columns a and b of both matrices, as 0 or 1 per event (one gather each).
-        words, shifts = [a >> 6, b >> 6], np.array([a & 63, b & 63], np.uint64)
-        reach = (self.reach[:, words] >> shifts) & np.uint64(1)
-        strictly = (self.strict[:, words] >> shifts) & np.uint64(1)
+        # Columns a and b of both matrices, as 0 or 1 per event (each word column is contiguous).
+        one, shift_a, shift_b = np.uint64(1), np.uint64(a & 63), np.uint64(b & 63)
+        reach_a = (self.reach[:, a >> 6] >> shift_a) & one
+        reach_b = (self.reach[:, b >> 6] >> shift_b) & one
+        strictly_b = (self.strict[:, b >> 6] >> shift_b) & one
         # Closed rows: one that reaches b holds what follows b already, one that is strictly
         # before b what follows it at all; only the others change (in a long sequence a few
         # near a, where every ancestor of a would cost a row operation each).
-        reaches = np.flatnonzero(reach[:, 0] > reach[:, 1])
-        strict_rows = np.flatnonzero((reach[:, 0] if strict else strictly[:, 0]) >
-                                     strictly[:, 1])
+        reaches = np.flatnonzero(reach_a > reach_b)
+        before_a = reach_a if strict else (self.strict[:, a >> 6] >> shift_a) & one
+        strict_rows = np.flatnonzero(before_a > strictly_b)
         # Only the words that hold something b is before (what follows b strictly is in what
         # follows it): a few when b is the newest link of a growing chain.
         changed = np.flatnonzero(self.reach[b])
@@ -120,8 +123,10 @@ class _ThreatTable:
     names them by row, so that the runs an ordering resolves are checked and skipped in bulk
     and a threat object is made only for a decision."""
 
-    _COLUMNS = (("link", np.int64), ("write", np.int64), ("finish", np.int64),
-                ("event", np.int64), ("producer", np.int64), ("own", bool),
+    # Indices and events fit 32 bits (they count objects in memory): hundreds of thousands of
+    # rows are written at once, and half the bytes is half the fresh pages to fault in.
+    _COLUMNS = (("link", np.int32), ("write", np.int32), ("finish", np.int32),
+                ("event", np.int32), ("producer", np.int32), ("own", bool),
                 ("rank", np.float64), ("writer_rank", np.float64))
 
     def __init__(self) -> None:
@@ -163,8 +168,14 @@ def _resolved(finish: np.ndarray, event: np.ndarray, producer: np.ndarray, own: 
               closure: _Closure) -> np.ndarray:
     """Which threats (check ends at ``finish``, write at ``event``, producer's write at
     ``producer`` or -1, the consumer's ``own`` write) the closure resolves already."""
-    after = np.where(own, (event == finish) | closure.implies_many(finish, event, False),
-                     closure.implies_many(finish, event, True))
+    after = closure.implies_many(finish, event, True)
+    if own.any():
+        # The consumer's own writes need only come no earlier than the check's end (one at
+        # its last instant is not seen there), the others strictly after it: the weaker test
+        # is made for the few own writes alone, not both for every row.
+        f = np.broadcast_to(finish, after.shape)[own]
+        e = np.broadcast_to(event, after.shape)[own]
+        after[own] = (e == f) | closure.implies_many(f, e, False)
     linked = producer >= 0
     return after | linked & closure.implies_many(event, np.where(linked, producer, 0), True)
 
@@ -713,7 +724,9 @@ class _Threats:
     decisions that order a threat or keep two writes apart. It takes no decision itself."""
 
     def __init__(self, candidate: Candidate) -> None:
-        self.candidate = candidate
+        # Its candidate owns it (``Candidate.threats``): a strong reference back would make
+        # every candidate a cycle, freed only by a pass of the garbage collector.
+        self.candidate = weakref.proxy(candidate)
         self.encoding = candidate.encoding
         self.table = _ThreatTable()
 
@@ -948,8 +961,8 @@ class _Search:
     between its links and the links before it; then the threats of writes that produce no
     link (neighbours in the current schedule first, so that a few orderings resolve the
     rest through the closure); then writes that could still coincide. A threat stands on
-    the agenda as its row of the threat table (``rows`` says which, -1 for a task), so that
-    a run of threats the orderings so far resolve is skipped in one step.
+    the agenda as None until reached, its row of the threat table in ``rows`` (-1 for a
+    task), so that a run of threats the orderings so far resolve is skipped in one step.
 
     Owns the agenda and the trail; the decisions it takes go into its candidate."""
 
@@ -957,7 +970,9 @@ class _Search:
         self.candidate = candidate
         self.threats = candidate.threats
         self.tasks = tasks
-        self.agenda: list[Task | int] = []
+        # A threat's entry is None until it is reached (its row is in ``rows``): hundreds of
+        # thousands of them are pushed at once, and most are skipped in runs unread.
+        self.agenda: list[Task | None] = []
         self.rows = np.full(max(1024, 2 * len(pending)), -1, np.int64)
         # A trail entry: where the agenda stood (position, requirements taken, length), the
         # candidate's mark, and the option taken.
@@ -976,7 +991,7 @@ class _Search:
                                                            np.int64)])
         if isinstance(entries, np.ndarray):
             self.rows[len(agenda):need] = entries
-            agenda.extend(entries.tolist())
+            agenda.extend(itertools.repeat(None, len(entries)))
         else:
             self.rows[len(agenda):need] = -1
             agenda.extend(entries)
@@ -1019,7 +1034,7 @@ class _Search:
         """The task at the agenda's position, a threat made a decision when first reached; None
         when a run of threats the orderings so far resolve was skipped instead."""
         entry = self.agenda[self.position]
-        if not isinstance(entry, int):
+        if entry is not None:
             return entry
         run = self._resolved_run(self.position, len(self.agenda)) if self.option == 0 else 0
         if run:
@@ -1028,7 +1043,8 @@ class _Search:
             self.position += run
             self.trail.append((base, self.candidate.mark(), 2))
             return None
-        task = self.agenda[self.position] = self.threats.threat_task(self.threats.threat(entry))
+        task = self.agenda[self.position] = self.threats.threat_task(
+            self.threats.threat(int(self.rows[self.position])))
         self.rows[self.position] = -1
         return task
 
@@ -1106,8 +1122,8 @@ class _Search:
             self.deepest = (len(self.trail), tuple(self.tried), task)
         if not self.trail:
             raise Failure(FailureKind.SEARCH, task=self.deepest[2], cycles=self.deepest[1],
-                          involved=tuple(self.threats.threat(t) if isinstance(t, int) else t
-                                         for t in self.agenda))
+                          involved=tuple(self.threats.threat(int(self.rows[i])) if t is None
+                                         else t for i, t in enumerate(self.agenda)))
         (self.position, self.requirement, size), mark, last = self.trail.pop()
         self.candidate.undo(mark)
         del self.agenda[size:]
