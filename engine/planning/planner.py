@@ -9,12 +9,9 @@ invents activities and never prints.
 
 from __future__ import annotations
 
-import contextlib
-import gc
 import heapq
 import itertools
 import math
-from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from fractions import Fraction
 
@@ -392,49 +389,7 @@ def plan(tpn: TPN, *, max_candidates: int = 1000, max_attempts: int = 2_000_000,
     >>> print(result.conflict.relaxation.text)  # one edit of 0.05 s, not 0.1 s (docs/rmpl.md)
     lower the lower bound of go (m.rmpl:2) from 1.1 to 1.05
     """
-    with _collector_frozen():
-        return _plan(tpn, max_candidates, max_attempts, relax_attempts, controllability)
-
-
-# How many objects were left after the last full pass ``_collector_frozen`` made (None: it
-# made none yet), to know when the objects it freezes have grown by a quarter.
-_survivors: int | None = None
-
-
-@contextlib.contextmanager
-def _collector_frozen() -> Iterator[None]:
-    """The objects that exist now left out of the garbage collector's passes for the block.
-
-    The planner makes objects in proportion to the mission, and every full pass walks all of
-    the process's objects besides (modules, the domain, the TPN): at hundreds of activities
-    those passes grew faster than the search. Frozen objects are skipped, not freed, so
-    garbage made before the block waits for it to end; that garbage would pile up over plans
-    run back to back, so once the frozen objects have grown by a quarter since the last full
-    pass (the collector's own rule for its oldest generation) one is made at the end. A freeze
-    already in place (another caller's, or an outer plan's) is left as it is.
-    """
-    global _survivors
-    if gc.get_freeze_count():
-        yield
-        return
-    gc.freeze()
-    frozen = gc.get_freeze_count()
-    try:
-        yield
-    finally:
-        gc.unfreeze()
-        if _survivors is None:
-            _survivors = frozen
-        elif frozen > _survivors + _survivors // 4:
-            gc.collect()
-            gc.freeze()  # freezing and thawing are O(1); counting walks the objects once
-            _survivors = gc.get_freeze_count()
-            gc.unfreeze()
-
-
-def _plan(tpn: TPN, max_candidates: int, max_attempts: int, relax_attempts: int,
-          control: Control) -> PlanResult:
-    """``plan``'s work."""
+    control = controllability
     run = _solve(tpn, max_candidates, max_attempts, control=control)
     if run.status is PlanStatus.OK:
         return PlanResult(PlanStatus.OK, build_qsp(run.candidate, run.reward), None,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import gc
 import math
-import weakref
 from fractions import Fraction
 from pathlib import Path
 
@@ -13,7 +12,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from engine.planning import planner
 from engine.planning.domain import build_domain
 from engine.planning.planner import INSTANT, plan
 from engine.planning.relax import smallest_loosening
@@ -458,46 +456,9 @@ def office_tpn():
                                 parse(PARALLEL_WATERING, "main.rmpl")]))
 
 
-class _Cyclic:
-    """An object only the garbage collector frees (it refers to itself)."""
-
-    def __init__(self) -> None:
-        self.me = self
-
-
-def test_a_plan_frees_what_it_makes_and_thaws_the_collector():
+def test_a_plan_frees_what_it_makes():
     tpn = office_tpn()
     gc.collect()
     assert plan(tpn).status is PlanStatus.OK
     # No reference cycle left behind: reference counting freed the candidates already.
     assert gc.collect() == 0
-    assert gc.get_freeze_count() == 0
-
-
-def test_a_freeze_in_place_is_left_as_it_is():
-    tpn = office_tpn()
-    gc.freeze()
-    try:
-        frozen = gc.get_freeze_count()
-        assert plan(tpn).status is PlanStatus.OK
-        assert gc.get_freeze_count() == frozen
-    finally:
-        gc.unfreeze()
-
-
-@pytest.mark.parametrize("grown", [True, False])
-def test_garbage_frozen_during_plans_is_collected_once_it_grew_by_a_quarter(monkeypatch, grown):
-    tpn = office_tpn()
-    # The frozen objects have grown past a quarter (or not) since the last full pass.
-    monkeypatch.setattr(planner, "_survivors", 1 if grown else 10 ** 12)
-    enabled = gc.isenabled()
-    gc.disable()  # so that nothing but the planner's own pass can free the cycle
-    try:
-        garbage = weakref.ref(_Cyclic())
-        assert plan(tpn).status is PlanStatus.OK
-        assert (garbage() is None) is grown
-    finally:
-        if enabled:
-            gc.enable()
-        gc.collect()
-    assert garbage() is None
