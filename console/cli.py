@@ -265,7 +265,7 @@ def _show(result, args: argparse.Namespace, out: TextIO, text: Callable[[], str]
 
 
 def _parse(args: argparse.Namespace, out: TextIO) -> int:
-    from grammar.emit import emit
+    from grammar.emit import EmitError, emit
     from grammar.parse import parse_file
 
     programs = [parse_file(path) for path in args.files]   # RMPL alone: no engine
@@ -273,7 +273,14 @@ def _parse(args: argparse.Namespace, out: TextIO) -> int:
         _write_json([{"file": name, "ast": ast.to_data(program)}
                      for name, program in zip(args.files, programs)], out)
     elif args.emit:
-        out.write("\n".join(emit(p) for p in programs))
+        texts = []
+        for name, program in zip(args.files, programs):
+            try:
+                texts.append(emit(program))
+            except EmitError as error:
+                raise UsageError(f"{name}: error: it parses, but RMPL text cannot hold it as it "
+                                 f"is: {error}") from None
+        out.write("\n".join(texts))
     else:
         for name, program in zip(args.files, programs):
             out.write(render.summary(render.ProgramSummary.of(os.path.basename(name), program)))

@@ -537,6 +537,9 @@ class Console:
     # ------------------------------------------------------------ files and state
 
     def _path(self, text: str) -> Path:
+        if "\0" in text:   # no file system takes one; open() would raise a bare ValueError
+            raise GroundplanError(f"error: {text!r} cannot be a file name: it holds a NUL "
+                                  "character")
         path = Path(os.path.expanduser(text))
         return path if path.is_absolute() else self.base / path
 

@@ -20,6 +20,7 @@ from functools import singledispatch
 from typing import Any, Callable
 
 from grammar import ast
+from grammar.errors import GroundplanError
 from grammar.symbols import (
     TERMINALS,
     Word,
@@ -30,7 +31,12 @@ from grammar.symbols import (
     string_to_text,
 )
 
-__all__ = ["emit", "emit_form", "emit_expression", "emit_condition"]
+__all__ = ["EmitError", "emit", "emit_form", "emit_expression", "emit_condition"]
+
+
+class EmitError(GroundplanError, ValueError):
+    """A program that RMPL text cannot hold as it is: a name that would read back as a form
+    word or not as a name, a number that would not read back as itself."""
 
 WIDTH = 100
 _INDENT = "  "
@@ -202,25 +208,25 @@ def _render(doc: _Doc, indent: int) -> str:
 
 def _name(text: str, what: str) -> str:
     if not is_name(text):
-        raise ValueError(f"{what} {text!r} cannot be written as an RMPL name")
+        raise EmitError(f"{what} {text!r} cannot be written as an RMPL name")
     return text
 
 
 def _head(text: str, what: str) -> str:
     if text in _RESERVED_HEADS:
-        raise ValueError(f"{what} {text!r} would read back as the form word {text}")
+        raise EmitError(f"{what} {text!r} would read back as the form word {text}")
     return _name(text, what)
 
 
 def _symbol(prefix: str, text: str, what: str) -> str:
     if not is_symbol_text(text):
-        raise ValueError(f"{what} {text!r} cannot be written after {prefix!r}")
+        raise EmitError(f"{what} {text!r} cannot be written after {prefix!r}")
     return prefix + text
 
 
 def _number(value: int | float) -> str:
     if isinstance(value, bool):
-        raise ValueError(f"{value!r} is not a number")
+        raise EmitError(f"{value!r} is not a number")
     return integer_to_text(value) if isinstance(value, int) else _float(value)
 
 
@@ -230,7 +236,7 @@ def _float(value: float) -> str:
     if not isinstance(value, ast.Written):
         return float_to_text(value)
     if _FLOAT.fullmatch(value.text) is None or not math.isfinite(value):
-        raise ValueError(f"the number text {value.text!r} does not read back as an RMPL float")
+        raise EmitError(f"the number text {value.text!r} does not read back as an RMPL float")
     return value.text
 
 

@@ -177,3 +177,25 @@ def test_a_broken_labels_file_is_bad_input_naming_its_line(tmp_path, coarse_offi
     error = error_of(out)
     assert error["kind"] == "LexiconError" and "labels.yaml:3: unknown key 'synonym'" in \
         error["message"]
+
+
+def test_a_program_that_parses_but_cannot_be_written_back_is_bad_input(tmp_path, capsys):
+    # Found by the fuzz test: an accessor spelt like a form word parses, and --emit was an
+    # internal error (a bare ValueError) where it is the input's limit.
+    source = tmp_path / "simple.rmpl"
+    source.write_text("(define-control-program p (r) (go r (simple r)))\n")
+    assert main(["parse", "--emit", str(source)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert f"{source}: error: it parses, but RMPL text cannot hold it" in err
+    assert "accessor 'simple' would read back as the form word simple" in err
+
+
+def test_a_file_name_holding_a_nul_is_an_error_in_the_console_not_a_crash():
+    # Found by the fuzz test: a session line `load vehicles a<NUL>b` reached open().
+    from console.commands import Console, OutcomeKind
+
+    console = Console(world="office")
+    for line in ("load vehicles a\0b.yaml", "source a\0b", "export a\0b", "load domain a\0b"):
+        outcome = console.run(line)
+        assert outcome.kind is OutcomeKind.ERROR, (line, outcome)
+        assert "cannot be a file name: it holds a NUL character" in outcome.text
