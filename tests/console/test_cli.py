@@ -96,7 +96,8 @@ def test_bench_json_has_the_documented_keys():
     code, out = run("bench", "parse-sequence", "--repeat", "1", "--json")
     assert code == EXIT_OK
     (row,) = [json.loads(line) for line in out.splitlines()]   # JSON Lines: one row a line
-    assert set(row) == {"name", "size", "median_s", "baseline", "baseline_median_s", "ratio"}
+    assert set(row) == {"name", "size", "median_s", "baseline", "baseline_median_s", "ratio",
+                        "exponent", "exponent_over"}
     assert row["name"] == "parse-sequence" and row["baseline"] == "regex tokenizer"
     assert row["median_s"] > 0 and row["ratio"] == pytest.approx(
         row["median_s"] / row["baseline_median_s"])
