@@ -35,7 +35,18 @@ def test_interest_regions_contain_their_objects_and_obstacles_come_from_the_mesh
 
 
 def test_without_a_mesh_obstacles_come_from_boxes_with_a_warning(index):
-    bare = SceneIndex(index.scene.with_mesh(None))
+    import dataclasses
+
+    from engine.scene.dsg import Layer
+
+    # Its places say how far the nearest obstacle is (as Hydra's 3D places do): 1 m round each,
+    # so that the free space is their discs' union (a places graph with none takes minutes to
+    # ground here: see test_meshless_space for that rule).
+    scene = index.scene.with_mesh(None)
+    places = {n.id for n in scene.layer(Layer.PLACES)}
+    bare = SceneIndex(dataclasses.replace(scene, nodes={
+        i: dataclasses.replace(n, distance=1.0) if i in places else n
+        for i, n in scene.nodes.items()}))
     verified = verify(mission(), DOMAIN)
     problem = ground_mission(verified, bare, DOMAIN, ROBOT)
     model = build_model(verified, bare, (ROBOT,), problem)
