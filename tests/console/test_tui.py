@@ -486,6 +486,8 @@ async def test_the_log_wraps_and_long_answers_open_in_a_viewer(app):
         viewer = app.screen.query_one("#viewer")
         for info in COMMANDS:   # every summary whole in the viewer
             assert info.summary in viewer.text
+        await pilot.press("c")   # copy-pasteable: the whole answer, as shown
+        assert app.clipboard == viewer.text
         await pilot.press("escape")
         assert not isinstance(app.screen, TextViewer)
         log = app.query_one("#log")
@@ -498,6 +500,9 @@ async def test_the_log_wraps_and_long_answers_open_in_a_viewer(app):
         tail = [line.text for line in log.lines[-4:]]
         assert "plant-1" in " ".join(tail) and all(t.strip() for t in tail)
         assert log.scroll_offset.y == log.max_scroll_y
+        log.focus()
+        await pilot.press("c")   # the log's last answer, whole
+        assert "plant-1" in app.clipboard and "is in R(" in app.clipboard
 
 
 @pytest.mark.asyncio
