@@ -90,21 +90,33 @@ class RemainingStep:
     reason: str = ""
 
 
-@dataclass(frozen=True)
 class _StepBounds:
     """The expansion's episode-bounds hook: the k-th episode of an activity on its arguments is
     the k-th step that calls it (``main`` takes the steps in order), and gets that step's least
-    time, rounded down to the hundredth so that it stays below what can be done."""
+    time, rounded down to the hundredth so that it stays below what can be done. The pairing is
+    made once, at the first episode asked about."""
 
-    steps: tuple[RemainingStep, ...]
+    def __init__(self, steps: Sequence[RemainingStep]) -> None:
+        self.steps = tuple(steps)
+        self.by_episode: dict[int, RemainingStep] | None = None
+
+    def _pair(self, tpn: TPN) -> dict[int, RemainingStep]:
+        waiting: dict[tuple, list[RemainingStep]] = {}
+        for step in reversed(self.steps):
+            waiting.setdefault((step.activity, step.args), []).append(step)
+        paired = {}
+        for episode in sorted(tpn.episodes, key=lambda e: e.id):
+            same = waiting.get((episode.activity, episode.args))
+            if same:
+                paired[episode.id] = same.pop()
+        return paired
 
     def __call__(self, tpn: TPN, episode: Episode) -> EpisodeBounds | None:
-        key = (episode.activity, episode.args)
-        same = [s for s in self.steps if (s.activity, s.args) == key]
-        k = sum(1 for e in tpn.episodes if e.id < episode.id and (e.activity, e.args) == key)
-        if k >= len(same) or same[k].lower is None or same[k].lower <= 0:
+        if self.by_episode is None:
+            self.by_episode = self._pair(tpn)
+        step = self.by_episode.get(episode.id)
+        if step is None or step.lower is None or step.lower <= 0:
             return None
-        step = same[k]
         return EpisodeBounds(math.floor(step.lower * 100) / 100, None,
                              step.reason or f"what is left of {episode.text}")
 
@@ -183,5 +195,5 @@ def reschedule(programs: Sequence[ast.Program], domain: Domain,
     text = emit(ast.Program((_initial_state(domain, world), main)))
     generated = parse(text, file)
     result = plan(expand(build_domain([*programs, generated]),
-                         episode_bounds=_StepBounds(tuple(steps))))
+                         episode_bounds=_StepBounds(steps)))
     return Reschedule(result, text, file)
