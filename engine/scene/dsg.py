@@ -551,12 +551,12 @@ def from_spark(graph: spark_dsg.DynamicSceneGraph, *, source: Path | None = None
         partition = int(layer.partition)
         # An agent's trajectory: its newest pose is where it is (other kinds of node in a
         # partition of the objects layer are no agent's).
-        poses = [n for n in layer.nodes
-                 if isinstance(n.attributes, spark_dsg.AgentNodeAttributes)
-                 ] if layer.id == Layer.OBJECTS and partition != 0 else []
-        if poses:
-            latest = max(poses, key=lambda n: (n.attributes.timestamp, n.id.category_id))
-            agents[int(latest.id.value)] = _position(latest.attributes)
+        if layer.id == Layer.OBJECTS and partition != 0:
+            poses = [n for n in layer.nodes
+                     if isinstance(n.attributes, spark_dsg.AgentNodeAttributes)]
+            if poses:
+                latest = max(poses, key=lambda n: (n.attributes.timestamp, n.id.category_id))
+                agents[int(latest.id.value)] = _position(latest.attributes)
         if kept is not None and partition not in kept:
             continue
         try:
