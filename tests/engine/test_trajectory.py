@@ -41,7 +41,9 @@ def _check(result: tr.TrajectoryResult, regions, obstacles, vehicle: Vehicle = V
         segment = LineString(t.positions[i:i + 2]) if steps[i] and not np.allclose(
             t.positions[i], t.positions[i + 1]) else Point(t.positions[i])
         assert union.covers(segment)
-        assert segment.distance(walls) >= radius - slack
+        # The fixtures' free space is shapely's buffer of the walls, whose arcs are chords (16
+        # a quarter circle): at a corner it lies up to radius * (1 - cos(pi / 64)) too close.
+        assert segment.distance(walls) >= radius * math.cos(math.pi / 64) - slack
         tau = np.linspace(0, steps[i], 9)[:, None]
         arc = t.positions[i] + t.velocities[i] * tau + t.accelerations[i] * tau ** 2 / 2
         assert by_id[t.regions[i]].contains(arc, tolerance=1e-6).all()
